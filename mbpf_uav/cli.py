@@ -1,0 +1,58 @@
+"""``mbpf-uav``: arguments in, exit code out.
+
+Each subcommand lives in ``mbpf_uav/commands/<name>.py`` and exposes
+``add_parser(subparsers)`` and ``run(args) -> int``. This module only wires
+them together and turns an ``MbpfError`` into one line on stderr and its
+exit code; a traceback reaches the user only for a real bug.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from mbpf_uav.errors import MbpfError
+
+# One entry per subcommand module, in the order `--help` lists them.
+COMMANDS = ("plan", "export", "upload", "download", "clear", "offboard", "sim", "demo")
+
+
+def _available_commands() -> list:
+    modules = []
+    for name in COMMANDS:
+        try:
+            modules.append(importlib.import_module(f"mbpf_uav.commands.{name}"))
+        except ModuleNotFoundError as exc:
+            if exc.name != f"mbpf_uav.commands.{name}":
+                raise
+    return modules
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mbpf-uav",
+        description="Plan collision-free quadrotor paths (MBPF) and deliver them over MAVLink.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in _available_commands():
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except MbpfError as exc:
+        print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("mbpf-uav: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

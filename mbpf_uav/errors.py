@@ -1,0 +1,85 @@
+"""The exception tree of mbpf-uav.
+
+Expected outcomes (no path found, a collision) are statuses on results; these
+exceptions are for bad input and failed operations. Every message names the
+file, the field or the peer, so the CLI can print it on one line.
+
+    MbpfError
+     +-- ScenarioError          a mission file is malformed            (exit 1)
+     +-- FormatError            an exported/imported file is malformed (exit 1)
+     +-- MissionBuildError      a path cannot become a mission         (exit 1)
+     +-- UnsafePathError        the exact safety gate refused a path   (exit 2)
+     +-- LinkError              the MAVLink peer or transport failed   (exit 3)
+          +-- ConnectError          bad connection string, no heartbeat
+          +-- MissionTransferError  upload/download/clear failed
+          |    +-- MissionRejected      the vehicle answered a MAV_MISSION_RESULT
+          |    +-- MissionTimeout       the vehicle stopped answering
+          |    +-- MissionCancelled     the operator pressed Ctrl-C
+          +-- VerifyError           read-back differs from what was sent
+          +-- CommandError          a COMMAND_LONG was refused or unanswered
+          +-- OffboardError         the setpoint stream had to stop
+"""
+
+from __future__ import annotations
+
+
+class MbpfError(Exception):
+    """Base of every error this package raises on purpose."""
+
+    exit_code = 1
+
+
+class ScenarioError(MbpfError):
+    """A mission file is malformed; the message names the file and the key."""
+
+
+class FormatError(MbpfError):
+    """A .plan/.waypoints/... file is malformed; names the file and line or item."""
+
+
+class MissionBuildError(MbpfError):
+    """A planned path cannot be turned into a mission (e.g. too many items)."""
+
+
+class UnsafePathError(MbpfError):
+    """The exact safety gate refused a path: it is never exported or flown."""
+
+    exit_code = 2
+
+
+class LinkError(MbpfError):
+    """Something went wrong talking to the vehicle."""
+
+    exit_code = 3
+
+
+class ConnectError(LinkError):
+    """Bad connection string, or no heartbeat from the endpoint in time."""
+
+
+class MissionTransferError(LinkError):
+    """A mission upload, download or clear did not complete."""
+
+
+class MissionRejected(MissionTransferError):
+    """The vehicle answered a MISSION_ACK with a non-zero MAV_MISSION_RESULT."""
+
+
+class MissionTimeout(MissionTransferError):
+    """The vehicle stopped answering during a transfer."""
+
+
+class MissionCancelled(MissionTransferError):
+    """The operator cancelled a transfer (Ctrl-C)."""
+
+
+class VerifyError(LinkError):
+    """The mission read back from the vehicle differs from what was sent."""
+
+
+class CommandError(LinkError):
+    """A command was refused (COMMAND_ACK result) or never acknowledged."""
+
+
+class OffboardError(LinkError):
+    """The offboard setpoint stream had to stop (lost link, tracking error)."""

@@ -1,0 +1,88 @@
+"""A frozen path (N x 3 local ENU metres) with the metrics every stage reports."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, kw_only=True)
+class Path:
+    """One stage's path and its metrics.
+
+    Attributes
+    ----------
+    stage : str
+        Name of the stage that produced it (``densify``, ``mbpf``, ``shortcut``, ``snake``...).
+    points : ndarray (N, 3)
+        Vertices in local ENU metres, start first and goal last. Read-only.
+    length_m, min_clearance_m, max_turn_deg : float
+        Polyline length, exact smallest distance to any obstacle, largest
+        heading change at an interior vertex.
+    collision_free : bool
+        The exact segment test with the world's clearance, bounds included.
+    time_s : float
+        Wall time the stage took.
+    """
+
+    stage: str
+    points: np.ndarray
+    length_m: float
+    min_clearance_m: float
+    max_turn_deg: float
+    collision_free: bool
+    time_s: float
+
+    @property
+    def n_points(self) -> int:
+        return len(self.points)
+
+    def summary(self) -> dict:
+        """The stage's metrics as the CLI's ``--json`` reports them."""
+        clear = self.min_clearance_m
+        return {
+            "name": self.stage,
+            "length_m": round(self.length_m, 3),
+            "points": self.n_points,
+            "collision_free": self.collision_free,
+            "min_clearance_m": round(clear, 3) if math.isfinite(clear) else None,
+            "max_turn_deg": round(self.max_turn_deg, 2),
+            "time_s": round(self.time_s, 4),
+        }
+
+
+def polyline_length(points: np.ndarray) -> float:
+    pts = np.asarray(points, dtype=float)
+    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0
+
+
+def turn_angles_deg(points: np.ndarray) -> np.ndarray:
+    """Heading change (deg) at every interior vertex; zero-length legs count as no turn."""
+    pts = np.asarray(points, dtype=float)
+    if len(pts) < 3:
+        return np.zeros(0)
+    d = np.diff(pts, axis=0)
+    n = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(n, 1e-12)[:, None]
+    cos = np.clip(np.sum(u[:-1] * u[1:], axis=1), -1.0, 1.0)
+    ang = np.degrees(np.arccos(cos))
+    ang[(n[:-1] < 1e-9) | (n[1:] < 1e-9)] = 0.0
+    return ang
+
+
+def make_path(stage: str, points: np.ndarray, world, time_s: float) -> Path:
+    """Freeze ``points`` into a Path, measuring it against ``world`` (a ``World``)."""
+    pts = np.array(points, dtype=float, copy=True)
+    pts.setflags(write=False)
+    turns = turn_angles_deg(pts)
+    return Path(
+        stage=stage,
+        points=pts,
+        length_m=polyline_length(pts),
+        min_clearance_m=world.path_min_clearance(pts),
+        max_turn_deg=float(turns.max()) if len(turns) else 0.0,
+        collision_free=world.path_free(pts),
+        time_s=float(time_s),
+    )

@@ -1,0 +1,647 @@
+"""What is solid: obstacle shapes and the ``World`` that judges safety.
+
+``World`` is the only judge of safety in mbpf-uav (OMPL's validity checker and
+motion validator in one object). It answers, for arrays of points and
+segments in local ENU metres:
+
+* ``signed_distance(points)``: distance to the nearest obstacle surface,
+  negative inside (exact for every shape, vectorised over points);
+* ``segments_free(a, b)``: whether each segment keeps at least the clearance
+  from every obstacle, decided **exactly**, not by sampling.
+
+The exact segment test works on convex pieces: a box, a yawed box, a sphere,
+a vertical cylinder, and a vertical prism whose footprint is cut into
+triangles (ear clipping). For a convex solid ``C`` the distance
+``f(t) = dist(a + t (b - a), C)`` is a convex function of ``t`` on [0, 1], so a
+golden-section search finds its global minimum to ~1e-12 of the segment's
+length: a thin wall between two samples cannot be missed, because there are
+no samples. A segment collides when that minimum is below the inflation.
+
+Only nearby obstacles are evaluated: a ``scipy.spatial.cKDTree`` over the
+pieces' bounding spheres gives the candidate (point, piece) pairs, so cost
+follows the path, not points x obstacles.
+
+Obstacles that touch a side of the bounds (the ground, most often) are
+extended through it, which changes nothing inside the bounds but means that
+nothing ever "escapes" an obstacle through the ground.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+_BIG = 1.0e4  # metres an obstacle is extended through a bounds face it touches
+_GOLDEN_ITERATIONS = 64
+_INVPHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+# --------------------------------------------------------------------------- shapes
+
+
+@dataclass(frozen=True, kw_only=True)
+class Box:
+    """Axis-aligned box from ``min_m`` to ``max_m`` (ENU metres)."""
+
+    min_m: tuple[float, float, float]
+    max_m: tuple[float, float, float]
+    no_fly: bool = False
+
+    def footprint(self) -> np.ndarray:
+        (x0, y0, _), (x1, y1, _) = self.min_m, self.max_m
+        return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+
+    @property
+    def z_range_m(self) -> tuple[float, float]:
+        return self.min_m[2], self.max_m[2]
+
+
+@dataclass(frozen=True, kw_only=True)
+class YawedBox:
+    """Box of ``size_m`` centred at ``center_m``, turned ``yaw_deg`` about up (counter-clockwise)."""
+
+    center_m: tuple[float, float, float]
+    size_m: tuple[float, float, float]
+    yaw_deg: float = 0.0
+    no_fly: bool = False
+
+    def footprint(self) -> np.ndarray:
+        hx, hy = self.size_m[0] / 2.0, self.size_m[1] / 2.0
+        corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
+        rot = np.array([[c, -s], [s, c]])
+        return corners @ rot.T + np.asarray(self.center_m[:2])
+
+    @property
+    def z_range_m(self) -> tuple[float, float]:
+        return self.center_m[2] - self.size_m[2] / 2.0, self.center_m[2] + self.size_m[2] / 2.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Sphere:
+    center_m: tuple[float, float, float]
+    radius_m: float
+    no_fly: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
+class Cylinder:
+    """Vertical cylinder: circle at ``center_m`` (x, y) from ``z_min_m`` to ``z_max_m``."""
+
+    center_m: tuple[float, float]
+    radius_m: float
+    z_min_m: float
+    z_max_m: float
+    no_fly: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
+class Prism:
+    """Vertical prism: a simple polygon footprint (x, y) from ``z_min_m`` to ``z_max_m``."""
+
+    polygon_m: tuple[tuple[float, float], ...]
+    z_min_m: float
+    z_max_m: float
+    no_fly: bool = False
+
+    def footprint(self) -> np.ndarray:
+        return np.asarray(self.polygon_m, dtype=float)
+
+    @property
+    def z_range_m(self) -> tuple[float, float]:
+        return self.z_min_m, self.z_max_m
+
+
+Obstacle = Box | YawedBox | Sphere | Cylinder | Prism
+
+
+# --------------------------------------------------------------------------- polygons
+
+
+def polygon_area(poly: np.ndarray) -> float:
+    """Signed area (m^2) of a 2D polygon; positive when counter-clockwise."""
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _segments_cross(p1, p2, p3, p4) -> bool:
+    def orient(a, b, c):
+        return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+    d1, d2 = orient(p3, p4, p1), orient(p3, p4, p2)
+    d3, d4 = orient(p1, p2, p3), orient(p1, p2, p4)
+    return (d1 * d2 < 0) and (d3 * d4 < 0)
+
+
+def polygon_problem(poly: np.ndarray) -> str | None:
+    """Why ``poly`` is not a usable footprint, or None when it is fine."""
+    if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3:
+        return "needs at least 3 [x, y] vertices"
+    if not np.all(np.isfinite(poly)):
+        return "has a non-finite coordinate"
+    if abs(polygon_area(poly)) < 1e-6:
+        return "is degenerate (zero area)"
+    n = len(poly)
+    if np.any(np.linalg.norm(poly - np.roll(poly, -1, axis=0), axis=1) < 1e-9):
+        return "has repeated consecutive vertices"
+    for i in range(n):
+        for j in range(i + 1, n):
+            if j == i + 1 or (i == 0 and j == n - 1):
+                continue
+            if _segments_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
+                return "intersects itself"
+    return None
+
+
+def triangulate(poly: np.ndarray) -> list[np.ndarray]:
+    """Ear-clipping triangulation of a simple polygon; triangles are CCW."""
+    pts = np.asarray(poly, dtype=float)
+    if polygon_area(pts) < 0:
+        pts = pts[::-1]
+    idx = list(range(len(pts)))
+    tris: list[np.ndarray] = []
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    guard = 0
+    while len(idx) > 3 and guard < 10 * len(pts) ** 2:
+        guard += 1
+        n = len(idx)
+        for k in range(n):
+            i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % n]
+            a, b, c = pts[i0], pts[i1], pts[i2]
+            if cross(a, b, c) <= 1e-12:
+                continue
+            inside = False
+            for j in idx:
+                if j in (i0, i1, i2):
+                    continue
+                p = pts[j]
+                if cross(a, b, p) >= 0 and cross(b, c, p) >= 0 and cross(c, a, p) >= 0:
+                    inside = True
+                    break
+            if not inside:
+                tris.append(np.array([a, b, c]))
+                idx.pop(k)
+                break
+    tris.append(pts[idx])
+    return tris
+
+
+def convex_vertices(poly: np.ndarray) -> np.ndarray:
+    """Boolean mask of the convex (outward-pointing) vertices of a simple polygon."""
+    pts = np.asarray(poly, dtype=float)
+    sign = 1.0 if polygon_area(pts) > 0 else -1.0
+    prev, nxt = np.roll(pts, 1, axis=0), np.roll(pts, -1, axis=0)
+    cross = (pts[:, 0] - prev[:, 0]) * (nxt[:, 1] - pts[:, 1]) - (pts[:, 1] - prev[:, 1]) * (
+        nxt[:, 0] - pts[:, 0]
+    )
+    return sign * cross > 0
+
+
+def offset_vertices(poly: np.ndarray, delta_m: float) -> np.ndarray:
+    """Each vertex pushed outward to the miter point at ``delta_m`` from both adjacent edges."""
+    pts = np.asarray(poly, dtype=float)
+    if polygon_area(pts) < 0:
+        sign = -1.0
+    else:
+        sign = 1.0
+    nxt = np.roll(pts, -1, axis=0)
+    edge = nxt - pts
+    edge /= np.linalg.norm(edge, axis=1, keepdims=True)
+    normal = sign * np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for CCW
+    n_in, n_out = np.roll(normal, 1, axis=0), normal
+    denom = 1.0 + np.sum(n_in * n_out, axis=1)
+    denom = np.maximum(denom, 0.05)  # cap the miter of very sharp corners
+    return pts + delta_m * (n_in + n_out) / denom[:, None]
+
+
+# --------------------------------------------------------------------------- convex kinds
+#
+# Each kind stores its pieces' parameters in arrays and answers, for pairs
+# (piece index, point), the closest point on the piece's surface and whether
+# the point is inside. Signed distance, gradient and segment distance all
+# derive from that one function.
+
+
+def _closest_obb(params: dict, idx: np.ndarray, p: np.ndarray):
+    c, h, cs, sn = params["center"][idx], params["half"][idx], params["cos"][idx], params["sin"][idx]
+    d = p - c
+    q = np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1], d[:, 2]], axis=1)
+    inside = np.all(np.abs(q) < h, axis=1)
+    clamped = np.clip(q, -h, h)
+    if np.any(inside):
+        qi, hi = q[inside], h[inside]
+        gap = hi - np.abs(qi)
+        ax = np.argmin(gap, axis=1)
+        rows = np.arange(len(qi))
+        proj = qi.copy()
+        sgn = np.where(qi[rows, ax] >= 0, 1.0, -1.0)
+        proj[rows, ax] = sgn * hi[rows, ax]
+        clamped[inside] = proj
+    x, y = clamped[:, 0], clamped[:, 1]
+    world = np.stack([cs * x - sn * y, sn * x + cs * y, clamped[:, 2]], axis=1) + c
+    return world, inside
+
+
+def _closest_sphere(params: dict, idx: np.ndarray, p: np.ndarray):
+    c, r = params["center"][idx], params["radius"][idx]
+    d = p - c
+    n = np.linalg.norm(d, axis=1)
+    unit = np.where(n[:, None] > 1e-12, d / np.maximum(n, 1e-12)[:, None], np.array([0.0, 0.0, 1.0]))
+    return c + r[:, None] * unit, n < r
+
+
+def _closest_cylinder(params: dict, idx: np.ndarray, p: np.ndarray):
+    cxy, r = params["center"][idx], params["radius"][idx]
+    z0, z1 = params["z_min"][idx], params["z_max"][idx]
+    dxy = p[:, :2] - cxy
+    rho = np.linalg.norm(dxy, axis=1)
+    unit = np.where(rho[:, None] > 1e-12, dxy / np.maximum(rho, 1e-12)[:, None], np.array([1.0, 0.0]))
+    z = p[:, 2]
+    inside = (rho < r) & (z > z0) & (z < z1)
+    # outside: clamp radially and vertically
+    rad = np.minimum(rho, r)
+    out_xy = cxy + unit * rad[:, None]
+    out_z = np.clip(z, z0, z1)
+    res = np.column_stack([out_xy, out_z])
+    if np.any(inside):
+        gap_side, gap_top, gap_bot = r - rho, z1 - z, z - z0
+        choice = np.argmin(np.stack([gap_side, gap_top, gap_bot], axis=1), axis=1)
+        side_pt = np.column_stack([cxy + unit * r[:, None], z])
+        top_pt = np.column_stack([p[:, :2], z1])
+        bot_pt = np.column_stack([p[:, :2], z0])
+        ins = np.select(
+            [choice[:, None] == 0, choice[:, None] == 1], [side_pt, top_pt], default=bot_pt
+        )
+        res = np.where(inside[:, None], ins, res)
+    return res, inside
+
+
+def _closest_poly(params: dict, idx: np.ndarray, p: np.ndarray):
+    verts = params["verts"][idx]  # (P, V, 2), padded by repeating the last vertex
+    z0, z1 = params["z_min"][idx], params["z_max"][idx]
+    xy = p[:, :2]
+    a = verts
+    b = np.roll(verts, -1, axis=1)
+    ab = b - a
+    ap = xy[:, None, :] - a
+    denom = np.maximum(np.sum(ab * ab, axis=2), 1e-18)
+    t = np.clip(np.sum(ap * ab, axis=2) / denom, 0.0, 1.0)
+    foot = a + t[:, :, None] * ab
+    d2 = np.sum((xy[:, None, :] - foot) ** 2, axis=2)
+    k = np.argmin(d2, axis=1)
+    rows = np.arange(len(p))
+    edge_pt = foot[rows, k]
+    edge_dist = np.sqrt(d2[rows, k])
+    # crossing-number point-in-polygon (degenerate padding edges never cross)
+    ay, by = a[:, :, 1], b[:, :, 1]
+    py = xy[:, 1][:, None]
+    px = xy[:, 0][:, None]
+    straddle = (ay > py) != (by > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xint = a[:, :, 0] + (py - ay) * (b[:, :, 0] - a[:, :, 0]) / (by - ay)
+    crossings = np.sum(straddle & (px < xint), axis=1)
+    in2d = (crossings % 2) == 1
+    z = p[:, 2]
+    inside = in2d & (z > z0) & (z < z1)
+    out_xy = np.where(in2d[:, None], xy, edge_pt)
+    res = np.column_stack([out_xy, np.clip(z, z0, z1)])
+    if np.any(inside):
+        choice = np.argmin(np.stack([edge_dist, z1 - z, z - z0], axis=1), axis=1)
+        side_pt = np.column_stack([edge_pt, z])
+        top_pt = np.column_stack([xy, z1])
+        bot_pt = np.column_stack([xy, z0])
+        ins = np.select(
+            [choice[:, None] == 0, choice[:, None] == 1], [side_pt, top_pt], default=bot_pt
+        )
+        res = np.where(inside[:, None], ins, res)
+    return res, inside
+
+
+_CLOSEST = {"obb": _closest_obb, "sphere": _closest_sphere, "cyl": _closest_cylinder, "poly": _closest_poly}
+
+
+@dataclass
+class _Kind:
+    """Pieces of one kind, with the owning obstacle of each piece."""
+
+    name: str
+    params: dict
+    owner: np.ndarray  # (P,) obstacle index
+
+
+@dataclass
+class _PieceSet:
+    """A set of solids of several kinds, indexed by one KD-tree over bounding spheres."""
+
+    kinds: list[_Kind]
+    centers: np.ndarray  # (P, 3) bounding-sphere centres, all kinds concatenated
+    radii: np.ndarray  # (P,)
+    kind_of: np.ndarray  # (P,) index into kinds
+    local: np.ndarray  # (P,) index within its kind
+    tree: cKDTree | None = field(default=None, repr=False)
+
+    @property
+    def max_radius(self) -> float:
+        return float(self.radii.max()) if len(self.radii) else 0.0
+
+    def closest(self, piece: np.ndarray, pts: np.ndarray):
+        """Closest surface point of ``piece[i]`` to ``pts[i]``, and inside flags."""
+        out = np.empty_like(pts)
+        inside = np.zeros(len(pts), dtype=bool)
+        kinds = self.kind_of[piece]
+        for ki, kind in enumerate(self.kinds):
+            sel = kinds == ki
+            if np.any(sel):
+                c, ins = _CLOSEST[kind.name](kind.params, self.local[piece[sel]], pts[sel])
+                out[sel] = c
+                inside[sel] = ins
+        return out, inside
+
+    def pairs_near(self, pts: np.ndarray, reach: np.ndarray | float):
+        """(point index, piece index) pairs whose bounding sphere is within ``reach`` of the point."""
+        if self.tree is None or len(pts) == 0:
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(pts),))
+        lists = self.tree.query_ball_point(pts, reach + self.max_radius)
+        counts = np.fromiter((len(x) for x in lists), dtype=int, count=len(lists))
+        if counts.sum() == 0:
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        pi = np.repeat(np.arange(len(pts)), counts)
+        oi = np.fromiter((j for x in lists for j in x), dtype=int, count=int(counts.sum()))
+        gap = np.linalg.norm(pts[pi] - self.centers[oi], axis=1) - self.radii[oi]
+        keep = gap <= reach[pi]
+        return pi[keep], oi[keep]
+
+
+def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
+    """``entries``: (kind name, one piece's params as scalars/arrays, owner index)."""
+    kinds: list[_Kind] = []
+    centers, radii, kind_of, local = [], [], [], []
+    by_kind: dict[str, list[tuple[dict, int]]] = {}
+    for name, prm, owner in entries:
+        by_kind.setdefault(name, []).append((prm, owner))
+    for ki, (name, items) in enumerate(by_kind.items()):
+        if name == "poly":
+            vmax = max(len(prm["verts"]) for prm, _ in items)
+            verts = np.stack(
+                [np.vstack([prm["verts"], np.repeat(prm["verts"][-1:], vmax - len(prm["verts"]), 0)])
+                 for prm, _ in items]
+            )
+            params = {
+                "verts": verts,
+                "z_min": np.array([prm["z_min"] for prm, _ in items]),
+                "z_max": np.array([prm["z_max"] for prm, _ in items]),
+            }
+        else:
+            keys = [k for k in items[0][0] if k != "_bsphere"]
+            params = {k: np.array([prm[k] for prm, _ in items], dtype=float) for k in keys}
+        kinds.append(_Kind(name, params, np.array([o for _, o in items], dtype=int)))
+        for li, (prm, _) in enumerate(items):
+            c, r = prm["_bsphere"]
+            centers.append(c)
+            radii.append(r)
+            kind_of.append(ki)
+            local.append(li)
+    for kind in kinds:
+        kind.params.pop("_bsphere", None)
+    ps = _PieceSet(
+        kinds=kinds,
+        centers=np.array(centers, dtype=float).reshape(-1, 3),
+        radii=np.array(radii, dtype=float),
+        kind_of=np.array(kind_of, dtype=int),
+        local=np.array(local, dtype=int),
+    )
+    if len(ps.centers):
+        ps.tree = cKDTree(ps.centers)
+    return ps
+
+
+def _clip_z(z0: float, z1: float, lo: float, hi: float) -> tuple[float, float]:
+    """Extend a vertical range through a bounds face it touches (see module docstring)."""
+    return (z0 - _BIG if z0 <= lo else z0), (z1 + _BIG if z1 >= hi else z1)
+
+
+def _bsphere_from_box(center, half) -> tuple[np.ndarray, float]:
+    return np.asarray(center, dtype=float), float(np.linalg.norm(half))
+
+
+def _poly_bsphere(verts: np.ndarray, z0: float, z1: float):
+    lo, hi = verts.min(axis=0), verts.max(axis=0)
+    cxy = (lo + hi) / 2.0
+    rxy = float(np.max(np.linalg.norm(verts - cxy, axis=1)))
+    zc = (z0 + z1) / 2.0
+    return np.array([cxy[0], cxy[1], zc]), math.hypot(rxy, (z1 - z0) / 2.0)
+
+
+def _obstacle_entries(ob: Obstacle, owner: int, lo: np.ndarray, hi: np.ndarray, convex: bool):
+    """Pieces of one obstacle. ``convex=True`` cuts prism footprints into triangles."""
+    if isinstance(ob, Box):
+        mn, mx = np.array(ob.min_m, float), np.array(ob.max_m, float)
+        mn = np.where(mn <= lo, mn - _BIG, mn)
+        mx = np.where(mx >= hi, mx + _BIG, mx)
+        c, h = (mn + mx) / 2.0, (mx - mn) / 2.0
+        prm = {"center": c, "half": h, "cos": 1.0, "sin": 0.0, "_bsphere": _bsphere_from_box(c, h)}
+        return [("obb", prm, owner)]
+    if isinstance(ob, YawedBox):
+        c = np.array(ob.center_m, float)
+        h = np.array(ob.size_m, float) / 2.0
+        z0, z1 = _clip_z(c[2] - h[2], c[2] + h[2], lo[2], hi[2])
+        c[2], h[2] = (z0 + z1) / 2.0, (z1 - z0) / 2.0
+        yaw = math.radians(ob.yaw_deg)
+        prm = {"center": c, "half": h, "cos": math.cos(yaw), "sin": math.sin(yaw),
+               "_bsphere": _bsphere_from_box(c, h)}
+        return [("obb", prm, owner)]
+    if isinstance(ob, Sphere):
+        c = np.array(ob.center_m, float)
+        return [("sphere", {"center": c, "radius": ob.radius_m, "_bsphere": (c, ob.radius_m)}, owner)]
+    if isinstance(ob, Cylinder):
+        z0, z1 = _clip_z(ob.z_min_m, ob.z_max_m, lo[2], hi[2])
+        c3 = np.array([ob.center_m[0], ob.center_m[1], (z0 + z1) / 2.0])
+        prm = {"center": np.array(ob.center_m, float), "radius": ob.radius_m, "z_min": z0,
+               "z_max": z1, "_bsphere": (c3, math.hypot(ob.radius_m, (z1 - z0) / 2.0))}
+        return [("cyl", prm, owner)]
+    if isinstance(ob, Prism):
+        z0, z1 = _clip_z(ob.z_min_m, ob.z_max_m, lo[2], hi[2])
+        poly = ob.footprint()
+        parts = triangulate(poly) if convex else [poly]
+        return [("poly", {"verts": part, "z_min": z0, "z_max": z1,
+                          "_bsphere": _poly_bsphere(part, z0, z1)}, owner) for part in parts]
+    raise TypeError(f"unknown obstacle {ob!r}")
+
+
+# --------------------------------------------------------------------------- world
+
+
+@dataclass(frozen=True, kw_only=True)
+class Bounds:
+    min_m: tuple[float, float, float]
+    max_m: tuple[float, float, float]
+
+    def contains(self, points: np.ndarray, tol_m: float = 1e-9) -> np.ndarray:
+        p = np.atleast_2d(points)
+        return np.all((p >= np.asarray(self.min_m) - tol_m) & (p <= np.asarray(self.max_m) + tol_m), axis=1)
+
+    def distance_inside(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) to the nearest bounds face, positive inside."""
+        p = np.atleast_2d(points)
+        return np.minimum(p - np.asarray(self.min_m), np.asarray(self.max_m) - p).min(axis=1)
+
+
+class World:
+    """Obstacles, bounds and clearance; the only judge of what is safe.
+
+    Parameters
+    ----------
+    obstacles : sequence of Box, YawedBox, Sphere, Cylinder, Prism
+    bounds : Bounds
+        The flyable box (ground and ceiling included). Paths stay inside it.
+    clearance_m : float
+        Every path segment keeps at least this distance from every obstacle.
+    """
+
+    def __init__(self, *, obstacles, bounds: Bounds, clearance_m: float) -> None:
+        self.obstacles: tuple = tuple(obstacles)
+        self.bounds = bounds
+        self.clearance_m = float(clearance_m)
+        lo, hi = np.asarray(bounds.min_m, float), np.asarray(bounds.max_m, float)
+        self._solid = _build_pieceset(
+            [e for i, ob in enumerate(self.obstacles) for e in _obstacle_entries(ob, i, lo, hi, False)]
+        )
+        self._convex = _build_pieceset(
+            [e for i, ob in enumerate(self.obstacles) for e in _obstacle_entries(ob, i, lo, hi, True)]
+        )
+
+    # ---- points
+
+    def nearest(self, points: np.ndarray, reach_m: float):
+        """Signed distance to the nearest obstacle within ``reach_m``, its surface point, and its index.
+
+        Returns ``(distance (N,), closest (N, 3), obstacle (N,))``; where no
+        obstacle lies within reach the distance is ``inf`` and the index -1.
+        """
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        n = len(pts)
+        best = np.full(n, np.inf)
+        closest = np.zeros((n, 3))
+        owner = np.full(n, -1, dtype=int)
+        pi, oi = self._solid.pairs_near(pts, reach_m)
+        if len(pi):
+            c, inside = self._solid.closest(oi, pts[pi])
+            d = np.linalg.norm(pts[pi] - c, axis=1)
+            d = np.where(inside, -d, d)
+            order = np.lexsort((d, pi))
+            pi_s, d_s = pi[order], d[order]
+            first = np.ones(len(pi_s), dtype=bool)
+            first[1:] = pi_s[1:] != pi_s[:-1]
+            sel = order[first]
+            best[pi[sel]] = d[sel]
+            closest[pi[sel]] = c[sel]
+            owner[pi[sel]] = self._owner(self._solid, oi[sel])
+        return best, closest, owner
+
+    @staticmethod
+    def _owner(ps: _PieceSet, piece: np.ndarray) -> np.ndarray:
+        out = np.empty(len(piece), dtype=int)
+        for ki, kind in enumerate(ps.kinds):
+            sel = ps.kind_of[piece] == ki
+            out[sel] = kind.owner[ps.local[piece[sel]]]
+        return out
+
+    def signed_distance(self, points: np.ndarray, reach_m: float = np.inf) -> np.ndarray:
+        """Exact signed distance (m) to the nearest obstacle, negative inside; inf if none within reach."""
+        if not np.isfinite(reach_m):
+            reach_m = self._whole_world_reach()
+        return self.nearest(points, reach_m)[0]
+
+    def _whole_world_reach(self) -> float:
+        lo, hi = np.asarray(self.bounds.min_m), np.asarray(self.bounds.max_m)
+        return float(np.linalg.norm(hi - lo)) + 1.0
+
+    def points_free(self, points: np.ndarray, clearance_m: float | None = None) -> np.ndarray:
+        """True where a point is inside the bounds and at least the clearance from every obstacle."""
+        c = self.clearance_m if clearance_m is None else clearance_m
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        d = self.nearest(pts, c + 1e-6)[0]
+        return self.bounds.contains(pts) & (d > c)
+
+    # ---- segments
+
+    def segment_distances(self, a: np.ndarray, b: np.ndarray, reach_m: float) -> np.ndarray:
+        """Exact distance (m) from each segment a[i]-b[i] to the nearest obstacle (0 if it enters one).
+
+        Obstacles farther than ``reach_m`` from a segment are ignored; a
+        segment with none within reach gets ``inf``.
+        """
+        a = np.atleast_2d(np.asarray(a, dtype=float))
+        b = np.atleast_2d(np.asarray(b, dtype=float))
+        m = len(a)
+        out = np.full(m, np.inf)
+        if m == 0:
+            return out
+        mid = (a + b) / 2.0
+        half = np.linalg.norm(b - a, axis=1) / 2.0
+        si, oi = self._convex.pairs_near(mid, half + reach_m)
+        if len(si) == 0:
+            return out
+        pa, d = a[si], b[si] - a[si]
+
+        def f(t):
+            p = pa + t[:, None] * d
+            c, inside = self._convex.closest(oi, p)
+            return np.where(inside, 0.0, np.linalg.norm(p - c, axis=1))
+
+        lo = np.zeros(len(si))
+        hi = np.ones(len(si))
+        x1 = hi - _INVPHI * (hi - lo)
+        x2 = lo + _INVPHI * (hi - lo)
+        f1, f2 = f(x1), f(x2)
+        best = np.minimum(np.minimum(f(lo), f(hi)), np.minimum(f1, f2))
+        for _ in range(_GOLDEN_ITERATIONS):
+            # f is convex in t: the minimum lies in [lo, x2] when f1 < f2, else in [x1, hi].
+            left = f1 < f2
+            hi = np.where(left, x2, hi)
+            lo = np.where(left, lo, x1)
+            new_x = np.where(left, hi - _INVPHI * (hi - lo), lo + _INVPHI * (hi - lo))
+            new_f = f(new_x)
+            x1, x2 = np.where(left, new_x, x2), np.where(left, x1, new_x)
+            f1, f2 = np.where(left, new_f, f2), np.where(left, f1, new_f)
+            best = np.minimum(best, new_f)
+        np.minimum.at(out, si, best)
+        return out
+
+    def segments_free(self, a: np.ndarray, b: np.ndarray, clearance_m: float | None = None) -> np.ndarray:
+        """Exact test: True where segment a[i]-b[i] stays inside the bounds and >= clearance from obstacles."""
+        c = self.clearance_m if clearance_m is None else clearance_m
+        a = np.atleast_2d(np.asarray(a, dtype=float))
+        b = np.atleast_2d(np.asarray(b, dtype=float))
+        inside = self.bounds.contains(a) & self.bounds.contains(b)  # the bounds are convex
+        return inside & (self.segment_distances(a, b, c + 1e-6) > c)
+
+    def path_free(self, points: np.ndarray, clearance_m: float | None = None) -> bool:
+        """Every segment of the polyline is free (a single point must itself be free)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        if len(pts) == 1:
+            return bool(self.points_free(pts, clearance_m)[0])
+        return bool(np.all(self.segments_free(pts[:-1], pts[1:], clearance_m)))
+
+    def path_min_clearance(self, points: np.ndarray) -> float:
+        """Smallest exact distance (m) from the polyline to any obstacle (inf with no obstacles)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        if len(self.obstacles) == 0:
+            return math.inf
+        if len(pts) == 1:
+            return float(self.signed_distance(pts)[0])
+        reach = max(4.0 * self.clearance_m, 10.0)
+        whole = self._whole_world_reach()
+        while True:
+            d = self.segment_distances(pts[:-1], pts[1:], reach)
+            best = float(d.min())
+            if best <= reach or reach >= whole:
+                return best
+            reach = min(reach * 4.0, whole)
