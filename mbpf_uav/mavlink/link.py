@@ -1,0 +1,338 @@
+"""One MAVLink link to one autopilot: parse the address, wait for its heartbeat, talk.
+
+``parse_endpoint`` turns the connection strings users know into a typed
+:class:`Endpoint` once: pymavlink/MAVProxy spellings (``udpin:HOST:PORT``,
+``udpout:HOST:PORT``, ``udp:`` = ``udpin:``, ``tcp:HOST:PORT``,
+``/dev/ttyX[:baud]``) and MAVSDK spellings (``udpin://``, ``udpout://``,
+``tcp://``/``tcpout://``, ``serial://``). Each backend asks the endpoint for its
+own spelling; no other module parses addresses.
+
+``connect`` opens the transport with pymavlink (MAVLink 2), installs signing
+when asked, sends a ground-station heartbeat at 1 Hz from a daemon thread,
+and waits for the autopilot's heartbeat to learn its system/component ids and
+flavour (ArduPilot or PX4). :class:`Link` then offers exactly two verbs to the
+protocol modules: ``send(name, *fields)`` and ``recv(timeout_s)``, the latter
+returning only messages from that autopilot that are meant for us.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Literal
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil  # noqa: E402  (MAVLINK20 must be set first)
+
+from mbpf_uav.errors import ConnectError  # noqa: E402
+from mbpf_uav.mavlink.signing import SigningConfig, TimestampStore  # noqa: E402
+
+EndpointKind = Literal["udpin", "udpout", "tcp", "serial"]
+Autopilot = Literal["ardupilot", "px4", "generic"]
+
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_PX4 = 12
+MAV_STATE_ACTIVE = 4
+DEFAULT_BAUD = 57600
+
+_HOST_PORT = re.compile(r"^(?P<host>\[[^\]]*\]|[^:]*):(?P<port>\d{1,5})$")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Endpoint:
+    """A parsed connection string; ``host`` is the device path for serial."""
+
+    kind: EndpointKind
+    host: str
+    port: int = 0  # UDP/TCP port; 0 for serial
+    baud: int = DEFAULT_BAUD  # serial only
+
+    def __str__(self) -> str:
+        if self.kind == "serial":
+            return f"{self.host}:{self.baud}"
+        return f"{self.kind}:{self.host}:{self.port}"
+
+    @property
+    def pymavlink_device(self) -> str:
+        if self.kind == "serial":
+            return self.host
+        return f"{self.kind}:{self.host}:{self.port}"
+
+    @property
+    def mavsdk_url(self) -> str:
+        if self.kind == "serial":
+            return f"serial://{self.host}:{self.baud}"
+        if self.kind == "tcp":
+            return f"tcpout://{self.host}:{self.port}"
+        return f"{self.kind}://{self.host}:{self.port}"
+
+
+def parse_endpoint(url: str) -> Endpoint:
+    """Parse a pymavlink/MAVProxy or MAVSDK connection string.
+
+    Raises
+    ------
+    ConnectError
+        The string matches no known spelling; the message lists them.
+    """
+    text = url.strip()
+    hint = (
+        "use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:baud],"
+        " or MAVSDK's udpin://, udpout://, tcp://, serial://"
+    )
+    m = re.match(r"^(?P<scheme>[a-z]+):(?P<slashes>//)?(?P<rest>.*)$", text)
+    if text.startswith("/") or (m and m.group("scheme") == "serial"):
+        path = m.group("rest") if (m and m.group("scheme") == "serial") else text
+        return _serial(path, url, hint)
+    if m is None:
+        raise ConnectError(f"connection string {url!r} not understood: {hint}")
+    scheme, mavsdk_style, rest = m.group("scheme"), bool(m.group("slashes")), m.group("rest")
+    kinds: dict[str, EndpointKind] = {
+        "udpin": "udpin",
+        "udp": "udpin",  # pymavlink/MAVProxy and MAVSDK both read udp as "listen"
+        "udpout": "udpout",
+        "tcp": "tcp",
+        "tcpout": "tcp",
+    }
+    if scheme not in kinds:
+        raise ConnectError(f"connection string {url!r}: unknown scheme {scheme!r}: {hint}")
+    kind = kinds[scheme]
+    hp = _HOST_PORT.match(rest.rstrip("/"))
+    if hp is None:
+        raise ConnectError(f"connection string {url!r}: expected HOST:PORT after {scheme}:")
+    host = hp.group("host").strip("[]")
+    port = int(hp.group("port"))
+    if not 0 < port < 65536:
+        raise ConnectError(f"connection string {url!r}: port {port} out of range 1..65535")
+    if not host:
+        if kind == "udpin":
+            host = "0.0.0.0"
+        else:
+            raise ConnectError(f"connection string {url!r}: {scheme} needs a host")
+    del mavsdk_style  # both spellings mean the same endpoint
+    return Endpoint(kind=kind, host=host, port=port)
+
+
+def _serial(path: str, url: str, hint: str) -> Endpoint:
+    device, _, baud_text = path.partition(":")
+    if not device.startswith("/") and not device.upper().startswith("COM"):
+        raise ConnectError(f"connection string {url!r}: serial needs a device path: {hint}")
+    if baud_text and not baud_text.isdigit():
+        raise ConnectError(f"connection string {url!r}: baud rate {baud_text!r} is not a number")
+    return Endpoint(kind="serial", host=device, baud=int(baud_text) if baud_text else DEFAULT_BAUD)
+
+
+def autopilot_from_heartbeat(autopilot_code: int) -> Autopilot:
+    """ArduPilot, PX4 or generic from HEARTBEAT.autopilot."""
+    if autopilot_code == MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return "ardupilot"
+    if autopilot_code == MAV_AUTOPILOT_PX4:
+        return "px4"
+    return "generic"
+
+
+class Link:
+    """A connected MAVLink 2 link to one autopilot (use :func:`connect`).
+
+    Attributes: ``endpoint``, ``sysid``/``compid`` (ours),
+    ``target_system``/``target_component`` and ``autopilot`` (theirs).
+    """
+
+    def __init__(
+        self,
+        conn: Any,
+        *,
+        endpoint: Endpoint,
+        sysid: int,
+        compid: int,
+        signing: SigningConfig | None,
+        heartbeat_period_s: float = 1.0,
+    ) -> None:
+        self.endpoint = endpoint
+        self.sysid = sysid
+        self.compid = compid
+        self.target_system = 0
+        self.target_component = 0
+        self.autopilot: Autopilot = "generic"
+        self.signing = signing
+        self._conn = conn
+        self._lock = threading.Lock()
+        self._closed = threading.Event()
+        self._stamps = TimestampStore(signing) if signing is not None else None
+        if signing is not None and self._stamps is not None:
+            conn.setup_signing(
+                signing.key,
+                sign_outgoing=True,
+                allow_unsigned_callback=None,
+                initial_timestamp=self._stamps.start(),
+                link_id=signing.link_id,
+            )
+        self._heartbeat_period_s = heartbeat_period_s
+        self._heartbeat = threading.Thread(
+            target=self._heartbeat_loop, name=f"mbpf-gcs-heartbeat-{endpoint}", daemon=True
+        )
+        self._heartbeat.start()
+
+    # -- the two verbs -------------------------------------------------------
+
+    def send(self, name: str, *fields: Any) -> None:
+        """Send one message by its pymavlink name, e.g. ``send("mission_count", ...)``.
+
+        ``target_system``/``target_component`` are *not* filled in: pass them.
+        """
+        if self._closed.is_set():
+            raise ConnectError(f"link to {self.endpoint} is closed")
+        with self._lock:
+            getattr(self._conn.mav, f"{name}_send")(*fields)
+
+    def recv(self, timeout_s: float) -> Any | None:
+        """The next message from the autopilot addressed to us (or broadcast), or None.
+
+        Messages from other systems, from other components of a target that we
+        did not pick, and replies addressed to another ground station are
+        dropped here, so a second GCS on the same vehicle does not confuse us.
+        """
+        deadline = time.monotonic() + max(timeout_s, 0.0)
+        while True:
+            with self._lock:
+                msg = self._conn.recv_msg()
+            if msg is not None:
+                if self._wanted(msg):
+                    return msg
+                continue
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            self._conn.select(min(remaining, 0.1))
+
+    def _wanted(self, msg: Any) -> bool:
+        if msg.get_type() == "BAD_DATA":
+            return False
+        if self.target_system and msg.get_srcSystem() != self.target_system:
+            return False
+        if self.target_component and msg.get_type() != "HEARTBEAT":
+            if msg.get_srcComponent() != self.target_component:
+                return False
+        ts = getattr(msg, "target_system", 0)
+        if ts not in (0, self.sysid):
+            return False
+        tc = getattr(msg, "target_component", 0)
+        return tc in (0, self.compid)
+
+    # -- lifecycle -----------------------------------------------------------
+
+    def wait_heartbeat(self, *, target_system: int | None, timeout_s: float) -> None:
+        """Wait for an autopilot heartbeat; learn its ids and flavour."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                who = f"system {target_system}" if target_system else "any autopilot"
+                raise ConnectError(
+                    f"no heartbeat from {who} at {self.endpoint} within {timeout_s:g} s"
+                    " (is the vehicle on, the address and port right, and signing matched?)"
+                )
+            msg = self.recv(remaining)
+            if msg is None or msg.get_type() != "HEARTBEAT":
+                continue
+            if msg.type == MAV_TYPE_GCS or msg.autopilot == MAV_AUTOPILOT_INVALID:
+                continue
+            if target_system and msg.get_srcSystem() != target_system:
+                continue
+            self.target_system = msg.get_srcSystem()
+            self.target_component = msg.get_srcComponent()
+            self.autopilot = autopilot_from_heartbeat(msg.autopilot)
+            return
+
+    def _heartbeat_loop(self) -> None:
+        while not self._closed.is_set():
+            try:
+                with self._lock:
+                    self._conn.mav.heartbeat_send(
+                        MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE
+                    )
+            except (OSError, ValueError, AttributeError):
+                pass  # the transport is closing; the main thread reports link errors
+            self._closed.wait(self._heartbeat_period_s)
+
+    def close(self) -> None:
+        """Stop the heartbeat, store the signing timestamp, close the transport."""
+        if self._closed.is_set():
+            return
+        self._closed.set()
+        self._heartbeat.join(timeout=2.0)
+        with self._lock:
+            if self._stamps is not None:
+                self._stamps.save(int(self._conn.mav.signing.timestamp))
+            self._conn.close()
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (
+            f"Link({self.endpoint}, ours={self.sysid}/{self.compid},"
+            f" vehicle={self.target_system}/{self.target_component} {self.autopilot})"
+        )
+
+
+def connect(
+    url: str | Endpoint,
+    *,
+    sysid: int = 255,
+    compid: int = 190,
+    target_system: int | None = None,
+    signing: SigningConfig | None = None,
+    heartbeat_timeout_s: float = 10.0,
+) -> Link:
+    """Open ``url``, start our heartbeat and wait for the autopilot's.
+
+    Parameters
+    ----------
+    url
+        A connection string (see :func:`parse_endpoint`) or a parsed endpoint.
+    sysid, compid
+        Our MAVLink ids (255/190 is the usual ground station).
+    target_system
+        Talk to this system id; None: the first autopilot heard.
+    signing
+        Sign everything we send and accept only signed frames.
+    heartbeat_timeout_s
+        How long to wait for the autopilot's heartbeat.
+
+    Raises
+    ------
+    ConnectError
+        Bad string, transport failure, or no heartbeat in time (names the endpoint).
+    """
+    endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
+    for name, value, top in (("sysid", sysid, 255), ("compid", compid, 255)):
+        if not 1 <= value <= top:
+            raise ConnectError(f"--{name} must be 1..{top} (got {value})")
+    try:
+        conn = mavutil.mavlink_connection(
+            endpoint.pymavlink_device,
+            baud=endpoint.baud,
+            source_system=sysid,
+            source_component=compid,
+            autoreconnect=False,
+            retries=0 if endpoint.kind == "tcp" else 3,
+        )
+    except (OSError, ValueError) as exc:
+        raise ConnectError(f"cannot open {endpoint}: {exc}") from exc
+    link = Link(conn, endpoint=endpoint, sysid=sysid, compid=compid, signing=signing)
+    try:
+        link.wait_heartbeat(target_system=target_system, timeout_s=heartbeat_timeout_s)
+    except BaseException:
+        link.close()
+        raise
+    return link

@@ -1,0 +1,471 @@
+"""The MAVLink mission protocol, ground-station side: upload, download, clear.
+
+Upload: send ``MISSION_COUNT``; answer every ``MISSION_REQUEST_INT`` *and*
+``MISSION_REQUEST`` (ArduPilot asks with the latter) with ``MISSION_ITEM_INT``
+for exactly the seq asked; the vehicle ends with ``MISSION_ACK``. Vehicles
+re-request a lost item only after their own timer (ArduPilot 1 s, PX4 250 ms),
+so after answering item k we wait a short, RTT-adapted time for the request of
+k+1 and, if it does not come, send item k again ourselves: the vehicle accepts
+the item it is waiting for, so a lost request or a lost item costs ~0.2 s
+instead of a full vehicle timeout. ``MISSION_COUNT`` is resent until the first
+request arrives; ArduPilot's mid-transfer ``INVALID_SEQUENCE`` is ignored, as
+ArduPilot recovers from it; ``DENIED`` before the first request means another
+ground station holds the transfer: back off and retry a few times.
+
+Download: ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT`` -> request each seq
+with ``MISSION_REQUEST_INT`` (resent on a short timer) -> our final
+``MISSION_ACK``. Clear: ``MISSION_CLEAR_ALL`` -> ``MISSION_ACK``, resent until
+answered.
+
+Every wait has a timeout and every retry a bound. Ctrl-C sends
+``MISSION_ACK(OPERATION_CANCELLED)`` and raises :class:`MissionCancelled`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from mbpf_uav.errors import MissionCancelled, MissionRejected, MissionTimeout, MissionTransferError
+from mbpf_uav.items import Cmd, MissionItemInt, MissionType
+from mbpf_uav.mavlink.link import Link
+
+Progress = Callable[[int, int], None]  # (items done, total)
+
+MAV_MISSION_ACCEPTED = 0
+MAV_MISSION_ERROR = 1
+MAV_MISSION_INVALID_SEQUENCE = 13
+MAV_MISSION_DENIED = 14
+MAV_MISSION_OPERATION_CANCELLED = 15
+
+RESULT_NAMES = {
+    0: "MAV_MISSION_ACCEPTED",
+    1: "MAV_MISSION_ERROR",
+    2: "MAV_MISSION_UNSUPPORTED_FRAME",
+    3: "MAV_MISSION_UNSUPPORTED",
+    4: "MAV_MISSION_NO_SPACE",
+    5: "MAV_MISSION_INVALID",
+    6: "MAV_MISSION_INVALID_PARAM1",
+    7: "MAV_MISSION_INVALID_PARAM2",
+    8: "MAV_MISSION_INVALID_PARAM3",
+    9: "MAV_MISSION_INVALID_PARAM4",
+    10: "MAV_MISSION_INVALID_PARAM5_X",
+    11: "MAV_MISSION_INVALID_PARAM6_Y",
+    12: "MAV_MISSION_INVALID_PARAM7",
+    13: "MAV_MISSION_INVALID_SEQUENCE",
+    14: "MAV_MISSION_DENIED",
+    15: "MAV_MISSION_OPERATION_CANCELLED",
+}
+TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
+
+
+def result_name(code: int) -> str:
+    return RESULT_NAMES.get(code, f"MAV_MISSION_RESULT {code}")
+
+
+def command_name(command: int) -> str:
+    try:
+        return Cmd(command).name
+    except ValueError:
+        return f"command {command}"
+
+
+@dataclass(frozen=True, kw_only=True)
+class TransferTuning:
+    """Timers and retry bounds of one transfer (defaults tuned on the simulator)."""
+
+    count_resend_s: float = 0.3  # resend MISSION_COUNT / REQUEST_LIST / CLEAR_ALL when unanswered
+    item_resend_s: float = 0.15  # floor of the proactive item resend / download re-request
+    rtt_factor: float = 3.0  # resend after max(item_resend_s, rtt_factor * smoothed RTT)
+    item_resend_max_s: float = 1.0  # ceiling of the adaptive resend timer
+    max_retries: int = 25  # resends of one message (count, item, request) before giving up
+    ack_retries: int = 6  # resends of the last item while waiting for the final ACK
+    stall_timeout_s: float = 8.0  # no progress for this long: the vehicle stopped answering
+    busy_retries: int = 4  # DENIED before the first request: another GCS holds the transfer
+    busy_backoff_s: float = 1.0  # wait before retrying after DENIED
+
+
+@dataclass(frozen=True, kw_only=True)
+class UploadReport:
+    """What one upload took."""
+
+    mission_type: int
+    count: int
+    elapsed_s: float
+    items_sent: int  # including resends
+    proactive_resends: int  # items resent before the vehicle asked again
+    count_sends: int
+    ack_received: bool  # False: the final ACK never came (verify by download)
+    statustexts: tuple[str, ...] = field(default=())
+
+
+def _msg_mission_type(msg: Any) -> int:
+    return int(getattr(msg, "mission_type", 0) or 0)
+
+
+def _check_items(items: Sequence[MissionItemInt], mission_type: int) -> None:
+    for i, item in enumerate(items):
+        if item.seq != i:
+            raise MissionTransferError(f"item {i} has seq {item.seq}: seqs must run 0..n-1")
+        if int(item.mission_type) != mission_type:
+            raise MissionTransferError(
+                f"item {i} has mission_type {int(item.mission_type)}, uploading type {mission_type}"
+            )
+
+
+class _Rtt:
+    """Smoothed round-trip time from request -> answer pairs that were not resent."""
+
+    def __init__(self, tuning: TransferTuning) -> None:
+        self.tuning = tuning
+        self.srtt_s: float | None = None
+
+    def sample(self, rtt_s: float) -> None:
+        self.srtt_s = rtt_s if self.srtt_s is None else 0.875 * self.srtt_s + 0.125 * rtt_s
+
+    @property
+    def resend_s(self) -> float:
+        t = self.tuning
+        guess = t.item_resend_s if self.srtt_s is None else t.rtt_factor * self.srtt_s
+        return min(max(t.item_resend_s, guess), t.item_resend_max_s)
+
+
+def _cancel(link: Link, mission_type: int, what: str) -> MissionCancelled:
+    for _ in range(2):  # the ACK may be lost; a duplicate is harmless
+        try:
+            link.send(
+                "mission_ack",
+                link.target_system,
+                link.target_component,
+                MAV_MISSION_OPERATION_CANCELLED,
+                mission_type,
+            )
+        except Exception:  # noqa: BLE001  (the link may be gone; cancelling anyway)
+            break
+    return MissionCancelled(f"{TYPE_NAMES.get(mission_type, mission_type)} {what} cancelled (Ctrl-C)")
+
+
+def upload(
+    link: Link,
+    items: Sequence[MissionItemInt],
+    mission_type: int | None = None,
+    *,
+    progress: Progress | None = None,
+    tuning: TransferTuning = TransferTuning(),
+) -> UploadReport:
+    """Upload ``items`` (seq 0..n-1, one mission_type) and wait for the vehicle's ACK.
+
+    Raises
+    ------
+    MissionRejected
+        The vehicle answered a non-zero MAV_MISSION_RESULT (names it and the item).
+    MissionTimeout
+        The vehicle stopped answering (bounded resends exhausted).
+    MissionCancelled
+        Ctrl-C; the vehicle was told OPERATION_CANCELLED.
+    """
+    mtype = int(items[0].mission_type if mission_type is None and items else mission_type or 0)
+    _check_items(items, mtype)
+    try:
+        return _Upload(link, tuple(items), mtype, progress, tuning).run()
+    except KeyboardInterrupt:
+        raise _cancel(link, mtype, "upload") from None
+
+
+class _Upload:
+    def __init__(
+        self,
+        link: Link,
+        items: tuple[MissionItemInt, ...],
+        mtype: int,
+        progress: Progress | None,
+        tuning: TransferTuning,
+    ) -> None:
+        self.link, self.items, self.mtype, self.progress, self.t = link, items, mtype, progress, tuning
+        self.n = len(items)
+        self.rtt = _Rtt(tuning)
+        self.highest = -1  # highest seq requested so far
+        self.sent_at: dict[int, float] = {}  # first send time of items never resent
+        self.resent: set[int] = set()
+        self.items_sent = 0
+        self.proactive = 0
+        self.count_sends = 0
+        self.texts: list[str] = []
+        self.name = TYPE_NAMES.get(mtype, str(mtype))
+
+    def _send_count(self) -> None:
+        self.link.send("mission_count", self.link.target_system, self.link.target_component, self.n, self.mtype)
+        self.count_sends += 1
+
+    def _send_item(self, seq: int) -> None:
+        it = self.items[seq]
+        self.link.send(
+            "mission_item_int",
+            self.link.target_system,
+            self.link.target_component,
+            it.seq,
+            int(it.frame),
+            int(it.command),
+            int(it.current),
+            int(it.autocontinue),
+            float(it.param1),
+            float(it.param2),
+            float(it.param3),
+            float(it.param4),
+            int(it.x),
+            int(it.y),
+            float(it.z),
+            self.mtype,
+        )
+        self.items_sent += 1
+
+    def _where(self) -> str:
+        if self.highest < 0:
+            return "before the first item"
+        seq = self.highest
+        return f"at item {seq} ({command_name(int(self.items[seq].command))})"
+
+    def _report(self, start: float, *, acked: bool) -> UploadReport:
+        if self.progress is not None:
+            self.progress(self.n, self.n)
+        return UploadReport(
+            mission_type=self.mtype,
+            count=self.n,
+            elapsed_s=time.monotonic() - start,
+            items_sent=self.items_sent,
+            proactive_resends=self.proactive,
+            count_sends=self.count_sends,
+            ack_received=acked,
+            statustexts=tuple(self.texts),
+        )
+
+    def run(self) -> UploadReport:
+        t = self.t
+        start = time.monotonic()
+        busy_left = t.busy_retries
+        self._send_count()
+        retries = 0  # resends of the current message (count, or item `highest`)
+        last_progress = start
+        next_resend = start + t.count_resend_s
+        while True:
+            now = time.monotonic()
+            if now - last_progress > t.stall_timeout_s:
+                raise MissionTimeout(
+                    f"{self.name} upload: vehicle stopped answering {self._where()}"
+                    f" ({t.stall_timeout_s:g} s without progress)" + self._texts()
+                )
+            msg = self.link.recv(max(next_resend - now, 0.0))
+            now = time.monotonic()
+            if msg is None:
+                if now < next_resend:
+                    continue
+                retries += 1
+                if self.highest < 0:
+                    if retries > t.max_retries:
+                        raise MissionTimeout(
+                            f"{self.name} upload: vehicle never requested an item after"
+                            f" {self.count_sends} MISSION_COUNT" + self._texts()
+                        )
+                    self._send_count()
+                    next_resend = now + t.count_resend_s
+                else:
+                    last = self.highest == self.n - 1
+                    if last and retries > t.ack_retries:
+                        return self._report(start, acked=False)  # ACK lost: caller verifies
+                    if retries > t.max_retries:
+                        raise MissionTimeout(
+                            f"{self.name} upload: vehicle stopped answering {self._where()}"
+                            f" after {t.max_retries} resends" + self._texts()
+                        )
+                    self._send_item(self.highest)
+                    self.resent.add(self.highest)
+                    self.proactive += 1
+                    next_resend = now + self.rtt.resend_s
+                continue
+            kind = msg.get_type()
+            if kind == "STATUSTEXT":
+                self.texts.append(str(msg.text))
+                continue
+            if kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
+                if _msg_mission_type(msg) != self.mtype:
+                    continue
+                seq = int(msg.seq)
+                if not 0 <= seq < self.n:
+                    continue  # not ours to answer (a stale request from another transfer)
+                if seq > self.highest:
+                    prev = self.highest
+                    if prev >= 0 and prev not in self.resent and prev in self.sent_at:
+                        self.rtt.sample(now - self.sent_at[prev])
+                    self.highest = seq
+                    retries = 0
+                    last_progress = now
+                    if self.progress is not None:
+                        self.progress(seq, self.n)
+                self._send_item(seq)
+                if seq == self.highest:
+                    self.sent_at.setdefault(seq, now)
+                    next_resend = now + self.rtt.resend_s
+                continue
+            if kind == "MISSION_ACK" and _msg_mission_type(msg) == self.mtype:
+                code = int(msg.type)
+                if code == MAV_MISSION_ACCEPTED:
+                    if self.n == 0 or self.highest == self.n - 1:
+                        return self._report(start, acked=True)
+                    continue  # a stale ACK of an earlier transfer
+                if code == MAV_MISSION_INVALID_SEQUENCE:
+                    continue  # ArduPilot: a duplicate item; it keeps asking for the right one
+                if code in (MAV_MISSION_DENIED, MAV_MISSION_ERROR) and self.highest < 0 and busy_left > 0:
+                    busy_left -= 1
+                    time.sleep(t.busy_backoff_s)  # another GCS or transfer holds the vehicle
+                    self._send_count()
+                    retries = 0
+                    last_progress = time.monotonic()
+                    next_resend = last_progress + t.count_resend_s
+                    continue
+                if code == MAV_MISSION_DENIED and self.highest < 0:
+                    raise MissionRejected(
+                        f"vehicle answered {result_name(code)} to the {self.name} upload: it is busy"
+                        " (another ground station's transfer, or a mission running)" + self._texts()
+                    )
+                raise MissionRejected(
+                    f"vehicle answered {result_name(code)} {self._where()}" + self._texts()
+                )
+
+    def _texts(self) -> str:
+        return f"; vehicle said: {' | '.join(self.texts[-3:])}" if self.texts else ""
+
+
+def _to_item(msg: Any, mtype: int) -> MissionItemInt:
+    x, y = msg.x, msg.y
+    if msg.get_type() == "MISSION_ITEM":  # float lat/lon (deprecated form)
+        x, y = round(float(x) * 1e7), round(float(y) * 1e7)
+    return MissionItemInt(
+        seq=int(msg.seq),
+        frame=int(msg.frame),
+        command=int(msg.command),
+        current=int(msg.current),
+        autocontinue=int(msg.autocontinue),
+        param1=float(msg.param1),
+        param2=float(msg.param2),
+        param3=float(msg.param3),
+        param4=float(msg.param4),
+        x=int(x),
+        y=int(y),
+        z=float(msg.z),
+        mission_type=mtype,
+    )
+
+
+def download(
+    link: Link,
+    mission_type: int = MissionType.MISSION,
+    *,
+    progress: Progress | None = None,
+    tuning: TransferTuning = TransferTuning(),
+) -> list[MissionItemInt]:
+    """Read everything the vehicle holds for ``mission_type`` (seq 0..n-1).
+
+    Raises MissionTimeout, MissionRejected or MissionCancelled.
+    """
+    mtype = int(mission_type)
+    try:
+        return _download(link, mtype, progress, tuning)
+    except KeyboardInterrupt:
+        raise _cancel(link, mtype, "download") from None
+
+
+def _download(
+    link: Link, mtype: int, progress: Progress | None, t: TransferTuning
+) -> list[MissionItemInt]:
+    name = TYPE_NAMES.get(mtype, str(mtype))
+    ts, tc = link.target_system, link.target_component
+    count: int | None = None
+    for _ in range(t.max_retries + 1):
+        link.send("mission_request_list", ts, tc, mtype)
+        deadline = time.monotonic() + t.count_resend_s
+        while (remaining := deadline - time.monotonic()) > 0:
+            msg = link.recv(remaining)
+            if msg is None:
+                break
+            if msg.get_type() == "MISSION_COUNT" and _msg_mission_type(msg) == mtype:
+                count = int(msg.count)
+                break
+            if msg.get_type() == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
+                if int(msg.type) not in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
+                    raise MissionRejected(
+                        f"vehicle answered {result_name(int(msg.type))} to the {name} download"
+                    )
+        if count is not None:
+            break
+    if count is None:
+        raise MissionTimeout(
+            f"{name} download: no MISSION_COUNT after {t.max_retries + 1} MISSION_REQUEST_LIST"
+        )
+    rtt = _Rtt(t)
+    items: list[MissionItemInt] = []
+    for seq in range(count):
+        if progress is not None:
+            progress(seq, count)
+        got: MissionItemInt | None = None
+        for attempt in range(t.max_retries + 1):
+            sent = time.monotonic()
+            link.send("mission_request_int", ts, tc, seq, mtype)
+            deadline = sent + rtt.resend_s
+            while (remaining := deadline - time.monotonic()) > 0:
+                msg = link.recv(remaining)
+                if msg is None:
+                    break
+                kind = msg.get_type()
+                if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and _msg_mission_type(msg) == mtype:
+                    if int(msg.seq) == seq:
+                        got = _to_item(msg, mtype)
+                        if attempt == 0:
+                            rtt.sample(time.monotonic() - sent)
+                        break
+                elif kind == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
+                    code = int(msg.type)
+                    if code not in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
+                        raise MissionRejected(
+                            f"vehicle answered {result_name(code)} during the {name} download"
+                            f" at item {seq}"
+                        )
+            if got is not None:
+                break
+        if got is None:
+            raise MissionTimeout(
+                f"{name} download: no answer for item {seq} of {count}"
+                f" after {t.max_retries + 1} requests"
+            )
+        items.append(got)
+    for _ in range(2):  # the final ACK is ours; a lost one leaves PX4 waiting, so send two
+        link.send("mission_ack", ts, tc, MAV_MISSION_ACCEPTED, mtype)
+    if progress is not None:
+        progress(count, count)
+    return items
+
+
+def clear(
+    link: Link, mission_type: int = MissionType.MISSION, *, tuning: TransferTuning = TransferTuning()
+) -> None:
+    """Clear ``mission_type`` on the vehicle (MISSION_CLEAR_ALL, resent until acknowledged)."""
+    mtype = int(mission_type)
+    name = TYPE_NAMES.get(mtype, str(mtype))
+    ts, tc = link.target_system, link.target_component
+    try:
+        for _ in range(tuning.max_retries + 1):
+            link.send("mission_clear_all", ts, tc, mtype)
+            deadline = time.monotonic() + tuning.count_resend_s
+            while (remaining := deadline - time.monotonic()) > 0:
+                msg = link.recv(remaining)
+                if msg is None:
+                    break
+                if msg.get_type() == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
+                    code = int(msg.type)
+                    if code == MAV_MISSION_ACCEPTED:
+                        return
+                    raise MissionRejected(f"vehicle answered {result_name(code)} to clearing the {name}")
+    except KeyboardInterrupt:
+        raise MissionCancelled(f"{name} clear cancelled (Ctrl-C)") from None
+    raise MissionTimeout(f"{name} clear: no MISSION_ACK after {tuning.max_retries + 1} MISSION_CLEAR_ALL")
