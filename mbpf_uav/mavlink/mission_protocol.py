@@ -85,6 +85,7 @@ class TransferTuning:
     stall_timeout_s: float = 8.0  # no progress for this long: the vehicle stopped answering
     busy_retries: int = 4  # DENIED before the first request: another GCS holds the transfer
     busy_backoff_s: float = 1.0  # wait before retrying after DENIED
+    reject_grace_s: float = 0.6  # a refusal stands if no request follows within this
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -249,14 +250,22 @@ class _Upload:
         retries = 0  # resends of the current message (count, or item `highest`)
         last_progress = start
         next_resend = start + t.count_resend_s
+        # A refusal that may not end the transfer (PX4 answers ERROR to a duplicated
+        # MISSION_COUNT and goes on): fail only if no request follows within the grace.
+        pending: tuple[int, float, str] | None = None
         while True:
             now = time.monotonic()
+            if pending is not None and now >= pending[1]:
+                raise MissionRejected(
+                    f"vehicle answered {result_name(pending[0])} {pending[2]}" + self._texts()
+                )
             if now - last_progress > t.stall_timeout_s:
                 raise MissionTimeout(
                     f"{self.name} upload: vehicle stopped answering {self._where()}"
                     f" ({t.stall_timeout_s:g} s without progress)" + self._texts()
                 )
-            msg = self.link.recv(max(next_resend - now, 0.0))
+            wake = next_resend if pending is None else min(next_resend, pending[1])
+            msg = self.link.recv(max(wake - now, 0.0))
             now = time.monotonic()
             if msg is None:
                 if now < next_resend:
@@ -272,7 +281,7 @@ class _Upload:
                     next_resend = now + t.count_resend_s
                 else:
                     last = self.highest == self.n - 1
-                    if last and retries > t.ack_retries:
+                    if last and retries > t.ack_retries and pending is None:
                         return self._report(start, acked=False)  # ACK lost: caller verifies
                     if retries > t.max_retries:
                         raise MissionTimeout(
@@ -294,13 +303,14 @@ class _Upload:
                 seq = int(msg.seq)
                 if not 0 <= seq < self.n:
                     continue  # not ours to answer (a stale request from another transfer)
+                pending = None
+                last_progress = now
                 if seq > self.highest:
                     prev = self.highest
                     if prev >= 0 and prev not in self.resent and prev in self.sent_at:
                         self.rtt.sample(now - self.sent_at[prev])
                     self.highest = seq
                     retries = 0
-                    last_progress = now
                     if self.progress is not None:
                         self.progress(seq, self.n)
                 self._send_item(seq)
@@ -316,22 +326,30 @@ class _Upload:
                     continue  # a stale ACK of an earlier transfer
                 if code == MAV_MISSION_INVALID_SEQUENCE:
                     continue  # ArduPilot: a duplicate item; it keeps asking for the right one
-                if code in (MAV_MISSION_DENIED, MAV_MISSION_ERROR) and self.highest < 0 and busy_left > 0:
+                if code in (MAV_MISSION_DENIED, MAV_MISSION_ERROR) and self.highest < 0:
+                    if busy_left <= 0:
+                        raise MissionRejected(
+                            f"vehicle answered {result_name(code)} to the {self.name} upload:"
+                            " it is busy (another ground station's transfer?)" + self._texts()
+                        )
                     busy_left -= 1
-                    time.sleep(t.busy_backoff_s)  # another GCS or transfer holds the vehicle
+                    self._sleep_draining(t.busy_backoff_s)  # another GCS holds the vehicle
                     self._send_count()
                     retries = 0
                     last_progress = time.monotonic()
                     next_resend = last_progress + t.count_resend_s
                     continue
-                if code == MAV_MISSION_DENIED and self.highest < 0:
-                    raise MissionRejected(
-                        f"vehicle answered {result_name(code)} to the {self.name} upload: it is busy"
-                        " (another ground station's transfer, or a mission running)" + self._texts()
-                    )
-                raise MissionRejected(
-                    f"vehicle answered {result_name(code)} {self._where()}" + self._texts()
-                )
+                if pending is None:
+                    grace = max(t.reject_grace_s, 2.0 * self.rtt.resend_s)
+                    pending = (code, now + grace, self._where())
+                continue
+
+    def _sleep_draining(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while (remaining := deadline - time.monotonic()) > 0:
+            msg = self.link.recv(remaining)
+            if msg is not None and msg.get_type() == "STATUSTEXT":
+                self.texts.append(str(msg.text))
 
     def _texts(self) -> str:
         return f"; vehicle said: {' | '.join(self.texts[-3:])}" if self.texts else ""

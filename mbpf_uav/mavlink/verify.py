@@ -8,15 +8,15 @@ mission item 0 with the real home. Nobody reads ``current`` back as sent.
 returns one :class:`Mismatch` per differing field; an empty list means the
 vehicle holds what was sent.
 
-:func:`reshape_for_autopilot` turns a mission shaped for one flavour into the
-other: ArduPilot's list starts with a home item at seq 0, PX4's does not.
+Shaping a list per flavour (ArduPilot's home item at seq 0) is
+``mbpf_uav.mission.shape_for``'s job, the one builder of items.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
 
@@ -84,10 +84,7 @@ def compare_item(
             tol = _HOLD_TOL_S
         if ardu and name == "param4" and int(sent.command) in _YAW_NAN_OK and math.isnan(a):
             continue  # yaw "unset": ArduPilot may store anything
-        if not math.isnan(a) or not ardu:
-            if not _same_float(a, b, tol):
-                bad(name, a, b)
-        elif not _same_float(a, b, tol):
+        if not _same_float(a, b, tol):
             bad(name, a, b)
     for name in ("x", "y"):
         a, b = int(getattr(sent, name)), int(getattr(got, name))
@@ -111,8 +108,8 @@ def verify(
     if len(sent) != len(received):
         out.append(Mismatch(mission_type=mt, seq=None, field="count", sent=len(sent), received=len(received)))
     skip_home = autopilot == "ardupilot" and mt == MissionType.MISSION
-    for s, g in zip(sent, received):
-        if skip_home and s.seq == 0:
+    for i, (s, g) in enumerate(zip(sent, received)):
+        if skip_home and i == 0:
             continue
         out.extend(compare_item(s, g, autopilot))
     return out
@@ -124,54 +121,9 @@ def matching_prefix(
     """How many leading items of ``received`` match ``sent`` (home counts as matching)."""
     mt = int(sent[0].mission_type) if sent else 0
     n = 0
-    for s, g in zip(sent, received):
-        home = autopilot == "ardupilot" and mt == MissionType.MISSION and s.seq == 0
+    for i, (s, g) in enumerate(zip(sent, received)):
+        home = autopilot == "ardupilot" and mt == MissionType.MISSION and i == 0
         if not home and compare_item(s, g, autopilot):
             break
         n += 1
     return n
-
-
-def has_home_item(items: Sequence[MissionItemInt], shaped_for: str) -> bool:
-    return shaped_for == "ardupilot" and bool(items) and int(items[0].mission_type) == MissionType.MISSION
-
-
-def reshape_for_autopilot(
-    items: Sequence[MissionItemInt],
-    *,
-    shaped_for: str,
-    autopilot: str,
-    home: tuple[float, float, float] | None = None,
-) -> tuple[MissionItemInt, ...]:
-    """The same mission for another flavour: add or drop ArduPilot's home item at seq 0.
-
-    Parameters
-    ----------
-    items
-        A mission (mission_type 0) shaped for ``shaped_for``. Fence and rally
-        lists have no home item and come back unchanged.
-    home
-        (lat_deg, lon_deg, alt_amsl_m) for a new home item; None: the first
-        positioned item's lat/lon at 0 m (ArduPilot ignores what is sent there).
-    """
-    items = tuple(items)
-    if not items or int(items[0].mission_type) != MissionType.MISSION:
-        return items
-    src_home = shaped_for == "ardupilot"
-    dst_home = autopilot == "ardupilot"
-    if src_home == dst_home:
-        return items
-    if src_home:  # ArduPilot -> PX4: drop home, renumber
-        body = items[1:]
-        return tuple(replace(it, seq=i, current=1 if i == 0 else 0) for i, it in enumerate(body))
-    if home is not None:
-        hx, hy, hz = round(home[0] * 1e7), round(home[1] * 1e7), float(home[2])
-    else:
-        first = next((it for it in items if it.x or it.y), None)
-        hx, hy, hz = (first.x, first.y, 0.0) if first is not None else (0, 0, 0.0)
-    home_item = MissionItemInt(
-        seq=0, frame=Frame.GLOBAL, command=Cmd.NAV_WAYPOINT, current=1, x=hx, y=hy, z=hz,
-        mission_type=MissionType.MISSION,
-    )
-    body = tuple(replace(it, seq=i + 1, current=0) for i, it in enumerate(items))
-    return (home_item, *body)

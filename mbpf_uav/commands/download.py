@@ -1,0 +1,74 @@
+"""``mbpf-uav download``: read mission, fence and rally back into a .plan or .waypoints file."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from mbpf_uav.commands.upload import (
+    EXIT_CODES_HELP,
+    TYPE_NAMES,
+    ProgressBar,
+    add_link_options,
+    emit,
+    open_session,
+)
+from mbpf_uav.errors import FormatError, MbpfError, MissionCancelled
+from mbpf_uav.items import MissionType
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "download", help="read the vehicle's mission (+fence, rally) into a file",
+        description="Download mission, fence and rally and write them as .plan or .waypoints"
+                    " (.waypoints holds the mission only).",
+        epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="FILE.plan or FILE.waypoints")
+    add_link_options(p)
+    p.set_defaults(run=run)
+
+
+def _write(path: Path, autopilot: str, lists: dict[int, list]) -> None:
+    from mbpf_uav import formats
+
+    suffix = path.suffix.lower()
+    mission, fence, rally = (tuple(lists.get(int(t), ())) for t in MissionType)
+    if suffix == ".plan":
+        writer = getattr(formats, "write_plan_items", None) or getattr(formats, "write_qgc_plan_items", None)
+    elif suffix == ".waypoints":
+        writer = getattr(formats, "write_waypoints_items", None) or getattr(formats, "write_wpl_items", None)
+    else:
+        raise FormatError(f"{path}: -o must end in .plan or .waypoints")
+    if writer is None:
+        raise FormatError(f"{path}: no writer for {suffix} items in mbpf_uav.formats")
+    writer(path, mission=mission, fence=fence, rally=rally, autopilot=autopilot)
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    if out.suffix.lower() not in (".plan", ".waypoints"):
+        raise FormatError(f"{out}: -o must end in .plan or .waypoints")
+    bar = ProgressBar(enabled=not (args.quiet or args.json))
+    lists: dict[int, list] = {}
+    payload: dict[str, Any] = {"command": "download", "connect": args.connect, "backend": args.backend}
+    try:
+        with open_session(args) as session:
+            payload["autopilot"] = session.autopilot
+            for mtype in MissionType:
+                lists[int(mtype)] = session.download(
+                    session.link, int(mtype), progress=bar.callback(f"download {mtype.name.lower()}"))
+                bar.close()
+            _write(out, session.autopilot, lists)
+    except MissionCancelled as exc:
+        bar.close()
+        print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 130
+    except MbpfError:
+        bar.close()
+        raise
+    counts = {TYPE_NAMES[t]: len(v) for t, v in lists.items()}
+    payload.update(ok=True, output=str(out), counts=counts)
+    emit(args, payload, f"wrote {out}: " + ", ".join(f"{n} {k}" for k, n in counts.items()))
+    return 0

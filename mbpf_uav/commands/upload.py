@@ -1,0 +1,327 @@
+"""``mbpf-uav upload``: plan (or load) a mission, upload mission/fence/rally, read back, verify.
+
+Also home of the link options and the session helpers that ``download`` and
+``clear`` share: one place spells ``--connect``, ``--sysid``, ``--backend``...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mbpf_uav.errors import (
+    LinkError,
+    MbpfError,
+    MissionCancelled,
+    MissionTransferError,
+    VerifyError,
+)
+from mbpf_uav.items import MissionItemInt, MissionType
+
+TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
+
+EXIT_CODES_HELP = """exit codes:
+  0    done (uploaded and verified / downloaded / cleared)
+  1    bad input: mission file, exported file, connection string
+  2    the planned path failed the safety gate (nothing was sent)
+  3    link or transfer failed: no heartbeat, rejected, timed out, read-back differs
+  130  cancelled with Ctrl-C (the vehicle was told; what it holds is reported)"""
+
+
+# ---- shared options ----------------------------------------------------------------
+
+
+def add_link_options(p: argparse.ArgumentParser) -> None:
+    """--connect, ids, signing, backend, output flags (upload, download, clear)."""
+    g = p.add_argument_group("link")
+    g.add_argument("--connect", required=True, metavar="URL",
+                   help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:baud],"
+                        " or MAVSDK's udpin://, udpout://, tcp://, serial://")
+    g.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
+    g.add_argument("--compid", type=int, default=190, help="our component id (default 190)")
+    g.add_argument("--target-system", type=int, default=None,
+                   help="talk to this system id (default: the first autopilot heard)")
+    g.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds to wait for the autopilot's heartbeat (default 10)")
+    g.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink",
+                   help="pymavlink (default; the only one with signing) or MAVSDK mission_raw")
+    g.add_argument("--signing-key", metavar="FILE|HEX", default=None,
+                   help="MAVLink 2 signing key: 64 hex digits, or a file of 32 bytes / 64 hex digits")
+    g.add_argument("--signing-link-id", type=int, default=0, metavar="N",
+                   help="signing link id 0..255 (default 0)")
+    o = p.add_argument_group("output")
+    o.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    o.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+@dataclass
+class Session:
+    """One open link through either backend, with the backend's three verbs."""
+
+    link: Any
+    backend: str
+    upload: Callable[..., Any]
+    download: Callable[..., list[MissionItemInt]]
+    clear: Callable[..., None]
+
+    @property
+    def autopilot(self) -> str:
+        return str(self.link.autopilot)
+
+
+@contextmanager
+def open_session(args: argparse.Namespace) -> Iterator[Session]:
+    """Connect with the chosen backend; closes the link on exit."""
+    if args.backend == "mavsdk":
+        if args.signing_key:
+            raise LinkError("--signing-key needs --backend pymavlink (MAVSDK does not sign)")
+        from mbpf_uav.mavlink import mavsdk_backend as mb
+
+        sysid = args.sysid
+        link = mb.connect(args.connect, sysid=sysid, compid=args.compid,
+                          heartbeat_timeout_s=args.heartbeat_timeout)
+        try:
+            yield Session(link=link, backend="mavsdk", upload=mb.upload, download=mb.download,
+                          clear=mb.clear)
+        finally:
+            link.close()
+        return
+    from mbpf_uav.mavlink import mission_protocol as mp
+    from mbpf_uav.mavlink.link import connect
+    from mbpf_uav.mavlink.signing import SigningConfig, load_key
+
+    signing = None
+    if args.signing_key:
+        signing = SigningConfig(key=load_key(args.signing_key), link_id=args.signing_link_id)
+    link = connect(args.connect, sysid=args.sysid, compid=args.compid,
+                   target_system=args.target_system, signing=signing,
+                   heartbeat_timeout_s=args.heartbeat_timeout)
+    try:
+        yield Session(link=link, backend="pymavlink", upload=mp.upload, download=mp.download,
+                      clear=mp.clear)
+    finally:
+        link.close()
+
+
+class ProgressBar:
+    """A tqdm bar on a terminal; nothing when quiet or not a TTY."""
+
+    def __init__(self, *, enabled: bool) -> None:
+        self.enabled = enabled and sys.stderr.isatty()
+        self._bar: Any = None
+
+    def callback(self, desc: str) -> Callable[[int, int], None] | None:
+        if not self.enabled:
+            return None
+        from tqdm import tqdm
+
+        self.close()
+        state: dict[str, Any] = {}
+
+        def update(done: int, total: int) -> None:
+            if "bar" not in state:
+                state["bar"] = self._bar = tqdm(total=total, desc=desc, unit="item", leave=False,
+                                                file=sys.stderr)
+            bar = state["bar"]
+            bar.update(max(done - bar.n, 0))
+
+        return update
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+def describe_holdings(session: Session, mission_type: int, sent: Sequence[MissionItemInt]) -> str:
+    """Read back ``mission_type`` and say, in one sentence, what the vehicle holds."""
+    from mbpf_uav.mavlink.verify import matching_prefix, verify
+
+    name = TYPE_NAMES.get(mission_type, str(mission_type))
+    try:
+        held = session.download(session.link, mission_type)
+    except (MbpfError, KeyboardInterrupt) as exc:
+        return f"could not read back the {name} to tell what the vehicle holds ({exc})"
+    if not verify(sent, held, session.autopilot):
+        return f"the vehicle holds the new {name} ({len(held)} items) complete"
+    good = matching_prefix(sent, held, session.autopilot)
+    if session.autopilot == "px4" or good == 0:
+        return (f"the vehicle holds {len(held)} {name} items that are not the new {name}"
+                " (its previous one, or none)")
+    return (f"the vehicle holds {len(held)} {name} items: items 0-{good - 1} are the new {name},"
+            f" the rest are not; ArduPilot writes items as they arrive, so this is a mix"
+            " of old and new: upload again or clear before flying")
+
+
+# ---- upload ------------------------------------------------------------------------
+
+
+@dataclass
+class TransferResult:
+    mission_type: int
+    count: int
+    elapsed_s: float = 0.0
+    verified: bool = False
+    mismatches: list[str] = field(default_factory=list)
+    note: str = ""
+
+    def as_json(self) -> dict[str, Any]:
+        return {"mission_type": TYPE_NAMES[self.mission_type], "count": self.count,
+                "elapsed_s": round(self.elapsed_s, 3), "verified": self.verified,
+                "mismatches": self.mismatches, "note": self.note}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Lists:
+    """What to upload, and for which flavour it was shaped."""
+
+    mission: tuple[MissionItemInt, ...]
+    fence: tuple[MissionItemInt, ...] = ()
+    rally: tuple[MissionItemInt, ...] = ()
+    shaped_for: str = "ardupilot"
+    home: Any = None  # GeoOrigin (lat_deg, lon_deg, alt_amsl_m) or None
+
+
+def deliver(
+    session: Session,
+    lists: Lists,
+    *,
+    bar: ProgressBar | None = None,
+    results: list[TransferResult] | None = None,
+) -> list[TransferResult]:
+    """Upload mission (+ fence, rally when present), read each back and verify.
+
+    Raises the transfer's error (after noting what the vehicle holds in the
+    message), or VerifyError naming each mismatched item.
+    """
+    from mbpf_uav.mavlink.verify import verify
+
+    out = results if results is not None else []
+    mission = shaped_mission(lists, session.autopilot)
+    todo = [(MissionType.MISSION, mission)]
+    todo += [(MissionType.FENCE, lists.fence)] if lists.fence else []
+    todo += [(MissionType.RALLY, lists.rally)] if lists.rally else []
+    for mtype, items in todo:
+        name = TYPE_NAMES[int(mtype)]
+        res = TransferResult(mission_type=int(mtype), count=len(items))
+        out.append(res)
+        start = time.monotonic()
+        try:
+            session.upload(session.link, items, int(mtype),
+                           progress=bar.callback(f"upload {name}") if bar else None)
+            held = session.download(session.link, int(mtype),
+                                    progress=bar.callback(f"verify {name}") if bar else None)
+        except (MissionTransferError, KeyboardInterrupt) as exc:
+            if bar:
+                bar.close()
+            err = exc if isinstance(exc, MbpfError) else MissionCancelled(f"{name} upload cancelled")
+            res.note = describe_holdings(session, int(mtype), items)
+            raise type(err)(f"{err}; {res.note}") from exc
+        finally:
+            res.elapsed_s = time.monotonic() - start
+        if bar:
+            bar.close()
+        bad = verify(items, held, session.autopilot)
+        res.mismatches = [str(m) for m in bad]
+        res.verified = not bad
+        if bad:
+            shown = "; ".join(res.mismatches[:5])
+            more = f" (+{len(bad) - 5} more)" if len(bad) > 5 else ""
+            raise VerifyError(f"{name} read back differs from what was sent: {shown}{more}")
+    return out
+
+
+def shaped_mission(lists: Lists, autopilot: str) -> tuple[MissionItemInt, ...]:
+    """The mission for the detected autopilot (home item at seq 0 on ArduPilot only)."""
+    if autopilot == lists.shaped_for or autopilot not in ("ardupilot", "px4") or not lists.mission:
+        return lists.mission
+    from mbpf_uav.mission import shape_for
+
+    return shape_for(lists.mission, autopilot, _origin(lists.home),
+                     has_home=lists.shaped_for == "ardupilot")
+
+
+def _origin(home: Any) -> Any:
+    if home is None or hasattr(home, "lat_deg"):
+        return home
+    from mbpf_uav.geo import GeoOrigin
+
+    h = tuple(home)
+    return GeoOrigin(lat_deg=float(h[0]), lon_deg=float(h[1]), alt_amsl_m=float(h[2]) if len(h) > 2 else 0.0)
+
+
+def load_lists(args: argparse.Namespace) -> Lists:
+    """The lists to upload: an exported file (--from) or the planned mission file."""
+    if args.from_file:
+        from mbpf_uav.formats import read_mission_file
+
+        loaded = read_mission_file(Path(args.from_file))
+        return Lists(mission=tuple(loaded.mission), fence=tuple(loaded.fence or ()),
+                     rally=tuple(loaded.rally or ()), shaped_for=str(loaded.autopilot),
+                     home=getattr(loaded, "home", None))
+    if not args.mission:
+        raise MbpfError("give a mission file, or --from FILE.plan|FILE.waypoints")
+    from mbpf_uav.mission import mission_for_scenario
+    from mbpf_uav.planner import plan_scenario
+    from mbpf_uav.scenario import load_scenario
+
+    scenario = load_scenario(Path(args.mission))
+    result = plan_scenario(scenario)
+    plan = mission_for_scenario(scenario, result.final)  # UnsafePathError (exit 2) when not ok
+    return Lists(mission=tuple(plan.mission), fence=tuple(plan.fence), rally=tuple(plan.rally),
+                 shaped_for=str(plan.autopilot), home=plan.origin)
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "upload", help="upload mission (+fence, rally), read back and verify",
+        description="Plan MISSION (or take --from FILE), upload mission, fence and rally,"
+                    " read everything back and verify it field by field.",
+        epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("mission", nargs="?", metavar="MISSION", help="scenario file to plan")
+    p.add_argument("--from", dest="from_file", metavar="FILE",
+                   help="upload an exported .plan or .waypoints instead of planning")
+    add_link_options(p)
+    p.set_defaults(run=run)
+
+
+def emit(args: argparse.Namespace, payload: dict[str, Any], human: str) -> None:
+    if args.json:
+        print(json.dumps(payload, sort_keys=True))
+    elif not args.quiet and human:
+        print(human)
+
+
+def run(args: argparse.Namespace) -> int:
+    lists = load_lists(args)
+    bar = ProgressBar(enabled=not (args.quiet or args.json))
+    results: list[TransferResult] = []
+    payload: dict[str, Any] = {"command": "upload", "connect": args.connect, "backend": args.backend}
+    try:
+        with open_session(args) as session:
+            payload["autopilot"] = session.autopilot
+            deliver(session, lists, bar=bar, results=results)
+    except MbpfError as exc:
+        bar.close()
+        payload.update(ok=False, error=f"{type(exc).__name__}: {exc}",
+                       transfers=[r.as_json() for r in results])
+        if args.json:
+            print(json.dumps(payload, sort_keys=True))
+            print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 130 if isinstance(exc, MissionCancelled) else exc.exit_code
+        if isinstance(exc, MissionCancelled):
+            print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 130
+        raise
+    payload.update(ok=True, error=None, transfers=[r.as_json() for r in results])
+    lines = [f"{TYPE_NAMES[r.mission_type]}: {r.count} items uploaded and verified"
+             f" in {r.elapsed_s:.2f} s" for r in results]
+    emit(args, payload, f"{args.connect} ({payload.get('autopilot')}): " + "; ".join(lines))
+    return 0

@@ -1,0 +1,247 @@
+"""The same upload, download and clear through MAVSDK's ``mission_raw`` plugin.
+
+Pinned to ``mavsdk`` >= 4, < 5: the native (ctypes) binding with
+``Mavsdk(Configuration)``, ``first_autopilot`` and ``MissionRaw``; the older
+gRPC ``System()`` API is a different package. The records are the very
+:class:`MissionItemInt` values the pymavlink backend sends, converted field
+for field; results are verified by the same :func:`verify.verify`.
+
+MAVSDK checks before sending that exactly one item has ``current=1``: item 0
+gets it. MAVSDK does not sign. Calls run through the ``*_async`` variants
+and are awaited in short slices, so that Ctrl-C can cancel the transfer.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+from mbpf_uav.errors import (
+    ConnectError,
+    MissionCancelled,
+    MissionRejected,
+    MissionTimeout,
+    MissionTransferError,
+)
+from mbpf_uav.items import MissionItemInt, MissionType
+from mbpf_uav.mavlink.link import Endpoint, parse_endpoint
+from mbpf_uav.mavlink.mission_protocol import TYPE_NAMES, Progress, UploadReport
+
+_UPLOAD = {0: "upload_mission_async", 1: "upload_geofence_async", 2: "upload_rally_points_async"}
+_DOWNLOAD = {0: "download_mission_async", 1: "download_geofence_async", 2: "download_rallypoints_async"}
+
+
+def _mavsdk() -> Any:
+    import mavsdk  # imported lazily: only the MAVSDK backend pays for the native library
+
+    major = int(str(getattr(mavsdk, "__version__", "0")).split(".")[0] or 0)
+    if major != 4:
+        raise ConnectError(
+            f"--backend mavsdk needs the native binding mavsdk>=4,<5 (found {mavsdk.__version__})"
+        )
+    return mavsdk
+
+
+class MavsdkLink:
+    """One MAVSDK instance connected to one autopilot (use :func:`connect`)."""
+
+    def __init__(self, *, endpoint: Endpoint, sysid: int, compid: int, heartbeat_timeout_s: float) -> None:
+        mavsdk = _mavsdk()
+        from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
+
+        mavsdk.log_subscribe(self._log)  # keep MAVSDK's console chatter off our stdout
+        self.endpoint = endpoint
+        self.log: list[str] = []
+        self._config = mavsdk.Configuration.create_manual(sysid, compid, True)
+        self._sdk = mavsdk.Mavsdk(self._config)
+        try:
+            result = self._sdk.add_any_connection(endpoint.mavsdk_url)
+            if int(result) != 0:
+                raise ConnectError(f"MAVSDK cannot open {endpoint.mavsdk_url}: {result!r}")
+            system = self._sdk.first_autopilot(heartbeat_timeout_s)
+            if system is None:
+                raise ConnectError(
+                    f"no heartbeat from any autopilot at {endpoint} within {heartbeat_timeout_s:g} s"
+                    " (MAVSDK backend)"
+                )
+        except BaseException:
+            self.close()
+            raise
+        self._system = system
+        self.target_system = int(system.get_system_id())
+        kind = system.autopilot_type().name.lower()
+        self.autopilot = kind if kind in ("ardupilot", "px4") else "generic"
+        self.raw = MissionRaw(system)
+
+    def _log(self, level: Any, message: str, file: Any, line: int) -> bool:
+        self.log.append(f"{getattr(level, 'name', level)}: {message}")
+        del self.log[:-50]
+        return True
+
+    def close(self) -> None:
+        sdk, self._sdk = getattr(self, "_sdk", None), None
+        if sdk is not None:
+            sdk.destroy()
+        cfg, self._config = getattr(self, "_config", None), None
+        if cfg is not None:
+            cfg.destroy()
+
+    def __enter__(self) -> MavsdkLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def connect(
+    url: str | Endpoint, *, sysid: int = 245, compid: int = 190, heartbeat_timeout_s: float = 10.0
+) -> MavsdkLink:
+    """Open ``url`` with MAVSDK and wait for the first autopilot."""
+    endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
+    return MavsdkLink(endpoint=endpoint, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s)
+
+
+def _to_raw(item: MissionItemInt) -> Any:
+    from mavsdk.plugins.mission_raw.mission_raw import MissionItem
+
+    return MissionItem(
+        seq=item.seq, frame=int(item.frame), command=int(item.command), current=int(item.current),
+        autocontinue=int(item.autocontinue), param1=float(item.param1), param2=float(item.param2),
+        param3=float(item.param3), param4=float(item.param4), x=int(item.x), y=int(item.y),
+        z=float(item.z), mission_type=int(item.mission_type),
+    )
+
+
+def _from_raw(raw: Any, mission_type: int) -> MissionItemInt:
+    return MissionItemInt(
+        seq=int(raw.seq), frame=int(raw.frame), command=int(raw.command), current=int(raw.current),
+        autocontinue=int(raw.autocontinue), param1=float(raw.param1), param2=float(raw.param2),
+        param3=float(raw.param3), param4=float(raw.param4), x=int(raw.x), y=int(raw.y),
+        z=float(raw.z), mission_type=mission_type,
+    )
+
+
+def _wait(link: MavsdkLink, done: threading.Event, timeout_s: float, what: str, cancel: Any) -> None:
+    deadline = time.monotonic() + timeout_s
+    try:
+        while not done.wait(0.05):
+            if time.monotonic() > deadline:
+                cancel()
+                raise MissionTimeout(f"{what}: MAVSDK gave no result within {timeout_s:g} s")
+    except KeyboardInterrupt:
+        cancel()
+        raise MissionCancelled(f"{what} cancelled (Ctrl-C)") from None
+
+
+def _raise_for(result: Any, what: str, link: MavsdkLink) -> None:
+    name = getattr(result, "name", str(result))
+    if name == "SUCCESS":
+        return
+    hint = f"; MAVSDK said: {link.log[-1]}" if link.log else ""
+    if name == "TIMEOUT":
+        raise MissionTimeout(f"{what}: vehicle stopped answering (MAVSDK TIMEOUT){hint}")
+    if name == "TRANSFER_CANCELLED":
+        raise MissionCancelled(f"{what}: transfer cancelled{hint}")
+    if name in ("BUSY", "DENIED"):
+        raise MissionRejected(f"{what}: vehicle is busy (MAVSDK {name}){hint}")
+    raise MissionRejected(f"{what}: MAVSDK answered {name}{hint}")
+
+
+def upload(
+    link: MavsdkLink,
+    items: Sequence[MissionItemInt],
+    mission_type: int | None = None,
+    *,
+    progress: Progress | None = None,
+    timeout_s: float = 120.0,
+) -> UploadReport:
+    """Upload ``items`` through mission_raw; same errors as the pymavlink backend."""
+    mtype = int(items[0].mission_type if mission_type is None and items else mission_type or 0)
+    if any(int(it.mission_type) != mtype for it in items):
+        raise MissionTransferError("all items of one upload must share a mission_type")
+    sendable = [replace(it, current=1 if i == 0 else 0) for i, it in enumerate(items)]
+    raws = [_to_raw(it) for it in sendable]
+    what = f"{TYPE_NAMES.get(mtype, mtype)} upload"
+    done = threading.Event()
+    out: dict[str, Any] = {}
+
+    def finished(result: Any, *_: Any) -> None:
+        out["result"] = result
+        done.set()
+
+    start = time.monotonic()
+    getattr(link.raw, _UPLOAD[mtype])(raws, finished)
+    _wait(link, done, timeout_s, what, _cancel_upload(link))
+    _raise_for(out["result"], what, link)
+    if progress is not None:
+        progress(len(items), len(items))
+    return UploadReport(
+        mission_type=mtype, count=len(items), elapsed_s=time.monotonic() - start,
+        items_sent=len(items), proactive_resends=0, count_sends=1, ack_received=True,
+    )
+
+
+def _cancel_upload(link: MavsdkLink) -> Any:
+    def cancel() -> None:
+        try:
+            link.raw.cancel_mission_upload()
+        except Exception:  # noqa: BLE001  (nothing to cancel any more)
+            pass
+
+    return cancel
+
+
+def download(
+    link: MavsdkLink,
+    mission_type: int = MissionType.MISSION,
+    *,
+    progress: Progress | None = None,
+    timeout_s: float = 120.0,
+) -> list[MissionItemInt]:
+    """Read ``mission_type`` back through mission_raw."""
+    mtype = int(mission_type)
+    what = f"{TYPE_NAMES.get(mtype, mtype)} download"
+    done = threading.Event()
+    out: dict[str, Any] = {}
+
+    def finished(result: Any, data: Any, *_: Any) -> None:
+        out["result"], out["items"] = result, data
+        done.set()
+
+    def cancel() -> None:
+        try:
+            link.raw.cancel_mission_download()
+        except Exception:  # noqa: BLE001
+            pass
+
+    getattr(link.raw, _DOWNLOAD[mtype])(finished)
+    _wait(link, done, timeout_s, what, cancel)
+    if getattr(out["result"], "name", "") == "NO_MISSION_AVAILABLE":
+        return []
+    _raise_for(out["result"], what, link)
+    items = [_from_raw(r, mtype) for r in out["items"]]
+    if progress is not None:
+        progress(len(items), len(items))
+    return items
+
+
+def clear(link: MavsdkLink, mission_type: int = MissionType.MISSION, *, timeout_s: float = 30.0) -> None:
+    """Clear the mission (mission_raw clears all types; fence/rally: upload an empty list)."""
+    mtype = int(mission_type)
+    what = f"{TYPE_NAMES.get(mtype, mtype)} clear"
+    if mtype != MissionType.MISSION:
+        upload(link, [], mtype, timeout_s=timeout_s)
+        return
+    done = threading.Event()
+    out: dict[str, Any] = {}
+
+    def finished(result: Any, *_: Any) -> None:
+        out["result"] = result
+        done.set()
+
+    link.raw.clear_mission_async(finished)
+    _wait(link, done, timeout_s, what, lambda: None)
+    _raise_for(out["result"], what, link)
