@@ -1,0 +1,184 @@
+"""What each autopilot accepts in a mission item, and how it reads it back.
+
+``check_item`` answers the MAV_MISSION_RESULT the real autopilot gives for
+one item; ``stored_form`` is the item as that autopilot hands it back on
+download. Both work on dicts with MISSION_ITEM_INT field names.
+
+ArduPilot (AP_Mission::mavlink_int_to_mission_cmd, sanity_check_params):
+global frames only for commands that carry a location (local frames ->
+UNSUPPORTED_FRAME), NaN/Inf param1..4 -> INVALID_PARAM1..4 except the yaw
+(param4) of NAV_WAYPOINT/NAV_LAND/NAV_TAKEOFF, latitude/longitude out of
+range -> INVALID_PARAM5_X / INVALID_PARAM6_Y, unknown command ->
+UNSUPPORTED. Read-back drops the ``_INT`` suffix of the frame, sets
+autocontinue to 1, rounds altitude to cm and a waypoint's hold to whole
+seconds. PX4 (MavlinkMissionManager::parse_mavlink_mission_item): global
+frames 0/3/5/6 or MAV_FRAME_MISSION for commands without a location;
+NaN is "unset" and accepted; items are read back as sent.
+"""
+
+from __future__ import annotations
+
+import math
+
+# MAV_MISSION_RESULT
+ACCEPTED = 0
+ERROR = 1
+UNSUPPORTED_FRAME = 2
+UNSUPPORTED = 3
+NO_SPACE = 4
+INVALID = 5
+INVALID_PARAM1 = 6
+INVALID_PARAM5_X = 10
+INVALID_PARAM6_Y = 11
+INVALID_PARAM7 = 12
+INVALID_SEQUENCE = 13
+DENIED = 14
+OPERATION_CANCELLED = 15
+
+MISSION, FENCE, RALLY = 0, 1, 2
+MISSION_TYPE_ALL = 255
+
+NAV_WAYPOINT = 16
+NAV_LOITER_UNLIM = 17
+NAV_LOITER_TURNS = 18
+NAV_LOITER_TIME = 19
+NAV_RETURN_TO_LAUNCH = 20
+NAV_LAND = 21
+NAV_TAKEOFF = 22
+NAV_SPLINE_WAYPOINT = 82
+NAV_DELAY = 93
+CONDITION_DELAY = 112
+CONDITION_YAW = 115
+DO_JUMP = 177
+DO_CHANGE_SPEED = 178
+DO_SET_SERVO = 183
+DO_SET_ROI = 201
+FENCE_RETURN_POINT = 5000
+FENCE_POLYGON_INCLUSION = 5001
+FENCE_POLYGON_EXCLUSION = 5002
+FENCE_CIRCLE_INCLUSION = 5003
+FENCE_CIRCLE_EXCLUSION = 5004
+RALLY_POINT = 5100
+
+# Commands whose x/y/z are a position.
+LOCATED = frozenset({
+    NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME, NAV_LAND,
+    NAV_TAKEOFF, NAV_SPLINE_WAYPOINT, DO_SET_ROI, FENCE_RETURN_POINT,
+    FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION, FENCE_CIRCLE_INCLUSION,
+    FENCE_CIRCLE_EXCLUSION, RALLY_POINT,
+})
+
+SUPPORTED = {
+    MISSION: frozenset({
+        NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME,
+        NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, NAV_SPLINE_WAYPOINT, NAV_DELAY,
+        CONDITION_DELAY, CONDITION_YAW, DO_JUMP, DO_CHANGE_SPEED, DO_SET_SERVO, DO_SET_ROI,
+    }),
+    FENCE: frozenset({
+        FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION,
+        FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION,
+    }),
+    RALLY: frozenset({RALLY_POINT}),
+}
+
+# MAV_FRAME
+FRAME_GLOBAL = 0
+FRAME_LOCAL_NED = 1
+FRAME_MISSION = 2
+FRAME_GLOBAL_RELATIVE_ALT = 3
+FRAME_GLOBAL_INT = 5
+FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+FRAME_GLOBAL_TERRAIN_ALT = 10
+FRAME_GLOBAL_TERRAIN_ALT_INT = 11
+
+STRIP_INT = {FRAME_GLOBAL_INT: FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT,
+             FRAME_GLOBAL_TERRAIN_ALT_INT: FRAME_GLOBAL_TERRAIN_ALT}
+GLOBAL_FRAMES_ARDUPILOT = frozenset({0, 3, 5, 6, 10, 11})
+GLOBAL_FRAMES_PX4 = frozenset({0, 3, 5, 6})
+AMSL_FRAMES = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_INT})
+GLOBAL_FRAMES_ALL = frozenset({0, 3, 5, 6, 10, 11})
+
+# ArduPilot lets param4 (yaw) be NaN for these.
+_YAW_MAY_BE_NAN = frozenset({NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF})
+
+FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2",
+          "param3", "param4", "x", "y", "z", "mission_type")
+
+
+def item_from_message(msg: object, mission_type: int) -> dict:
+    """A MISSION_ITEM_INT-shaped dict from a received MISSION_ITEM or MISSION_ITEM_INT."""
+    item = {name: getattr(msg, name) for name in FIELDS if name != "mission_type"}
+    item["mission_type"] = mission_type
+    if msg.get_type() == "MISSION_ITEM":  # float lat/lon in degrees
+        if item["frame"] in GLOBAL_FRAMES_ALL and item["command"] in LOCATED:
+            item["x"] = _deg_e7(item["x"])
+            item["y"] = _deg_e7(item["y"])
+        else:
+            item["x"] = _int_or_zero(item["x"])
+            item["y"] = _int_or_zero(item["y"])
+    return item
+
+
+def _deg_e7(v: float) -> int:
+    if not math.isfinite(v):
+        return 2**31 - 1  # out of range: rejected as INVALID_PARAM5_X/6_Y where it matters
+    return max(-(2**31), min(2**31 - 1, int(round(v * 1e7))))
+
+
+def _int_or_zero(v: float) -> int:
+    return int(v) if math.isfinite(v) and abs(v) < 2**31 else 0
+
+
+def check_item(item: dict, *, autopilot: str) -> int:
+    """The MAV_MISSION_RESULT the autopilot answers for this item."""
+    mission_type = item["mission_type"]
+    command = item["command"]
+    if command not in SUPPORTED.get(mission_type, frozenset()):
+        return UNSUPPORTED
+    located = command in LOCATED
+    frame = item["frame"]
+    if autopilot == "ardupilot":
+        if located and frame not in GLOBAL_FRAMES_ARDUPILOT:
+            return UNSUPPORTED_FRAME
+        for i in range(4):
+            if i == 3 and command in _YAW_MAY_BE_NAN:
+                continue
+            if not math.isfinite(item[f"param{i + 1}"]):
+                return INVALID_PARAM1 + i
+        if located:
+            if not -90 * 10**7 <= item["x"] <= 90 * 10**7:
+                return INVALID_PARAM5_X
+            if not -180 * 10**7 <= item["y"] <= 180 * 10**7:
+                return INVALID_PARAM6_Y
+            if not math.isfinite(item["z"]):
+                return INVALID_PARAM7
+        return ACCEPTED
+    # PX4
+    if located:
+        if frame not in GLOBAL_FRAMES_PX4:
+            return UNSUPPORTED_FRAME
+    elif frame not in GLOBAL_FRAMES_PX4 | {FRAME_MISSION}:
+        return UNSUPPORTED_FRAME
+    return ACCEPTED
+
+
+def stored_form(item: dict, *, autopilot: str) -> dict:
+    """The item as the autopilot reads it back."""
+    out = dict(item)
+    out["current"] = 0
+    if autopilot == "ardupilot":
+        out["frame"] = STRIP_INT.get(out["frame"], out["frame"])
+        out["autocontinue"] = 1
+        if out["command"] in LOCATED:
+            out["z"] = round(out["z"] * 100.0) / 100.0
+        if out["command"] == NAV_WAYPOINT:
+            out["param1"] = float(max(0, min(65535, round(out["param1"]))))
+    return out
+
+
+def home_item(home: tuple[float, float, float]) -> dict:
+    """ArduPilot's item 0: the real home, AMSL, frame 0."""
+    return {"seq": 0, "frame": FRAME_GLOBAL, "command": NAV_WAYPOINT, "current": 0,
+            "autocontinue": 1, "param1": 0.0, "param2": 0.0, "param3": 0.0, "param4": 0.0,
+            "x": int(round(home[0] * 1e7)), "y": int(round(home[1] * 1e7)),
+            "z": float(home[2]), "mission_type": MISSION}

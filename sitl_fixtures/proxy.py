@@ -1,0 +1,210 @@
+"""``FaultProxy``: a lossy UDP link to put between a ground station and a vehicle.
+
+The GCS talks to ``127.0.0.1:proxy.port``; for each GCS address the proxy
+opens its own upstream socket to the vehicle (like a NAT), so the vehicle
+sees one peer per GCS. Each datagram (one MAVLink packet or more) is, in
+this order and with a seeded ``random.Random``: dropped while a
+:meth:`cut` lasts; dropped with probability ``loss``; held back so that the
+next datagram of the same direction overtakes it (``reorder``); sent
+after ``delay_s``; and sent twice (``duplicate``). "up" is GCS -> vehicle,
+"down" vehicle -> GCS; ``direction`` chooses where the random faults
+apply (a cut always drops both ways). All times are wall time.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import random
+import select
+import socket
+import threading
+import time
+
+UP, DOWN, BOTH = "up", "down", "both"
+REORDER_HOLD_MAX_S = 0.2  # a held datagram goes out after this even if nothing overtakes it
+MAX_CLIENTS = 16
+
+
+class FaultProxy:
+    """Seeded loss, duplication, reordering, delay and link cuts on UDP."""
+
+    def __init__(
+        self,
+        target_port: int,
+        loss: float = 0.0,
+        duplicate: float = 0.0,
+        reorder: float = 0.0,
+        delay_s: float = 0.0,
+        seed: int = 1,
+        direction: str = BOTH,
+        *,
+        target_host: str = "127.0.0.1",
+        listen_port: int = 0,
+    ) -> None:
+        for name, p in (("loss", loss), ("duplicate", duplicate), ("reorder", reorder)):
+            if not 0.0 <= p <= 1.0:
+                raise ValueError(f"{name} must be within [0, 1] (got {p})")
+        if delay_s < 0:
+            raise ValueError(f"delay_s must be >= 0 (got {delay_s})")
+        if direction not in (UP, DOWN, BOTH):
+            raise ValueError(f"direction must be 'up', 'down' or 'both' (got {direction!r})")
+        self.target = (target_host, target_port)
+        self.loss, self.duplicate, self.reorder, self.delay_s = loss, duplicate, reorder, delay_s
+        self.direction = direction
+        self._rng = random.Random(seed)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._listen_port = listen_port
+        self._sock: socket.socket | None = None
+        self._upstream: dict[tuple[str, int], socket.socket] = {}  # GCS address -> socket
+        self._owner: dict[socket.socket, tuple[str, int]] = {}
+        self._queue: list[tuple[float, int, socket.socket, bytes, tuple[str, int]]] = []
+        self._tiebreak = itertools.count()
+        self._held: dict[str, tuple[float, socket.socket, bytes, tuple[str, int]] | None] = {UP: None, DOWN: None}
+        self._cut_until = 0.0
+        self._stats = {"forwarded": 0, "dropped": 0, "duplicated": 0, "reordered": 0, "cut": 0,
+                       "up": 0, "down": 0}
+
+    # ---- lifecycle ----------------------------------------------------------
+    def start(self) -> FaultProxy:
+        if self._thread is not None:
+            raise RuntimeError("FaultProxy already started")
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind(("127.0.0.1", self._listen_port))
+        self._sock.setblocking(False)
+        self._thread = threading.Thread(target=self._run, name=f"FaultProxy:{self.port}", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        for s in [self._sock, *self._upstream.values()]:
+            if s is not None:
+                s.close()
+
+    def __enter__(self) -> FaultProxy:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def port(self) -> int:
+        if self._sock is None:
+            raise RuntimeError("start() the proxy first")
+        return self._sock.getsockname()[1]
+
+    @property
+    def stats(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self._stats)
+
+    def cut(self, seconds: float) -> None:
+        """Drop everything, both ways, for ``seconds`` wall seconds from now."""
+        with self._lock:
+            self._cut_until = max(self._cut_until, time.monotonic() + seconds)
+
+    @property
+    def is_cut(self) -> bool:
+        with self._lock:
+            return time.monotonic() < self._cut_until
+
+    # ---- the loop -------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            now = time.monotonic()
+            wait = 0.01
+            if self._queue:
+                wait = max(0.0, min(wait, self._queue[0][0] - now))
+            socks = [self._sock, *self._upstream.values()]
+            try:
+                readable, _, _ = select.select(socks, [], [], wait)
+            except (OSError, ValueError):
+                break  # sockets closed under us by stop()
+            for s in readable:
+                self._drain(s)
+            self._flush_held(time.monotonic())
+            self._send_due(time.monotonic())
+
+    def _drain(self, s: socket.socket) -> None:
+        for _ in range(256):
+            try:
+                data, addr = s.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            if s is self._sock:
+                up = self._upstream_for(addr)
+                if up is not None:
+                    self._handle(UP, data, up, self.target)
+            else:
+                self._handle(DOWN, data, self._sock, self._owner[s])
+
+    def _upstream_for(self, addr: tuple[str, int]) -> socket.socket | None:
+        up = self._upstream.get(addr)
+        if up is None:
+            if len(self._upstream) >= MAX_CLIENTS:
+                return None
+            up = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            up.bind(("127.0.0.1", 0))
+            up.setblocking(False)
+            self._upstream[addr] = up
+            self._owner[up] = addr
+        return up
+
+    def _handle(self, way: str, data: bytes, out: socket.socket, dest: tuple[str, int]) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self._stats[way] += 1
+            if now < self._cut_until:
+                self._stats["dropped"] += 1
+                self._stats["cut"] += 1
+                return
+            faulty = self.direction in (BOTH, way)
+            if faulty and self.loss and self._rng.random() < self.loss:
+                self._stats["dropped"] += 1
+                return
+            copies = 2 if faulty and self.duplicate and self._rng.random() < self.duplicate else 1
+            if copies == 2:
+                self._stats["duplicated"] += 1
+            hold = faulty and self.reorder and self._rng.random() < self.reorder
+        delay = self.delay_s if faulty else 0.0
+        held = self._held[way]
+        if hold and held is None:
+            with self._lock:
+                self._stats["reordered"] += 1
+            self._held[way] = (now, out, data, dest)
+            if copies == 2:
+                self._schedule(now + delay, out, data, dest)
+            return
+        for _ in range(copies):
+            self._schedule(now + delay, out, data, dest)
+        if held is not None:  # this one overtook the held datagram: now release it
+            self._held[way] = None
+            self._schedule(now + delay, held[1], held[2], held[3])
+
+    def _flush_held(self, now: float) -> None:
+        for way, held in self._held.items():
+            if held is not None and now - held[0] >= REORDER_HOLD_MAX_S:
+                self._held[way] = None
+                self._schedule(now + (self.delay_s if self.direction in (BOTH, way) else 0.0),
+                               held[1], held[2], held[3])
+
+    def _schedule(self, at: float, out: socket.socket, data: bytes, dest: tuple[str, int]) -> None:
+        heapq.heappush(self._queue, (at, next(self._tiebreak), out, data, dest))
+
+    def _send_due(self, now: float) -> None:
+        while self._queue and self._queue[0][0] <= now:
+            _, _, out, data, dest = heapq.heappop(self._queue)
+            try:
+                out.sendto(data, dest)
+                with self._lock:
+                    self._stats["forwarded"] += 1
+            except OSError:
+                with self._lock:
+                    self._stats["dropped"] += 1

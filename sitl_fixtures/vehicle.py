@@ -1,0 +1,384 @@
+"""``SimVehicle``: a simulated quadrotor autopilot on a UDP port of 127.0.0.1.
+
+One thread owns the socket and all state. Each turn it drains the socket,
+answers what arrived, steps the flight at a fixed sim-time ``dt`` until
+sim time has caught up with ``speedup`` x wall time, runs the protocol
+timers and sends whatever telemetry is due. Public accessors copy state
+under a lock, so tests may read them at any time. ``stop()`` sets an
+event the loop checks at least every 10 ms of wall time, joins the thread
+(with a timeout) and closes the socket.
+
+Clocks (see ``config.py``): flight dynamics, ``arm_delay_s``, hold times
+and :attr:`track` are in *sim* time (``speedup``); mission re-request and
+cancel timers, setpoint-stream timeouts, auto-disarm and telemetry rates
+are in *protocol* time (``protocol_speedup``, 1.0 = wall time by default).
+If the host is too slow to keep up with ``speedup``, sim time is dropped
+rather than run in a burst: ``speedup`` is an upper bound.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+from sitl_fixtures import item_rules as R
+from sitl_fixtures import telemetry as T
+from sitl_fixtures.autopilot import ACCEPTED, UNSUPPORTED, Autopilot
+from sitl_fixtures.config import SimConfig
+from sitl_fixtures.link import UdpLink
+from sitl_fixtures.mission_server import MissionServer
+
+log = logging.getLogger(__name__)
+
+LOOP_MAX_WAIT_S = 0.01  # the loop notices stop() and due work within this (wall)
+MAX_STEPS_PER_TURN = 400  # physics steps per turn before sim time is dropped
+MAX_TRACK = 2_000_000
+MAX_TEXTS = 10_000
+
+# COMMAND ids handled by the vehicle shell rather than the autopilot
+CMD_SET_MESSAGE_INTERVAL = 511
+CMD_REQUEST_MESSAGE = 512
+CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
+CMD_DO_SET_MISSION_CURRENT = 224
+MSG_ID_SET_MODE = 11
+
+PARAMS = {"SYSID_THISMAV": 1.0, "WPNAV_SPEED": 1000.0, "WPNAV_RADIUS": 200.0,
+          "GUID_TIMEOUT": 3.0, "COM_OF_LOSS_T": 1.0, "NAV_ACC_RAD": 2.0}
+
+
+class SimVehicle:
+    """A simulated ArduPilot or PX4 quadrotor speaking MAVLink 2 over UDP."""
+
+    def __init__(
+        self,
+        autopilot: str = "ardupilot",
+        port: int = 0,
+        *,
+        speedup: float = 1.0,
+        protocol_speedup: float = 1.0,
+        home: tuple[float, float, float] = (-35.363261, 149.165230, 584.0),
+        arm_delay_s: float = 0.0,
+        max_items: int | None = None,
+        signing_key: bytes | None = None,
+        max_speed_m_s: float = 12.0,
+        max_accel_m_s2: float = 4.0,
+        seed: int = 0,
+        config: SimConfig | None = None,
+    ) -> None:
+        base = config or SimConfig()
+        if config is None:
+            base = replace(base, autopilot=autopilot, port=port, speedup=speedup,
+                           protocol_speedup=protocol_speedup, home=tuple(home),
+                           arm_delay_s=arm_delay_s, max_items=max_items,
+                           signing_key=None if signing_key is None else bytes(signing_key),
+                           max_speed_m_s=max_speed_m_s, max_accel_m_s2=max_accel_m_s2, seed=seed)
+        self.config: SimConfig = base
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._link: UdpLink | None = None
+        self._track: list[tuple[float, float, float, float]] = []
+        self._texts: list[str] = []
+        self._reached: list[int] = []
+        self._sim_t = 0.0
+        self._wall0 = 0.0
+        self._sim_base = 0.0
+        self._sim_wall_base = 0.0
+        self._next_due: dict[str, float] = {}
+        self.error: BaseException | None = None  # what killed the loop, if anything
+        self.server = MissionServer(
+            profile=base.profile, item_limit=base.item_limit, home=base.home,
+            codec=_LateCodec(self), send=self._send, statustext=self._statustext,
+            mission_running=lambda: self.autopilot.mission_running(),
+            on_change=self._on_mission_change)
+        self.autopilot = Autopilot(base, mission_items=lambda: self.server.items(R.MISSION),
+                                   text=self._statustext, reached=self._on_reached)
+
+    # ---- lifecycle ----------------------------------------------------------
+    def start(self) -> SimVehicle:
+        if self._thread is not None:
+            raise RuntimeError("SimVehicle already started")
+        cfg = self.config
+        self._link = UdpLink(port=cfg.port, system_id=cfg.system_id, component_id=cfg.component_id,
+                             signing_key=cfg.signing_key)
+        self._wall0 = self._sim_wall_base = time.monotonic()
+        self._sim_base = 0.0
+        self._track.append((0.0, *self.autopilot.pos))
+        self._thread = threading.Thread(target=self._run, name=f"SimVehicle:{self.port}", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """End the loop, join it (at most ``timeout_s``), close the socket. Idempotent."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+        if self._link is not None:
+            self._link.close()
+
+    def __enter__(self) -> SimVehicle:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ---- public state -------------------------------------------------------
+    @property
+    def port(self) -> int:
+        if self._link is None:
+            raise RuntimeError("start() the vehicle first")
+        return self._link.port
+
+    @property
+    def autopilot_name(self) -> str:
+        return self.config.autopilot
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def stored_items(self, mission_type: int = 0) -> list[dict]:
+        with self._lock:
+            return self.server.items(mission_type)
+
+    def opaque_id(self, mission_type: int = 0) -> int:
+        with self._lock:
+            return self.server.opaque_id(mission_type)
+
+    @property
+    def track(self) -> list[tuple[float, float, float, float]]:
+        with self._lock:
+            return list(self._track)
+
+    @property
+    def mode_name(self) -> str:
+        with self._lock:
+            return self.autopilot.mode.name
+
+    @property
+    def armed(self) -> bool:
+        with self._lock:
+            return self.autopilot.armed
+
+    def position_ned(self) -> tuple[float, float, float]:
+        with self._lock:
+            return self.autopilot.pos
+
+    def velocity_ned(self) -> tuple[float, float, float]:
+        with self._lock:
+            return self.autopilot.body.vel
+
+    @property
+    def sim_time_s(self) -> float:
+        with self._lock:
+            return self._sim_t
+
+    @property
+    def mission_seq(self) -> int:
+        with self._lock:
+            return self.autopilot.mission_seq
+
+    @property
+    def rejected_unsigned(self) -> int:
+        with self._lock:
+            return 0 if self._link is None else self._link.rejected_signature
+
+    @property
+    def statustexts(self) -> list[str]:
+        with self._lock:
+            return list(self._texts)
+
+    @property
+    def reached(self) -> list[int]:
+        with self._lock:
+            return list(self._reached)
+
+    def wait_until(self, predicate: Callable[[SimVehicle], bool], timeout_s: float) -> bool:
+        """Poll ``predicate(self)`` until it is true or ``timeout_s`` wall seconds pass."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if predicate(self):
+                return True
+            if time.monotonic() >= deadline or (self._thread is not None and not self.running):
+                return bool(predicate(self))
+            time.sleep(0.005)
+
+    # ---- clocks -------------------------------------------------------------
+    def _proto_now(self) -> float:
+        return (time.monotonic() - self._wall0) * self.config.protocol_speedup
+
+    def _sim_target(self) -> float:
+        return self._sim_base + (time.monotonic() - self._sim_wall_base) * self.config.speedup
+
+    # ---- the loop -------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self._turn()
+        except BaseException as exc:  # noqa: BLE001 - a dying loop must say why
+            self.error = exc
+            log.exception("SimVehicle loop died")
+
+    def _turn(self) -> None:
+        link = self._link
+        dt = self.config.physics_dt_s
+        wait = min(LOOP_MAX_WAIT_S, max(0.0, (self._sim_t + dt - self._sim_target()) / self.config.speedup))
+        link.wait_readable(wait)
+        with self._lock:
+            proto = self._proto_now()
+            for msg, _peer in link.receive(proto):
+                self._dispatch(msg, proto)
+            steps = 0
+            while self._sim_t + dt <= self._sim_target():
+                if steps >= MAX_STEPS_PER_TURN:  # too slow for this speedup: drop sim time
+                    self._sim_base = self._sim_t
+                    self._sim_wall_base = time.monotonic()
+                    break
+                self._sim_t += dt
+                self.autopilot.step(dt, self._sim_t, self._proto_now())
+                if len(self._track) < MAX_TRACK:
+                    self._track.append((self._sim_t, *self.autopilot.pos))
+                steps += 1
+            proto = self._proto_now()
+            self.server.tick(proto)
+            self._stream(proto)
+
+    def _due(self, name: str, hz: float, now: float) -> bool:
+        nxt = self._next_due.get(name, 0.0)
+        if now < nxt:
+            return False
+        self._next_due[name] = max(nxt + 1.0 / hz, now)
+        return True
+
+    def _stream(self, now: float) -> None:
+        mav = self._link.codec
+        ap = self.autopilot
+        rates = T.Rates()
+        if self._due("hb", rates.heartbeat_hz, now):
+            self._send(T.heartbeat(mav, ap))
+        if self._due("sys", rates.sys_status_hz, now):
+            self._send(T.sys_status(mav))
+            self._send(T.extended_state(mav, ap))
+        if self._due("pos", rates.position_hz, now):
+            self._send(T.global_position(mav, ap, self.config.home, self._sim_t))
+            self._send(T.local_position(mav, ap, self._sim_t))
+        if self._due("home", rates.home_hz, now):
+            self._send(T.home_position(mav, self.config.home))
+        if self._due("cur", rates.mission_current_hz, now):
+            self._send_mission_current()
+
+    def _send_mission_current(self) -> None:
+        opaque = tuple(self.server.opaque_id(t) for t in (R.MISSION, R.FENCE, R.RALLY))
+        msg, ext = T.mission_current(self._link.codec, self.autopilot, self.server.items(R.MISSION), opaque)
+        self._send(msg, extension=ext)
+
+    # ---- sending --------------------------------------------------------------
+    def _send(self, msg: object, *, to: tuple[int, int] | None = None, extension: bytes = b"") -> None:
+        if self._link is not None:
+            self._link.send(msg, to=to, extension=extension)
+
+    def _statustext(self, text: str, severity: int) -> None:
+        if len(self._texts) < MAX_TEXTS:
+            self._texts.append(text)
+        if self._link is not None:
+            self._send(self._link.codec.statustext_encode(severity, text.encode()[:50]))
+
+    def _on_reached(self, seq: int) -> None:
+        self._reached.append(seq)
+        if self._link is not None:
+            self._send(self._link.codec.mission_item_reached_encode(seq))
+            self._send_mission_current()
+
+    def _on_mission_change(self, mission_type: int) -> None:
+        if mission_type == R.MISSION:
+            self.autopilot.mission_changed()
+
+    # ---- receiving -------------------------------------------------------------
+    def _for_me(self, msg: object) -> bool:
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, self.config.system_id):
+            return False
+        comp = getattr(msg, "target_component", 0)
+        return comp in (0, self.config.component_id) or msg.get_type().startswith("MISSION")
+
+    def _dispatch(self, msg: object, proto: float) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" or not self._for_me(msg):
+            return
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if self.server.handle(msg, proto):
+            return
+        ap = self.autopilot
+        if kind == "COMMAND_LONG":
+            params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+            self._command(msg.command, params, src)
+        elif kind == "COMMAND_INT":
+            params = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
+            self._command(msg.command, params, src)
+        elif kind == "SET_MODE":
+            custom = msg.custom_mode
+            if self.config.autopilot == "px4":
+                result = ap.set_mode(msg.base_mode, (custom >> 16) & 0xFF, (custom >> 24) & 0xFF, proto)
+            else:
+                result = ap.set_mode(msg.base_mode, custom, 0, proto)
+                self._ack(MSG_ID_SET_MODE, result, src)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+            ap.position_target_local(msg.coordinate_frame, msg.type_mask, (msg.x, msg.y, msg.z),
+                                     (msg.vx, msg.vy, msg.vz), proto)
+        elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            ap.position_target_global(msg.coordinate_frame, msg.type_mask, msg.lat_int, msg.lon_int,
+                                      msg.alt, (msg.vx, msg.vy, msg.vz), proto)
+        elif kind == "MISSION_SET_CURRENT":
+            if ap.set_current(msg.seq):
+                self._send_mission_current()
+        elif kind == "PARAM_REQUEST_LIST":
+            for i, name in enumerate(PARAMS):
+                self._param_value(name, i, src)
+        elif kind == "PARAM_REQUEST_READ":
+            name = msg.param_id if msg.param_index < 0 else list(PARAMS)[msg.param_index % len(PARAMS)]
+            if name in PARAMS:
+                self._param_value(name, list(PARAMS).index(name), src)
+        elif kind == "TIMESYNC" and msg.tc1 == 0:
+            mav = self._link.codec
+            self._send(mav.timesync_encode(int(time.monotonic() * 1e9), msg.ts1), to=src)
+
+    def _param_value(self, name: str, index: int, src: tuple[int, int]) -> None:
+        mav = self._link.codec
+        self._send(mav.param_value_encode(name.encode(), PARAMS[name], 9, len(PARAMS), index), to=src)
+
+    def _command(self, command: int, params: list[float], src: tuple[int, int]) -> None:
+        mav = self._link.codec
+        if command == CMD_SET_MESSAGE_INTERVAL:
+            result = ACCEPTED
+        elif command in (CMD_REQUEST_MESSAGE, CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            wanted = 148 if command == CMD_REQUEST_AUTOPILOT_CAPABILITIES else int(params[0])
+            builders = {148: lambda: T.autopilot_version(mav, self.autopilot),
+                        242: lambda: T.home_position(mav, self.config.home),
+                        0: lambda: T.heartbeat(mav, self.autopilot)}
+            result = ACCEPTED if wanted in builders else UNSUPPORTED
+            self._ack(command, result, src)
+            if wanted in builders:
+                self._send(builders[wanted](), to=src)
+            return
+        elif command == CMD_DO_SET_MISSION_CURRENT:
+            result = ACCEPTED if self.autopilot.set_current(int(params[0])) else 4
+        else:
+            result = self.autopilot.command(command, params, self._sim_t, self._proto_now())
+        self._ack(command, result, src)
+
+    def _ack(self, command: int, result: int, src: tuple[int, int]) -> None:
+        mav = self._link.codec
+        self._send(mav.command_ack_encode(command, result, 0, 0, src[0], src[1]), to=src)
+
+
+class _LateCodec:
+    """The link's codec, looked up when used (the link exists only after start())."""
+
+    def __init__(self, vehicle: SimVehicle) -> None:
+        self._vehicle = vehicle
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._vehicle._link.codec, name)  # noqa: SLF001
