@@ -519,7 +519,8 @@ class Autopilot:
             self._hold_until = sim_t  # landing phase started
             if not self.airborne and self.took_off:
                 self._reach(None)
-                self._do_disarm("Land complete" if self.ap == "ardupilot" else "Landing detected")
+                self._text("Land complete" if self.ap == "ardupilot" else "Landing detected", 6)
+                self._do_disarm("Disarming motors" if self.ap == "ardupilot" else "Disarmed by landing")
                 return (0.0, 0.0, 0.0)
             return self._land_velocity(over)
         radius = it["param2"] if cmd == R.NAV_WAYPOINT and it["param2"] > 0 else self.cfg.default_acceptance_m

@@ -1,0 +1,25 @@
+"""``mbpf-uav sim``: run the simulated vehicle (sitl_fixtures) until Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from sitl_fixtures.__main__ import add_arguments
+
+    p = subparsers.add_parser(
+        "sim",
+        help="run a simulated ArduPilot/PX4 quadrotor on 127.0.0.1",
+        description="Simulated quadrotor autopilot speaking MAVLink 2 over UDP on 127.0.0.1. "
+        "A ground station connects with udpout:127.0.0.1:PORT.",
+    )
+    add_arguments(p)
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from sitl_fixtures.__main__ import serve
+
+    return serve(args)

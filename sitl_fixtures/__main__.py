@@ -1,0 +1,68 @@
+"""``python -m sitl_fixtures --autopilot px4 --port 14550 [--speedup N]``: run until Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options shared by ``python -m sitl_fixtures`` and ``mbpf-uav sim``."""
+    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+                   help="which autopilot to imitate (default: ardupilot)")
+    p.add_argument("--port", type=int, default=14550,
+                   help="UDP port on 127.0.0.1; a GCS connects with udpout:127.0.0.1:PORT")
+    p.add_argument("--speedup", type=float, default=1.0, help="sim seconds per wall second")
+    p.add_argument("--home", type=float, nargs=3, metavar=("LAT_DEG", "LON_DEG", "ALT_AMSL_M"),
+                   default=None, help="home position (default: CMAC, Canberra)")
+    p.add_argument("--arm-delay", type=float, default=0.0, dest="arm_delay_s",
+                   help="sim seconds after start before arming is allowed")
+    p.add_argument("--signing-key-hex", default=None,
+                   help="64 hex digits: accept only messages signed with this key")
+
+
+def serve(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
+    """Run a vehicle until ``stop`` is set or Ctrl-C; 0 on a clean stop."""
+    from sitl_fixtures.vehicle import SimVehicle
+
+    key = bytes.fromhex(args.signing_key_hex) if args.signing_key_hex else None
+    kwargs = {} if args.home is None else {"home": tuple(args.home)}
+    stop = stop or threading.Event()
+    sim = SimVehicle(args.autopilot, args.port, speedup=args.speedup, arm_delay_s=args.arm_delay_s,
+                     signing_key=key, **kwargs)
+    try:
+        sim.start()
+    except OSError as exc:
+        print(f"sitl_fixtures: cannot bind 127.0.0.1:{args.port}: {exc}", file=sys.stderr)
+        return 3
+    print(f"sitl_fixtures: {args.autopilot} vehicle on udp 127.0.0.1:{sim.port} "
+          f"(connect with udpout:127.0.0.1:{sim.port}); Ctrl-C to stop", flush=True)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.2):
+            if not sim.running:
+                print(f"sitl_fixtures: vehicle loop died: {sim.error!r}", file=sys.stderr)
+                return 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sim.stop()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sitl_fixtures",
+                                     description="Simulated ArduPilot/PX4 quadrotor on MAVLink 2 UDP.")
+    add_arguments(parser)
+    return serve(parser.parse_args(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
