@@ -110,9 +110,10 @@ def fence_zones(world, options: FenceOptions) -> list[FenceZone]:
 
 
 def fence_items(zones: Sequence[FenceZone], origin: GeoOrigin) -> tuple[MissionItemInt, ...]:
-    """MISSION_ITEM_INT records (mission_type 1) for ``zones``."""
+    """MISSION_ITEM_INT records (mission_type 1) for ``zones``: polygons, then circles."""
     items: list[MissionItemInt] = []
-    for z in zones:
+    # polygons first, then circles: the order a QGroundControl .plan keeps them in
+    for z in sorted(zones, key=lambda zone: zone.polygon_m is None):
         if z.polygon_m is not None:
             poly = np.asarray(z.polygon_m, dtype=float)
             lat, lon, _ = enu_to_geodetic(origin, np.column_stack([poly, np.zeros(len(poly))]))

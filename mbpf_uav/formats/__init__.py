@@ -1,0 +1,182 @@
+"""Mission files: write and read back QGroundControl ``.plan`` and QGC WPL 110 ``.waypoints``;
+write GeoJSON and CSV for maps and spreadsheets.
+
+Every writer takes the records of ``mission.py`` (``MissionItemInt``) and
+every reader gives them back (``LoadedMission``): a round trip write -> read
+is identical. Files carry the frame numbers ground stations write and
+ArduPilot reads back (3 relative, 0 AMSL, 10 terrain); the records carry the
+``_INT`` frames (6, 5, 11) that MISSION_ITEM_INT is sent with, and readers
+map one to the other (``FILE_FRAME`` / ``RECORD_FRAME``).
+
+Files are written atomically (temporary file in the same directory, then
+``os.replace``), and an existing file is replaced only with ``force=True``.
+Readers raise ``FormatError`` naming the file and the line or item.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+
+from mbpf_uav.errors import FormatError
+from mbpf_uav.geo import GeoOrigin
+from mbpf_uav.items import Cmd, Frame, MissionItemInt
+
+# record (MISSION_ITEM_INT) frame -> file frame, and back. 2 is MAV_FRAME_MISSION (no position).
+FILE_FRAME = {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT,
+              Frame.GLOBAL_TERRAIN_ALT_INT: Frame.GLOBAL_TERRAIN_ALT}
+RECORD_FRAME = {0: 5, 2: 2, 3: 6, 5: 5, 6: 6, 10: 11, 11: 11}
+KNOWN_COMMANDS = frozenset(int(c) for c in Cmd)
+NAN_PARAM4_OK = frozenset({Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF})  # ArduPilot's only NaN
+_POSITIONLESS = frozenset({Cmd.DO_CHANGE_SPEED, Cmd.NAV_RETURN_TO_LAUNCH})
+_FENCE_COMMANDS = frozenset(range(5001, 5005))
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoadedMission:
+    """What a mission file holds, as records ready to upload.
+
+    ``mission`` is shaped for ``autopilot`` (ArduPilot: home at seq 0) when
+    that is known; ``mission_for`` reshapes it for the vehicle actually
+    connected.
+    """
+
+    mission: tuple[MissionItemInt, ...]
+    fence: tuple[MissionItemInt, ...] = ()
+    rally: tuple[MissionItemInt, ...] = ()
+    autopilot: str | None = None  # ardupilot | px4 | None (not said by the file)
+    home: GeoOrigin | None = None
+    source: str = ""
+
+    def mission_for(self, autopilot: str) -> tuple[MissionItemInt, ...]:
+        """The mission shaped for ``autopilot`` (adds or drops ArduPilot's home item)."""
+        from mbpf_uav.mission import shape_for
+
+        return shape_for(self.mission, autopilot, self.home, has_home=self.autopilot == "ardupilot")
+
+
+def file_frame(frame: int) -> int:
+    """The frame number a file carries for a record's frame."""
+    return int(FILE_FRAME.get(frame, frame))
+
+
+def record_frame(frame: int, where: str) -> int:
+    """The record frame for a file's frame; FormatError for frames a mission cannot use."""
+    if frame not in RECORD_FRAME:
+        known = ", ".join(str(f) for f in sorted(RECORD_FRAME))
+        raise FormatError(f"{where}: unknown frame {frame} (missions use global frames: {known})")
+    return RECORD_FRAME[frame]
+
+
+def check_command(command: int, where: str, *, allowed=KNOWN_COMMANDS) -> int:
+    if command not in allowed:
+        known = ", ".join(f"{c} {Cmd(c).name}" for c in sorted(allowed))
+        raise FormatError(f"{where}: unsupported command {command} (supported: {known})")
+    return int(command)
+
+
+def check_params(command: int, params, where: str) -> None:
+    """NaN only in param4 of NAV_WAYPOINT/NAV_LAND/NAV_TAKEOFF (what ArduPilot accepts); inf never."""
+    for k, v in enumerate(params, start=1):
+        if math.isnan(v):
+            if k == 4 and command in NAN_PARAM4_OK:
+                continue
+            raise FormatError(f"{where}: param{k} is NaN (only param4 of NAV_WAYPOINT, NAV_LAND and "
+                              "NAV_TAKEOFF may be NaN)")
+        if math.isinf(v):
+            raise FormatError(f"{where}: param{k} is infinite ({v})")
+
+
+def check_position(lat: float, lon: float, alt: float, where: str) -> None:
+    if not math.isfinite(lat) or not -90.0 <= lat <= 90.0:
+        raise FormatError(f"{where}: latitude {lat} out of range [-90, 90]")
+    if not math.isfinite(lon) or not -180.0 <= lon <= 180.0:
+        raise FormatError(f"{where}: longitude {lon} out of range [-180, 180]")
+    if not math.isfinite(alt):
+        raise FormatError(f"{where}: altitude {alt} is not finite")
+
+
+def has_position(command: int) -> bool:
+    return command not in _POSITIONLESS
+
+
+def is_fence_command(command: int) -> bool:
+    return command in _FENCE_COMMANDS
+
+
+def atomic_write_text(path, text: str, *, force: bool) -> FsPath:
+    """Write ``text`` to ``path`` through a temporary file and a rename.
+
+    Without ``force`` an existing file is never replaced (checked atomically
+    with ``os.link`` where the file system allows it). Raises FormatError
+    naming the file.
+    """
+    p = FsPath(path)
+    if not force and p.exists():
+        raise FormatError(f"{p}: already exists (use --force to replace it)")
+    if not p.parent.is_dir():
+        raise FormatError(f"{p}: directory {p.parent} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise FormatError(f"{p}: cannot write ({exc.strerror or exc})") from None
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
+        if force:
+            os.replace(tmp, p)
+        else:
+            try:
+                os.link(tmp, p)  # fails if p appeared meanwhile: never clobber without force
+            except FileExistsError:
+                raise FormatError(f"{p}: already exists (use --force to replace it)") from None
+            except OSError:
+                if p.exists():
+                    raise FormatError(f"{p}: already exists (use --force to replace it)") from None
+                os.replace(tmp, p)
+    except OSError as exc:
+        raise FormatError(f"{p}: cannot write ({exc.strerror or exc})") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return p
+
+
+def read_text(path) -> tuple[str, str]:
+    """(source name, text) of a file; FormatError naming it when it cannot be read."""
+    p = FsPath(path)
+    try:
+        return str(p), p.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise FormatError(f"{p}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{p}: cannot read ({exc})") from None
+
+
+def read_mission_file(path) -> LoadedMission:
+    """Read a ``.plan`` or ``.waypoints`` (also Mission Planner's ``.txt``) file."""
+    suffix = FsPath(path).suffix.lower()
+    if suffix == ".plan":
+        return read_plan(path)
+    if suffix in (".waypoints", ".txt"):
+        return read_waypoints(path)
+    raise FormatError(f"{path}: unknown mission file type {suffix or '(none)'!r} (expected .plan or .waypoints)")
+
+
+# The writers and readers, imported after the shared helpers above that they use.
+from mbpf_uav.formats.csv import read_csv, write_csv  # noqa: E402
+from mbpf_uav.formats.geojson import geojson_text, write_geojson  # noqa: E402
+from mbpf_uav.formats.qgc_plan import plan_text, read_plan, write_plan, write_plan_items  # noqa: E402
+from mbpf_uav.formats.wpl import read_waypoints, waypoints_text, write_waypoints, write_waypoints_items  # noqa: E402
+
+__all__ = sorted([
+    "LoadedMission", "atomic_write_text", "geojson_text", "plan_text", "read_csv", "read_mission_file",
+    "read_plan", "read_waypoints", "waypoints_text", "write_csv", "write_geojson", "write_plan",
+    "write_plan_items", "write_waypoints", "write_waypoints_items",
+])

@@ -1,0 +1,293 @@
+"""QGroundControl ``.plan`` files (JSON): mission, geofence and rally points.
+
+Layout (QGC's "Plan File Format"): ``fileType`` "Plan", ``version`` 1,
+``groundStation``; ``mission`` {``version`` 2, ``firmwareType`` (MAV_AUTOPILOT:
+3 ArduPilot, 12 PX4, 0 generic), ``vehicleType`` (2 quadrotor),
+``cruiseSpeed``, ``hoverSpeed``, ``plannedHomePosition`` [lat, lon, alt AMSL],
+``items`` [SimpleItem...]}; ``geoFence`` {``version`` 2, ``polygons``
+[{``inclusion``, ``polygon`` [[lat, lon]...], ``version`` 1}], ``circles``
+[{``circle`` {``center`` [lat, lon], ``radius``}, ``inclusion``, ``version`` 1}]};
+``rallyPoints`` {``version`` 2, ``points`` [[lat, lon, alt]...]}.
+
+A SimpleItem: ``type``, ``command``, ``frame``, ``params`` (7 numbers, ``null``
+for NaN), ``autoContinue``, ``doJumpId`` (1-based), and for items with a
+position ``Altitude``, ``AltitudeMode`` (1 relative, 2 AMSL, 4 terrain frame)
+and ``AMSLAltAboveTerrain`` (null). The home item is not an item in a
+``.plan``: ArduPilot's seq 0 is ``plannedHomePosition``. Fence polygons come
+before circles in a ``.plan``, so our fence lists keep that order.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from mbpf_uav.errors import FormatError
+from mbpf_uav.formats import (
+    LoadedMission,
+    atomic_write_text,
+    check_command,
+    check_params,
+    check_position,
+    file_frame,
+    has_position,
+    read_text,
+    record_frame,
+)
+from mbpf_uav.geo import GeoOrigin, deg_to_e7
+from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+
+_FIRMWARE = {"ardupilot": 3, "px4": 12}
+_AUTOPILOT = {3: "ardupilot", 12: "px4"}
+_VEHICLE_QUADROTOR = 2
+_ALTITUDE_MODE = {3: 1, 0: 2, 10: 4}  # file frame -> QGC AltitudeMode (relative, AMSL, terrain frame)
+_MISSION_COMMANDS = frozenset(int(c) for c in Cmd) - {5001, 5002, 5003, 5004, 5100}
+
+
+def _param(v: float) -> float | None:
+    return None if math.isnan(v) else float(v)
+
+
+def _simple_item(it: MissionItemInt, jump_id: int) -> dict[str, Any]:
+    frame = file_frame(it.frame)
+    out: dict[str, Any] = {}
+    if has_position(it.command):
+        out["AMSLAltAboveTerrain"] = None
+        out["Altitude"] = float(it.z)
+        out["AltitudeMode"] = _ALTITUDE_MODE.get(frame, 1)
+    out.update({
+        "autoContinue": bool(it.autocontinue),
+        "command": int(it.command),
+        "doJumpId": jump_id,
+        "frame": frame,
+        "params": [_param(it.param1), _param(it.param2), _param(it.param3), _param(it.param4),
+                   it.x / 1e7, it.y / 1e7, float(it.z)],
+        "type": "SimpleItem",
+    })
+    return out
+
+
+def _fence_json(fence: Sequence[MissionItemInt]) -> dict[str, Any]:
+    polygons, circles = [], []
+    k = 0
+    while k < len(fence):
+        it = fence[k]
+        if it.command in (Cmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION, Cmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION):
+            n = int(it.param1)
+            group = fence[k : k + n]
+            if n < 3 or len(group) < n or any(g.command != it.command for g in group):
+                raise FormatError(f"fence item {k}: polygon of {n} vertices is incomplete")
+            polygons.append({"inclusion": it.command == Cmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                             "polygon": [[g.x / 1e7, g.y / 1e7] for g in group], "version": 1})
+            k += n
+        elif it.command in (Cmd.NAV_FENCE_CIRCLE_INCLUSION, Cmd.NAV_FENCE_CIRCLE_EXCLUSION):
+            circles.append({"circle": {"center": [it.x / 1e7, it.y / 1e7], "radius": float(it.param1)},
+                            "inclusion": it.command == Cmd.NAV_FENCE_CIRCLE_INCLUSION, "version": 1})
+            k += 1
+        else:
+            raise FormatError(f"fence item {k}: command {it.command} is not a fence command")
+    return {"circles": circles, "polygons": polygons, "version": 2}
+
+
+def plan_text(*, mission: Sequence[MissionItemInt], fence: Sequence[MissionItemInt] = (),
+              rally: Sequence[MissionItemInt] = (), autopilot: str | None, home: GeoOrigin | None = None,
+              cruise_speed_m_s: float | None = None) -> str:
+    """The ``.plan`` JSON for records shaped for ``autopilot`` (ArduPilot: home at seq 0)."""
+    body = list(mission)
+    planned_home = None
+    if autopilot == "ardupilot" and body:
+        h = body.pop(0)
+        planned_home = [h.x / 1e7, h.y / 1e7, float(h.z)]
+    elif home is not None:
+        planned_home = [home.lat_deg, home.lon_deg, float(home.alt_amsl_m)]
+    if planned_home is None:  # QGC needs one; the first position of the mission is the best guess
+        first = next((it for it in body if has_position(it.command) and (it.x or it.y)), None)
+        planned_home = [first.x / 1e7, first.y / 1e7, 0.0] if first else [0.0, 0.0, 0.0]
+    speed = cruise_speed_m_s
+    if speed is None:
+        speed = next((it.param2 for it in body if it.command == Cmd.DO_CHANGE_SPEED), 5.0)
+    doc = {
+        "fileType": "Plan",
+        "geoFence": _fence_json(fence),
+        "groundStation": "mbpf-uav",
+        "mission": {
+            "cruiseSpeed": float(speed),
+            "firmwareType": _FIRMWARE.get(autopilot or "", 0),
+            "globalPlanAltitudeMode": 1,
+            "hoverSpeed": float(speed),
+            "items": [_simple_item(it, i + 1) for i, it in enumerate(body)],
+            "plannedHomePosition": planned_home,
+            "vehicleType": _VEHICLE_QUADROTOR,
+            "version": 2,
+        },
+        "rallyPoints": {"points": [[r.x / 1e7, r.y / 1e7, float(r.z)] for r in rally], "version": 2},
+        "version": 1,
+    }
+    return json.dumps(doc, indent=4, allow_nan=False) + "\n"
+
+
+def write_plan(plan, path, *, force: bool = False):
+    """Write a MissionPlan as ``.plan`` (atomically)."""
+    text = plan_text(mission=plan.mission, fence=plan.fence, rally=plan.rally, autopilot=plan.autopilot,
+                     home=plan.origin, cruise_speed_m_s=plan.options.cruise_speed_m_s)
+    return atomic_write_text(path, text, force=force)
+
+
+def write_plan_items(path, *, mission, fence=(), rally=(), autopilot=None, home=None, force: bool = False):
+    """Write records (e.g. read back from a vehicle) as ``.plan``."""
+    ap = autopilot if autopilot in _FIRMWARE else None
+    return atomic_write_text(path, plan_text(mission=mission, fence=fence, rally=rally, autopilot=ap, home=home),
+                             force=force)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+class _R:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str, msg: str) -> FormatError:
+        return FormatError(f"{self.source}: {where}: {msg}")
+
+    def get(self, obj: Any, key: str, where: str, kind, *, required: bool = True, default: Any = None):
+        if not isinstance(obj, dict):
+            raise self.fail(where, f"must be an object (got {type(obj).__name__})")
+        if key not in obj:
+            if required:
+                raise self.fail(f"{where}.{key}" if where else key, "is required")
+            return default
+        v = obj[key]
+        ok = isinstance(v, kind) and not (kind in (int, float, (int, float)) and isinstance(v, bool))
+        if not ok:
+            raise self.fail(f"{where}.{key}" if where else key, f"has the wrong type ({type(v).__name__})")
+        return v
+
+    def number(self, v: Any, where: str, *, null_ok: bool = False) -> float:
+        if v is None and null_ok:
+            return math.nan
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self.fail(where, f"must be a number (got {json.dumps(v)})")
+        return float(v)
+
+    def latlon(self, v: Any, where: str, n: int) -> list[float]:
+        if not isinstance(v, list) or len(v) != n:
+            raise self.fail(where, f"must be a list of {n} numbers (got {json.dumps(v)})")
+        vals = [self.number(x, f"{where}[{i}]") for i, x in enumerate(v)]
+        check_position(vals[0], vals[1], vals[2] if n > 2 else 0.0, f"{self.source}: {where}")
+        return vals
+
+
+def read_plan(path) -> LoadedMission:
+    """Read a QGroundControl ``.plan``; FormatError names the file and the item."""
+    source, text = read_text(path)
+    r = _R(source)
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise FormatError(f"{source}: line {exc.lineno}: invalid JSON ({exc.msg})") from None
+    if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
+        got = doc.get("fileType") if isinstance(doc, dict) else type(doc).__name__
+        raise FormatError(f"{source}: fileType: expected \"Plan\" (got {json.dumps(got)})")
+    if r.get(doc, "version", "", int) != 1:
+        raise r.fail("version", f"expected 1 (got {doc['version']})")
+    m = r.get(doc, "mission", "", dict)
+    if r.get(m, "version", "mission", int) != 2:
+        raise r.fail("mission.version", f"expected 2 (got {m['version']})")
+    firmware = r.get(m, "firmwareType", "mission", int, required=False, default=0)
+    autopilot = _AUTOPILOT.get(firmware)
+    hp = r.latlon(r.get(m, "plannedHomePosition", "mission", list), "mission.plannedHomePosition", 3)
+    home = GeoOrigin(lat_deg=hp[0], lon_deg=hp[1], alt_amsl_m=hp[2])
+    raw_items = r.get(m, "items", "mission", list)
+
+    body: list[MissionItemInt] = []
+    for i, raw in enumerate(raw_items):
+        where = f"mission.items[{i}]"
+        kind = r.get(raw, "type", where, str)
+        if kind != "SimpleItem":
+            raise r.fail(f"{where}.type", f"{kind!r} is not supported (only SimpleItem; a ComplexItem such as a "
+                                          "survey must be converted to waypoints in QGroundControl first)")
+        full = f"{source}: {where}"
+        command = check_command(r.get(raw, "command", where, int), full, allowed=_MISSION_COMMANDS)
+        frame = record_frame(r.get(raw, "frame", where, int), full)
+        params_raw = r.get(raw, "params", where, list)
+        if len(params_raw) != 7:
+            raise r.fail(f"{where}.params", f"expected 7 params, got {len(params_raw)}")
+        params = [r.number(p, f"{where}.params[{k}]", null_ok=k < 4) for k, p in enumerate(params_raw)]
+        check_params(command, params[:4], full)
+        check_position(params[4], params[5], params[6], full)
+        auto = r.get(raw, "autoContinue", where, bool, required=False, default=True)
+        body.append(MissionItemInt(seq=len(body), frame=frame, command=command, current=int(not body),
+                                   autocontinue=int(auto), param1=params[0], param2=params[1], param3=params[2],
+                                   param4=params[3], x=deg_to_e7(params[4]), y=deg_to_e7(params[5]),
+                                   z=params[6]))
+    if autopilot == "ardupilot":
+        from mbpf_uav.mission import home_item
+
+        mission = tuple([home_item(home)] + [MissionItemInt(**{**_fields(it), "seq": it.seq + 1}) for it in body])
+    else:
+        mission = tuple(body)
+
+    fence = _read_fence(r, doc.get("geoFence"))
+    rally = _read_rally(r, doc.get("rallyPoints"))
+    return LoadedMission(mission=mission, fence=fence, rally=rally, autopilot=autopilot, home=home, source=source)
+
+
+def _fields(it: MissionItemInt) -> dict[str, Any]:
+    return {k: getattr(it, k) for k in it.__dataclass_fields__}
+
+
+def _fence_item(seq: int, command: int, lat: float, lon: float, param1: float) -> MissionItemInt:
+    return MissionItemInt(seq=seq, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=command, current=int(seq == 0),
+                          autocontinue=1, param1=param1, x=deg_to_e7(lat), y=deg_to_e7(lon), z=0.0,
+                          mission_type=MissionType.FENCE)
+
+
+def _read_fence(r: _R, gf: Any) -> tuple[MissionItemInt, ...]:
+    if gf is None:
+        return ()
+    if not isinstance(gf, dict):
+        raise r.fail("geoFence", "must be an object")
+    if r.get(gf, "version", "geoFence", int) != 2:
+        raise r.fail("geoFence.version", f"expected 2 (got {gf['version']}; re-save the plan in QGroundControl 4)")
+    items: list[MissionItemInt] = []
+    for i, poly in enumerate(r.get(gf, "polygons", "geoFence", list, required=False, default=[])):
+        where = f"geoFence.polygons[{i}]"
+        inclusion = r.get(poly, "inclusion", where, bool, required=False, default=True)
+        verts = r.get(poly, "polygon", where, list)
+        if len(verts) < 3:
+            raise r.fail(f"{where}.polygon", f"needs at least 3 vertices (got {len(verts)})")
+        cmd = Cmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION if inclusion else Cmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+        for k, v in enumerate(verts):
+            lat, lon = r.latlon(v, f"{where}.polygon[{k}]", 2)
+            items.append(_fence_item(len(items), int(cmd), lat, lon, float(len(verts))))
+    for i, circ in enumerate(r.get(gf, "circles", "geoFence", list, required=False, default=[])):
+        where = f"geoFence.circles[{i}]"
+        inclusion = r.get(circ, "inclusion", where, bool, required=False, default=True)
+        c = r.get(circ, "circle", where, dict)
+        lat, lon = r.latlon(r.get(c, "center", f"{where}.circle", list), f"{where}.circle.center", 2)
+        radius = r.number(r.get(c, "radius", f"{where}.circle", (int, float)), f"{where}.circle.radius")
+        if not math.isfinite(radius) or radius <= 0:
+            raise r.fail(f"{where}.circle.radius", f"must be > 0 (got {radius})")
+        cmd = Cmd.NAV_FENCE_CIRCLE_INCLUSION if inclusion else Cmd.NAV_FENCE_CIRCLE_EXCLUSION
+        items.append(_fence_item(len(items), int(cmd), lat, lon, radius))
+    return tuple(items)
+
+
+def _read_rally(r: _R, rp: Any) -> tuple[MissionItemInt, ...]:
+    if rp is None:
+        return ()
+    if not isinstance(rp, dict):
+        raise r.fail("rallyPoints", "must be an object")
+    if r.get(rp, "version", "rallyPoints", int) != 2:
+        raise r.fail("rallyPoints.version", f"expected 2 (got {rp['version']})")
+    items = []
+    for i, p in enumerate(r.get(rp, "points", "rallyPoints", list, required=False, default=[])):
+        lat, lon, alt = r.latlon(p, f"rallyPoints.points[{i}]", 3)
+        items.append(MissionItemInt(seq=i, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_RALLY_POINT,
+                                    current=int(i == 0), autocontinue=1, x=deg_to_e7(lat), y=deg_to_e7(lon), z=alt,
+                                    mission_type=MissionType.RALLY))
+    return tuple(items)
+
