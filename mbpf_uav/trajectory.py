@@ -282,6 +282,10 @@ class Trajectory:
             t = np.append(t, self.duration_s)
         return self._sampled(t)
 
+    def samples_at(self, t_s: np.ndarray) -> SampledTrajectory:
+        """Setpoints at arbitrary times ``t_s`` (M,) (clamped to rest outside the flight)."""
+        return self._sampled(np.atleast_1d(np.asarray(t_s, dtype=float)))
+
     def _sampled(self, t: np.ndarray) -> SampledTrajectory:
         p, v, a, g = self.states_enu(t)
         if isinstance(self.yaw, str):
