@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 from sitl_fixtures import item_rules as R
 from sitl_fixtures.config import FlavourProfile
+from sitl_fixtures.wire import is_mavlink1
 
 Sender = Callable[..., None]  # send(msg, to=(sysid, compid) | None, extension=b"")
 
@@ -105,6 +106,10 @@ class MissionServer:
         """Serve one received message; False when it is not a mission-protocol message."""
         kind = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if is_mavlink1(msg) and getattr(msg, "mission_type", 0):
+            # A MAVLink 1 frame has no room for the mission_type extension (the C
+            # library's v1 length stops before it): fence and rally need MAVLink 2.
+            msg.mission_type = 0
         if kind == "MISSION_COUNT":
             self._on_count(msg, src, now)
         elif kind in ("MISSION_ITEM", "MISSION_ITEM_INT"):

@@ -1,0 +1,283 @@
+"""Mission protocol of the simulated vehicle, driven with plain pymavlink over UDP."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+from sitl_fixtures import SimVehicle, geo
+from sitl_fixtures.gcs import Gcs, waypoint
+from sitl_fixtures.wire import MISSION_ACK_OPAQUE_OFFSET, MISSION_COUNT_OPAQUE_OFFSET, read_u32_extension
+
+HOME = (-35.363261, 149.165230, 584.0)
+ACCEPTED, ERROR, UNSUPPORTED_FRAME, NO_SPACE = 0, 1, 2, 4
+INVALID_PARAM1, INVALID_SEQUENCE, DENIED, CANCELLED = 6, 13, 14, 15
+
+
+def wp(seq: int, n: float, e: float, alt: float, **kw) -> dict:
+    lat, lon, _ = geo.ned_to_global(HOME, n, e, 0.0)
+    return waypoint(seq, lat, lon, alt, **kw)
+
+
+def plan(n_items: int = 4) -> list[dict]:
+    items = [wp(0, 0, 0, 0), wp(1, 0, 0, 10, command=22)]
+    items += [wp(i, 20.0 * i, 5.0 * i, 10 + i) for i in range(2, n_items)]
+    return items
+
+
+@pytest.fixture(params=["ardupilot", "px4"])
+def flavour(request) -> str:
+    return request.param
+
+
+def _mine(g: Gcs):
+    return lambda m: m.target_system == g.conn.source_system
+
+
+def test_round_trip_matches_each_autopilot(flavour: str) -> None:
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as g:
+        hb = g.hello()
+        assert hb.autopilot == (3 if flavour == "ardupilot" else 12) and hb.type == 2
+        sent = plan(5)
+        ack = g.upload(sent)
+        assert ack is not None and ack.type == ACCEPTED
+        back = g.download()
+        assert back is not None and len(back) == len(sent) == len(sim.stored_items())
+        for s, b in zip(sent[1:], back[1:], strict=True):
+            assert (b["command"], b["x"], b["y"]) == (s["command"], s["x"], s["y"])
+            assert b["z"] == pytest.approx(s["z"], abs=0.01)
+        if flavour == "ardupilot":
+            # seq 0 is home whatever was sent there; frames come back without _INT
+            assert back[0]["frame"] == 0 and back[0]["current"] == 0
+            assert (back[0]["x"], back[0]["y"]) == (round(HOME[0] * 1e7), round(HOME[1] * 1e7))
+            assert back[0]["z"] == pytest.approx(HOME[2])
+            assert {b["frame"] for b in back[1:]} == {3}
+        else:
+            assert {b["frame"] for b in back} == {6}
+            assert back[0]["x"] == sent[0]["x"]
+        assert sim.stored_items() == [
+            {k: v for k, v in b.items() if k not in ("target_system", "target_component")} | {}
+            for b in back] or flavour == "px4"
+
+
+def test_request_message_and_opaque_id(flavour: str) -> None:
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as g:
+        g.hello()
+        g.mav.mission_count_send(1, 1, 2, 0)
+        req = g.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT"], 2.0, cond=_mine(g))
+        assert req is not None and req.seq == 0
+        assert req.get_type() == ("MISSION_REQUEST" if flavour == "ardupilot" else "MISSION_REQUEST_INT")
+        items = plan(2)
+        g.send_item(items[0])
+        assert g.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT"], 2.0, cond=_mine(g)).seq == 1
+        g.send_item(items[1])
+        ack = g.recv("MISSION_ACK", 2.0, cond=_mine(g))
+        assert ack.type == ACCEPTED
+        ack_id = read_u32_extension(ack, MISSION_ACK_OPAQUE_OFFSET)
+        g.mav.mission_request_list_send(1, 1, 0)
+        count = g.recv("MISSION_COUNT", 2.0, cond=_mine(g))
+        count_id = read_u32_extension(count, MISSION_COUNT_OPAQUE_OFFSET)
+        if flavour == "px4":
+            assert ack_id != 0 and ack_id == count_id == sim.opaque_id(0)
+        else:
+            assert ack_id == count_id == 0
+
+
+def test_ardupilot_truncates_on_count_and_keeps_a_mix() -> None:
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as g:
+        g.hello()
+        old = plan(6)
+        assert g.upload(old).type == ACCEPTED
+        new = [wp(0, 0, 0, 0), wp(1, 0, 0, 30, command=22), wp(2, -40, -40, 33), wp(3, -50, 0, 34)]
+        g.mav.mission_count_send(1, 1, len(new), 0)
+        # truncated to 4 at once, before any item arrives
+        assert sim.wait_until(lambda s: len(s.stored_items()) == 4, 2.0)
+        for _ in range(2):  # answer seq 0 and 1, then walk away
+            req = g.recv("MISSION_REQUEST", 2.0, cond=_mine(g))
+            g.send_item(new[req.seq])
+        assert sim.wait_until(lambda s: s.stored_items()[1]["z"] == 30, 2.0)
+        held = sim.stored_items()
+        assert [it["x"] for it in held[2:]] == [old[2]["x"], old[3]["x"]]  # old tail survives
+        assert held[1]["x"] == new[1]["x"]
+
+
+def test_px4_upload_is_atomic() -> None:
+    with SimVehicle("px4") as sim, Gcs(sim.port) as g:
+        g.hello()
+        old = plan(5)
+        assert g.upload(old).type == ACCEPTED
+        before = sim.stored_items()
+        bad = plan(4)
+        bad[2] = dict(bad[2], frame=1)  # local frame: rejected mid-transfer
+        ack = g.upload(bad)
+        assert ack.type == UNSUPPORTED_FRAME
+        assert sim.stored_items() == before
+
+
+@pytest.mark.parametrize("frame", [1, 7, 8])
+def test_local_frames_rejected(flavour: str, frame: int) -> None:
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as g:
+        g.hello()
+        items = plan(3)
+        items[2] = dict(items[2], frame=frame)
+        assert g.upload(items).type == UNSUPPORTED_FRAME
+
+
+def test_nan_params(flavour: str) -> None:
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as g:
+        g.hello()
+        yaw_nan = plan(3)
+        yaw_nan[2] = dict(yaw_nan[2], param4=math.nan)
+        assert g.upload(yaw_nan).type == ACCEPTED  # yaw of a waypoint may be NaN everywhere
+        hold_nan = plan(3)
+        hold_nan[2] = dict(hold_nan[2], param1=math.nan)
+        expected = INVALID_PARAM1 if flavour == "ardupilot" else ACCEPTED
+        assert g.upload(hold_nan).type == expected
+
+
+def test_item_limit_no_space(flavour: str) -> None:
+    with SimVehicle(flavour, max_items=10) as sim, Gcs(sim.port) as g:
+        g.hello()
+        assert g.upload(plan(11)).type == NO_SPACE
+        assert g.upload(plan(10)).type == ACCEPTED
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as g:
+        g.hello()
+        limit = 700 if flavour == "ardupilot" else 500
+        g.mav.mission_count_send(1, 1, limit + 1, 0)
+        assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == NO_SPACE
+
+
+def _request_times(g: Gcs, duration_s: float) -> list[float]:
+    times = []
+    deadline = time.monotonic() + duration_s
+    while time.monotonic() < deadline:
+        m = g.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"],
+                   deadline - time.monotonic(), cond=_mine(g))
+        if m is None:
+            break
+        if m.get_type() == "MISSION_ACK":
+            times.append(-time.monotonic())
+            break
+        times.append(time.monotonic())
+    return times
+
+
+@pytest.mark.parametrize(("flavour_", "retry_s"), [("ardupilot", 1.0), ("px4", 0.25)])
+def test_rerequest_pace_is_wall_time_even_when_flight_is_fast(flavour_: str, retry_s: float) -> None:
+    with SimVehicle(flavour_, speedup=20) as sim, Gcs(sim.port) as g:
+        g.hello()
+        g.mav.mission_count_send(1, 1, 3, 0)
+        t = _request_times(g, 2.4 * retry_s + 0.3)
+        assert len(t) >= 3
+        gaps = [b - a for a, b in zip(t, t[1:])]
+        assert all(abs(gap - retry_s) < 0.15 for gap in gaps[:2]), gaps
+
+
+def test_ardupilot_cancels_after_8_protocol_seconds() -> None:
+    # protocol_speedup=8: the 8 s cancel takes 1 wall second here.
+    with SimVehicle("ardupilot", protocol_speedup=8) as sim, Gcs(sim.port) as g:
+        g.hello()
+        start = time.monotonic()
+        g.mav.mission_count_send(1, 1, 3, 0)
+        ack = g.recv("MISSION_ACK", 3.0, cond=_mine(g))
+        assert ack is not None and ack.type == CANCELLED
+        assert 0.8 < time.monotonic() - start < 1.6
+        assert "Mission upload timeout" in sim.statustexts
+
+
+def test_px4_gives_up_after_5_protocol_seconds() -> None:
+    with SimVehicle("px4", protocol_speedup=5) as sim, Gcs(sim.port) as g:
+        g.hello()
+        g.mav.mission_count_send(1, 1, 3, 0)
+        assert sim.wait_until(lambda s: "Operation timeout" in s.statustexts, 3.0)
+        assert not sim.server.uploading
+        assert g.recv("MISSION_ACK", 0.3, cond=_mine(g)) is None  # PX4 just stops
+
+
+def test_second_gcs_mid_upload(flavour: str) -> None:
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as a, Gcs(sim.port, system_id=254) as b:
+        a.hello()
+        b.hello()
+        items = plan(4)
+        a.mav.mission_count_send(1, 1, 4, 0)
+        req = a.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT"], 2.0, cond=_mine(a))
+        a.send_item(items[req.seq])
+        b.mav.mission_count_send(1, 1, 2, 0)
+        nack = b.recv("MISSION_ACK", 2.0, cond=_mine(b))
+        assert nack.type == (DENIED if flavour == "ardupilot" else ERROR)
+        # A's transfer goes on and completes
+        deadline = time.monotonic() + 5
+        ack = None
+        while ack is None and time.monotonic() < deadline:
+            m = a.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"], 2.0, cond=_mine(a))
+            if m.get_type() == "MISSION_ACK":
+                ack = m
+            else:
+                a.send_item(items[m.seq])
+        assert ack.type == ACCEPTED and len(sim.stored_items()) == 4
+
+
+def test_ardupilot_out_of_sequence_item_recovers() -> None:
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as g:
+        g.hello()
+        items = plan(3)
+        g.mav.mission_count_send(1, 1, 3, 0)
+        g.recv("MISSION_REQUEST", 2.0, cond=_mine(g))
+        g.send_item(items[2])  # wrong seq
+        assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == INVALID_SEQUENCE
+        ack = g.upload(items)  # same GCS restarts; or it could have just answered seq 0
+        assert ack.type == ACCEPTED and len(sim.stored_items()) == 3
+
+
+FENCE = [waypoint(i, HOME[0] + dlat, HOME[1] + dlon, 0.0, command=5001, frame=5, param1=4,
+                  mission_type=1)
+         for i, (dlat, dlon) in enumerate([(0.001, 0.001), (0.001, -0.001), (-0.001, -0.001),
+                                           (-0.001, 0.001)])]
+RALLY = [waypoint(0, HOME[0] + 0.0005, HOME[1], 20.0, command=5100, frame=6, mission_type=2)]
+
+
+def test_fence_and_rally_over_mavlink2(flavour: str) -> None:
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as g:
+        g.hello()
+        assert g.upload(FENCE, mission_type=1).type == ACCEPTED
+        assert g.upload(RALLY, mission_type=2).type == ACCEPTED
+        fence = g.download(mission_type=1)
+        assert [f["x"] for f in fence] == [f["x"] for f in FENCE]
+        assert {f["mission_type"] for f in fence} == {1}
+        assert len(g.download(mission_type=2)) == 1
+        assert len(sim.stored_items(0)) == (1 if flavour == "ardupilot" else 0)
+
+
+def test_fence_over_mavlink1_lands_in_the_mission() -> None:
+    # MAVLink 1 cannot carry mission_type (an extension): a fence upload becomes a mission one.
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as g:
+        g.hello()
+        g.mav.send(g.mav.mission_count_encode(1, 1, 4, 1), force_mavlink1=True)
+        req = g.recv("MISSION_REQUEST", 2.0, cond=_mine(g))
+        assert req.mission_type == 0
+        assert sim.stored_items(1) == []
+
+
+def test_clear(flavour: str) -> None:
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as g:
+        g.hello()
+        assert g.upload(plan(4)).type == ACCEPTED
+        g.mav.mission_clear_all_send(1, 1, 0)
+        assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == ACCEPTED
+        assert len(sim.stored_items()) == (1 if flavour == "ardupilot" else 0)
+        assert g.upload(plan(4)).type == ACCEPTED
+        assert g.upload([]).type == ACCEPTED  # count 0 clears too
+        assert len(g.download()) == (1 if flavour == "ardupilot" else 0)
+
+
+def test_ardupilot_refuses_clear_while_mission_runs() -> None:
+    with SimVehicle("ardupilot", speedup=5) as sim, Gcs(sim.port) as g:
+        g.hello()
+        assert g.upload(plan(5)).type == ACCEPTED
+        assert g.command(176, 1, 4) == 0 and g.command(400, 1) == 0
+        assert g.command(300) == 0
+        g.mav.mission_clear_all_send(1, 1, 0)
+        assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == ERROR
+        assert len(sim.stored_items()) == 5
