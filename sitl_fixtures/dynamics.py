@@ -7,7 +7,7 @@ and its velocity to the speed limits. Segment following keeps the vehicle
 on the straight line between waypoints (along-track speed limited by the
 stopping distance, cross-track error pulled in), so a flown track departs
 from the planned polyline by at most about the acceptance radius at the
-corners, as ArduPilot's and PX4's waypoint navigators do.
+corners (plus the braking distance from the speed left there), as ArduPilot's and PX4's waypoint navigators do.
 
 Frames: NED metres from home, down positive; the ground is ``down_m = 0``.
 """
@@ -96,6 +96,30 @@ def goto_velocity(
     return limit_velocity(v, limits, speed_m_s)
 
 
+def _allocate(acc: Vec, desired: Vec, a_max: float) -> Vec:
+    """Clip ``acc`` to ``a_max``, serving its part across ``desired`` first.
+
+    Killing sideways velocity (turning onto the new leg) gets the budget before
+    speeding up along it, as a multicopter position controller does; this is
+    what keeps corner overshoot near the braking distance.
+    """
+    a = norm(acc)
+    if a <= a_max:
+        return acc
+    dn = norm(desired)
+    if dn < 1e-6:
+        return _scale(acc, a_max / a)
+    u = _scale(desired, 1.0 / dn)
+    par = _dot(acc, u)
+    perp = _sub(acc, _scale(u, par))
+    pn = norm(perp)
+    if pn >= a_max:
+        return _scale(perp, a_max / pn)
+    budget = math.sqrt(a_max * a_max - pn * pn)
+    par = max(-budget, min(budget, par))
+    return _add(perp, _scale(u, par))
+
+
 class PointMass:
     """Position and velocity of the vehicle, integrated with explicit Euler steps."""
 
@@ -112,9 +136,7 @@ class PointMass:
         """Advance ``dt_s`` seconds while accelerating towards ``desired_vel``."""
         desired = limit_velocity(desired_vel, self.limits)
         acc = _scale(_sub(desired, self.vel), 1.0 / self.limits.velocity_tau_s)
-        a = norm(acc)
-        if a > self.limits.max_accel_m_s2:
-            acc = _scale(acc, self.limits.max_accel_m_s2 / a)
+        acc = _allocate(acc, desired, self.limits.max_accel_m_s2)
         self.vel = limit_velocity(_add(self.vel, _scale(acc, dt_s)), self.limits)
         self.pos = _add(self.pos, _scale(self.vel, dt_s))
         if self.pos[2] > 0.0:  # the ground
