@@ -1,0 +1,250 @@
+"""Signing, the fault proxy, third-party clients and clean shutdown."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sitl_fixtures import FaultProxy, SimVehicle, geo
+from sitl_fixtures.gcs import Gcs, waypoint
+
+HOME = (-35.363261, 149.165230, 584.0)
+KEY = bytes(range(32))
+PY = sys.executable
+MAVPROXY = str(Path(PY).with_name("mavproxy.py"))
+
+
+def wp(seq: int, n: float, e: float, alt: float, **kw) -> dict:
+    lat, lon, _ = geo.ned_to_global(HOME, n, e, 0.0)
+    return waypoint(seq, lat, lon, alt, **kw)
+
+
+PLAN = [wp(0, 0, 0, 0), wp(1, 0, 0, 10, command=22)] + [wp(i, 15.0 * i, 3.0 * i, 12) for i in range(2, 8)]
+
+
+# ---- signing -----------------------------------------------------------------
+def test_signing_accepts_signed_and_counts_the_rest() -> None:
+    with SimVehicle("ardupilot", signing_key=KEY) as sim:
+        with Gcs(sim.port, signing_key=KEY) as good:
+            good.hello()
+            assert good.command(176, 1, 4) == 0 and sim.mode_name == "GUIDED"
+        with Gcs(sim.port, system_id=250) as plain, Gcs(sim.port, system_id=251,
+                                                        signing_key=bytes(32)) as wrong:
+            plain.hello()  # telemetry still reaches it (signed; it does not check)
+            before = sim.rejected_unsigned
+            assert plain.command(176, 1, 5, timeout_s=0.5) is None
+            assert wrong.command(176, 1, 5, timeout_s=0.5) is None
+            assert plain.upload(PLAN[:3], timeout_s=0.5) is None
+            assert sim.mode_name == "GUIDED" and len(sim.stored_items()) == 1
+            assert sim.rejected_unsigned >= before + 3
+
+
+# ---- fault proxy ---------------------------------------------------------------
+def test_proxy_counts_are_seeded_and_reproducible() -> None:
+    def run(seed: int) -> dict:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+            sink.bind(("127.0.0.1", 0))
+            sink.settimeout(0.5)
+            with FaultProxy(sink.getsockname()[1], loss=0.3, duplicate=0.2, reorder=0.1,
+                            seed=seed, direction="up") as proxy, \
+                    socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as src:
+                for i in range(200):
+                    src.sendto(i.to_bytes(2, "big"), ("127.0.0.1", proxy.port))
+                got = []
+                try:
+                    while len(got) < 400:
+                        got.append(int.from_bytes(sink.recvfrom(10)[0], "big"))
+                except TimeoutError:
+                    pass
+                stats = proxy.stats
+            assert stats["forwarded"] == len(got)
+            assert stats["dropped"] + len(set(got)) == 200
+            return stats
+    a, b = run(7), run(7)
+    assert a == b and a["dropped"] > 30 and a["duplicated"] > 10 and a["reordered"] > 5
+
+
+def test_upload_through_a_lossy_link_completes(tmp_path: Path) -> None:
+    # PX4 re-requests every 250 ms: a client that answers whatever is asked gets through.
+    with SimVehicle("px4") as sim, FaultProxy(sim.port, loss=0.2, duplicate=0.1, reorder=0.1,
+                                              seed=3) as proxy, Gcs(proxy.port) as g:
+        g.hello()
+        items = [dict(it, seq=it["seq"] - 1) for it in PLAN[1:]]
+        ack = None
+        for _ in range(5):  # the final ACK itself may be lost: retry the whole upload
+            ack = g.upload(items, timeout_s=6.0)
+            if ack is not None:
+                break
+        assert ack is not None and ack.type == 0
+        assert [it["x"] for it in sim.stored_items()] == [it["x"] for it in items]
+        assert proxy.stats["dropped"] > 0
+
+
+def test_duplicates_make_ardupilot_answer_invalid_sequence() -> None:
+    with SimVehicle("ardupilot") as sim, FaultProxy(sim.port, duplicate=1.0, direction="up") as proxy, \
+            Gcs(proxy.port) as g:
+        g.hello()
+        g.mav.mission_count_send(1, 1, 3, 0)
+        acks = []
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline:
+            m = g.recv(["MISSION_REQUEST", "MISSION_ACK"], 2.0, cond=lambda m: m.target_system == 255)
+            if m is None:
+                break
+            if m.get_type() == "MISSION_ACK":
+                acks.append(m.type)
+                if m.type == 0:
+                    break
+            else:
+                g.send_item(PLAN[m.seq])
+        assert 13 in acks and acks[-1] == 0 and len(sim.stored_items()) == 3
+
+
+def test_cut_silences_both_ways_then_recovers() -> None:
+    with SimVehicle("ardupilot") as sim, FaultProxy(sim.port) as proxy, Gcs(proxy.port) as g:
+        g.hello()
+        proxy.cut(1.5)
+        t0 = time.monotonic()
+        assert g.command(176, 1, 5, timeout_s=0.5) is None and sim.mode_name != "LOITER"
+        while time.monotonic() - t0 < 1.5 and proxy.is_cut:
+            assert g.recv("HEARTBEAT", 0.1) is None or time.monotonic() - t0 > 1.4
+        assert g.recv("HEARTBEAT", 2.5) is not None
+        assert g.command(176, 1, 5) == 0
+        assert proxy.stats["cut"] > 0
+
+
+def test_delay_is_applied() -> None:
+    with SimVehicle("px4") as sim, FaultProxy(sim.port, delay_s=0.3, direction="up") as proxy, \
+            Gcs(proxy.port) as g:
+        g.hello(timeout_s=5)
+        t0 = time.monotonic()
+        assert g.command(176, 1, 4, 3) == 0
+        assert time.monotonic() - t0 >= 0.29
+
+
+# ---- independent clients ---------------------------------------------------------
+def _mavproxy(port: int, cmd: str, tmp_path: Path, until, timeout_s: float) -> str:
+    proc = subprocess.Popen(
+        [PY, MAVPROXY, f"--master=udpout:127.0.0.1:{port}", "--non-interactive",
+         "--default-modules=wp", "--target-system=1", "--target-component=1",
+         f"--state-basedir={tmp_path}", f"--cmd={cmd}"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and not until():
+            time.sleep(0.05)
+    finally:
+        proc.terminate()
+        try:
+            out = proc.communicate(timeout=5)[0]
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out = proc.communicate(timeout=5)[0]
+    return out
+
+
+@pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
+def test_mavproxy_wp_load_and_list(flavour: str, tmp_path: Path) -> None:
+    lines = ["QGC WPL 110"]
+    for it in PLAN:
+        lines.append("\t".join(str(v) for v in (
+            it["seq"], it["current"], it["frame"], it["command"], it["param1"], it["param2"],
+            it["param3"], it["param4"], f"{it['x'] / 1e7:.8f}", f"{it['y'] / 1e7:.8f}",
+            f"{it['z']:.3f}", 1)))
+    (tmp_path / "plan.txt").write_text("\n".join(lines) + "\n")
+    with SimVehicle(flavour) as sim:
+        out = _mavproxy(sim.port, f"wp load {tmp_path / 'plan.txt'}", tmp_path,
+                        lambda: len(sim.stored_items()) == len(PLAN), 20.0)
+        assert len(sim.stored_items()) == len(PLAN), out
+        # the .waypoints text carries degrees: allow one degE7 unit (1.1 cm) of rounding
+        for got, sent in zip(sim.stored_items()[1:], PLAN[1:], strict=True):
+            assert abs(got["x"] - sent["x"]) <= 1 and abs(got["y"] - sent["y"]) <= 1
+        way = tmp_path / "way.txt"
+        out = _mavproxy(sim.port, "wp list", tmp_path, way.exists, 20.0)
+        assert way.exists(), out
+        rows = [r.split("\t") for r in way.read_text().splitlines()[1:]]
+        assert len(rows) == len(PLAN)
+        if flavour == "ardupilot":
+            assert float(rows[0][8]) == pytest.approx(HOME[0]) and int(rows[2][2]) == 3
+        else:
+            assert int(rows[2][2]) == 6
+        # mavwp writes 6 decimals (0.11 m): compare within 10 degE7 units
+        assert all(abs(round(float(r[8]) * 1e7) - it["x"]) <= 10 for r, it in zip(rows[1:], PLAN[1:]))
+
+
+def test_mavsdk_mission_raw_against_px4_flavour() -> None:
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
+
+    with SimVehicle("px4") as sim:
+        sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            assert int(sdk.add_any_connection(f"udpout://127.0.0.1:{sim.port}")) == 0
+            system = sdk.first_autopilot(10.0)
+            assert system is not None
+            mission = MissionRaw(system)
+            items = [MissionItem(seq=i, frame=6, command=it["command"], current=1 if i == 0 else 0,
+                                 autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                                 x=it["x"], y=it["y"], z=float(it["z"]), mission_type=0)
+                     for i, it in enumerate(PLAN[1:])]
+            mission.upload_mission(items)
+            assert [it["x"] for it in sim.stored_items()] == [it.x for it in items]
+            back = mission.download_mission()
+            assert [(b.seq, b.x, b.y, b.command) for b in back] == [(i.seq, i.x, i.y, i.command) for i in items]
+        finally:
+            sdk.destroy()
+
+
+# ---- lifecycle -------------------------------------------------------------------
+def test_stop_is_prompt_and_frees_the_port() -> None:
+    sims = [SimVehicle(fl, speedup=20).start() for fl in ("ardupilot", "px4")]
+    ports = [s.port for s in sims]
+    t0 = time.monotonic()
+    for s in sims:
+        s.stop()
+    assert time.monotonic() - t0 < 1.0 and not any(s.running for s in sims)
+    for port in ports:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", port))  # free again
+    sims[0].stop()  # idempotent
+
+
+def test_cli_runs_until_interrupted() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.Popen([PY, "-m", "sitl_fixtures", "--autopilot", "px4", "--port", str(port),
+                             "--speedup", "5"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=env)
+    try:
+        with Gcs(port) as g:
+            assert g.hello(timeout_s=10).autopilot == 12
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=5) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)
+    out = proc.stdout.read()
+    proc.stdout.close()
+    assert f"udpout:127.0.0.1:{port}" in out
+
+
+def test_mbpf_uav_sim_subcommand_parses() -> None:
+    import argparse
+
+    from mbpf_uav.commands import sim as sim_cmd
+
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    sim_cmd.add_parser(sub)
+    args = parser.parse_args(["sim", "--autopilot", "px4", "--port", "14999", "--speedup", "3"])
+    assert (args.autopilot, args.port, args.speedup, args.run) == ("px4", 14999, 3.0, sim_cmd.run)
