@@ -27,6 +27,7 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MSG_LOCAL_POSITION_NED = 32
 MSG_HOME_POSITION = 242
+MSG_HEARTBEAT = 0
 
 ACK_NAMES = {
     0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
@@ -180,6 +181,7 @@ def set_mode(tel: Telemetry, name: str, *, timeout_s: float = 5.0) -> None:
     result = command_long(tel, MAV_CMD_DO_SET_MODE, params, what=f"switch to {name}")
     if result != 0:
         raise CommandError(f"switch to {name}: vehicle answered {ACK_NAMES.get(result, result)}{_said(tel)}")
+    request_heartbeat(tel)
     if not tel.pump_until(lambda: tel.custom_mode == want, timeout_s):
         raise CommandError(f"switch to {name}: accepted, but the heartbeat still shows {tel.mode_name}")
 
@@ -214,6 +216,8 @@ def arm(tel: Telemetry, *, timeout_s: float = 60.0, retry_s: float = 1.0) -> int
                                   what="arm")  # fmt: skip
         except CommandError:
             result = -1
+        if result == 0:
+            request_heartbeat(tel)
         if result == 0 and tel.pump_until(lambda: tel.armed, 3.0):
             return attempt
         last = ACK_NAMES.get(result, "no answer") + _said(tel)
@@ -238,12 +242,20 @@ def takeoff(tel: Telemetry, alt_m: float, *, timeout_s: float = 60.0, tolerance_
         raise CommandError(f"takeoff: not at {alt_m:g} m within {timeout_s:g} s")
 
 
+def request_heartbeat(tel: Telemetry) -> None:
+    """Ask for a HEARTBEAT now, so a mode or arming change shows before the next 1 Hz one (best effort)."""
+    link = tel.link
+    link.send("command_long", link.target_system, link.target_component, MAV_CMD_REQUEST_MESSAGE, 0,
+              float(MSG_HEARTBEAT), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # fmt: skip
+
+
 def request_streams(tel: Telemetry, *, position_hz: float = 20.0) -> None:
-    """Ask for LOCAL_POSITION_NED at ``position_hz`` and for HOME_POSITION once (best effort)."""
+    """Ask for LOCAL_POSITION_NED at ``position_hz``, HOME_POSITION and a HEARTBEAT (best effort)."""
     link = tel.link
     for command, params in (
         (MAV_CMD_SET_MESSAGE_INTERVAL, (MSG_LOCAL_POSITION_NED, 1e6 / position_hz)),
         (MAV_CMD_REQUEST_MESSAGE, (MSG_HOME_POSITION,)),
+        (MAV_CMD_REQUEST_MESSAGE, (MSG_HEARTBEAT,)),
     ):
         p = (tuple(float(x) for x in params) + (0.0,) * 7)[:7]
         link.send("command_long", link.target_system, link.target_component, command, 0, *p)

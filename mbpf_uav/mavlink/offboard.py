@@ -70,7 +70,8 @@ class OffboardOptions:
     feed_forward_accel: bool = False  # also send the acceleration (position mode)
     velocity_gain_1_s: float = 1.0  # velocity mode: position error -> correction
     heartbeat_timeout_s: float = 3.0  # no heartbeat for this long: the link is lost
-    max_tracking_error_m: float = 5.0  # distance from the setpoint that aborts the flight
+    max_tracking_error_m: float = 5.0  # distance from the planned curve that aborts the flight
+    lag_window_s: float = 5.0  # trajectory seconds behind the setpoint searched for the curve's nearest point
     on_abort: str = "hold"  # hold | rtl
     end: str = "loiter"  # land | rtl | loiter (the mission's vehicle.end)
     ready_timeout_s: float = 60.0  # position estimate
@@ -134,8 +135,9 @@ class OffboardReport:
     wall_time_s: float  # from the first setpoint to the end or the abort
     trajectory_time_s: float  # how far along the trajectory the stream got
     timing: StreamTiming
-    max_tracking_error_m: float  # |measured - setpoint| while following the path
+    max_tracking_error_m: float  # distance from the planned curve (cross-track) while following the path
     rms_tracking_error_m: float
+    max_setpoint_error_m: float  # |measured - current setpoint|: cross-track plus along-track lag
     position_ned_m: tuple[float, float, float] | None  # last reported, relative to home
     mode: str  # the vehicle's mode at the end
     action: str  # the end or abort action commanded, and whether the vehicle took it
@@ -153,7 +155,8 @@ class OffboardReport:
                                                     -self.position_ned_m[2]))  # fmt: skip
         return (
             f"{self.outcome.value}: {self.message}; vehicle at {where} in {self.mode}; {self.action}; "
-            f"tracking error max {self.max_tracking_error_m:.2f} m rms {self.rms_tracking_error_m:.2f} m; "
+            f"off-path max {self.max_tracking_error_m:.2f} m rms {self.rms_tracking_error_m:.2f} m "
+            f"(setpoint lag max {self.max_setpoint_error_m:.2f} m); "
             f"{self.timing.sent} setpoints at {self.timing.mean_rate_hz:.2f} Hz "
             f"(p99 jitter {self.timing.p99_jitter_ms:.2f} ms)"
         )
@@ -183,6 +186,8 @@ class _Timed(_Source):
 
     def __init__(self, traj: Trajectory, t0_s: float, time_scale: float, offset: np.ndarray) -> None:
         self.traj, self.t0, self.scale, self.offset = traj, t0_s, time_scale, np.asarray(offset, float)
+        self._curve: np.ndarray | None = None
+        self._curve_t = np.zeros(0)
 
     def traj_time(self, wall_s: float) -> float:
         return min(max((wall_s - self.t0) * self.scale, 0.0), self.traj.duration_s)
@@ -190,6 +195,22 @@ class _Timed(_Source):
     def at(self, wall_s: float):
         s = self.traj.samples_at(np.array([self.traj_time(wall_s)]))
         return s.pos_ned_m[0] + self.offset, s.vel_ned_m_s[0], s.acc_ned_m_s2[0], float(s.yaw_rad[0])
+
+    def errors(self, pos_local: np.ndarray, tau_s: float, window_s: float) -> tuple[float, float]:
+        """Distance to the curve near ``tau_s`` (from ``tau_s - window_s`` on) and to the setpoint."""
+        if self._curve is None:
+            step = 0.02
+            n = max(int(math.ceil(self.traj.duration_s / step)), 1)
+            self._curve_t = np.linspace(0.0, self.traj.duration_s, n + 1)
+            self._curve = self.traj.samples_at(self._curve_t).pos_ned_m + self.offset
+        lo, hi = np.searchsorted(self._curve_t, [tau_s - window_s, tau_s + 0.5])
+        seg = self._curve[max(lo - 1, 0): hi + 1]
+        cross = float(np.min(np.linalg.norm(seg - pos_local, axis=1)))
+        lag = float(np.linalg.norm(pos_local - self.at_traj(tau_s)))
+        return min(cross, lag), lag
+
+    def at_traj(self, tau_s: float) -> np.ndarray:
+        return self.traj.samples_at(np.array([tau_s])).pos_ned_m[0] + self.offset
 
     def done(self, wall_s: float) -> bool:
         return (wall_s - self.t0) * self.scale >= self.traj.duration_s
@@ -302,6 +323,7 @@ class _Flight:
     offset: np.ndarray
     cancel: threading.Event | None
     errors: list[float] = field(default_factory=list)
+    lags: list[float] = field(default_factory=list)
     path_source: _Timed | None = None
     progress_s: float = 0.0
     wanted_mode: str = ""
@@ -328,14 +350,15 @@ class _Flight:
             pos = tel.position
             if pos is not None and pos is not last_checked and isinstance(source, _Timed):
                 last_checked = pos
-                sp = source.at(pos.received_s)[0]
-                err = float(np.linalg.norm(self.local(pos) - sp))
+                tau = source.traj_time(pos.received_s)
+                err, lag = source.errors(self.local(pos), tau, opts.lag_window_s)
                 if track:
                     self.errors.append(err)
-                    self.progress_s = source.traj_time(pos.received_s)
+                    self.lags.append(lag)
+                    self.progress_s = tau
                 if err > opts.max_tracking_error_m:
                     raise _Abort(Outcome.TRACKING_ERROR,
-                                 f"{err:.2f} m from the setpoint (limit {opts.max_tracking_error_m:g} m)")
+                                 f"{err:.2f} m off the planned path (limit {opts.max_tracking_error_m:g} m)")
 
 
 def fly_offboard(
@@ -429,7 +452,7 @@ def fly_offboard(
                                              opts.climb_limits or trajectory.limits, yaw=first.yaw_rad)
                 src = _Timed(climb, time.monotonic(), opts.time_scale, home)
                 streamer.switch(src)
-                fl.watch(src, lambda: src.done(time.monotonic()),
+                fl.watch(src, lambda: src.done(time.monotonic()) and _near(tel, start_local, opts.settle_tolerance_m),
                          climb.duration_s / opts.time_scale + opts.takeoff_timeout_s, track=False)
                 say(f"climbed to {-first.down_m:.1f} m")
             path = _Timed(trajectory, time.monotonic(), opts.time_scale, home)
@@ -438,6 +461,11 @@ def fly_offboard(
         streamer.stop()
         _hold_after(tel, opts, "hold")
         raise
+    except _Abort as stop:
+        streamer.stop()
+        _hold_after(tel, opts, opts.on_abort)
+        raise OffboardError(f"before the path: {stop.message}; commanded {END_MODES[opts.on_abort]}"
+                            f" (vehicle in {tel.mode_name})") from None
     except BaseException:
         streamer.stop()
         if tel.armed and tel.position is not None and (home[2] - tel.position.down_m) > 0.5:
@@ -470,11 +498,13 @@ def fly_offboard(
     tel.recording = False
     timing = streamer.timing()
     err = np.array(fl.errors) if fl.errors else np.zeros(1)
+    lag = np.array(fl.lags) if fl.lags else np.zeros(1)
     p = tel.position
     return OffboardReport(
         outcome=outcome, message=message, autopilot=autopilot, flight_time_s=trajectory.duration_s,
         wall_time_s=wall, trajectory_time_s=fl.progress_s, timing=timing,
         max_tracking_error_m=float(err.max()), rms_tracking_error_m=float(np.sqrt(np.mean(err**2))),
+        max_setpoint_error_m=float(lag.max()),
         position_ned_m=None if p is None else tuple(float(x) for x in (fl.local(p) - home)),
         mode=tel.mode_name, action=action, arm_attempts=arm_attempts,
         home_offset_ned_m=tuple(float(x) for x in home),
