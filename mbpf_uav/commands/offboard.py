@@ -1,0 +1,154 @@
+"""``mbpf-uav offboard MISSION --connect URL``: fly the planned path in PX4 OFFBOARD / ArduPilot GUIDED.
+
+Plans the mission, time-parameterises the final path under the mission's
+``vehicle:`` limits (``--speed`` overrides the cruise speed), and streams the
+setpoints; ``--dry-run FILE.csv`` writes the timed setpoints instead of
+flying. Exit codes: 0 flown, 1 bad input, 2 unsafe path, 3 link, command or
+flight aborted (lost link, tracking error, mode change), 130 Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+
+from mbpf_uav.errors import FormatError
+
+EXIT_CODES_HELP = """exit codes:
+  0    the whole path was flown and the end action commanded (or --dry-run written)
+  1    bad input: mission file, arguments
+  2    the planned path failed the safety gate (nothing was flown)
+  3    link or command failed, or the flight was aborted (lost heartbeat, tracking error,
+       the vehicle left the mode): the vehicle was told to hold (or RTL) and where it is is printed
+  130  Ctrl-C: the vehicle was told to hold"""
+
+CSV_COLUMNS = ("t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s",
+               "an_m_s2", "ae_m_s2", "ad_m_s2", "yaw_rad")  # fmt: skip
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "offboard",
+        help="fly the planned path in PX4 OFFBOARD or ArduPilot GUIDED",
+        description=__doc__,
+        epilog=EXIT_CODES_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
+    p.add_argument("--connect", metavar="URL", help="e.g. udpout:127.0.0.1:14550 (required unless --dry-run)")
+    p.add_argument("--speed", type=float, default=None, metavar="M_S", help="cruise speed (default: vehicle.cruise_speed_m_s)")
+    p.add_argument("--rate", type=float, default=20.0, metavar="HZ", help="setpoint rate (default 20)")
+    p.add_argument("--yaw", default="path", metavar="path|DEG", help="'path' (default) or a fixed heading in degrees")
+    p.add_argument("--dry-run", metavar="CSV", default=None, help="write the timed setpoints (NED) to CSV, do not fly")
+    p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink",
+                   help="pymavlink (default) or MAVSDK's offboard plugin (PX4 only)")
+    p.add_argument("--setpoint", choices=("position", "velocity"), default="position",
+                   help="position+velocity targets (default) or velocity targets with our own position loop")
+    p.add_argument("--link-timeout", type=float, default=3.0, metavar="S", help="lost heartbeat after S seconds (default 3)")
+    p.add_argument("--max-error", type=float, default=None, metavar="M",
+                   help="abort when this far off the planned path (default: half the mission clearance)")
+    p.add_argument("--on-abort", choices=("hold", "rtl"), default="hold", help="what to command on an abort")
+    p.add_argument("--end", choices=("land", "rtl", "loiter"), default=None, help="end action (default: vehicle.end)")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="X",
+                   help="trajectory seconds per wall second: 1 for a real vehicle, the speedup of a simulator")
+    p.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(run=run)
+
+
+def _yaw(text: str):
+    if text == "path":
+        return "path"
+    try:
+        deg = float(text)
+    except ValueError:
+        raise FormatError(f"--yaw: 'path' or degrees (got {text!r})") from None
+    if not math.isfinite(deg):
+        raise FormatError(f"--yaw: must be finite (got {text!r})")
+    return math.radians(deg)
+
+
+def write_setpoints_csv(path: str, trajectory, rate_hz: float) -> int:
+    """Write the trajectory sampled at ``rate_hz`` (NED, relative to home); returns the row count."""
+    s = trajectory.sample_arrays(rate_hz)
+    try:
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(CSV_COLUMNS)
+            for i in range(len(s.t_s)):
+                p, v, a = s.pos_ned_m[i], s.vel_ned_m_s[i], s.acc_ned_m_s2[i]
+                w.writerow([f"{s.t_s[i]:.4f}", *(f"{x:.4f}" for x in (*p, *v, *a)), f"{s.yaw_rad[i]:.5f}"])
+    except OSError as exc:
+        raise FormatError(f"{path}: cannot write ({exc})") from None
+    return len(s.t_s)
+
+
+def run(args) -> int:
+    from mbpf_uav.planner import plan_scenario
+    from mbpf_uav.scenario import load_scenario
+    from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+
+    for name, value in (("--rate", args.rate), ("--time-scale", args.time_scale), ("--link-timeout", args.link_timeout)):
+        if not (value > 0 and math.isfinite(value)):
+            raise FormatError(f"{name}: must be > 0 (got {value})")
+    if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
+        raise FormatError(f"--speed: must be > 0 (got {args.speed})")
+    scenario = load_scenario(args.mission)
+    result = plan_scenario(scenario)
+    path = result.final  # raises UnsafePathError (exit 2) when the gate refused it
+    limits = limits_from_vehicle(scenario.vehicle, speed_m_s=args.speed)
+    traj = trajectory_from_path(path.points, limits, world=scenario.world, yaw=_yaw(args.yaw))
+    head = (f"{scenario.name}: {path.length_m:.1f} m, flight time {traj.duration_s:.1f} s at "
+            f"<= {limits.speed_m_s:g} m/s, <= {limits.accel_m_s2:g} m/s^2; {traj.rounded_corners} rounded, "
+            f"{traj.stop_corners} stop corners (deviation <= {traj.max_deviation_m:.2f} m)")  # fmt: skip
+    if args.dry_run:
+        n = write_setpoints_csv(args.dry_run, traj, args.rate)
+        print(f"{head}\nwrote {n} setpoints at {args.rate:g} Hz to {args.dry_run}")
+        return 0
+    if not args.connect:
+        raise FormatError("--connect URL is required (or --dry-run CSV)")
+    from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
+
+    opts = OffboardOptions(
+        rate_hz=args.rate, time_scale=args.time_scale, setpoint=args.setpoint,
+        heartbeat_timeout_s=args.link_timeout,
+        max_tracking_error_m=args.max_error if args.max_error is not None else scenario.world.clearance_m / 2,
+        on_abort=args.on_abort, end=args.end or scenario.vehicle.end,
+    )  # fmt: skip
+    print(head, file=sys.stderr)
+    if args.backend == "mavsdk":
+        from mbpf_uav.mavlink.mavsdk_offboard import fly_mavsdk
+
+        report = fly_mavsdk(args.connect, traj, opts, on_event=lambda m: print(f"  {m}", file=sys.stderr))
+    else:
+        from mbpf_uav.mavlink.link import connect
+        from mbpf_uav.mavlink.offboard import fly_offboard
+
+        with connect(args.connect, sysid=args.sysid) as link:
+            report = fly_offboard(link, traj, opts, on_event=lambda m: print(f"  {m}", file=sys.stderr))
+    if args.json:
+        print(json.dumps(report_dict(report), indent=2))
+    else:
+        print(report.summary())
+    if report.outcome is Outcome.COMPLETED:
+        return 0
+    return 130 if report.outcome is Outcome.INTERRUPTED else 3
+
+
+def report_dict(report) -> dict:
+    t = report.timing
+    return {
+        "outcome": report.outcome.value, "message": report.message, "autopilot": report.autopilot,
+        "flight_time_s": round(report.flight_time_s, 3), "wall_time_s": round(report.wall_time_s, 3),
+        "trajectory_time_s": round(report.trajectory_time_s, 3),
+        "max_tracking_error_m": round(report.max_tracking_error_m, 3),
+        "rms_tracking_error_m": round(report.rms_tracking_error_m, 3),
+        "max_setpoint_error_m": round(report.max_setpoint_error_m, 3),
+        "position_ned_m": report.position_ned_m, "mode": report.mode, "action": report.action,
+        "stream": {"rate_hz": t.target_rate_hz, "sent": t.sent, "mean_rate_hz": round(t.mean_rate_hz, 3),
+                   "rate_error_pct": round(t.rate_error_pct, 3), "p99_jitter_ms": round(t.p99_jitter_ms, 3),
+                   "skipped_ticks": t.skipped_ticks},
+    }  # fmt: skip
