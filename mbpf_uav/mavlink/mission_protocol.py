@@ -5,9 +5,10 @@ Upload: send ``MISSION_COUNT``; answer every ``MISSION_REQUEST_INT`` *and*
 for exactly the seq asked; the vehicle ends with ``MISSION_ACK``. Vehicles
 re-request a lost item only after their own timer (ArduPilot 1 s, PX4 250 ms),
 so after answering item k we wait a short, RTT-adapted time for the request of
-k+1 and, if it does not come, send item k again ourselves: the vehicle accepts
-the item it is waiting for, so a lost request or a lost item costs ~0.2 s
-instead of a full vehicle timeout. ``MISSION_COUNT`` is resent until the first
+k+1 and, if it does not come, send items k, k+1, k+2 ourselves: either k or the
+request for k+1 was lost, and both ArduPilot and PX4 accept the item they are
+waiting for even unrequested (and ignore or INVALID_SEQUENCE the others), so
+a lost request or item costs ~0.1 s instead of a vehicle re-request timer. ``MISSION_COUNT`` is resent until the first
 request arrives; ArduPilot's mid-transfer ``INVALID_SEQUENCE`` is ignored, as
 ArduPilot recovers from it; ``DENIED`` before the first request means another
 ground station holds the transfer: back off and retry a few times.
@@ -77,14 +78,17 @@ class TransferTuning:
     """Timers and retry bounds of one transfer (defaults tuned on the simulator)."""
 
     count_resend_s: float = 0.3  # resend MISSION_COUNT / REQUEST_LIST / CLEAR_ALL when unanswered
-    item_resend_s: float = 0.15  # floor of the proactive item resend / download re-request
+    item_resend_s: float = 0.1  # floor of the proactive item resend / download re-request
+    resend_window: int = 3  # on a resend, send this many items from the awaited one on
+    resend_window_max: int = 8  # the window grows by one per unanswered resend, up to this
     rtt_factor: float = 3.0  # resend after max(item_resend_s, rtt_factor * smoothed RTT)
     item_resend_max_s: float = 1.0  # ceiling of the adaptive resend timer
-    max_retries: int = 25  # resends of one message (count, item, request) before giving up
+    max_retries: int = 60  # resends of one message (count, item, request) before giving up
     ack_retries: int = 6  # resends of the last item while waiting for the final ACK
     stall_timeout_s: float = 8.0  # no progress for this long: the vehicle stopped answering
     busy_retries: int = 4  # DENIED before the first request: another GCS holds the transfer
     busy_backoff_s: float = 1.0  # wait before retrying after DENIED
+    download_window: int = 8  # requests in flight on ArduPilot downloads (PX4: 1)
     reject_grace_s: float = 0.6  # a refusal stands if no request follows within this
 
 
@@ -191,6 +195,7 @@ class _Upload:
         self.sent_at: dict[int, float] = {}  # first send time of items never resent
         self.resent: set[int] = set()
         self.items_sent = 0
+        self.sent_last = False  # item n-1 went out at least once
         self.proactive = 0
         self.count_sends = 0
         self.texts: list[str] = []
@@ -221,6 +226,8 @@ class _Upload:
             self.mtype,
         )
         self.items_sent += 1
+        if seq == self.n - 1:
+            self.sent_last = True
 
     def _where(self) -> str:
         if self.highest < 0:
@@ -280,17 +287,23 @@ class _Upload:
                     self._send_count()
                     next_resend = now + t.count_resend_s
                 else:
-                    last = self.highest == self.n - 1
-                    if last and retries > t.ack_retries and pending is None:
+                    if self.sent_last and retries > t.ack_retries and pending is None:
                         return self._report(start, acked=False)  # ACK lost: caller verifies
                     if retries > t.max_retries:
                         raise MissionTimeout(
                             f"{self.name} upload: vehicle stopped answering {self._where()}"
                             f" after {t.max_retries} resends" + self._texts()
                         )
-                    self._send_item(self.highest)
-                    self.resent.add(self.highest)
-                    self.proactive += 1
+                    # Item k or the request for k+1 was lost: we cannot tell which, so
+                    # send k and the next few; the vehicle takes the one it waits for and
+                    # answers the others with INVALID_SEQUENCE (ArduPilot) or nothing (PX4).
+                    # The window grows while nothing comes back: the vehicle may have taken
+                    # the whole last window and lost only its request for the next item.
+                    ahead = min(t.resend_window + retries - 1, t.resend_window_max)
+                    for seq in range(self.highest, min(self.highest + ahead, self.n)):
+                        self._send_item(seq)
+                        self.resent.add(seq)
+                        self.proactive += 1
                     next_resend = now + self.rtt.resend_s
                 continue
             kind = msg.get_type()
@@ -421,47 +434,76 @@ def _download(
         raise MissionTimeout(
             f"{name} download: no MISSION_COUNT after {t.max_retries + 1} MISSION_REQUEST_LIST"
         )
-    rtt = _Rtt(t)
-    items: list[MissionItemInt] = []
-    for seq in range(count):
-        if progress is not None:
-            progress(seq, count)
-        got: MissionItemInt | None = None
-        for attempt in range(t.max_retries + 1):
-            sent = time.monotonic()
-            link.send("mission_request_int", ts, tc, seq, mtype)
-            deadline = sent + rtt.resend_s
-            while (remaining := deadline - time.monotonic()) > 0:
-                msg = link.recv(remaining)
-                if msg is None:
-                    break
-                kind = msg.get_type()
-                if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and _msg_mission_type(msg) == mtype:
-                    if int(msg.seq) == seq:
-                        got = _to_item(msg, mtype)
-                        if attempt == 0:
-                            rtt.sample(time.monotonic() - sent)
-                        break
-                elif kind == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
-                    code = int(msg.type)
-                    if code not in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
-                        raise MissionRejected(
-                            f"vehicle answered {result_name(code)} during the {name} download"
-                            f" at item {seq}"
-                        )
-            if got is not None:
-                break
-        if got is None:
-            raise MissionTimeout(
-                f"{name} download: no answer for item {seq} of {count}"
-                f" after {t.max_retries + 1} requests"
-            )
-        items.append(got)
+    items = _fetch_items(link, mtype, count, progress, t, window=_download_window(link, t))
     for _ in range(2):  # the final ACK is ours; a lost one leaves PX4 waiting, so send two
         link.send("mission_ack", ts, tc, MAV_MISSION_ACCEPTED, mtype)
     if progress is not None:
         progress(count, count)
     return items
+
+
+def _download_window(link: Link, t: TransferTuning) -> int:
+    """Requests in flight: ArduPilot answers any seq; PX4 aborts on an out-of-order request."""
+    return t.download_window if link.autopilot == "ardupilot" else 1
+
+
+def _fetch_items(
+    link: Link, mtype: int, count: int, progress: Progress | None, t: TransferTuning, *, window: int
+) -> list[MissionItemInt]:
+    """Request seq 0..count-1 (up to ``window`` at a time), resending on a short timer."""
+    name = TYPE_NAMES.get(mtype, str(mtype))
+    ts, tc = link.target_system, link.target_component
+    rtt = _Rtt(t)
+    got: dict[int, MissionItemInt] = {}
+    sent_at: dict[int, float] = {}
+    tries: dict[int, int] = {}
+    next_seq = 0  # lowest seq never requested
+    last_progress = time.monotonic()
+
+    def request(seq: int) -> None:
+        tries[seq] = tries.get(seq, 0) + 1
+        if tries[seq] > t.max_retries + 1:
+            raise MissionTimeout(
+                f"{name} download: no answer for item {seq} of {count} after {t.max_retries + 1} requests"
+            )
+        sent_at[seq] = time.monotonic()
+        link.send("mission_request_int", ts, tc, seq, mtype)
+
+    while len(got) < count:
+        now = time.monotonic()
+        if now - last_progress > t.stall_timeout_s:
+            raise MissionTimeout(
+                f"{name} download: vehicle stopped answering at item {min(sent_at, default=0)} of {count}"
+            )
+        while next_seq < count and len(sent_at) < window:
+            request(next_seq)
+            next_seq += 1
+        for seq, at in sorted(sent_at.items()):
+            if now - at >= rtt.resend_s:
+                request(seq)
+        wake = min(sent_at.values()) + rtt.resend_s
+        msg = link.recv(max(wake - time.monotonic(), 0.0))
+        if msg is None:
+            continue
+        kind = msg.get_type()
+        if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and _msg_mission_type(msg) == mtype:
+            seq = int(msg.seq)
+            if seq in sent_at:
+                if tries.get(seq) == 1:
+                    rtt.sample(time.monotonic() - sent_at[seq])
+                del sent_at[seq]
+                got[seq] = _to_item(msg, mtype)
+                last_progress = time.monotonic()
+                if progress is not None:
+                    progress(len(got), count)
+        elif kind == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
+            code = int(msg.type)
+            if code not in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
+                raise MissionRejected(
+                    f"vehicle answered {result_name(code)} during the {name} download"
+                    f" at item {min(sent_at, default=next_seq)}"
+                )
+    return [got[i] for i in range(count)]
 
 
 def clear(

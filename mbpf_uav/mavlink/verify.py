@@ -53,6 +53,8 @@ class Mismatch:
 def _same_float(a: float, b: float, tol: float) -> bool:
     if math.isnan(a) or math.isnan(b):
         return math.isnan(a) and math.isnan(b)
+    if math.isinf(a) or math.isinf(b):
+        return a == b
     return abs(a - b) <= max(tol, _PARAM_REL_TOL * max(abs(a), abs(b)))
 
 

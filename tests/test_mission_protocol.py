@@ -1,0 +1,267 @@
+"""Upload, download, clear against the simulated vehicle over real UDP, both flavours.
+
+Invariant everywhere: after a successful upload the vehicle holds exactly what
+was sent (verify() finds nothing); after a failure the error is clear, arrives
+within its budget, and a read-back tells what the vehicle holds.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import replace
+
+import pytest
+
+from mbpf_uav.errors import ConnectError, MissionCancelled, MissionRejected, MissionTimeout
+from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+from mbpf_uav.mavlink import mission_protocol as mp
+from mbpf_uav.mavlink.link import connect
+from mbpf_uav.mavlink.verify import matching_prefix, verify
+
+sitl = pytest.importorskip("sitl_fixtures")
+SimVehicle, FaultProxy = sitl.SimVehicle, sitl.FaultProxy
+
+FLAVOURS = ("ardupilot", "px4")
+LAT0, LON0 = -353632610, 1491652300
+
+
+def mission(n: int, autopilot: str) -> list[MissionItemInt]:
+    """n items: (home,) takeoff, waypoints, RTL; seq 0..n-1."""
+    body: list[MissionItemInt] = []
+    if autopilot == "ardupilot":
+        body.append(MissionItemInt(seq=0, frame=Frame.GLOBAL_INT, command=Cmd.NAV_WAYPOINT,
+                                   x=LAT0, y=LON0, z=584.0))
+    body.append(MissionItemInt(seq=0, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_TAKEOFF,
+                               x=LAT0, y=LON0, z=10.0, param4=math.nan))
+    while len(body) < max(n - 1, 1):
+        k = len(body)
+        body.append(MissionItemInt(seq=0, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_WAYPOINT,
+                                   x=LAT0 + 37 * k, y=LON0 + 53 * k, z=10.0 + 0.137 * (k % 50),
+                                   param1=float(k % 3), param2=1.5))
+    if len(body) < n:
+        body.append(MissionItemInt(seq=0, frame=Frame.GLOBAL_RELATIVE_ALT_INT,
+                                   command=Cmd.NAV_RETURN_TO_LAUNCH))
+    return [replace(it, seq=i, current=int(i == 0)) for i, it in enumerate(body[:n])]
+
+
+def fence() -> list[MissionItemInt]:
+    pts = [(0, 0), (0, 3000), (3000, 3000), (3000, 0)]
+    poly = [MissionItemInt(seq=i, frame=Frame.GLOBAL_INT, command=Cmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                           param1=4.0, x=LAT0 + a, y=LON0 + b, mission_type=MissionType.FENCE)
+            for i, (a, b) in enumerate(pts)]
+    circle = MissionItemInt(seq=4, frame=Frame.GLOBAL_INT, command=Cmd.NAV_FENCE_CIRCLE_EXCLUSION,
+                            param1=5.0, x=LAT0 + 1500, y=LON0 + 1500, mission_type=MissionType.FENCE)
+    return [*poly, circle]
+
+
+def rally() -> list[MissionItemInt]:
+    return [MissionItemInt(seq=i, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_RALLY_POINT,
+                           x=LAT0 + 500 * i, y=LON0 - 300 * i, z=15.0, mission_type=MissionType.RALLY)
+            for i in range(3)]
+
+
+def url(port: int) -> str:
+    return f"udpout:127.0.0.1:{port}"
+
+
+def roundtrip(link, items, autopilot):
+    report = mp.upload(link, items)
+    held = mp.download(link, int(items[0].mission_type))
+    assert verify(items, held, autopilot) == [], "the vehicle must hold exactly what was sent"
+    return report, held
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+@pytest.mark.parametrize("n", [1, 100, 700])
+def test_upload_download_verify(autopilot, n):
+    with SimVehicle(autopilot=autopilot, port=0, max_items=1000) as sim, \
+            connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        assert link.autopilot == autopilot
+        items = mission(n, autopilot)
+        report, held = roundtrip(link, items, autopilot)
+        assert report.ack_received and report.count == n
+        assert len(sim.stored_items(mission_type=0)) == n
+        if n == 700:
+            assert report.elapsed_s < 10.0  # loopback without loss is fast
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_fence_and_rally(autopilot):
+    with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        for items in (mission(10, autopilot), fence(), rally()):
+            roundtrip(link, items, autopilot)
+        assert len(sim.stored_items(mission_type=1)) == 5
+        assert len(sim.stored_items(mission_type=2)) == 3
+        mp.clear(link, MissionType.FENCE)
+        assert mp.download(link, MissionType.FENCE) == []
+        assert len(mp.download(link, MissionType.RALLY)) == 3  # clearing one type keeps the others
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_clear_and_empty_upload(autopilot):
+    with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        roundtrip(link, mission(20, autopilot), autopilot)
+        mp.clear(link, MissionType.MISSION)
+        held = mp.download(link, MissionType.MISSION)
+        assert len(held) == (1 if autopilot == "ardupilot" else 0)  # ArduPilot keeps home
+        assert mp.upload(link, [], MissionType.MISSION).ack_received
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_rejection_at_item_k_names_result_and_item(autopilot):
+    k = 12
+    with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        old = mission(30, autopilot)
+        roundtrip(link, old, autopilot)
+        new = [replace(it, z=it.z + 1.0) if it.command == Cmd.NAV_WAYPOINT else it
+               for it in mission(40, autopilot)]
+        if autopilot == "ardupilot":
+            new[k] = replace(new[k], z=math.inf)  # ArduPilot: INVALID_PARAM7
+            expected = "MAV_MISSION_INVALID_PARAM7 at item 12 (NAV_WAYPOINT)"
+        else:
+            new[k] = replace(new[k], frame=Frame.LOCAL_NED)  # PX4: UNSUPPORTED_FRAME
+            expected = "MAV_MISSION_UNSUPPORTED_FRAME at item 12 (NAV_WAYPOINT)"
+        t0 = time.monotonic()
+        with pytest.raises(MissionRejected, match=expected.replace("(", r"\(").replace(")", r"\)")):
+            mp.upload(link, new)
+        assert time.monotonic() - t0 < 3.0
+        held = mp.download(link, MissionType.MISSION)
+        if autopilot == "ardupilot":  # not atomic: a mix of the new prefix (and nothing old here)
+            assert matching_prefix(new, held, autopilot) == k
+        else:  # PX4 keeps the old plan
+            assert verify(old, held, autopilot) == []
+
+
+def test_no_space_is_reported():
+    with SimVehicle(autopilot="px4", port=0, max_items=50) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        with pytest.raises(MissionRejected, match="MAV_MISSION_NO_SPACE"):
+            mp.upload(link, mission(51, "px4"))
+
+
+def test_silent_endpoint_fails_fast_naming_it():
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))  # a port where nobody speaks MAVLink
+    port = s.getsockname()[1]
+    t0 = time.monotonic()
+    with pytest.raises(ConnectError, match=f"127.0.0.1:{port}"):
+        connect(url(port), heartbeat_timeout_s=1.0)
+    assert time.monotonic() - t0 < 2.0
+    s.close()
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_vehicle_going_silent_mid_upload_times_out(autopilot):
+    tuning = mp.TransferTuning(stall_timeout_s=2.0, max_retries=8)
+    with SimVehicle(autopilot=autopilot, port=0) as sim, \
+            FaultProxy(target_port=sim.port, loss=0.0, seed=3) as proxy, \
+            connect(url(proxy.port), heartbeat_timeout_s=5) as link:
+        cut = threading.Event()
+
+        def progress(done, total):
+            if done >= 30 and not cut.is_set():
+                cut.set()
+                proxy.cut(30.0)
+
+        t0 = time.monotonic()
+        with pytest.raises(MissionTimeout, match="stopped answering"):
+            mp.upload(link, mission(100, autopilot), progress=progress, tuning=tuning)
+        assert time.monotonic() - t0 < 6.0
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+@pytest.mark.parametrize(("loss", "dup", "reorder", "seed"), [(0.1, 0.05, 0.05, 11), (0.3, 0.05, 0.05, 12)])
+def test_lossy_link_succeeds_or_fails_clearly_in_budget(autopilot, loss, dup, reorder, seed):
+    with SimVehicle(autopilot=autopilot, port=0) as sim, \
+            FaultProxy(target_port=sim.port, loss=loss, duplicate=dup, reorder=reorder, seed=seed) as proxy, \
+            connect(url(proxy.port), heartbeat_timeout_s=10) as link:
+        items = mission(100, autopilot)
+        t0 = time.monotonic()
+        try:
+            mp.upload(link, items)
+            held = mp.download(link, MissionType.MISSION)
+        except (MissionTimeout, MissionRejected) as exc:
+            assert loss >= 0.3, f"at {loss:.0%} loss the upload must succeed: {exc}"
+            assert str(exc)
+        else:
+            assert verify(items, held, autopilot) == []
+        assert time.monotonic() - t0 < 40.0
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_second_ground_station(autopilot):
+    """Another GCS on the same vehicle: its traffic is ignored; its transfer makes us 'busy'."""
+    with SimVehicle(autopilot=autopilot, port=0) as sim, \
+            connect(url(sim.port), sysid=255, heartbeat_timeout_s=5) as a, \
+            connect(url(sim.port), sysid=254, heartbeat_timeout_s=5) as b:
+        roundtrip(a, mission(50, autopilot), autopilot)  # b is heartbeating meanwhile
+        assert len(mp.download(b, MissionType.MISSION)) == 50
+        # b starts a transfer and walks away; a is told the vehicle is busy
+        b.send("mission_count", b.target_system, b.target_component, 10, 0)
+        t0 = time.monotonic()
+        with pytest.raises(MissionRejected, match="busy"):
+            mp.upload(a, mission(5, autopilot), tuning=mp.TransferTuning(busy_retries=1, busy_backoff_s=0.3))
+        assert time.monotonic() - t0 < 3.0
+
+
+def test_signing_refuses_unsigned_and_accepts_signed(tmp_path):
+    from mbpf_uav.mavlink.signing import SigningConfig
+
+    key = bytes(range(1, 33))
+    with SimVehicle(autopilot="ardupilot", port=0, signing_key=key) as sim:
+        with connect(url(sim.port), heartbeat_timeout_s=5) as plain:
+            with pytest.raises(MissionTimeout):
+                mp.upload(plain, mission(5, "ardupilot"),
+                          tuning=mp.TransferTuning(max_retries=3, count_resend_s=0.1))
+        assert sim.rejected_unsigned > 0
+        cfg = SigningConfig(key=key, link_id=1, state_dir=tmp_path)
+        with connect(url(sim.port), signing=cfg, heartbeat_timeout_s=5) as signed:
+            roundtrip(signed, mission(20, "ardupilot"), "ardupilot")
+        first = (tmp_path / next(p.name for p in tmp_path.iterdir())).read_text()
+        with connect(url(sim.port), signing=cfg, heartbeat_timeout_s=5) as again:
+            roundtrip(again, mission(5, "ardupilot"), "ardupilot")
+        assert int((tmp_path / next(p.name for p in tmp_path.iterdir())).read_text()) > int(first)
+        wrong = SigningConfig(key=bytes(32), state_dir=tmp_path)
+        with pytest.raises(ConnectError):  # the vehicle's signed heartbeats fail our check
+            connect(url(sim.port), signing=wrong, heartbeat_timeout_s=1.0)
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_ctrl_c_mid_upload_cancels_cleanly(autopilot):
+    with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        old = mission(20, autopilot)
+        roundtrip(link, old, autopilot)
+
+        def progress(done, total):
+            if done == 40:
+                raise KeyboardInterrupt
+
+        with pytest.raises(MissionCancelled, match="cancelled"):
+            mp.upload(link, mission(100, autopilot), progress=progress)
+        held = mp.download(link, MissionType.MISSION)
+        if autopilot == "px4":  # atomic: the old plan stays
+            assert verify(old, held, autopilot) == []
+        else:  # ArduPilot truncated and wrote what arrived: the new prefix
+            assert matching_prefix(mission(100, autopilot), held, autopilot) >= 40
+        # the vehicle left the transfer at once (it was told): a new upload is not 'busy'
+        t0 = time.monotonic()
+        roundtrip(link, mission(10, autopilot), autopilot)
+        assert time.monotonic() - t0 < 1.0
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_mavsdk_backend_same_records_same_verification(autopilot):
+    from mbpf_uav.mavlink import mavsdk_backend as mb
+
+    with SimVehicle(autopilot=autopilot, port=0) as sim, \
+            mb.connect(url(sim.port), heartbeat_timeout_s=10) as link:
+        assert link.autopilot == autopilot
+        for items in (mission(100, autopilot), fence(), rally()):
+            mb.upload(link, items)
+            held = mb.download(link, int(items[0].mission_type))
+            assert verify(items, held, autopilot) == []
+        ours = sim.stored_items(mission_type=0)
+        assert len(ours) == 100
