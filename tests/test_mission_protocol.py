@@ -246,10 +246,12 @@ def test_ctrl_c_mid_upload_cancels_cleanly(autopilot):
             assert verify(old, held, autopilot) == []
         else:  # ArduPilot truncated and wrote what arrived: the new prefix
             assert matching_prefix(mission(100, autopilot), held, autopilot) >= 40
-        # the vehicle left the transfer at once (it was told): a new upload is not 'busy'
+        # a new upload goes through: at once on ArduPilot (same GCS starts over); the
+        # simulated PX4 ignores the GCS's OPERATION_CANCELLED and stays busy until its
+        # 5 s timeout, which the busy back-off rides out
         t0 = time.monotonic()
         roundtrip(link, mission(10, autopilot), autopilot)
-        assert time.monotonic() - t0 < 1.0
+        assert time.monotonic() - t0 < (1.0 if autopilot == "ardupilot" else 7.0)
 
 
 @pytest.mark.parametrize("autopilot", FLAVOURS)

@@ -26,30 +26,33 @@ def add_parser(subparsers: Any) -> None:
                     " (.waypoints holds the mission only).",
         epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="FILE.plan or FILE.waypoints")
+    p.add_argument("--force", action="store_true", help="replace FILE if it exists")
     add_link_options(p)
     p.set_defaults(run=run)
 
 
-def _write(path: Path, autopilot: str, lists: dict[int, list]) -> None:
-    from mbpf_uav import formats
-
-    suffix = path.suffix.lower()
+def _write(path: Path, autopilot: str, lists: dict[int, list], *, force: bool) -> None:
     mission, fence, rally = (tuple(lists.get(int(t), ())) for t in MissionType)
+    suffix = path.suffix.lower()
     if suffix == ".plan":
-        writer = getattr(formats, "write_plan_items", None) or getattr(formats, "write_qgc_plan_items", None)
+        from mbpf_uav.formats.qgc_plan import write_plan_items
+
+        write_plan_items(path, mission=mission, fence=fence, rally=rally, autopilot=autopilot, force=force)
     elif suffix == ".waypoints":
-        writer = getattr(formats, "write_waypoints_items", None) or getattr(formats, "write_wpl_items", None)
+        from mbpf_uav.formats.wpl import write_waypoints_items
+
+        write_waypoints_items(path, mission=mission, fence=fence, rally=rally, autopilot=autopilot,
+                              force=force)
     else:
         raise FormatError(f"{path}: -o must end in .plan or .waypoints")
-    if writer is None:
-        raise FormatError(f"{path}: no writer for {suffix} items in mbpf_uav.formats")
-    writer(path, mission=mission, fence=fence, rally=rally, autopilot=autopilot)
 
 
 def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.suffix.lower() not in (".plan", ".waypoints"):
         raise FormatError(f"{out}: -o must end in .plan or .waypoints")
+    if out.exists() and not args.force:
+        raise FormatError(f"{out}: exists (use --force to replace it)")
     bar = ProgressBar(enabled=not (args.quiet or args.json))
     lists: dict[int, list] = {}
     payload: dict[str, Any] = {"command": "download", "connect": args.connect, "backend": args.backend}
@@ -60,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
                 lists[int(mtype)] = session.download(
                     session.link, int(mtype), progress=bar.callback(f"download {mtype.name.lower()}"))
                 bar.close()
-            _write(out, session.autopilot, lists)
+            _write(out, session.autopilot, lists, force=args.force)
     except MissionCancelled as exc:
         bar.close()
         print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)

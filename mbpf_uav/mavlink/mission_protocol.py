@@ -86,7 +86,7 @@ class TransferTuning:
     max_retries: int = 60  # resends of one message (count, item, request) before giving up
     ack_retries: int = 6  # resends of the last item while waiting for the final ACK
     stall_timeout_s: float = 8.0  # no progress for this long: the vehicle stopped answering
-    busy_retries: int = 4  # DENIED before the first request: another GCS holds the transfer
+    busy_retries: int = 8  # DENIED/ERROR before the first request: another transfer holds it
     busy_backoff_s: float = 1.0  # wait before retrying after DENIED
     download_window: int = 8  # requests in flight on ArduPilot downloads (PX4: 1)
     reject_grace_s: float = 0.6  # a refusal stands if no request follows within this

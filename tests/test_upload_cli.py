@@ -1,0 +1,118 @@
+"""The upload, download and clear subcommands end to end against the simulated vehicle."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mbpf_uav.cli import main
+
+sitl = pytest.importorskip("sitl_fixtures")
+SimVehicle, FaultProxy = sitl.SimVehicle, sitl.FaultProxy
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "missions" / "example.yaml"
+
+
+def url(port: int) -> str:
+    return f"udpout:127.0.0.1:{port}"
+
+
+def run_json(argv, capsys):
+    code = main(argv)
+    out = capsys.readouterr()
+    return code, json.loads(out.out.strip().splitlines()[-1]) if out.out.strip() else None, out.err
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_upload_plans_uploads_and_verifies(autopilot, capsys):
+    with SimVehicle(autopilot=autopilot, port=0) as sim:
+        code, payload, err = run_json(["upload", str(EXAMPLE), "--connect", url(sim.port), "--json"], capsys)
+        assert code == 0, err
+        assert payload["ok"] and payload["autopilot"] == autopilot
+        mission = payload["transfers"][0]
+        assert mission["mission_type"] == "mission" and mission["verified"]
+        assert len(sim.stored_items(mission_type=0)) == mission["count"]
+
+
+def test_download_then_upload_from_file_round_trip(tmp_path, capsys):
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        assert main(["upload", str(EXAMPLE), "--connect", url(sim.port), "--quiet"]) == 0
+        plan = tmp_path / "back.plan"
+        code, payload, err = run_json(["download", "--connect", url(sim.port), "-o", str(plan), "--json"], capsys)
+        assert code == 0, err
+        assert plan.exists()
+        assert payload["counts"]["mission"] == len(sim.stored_items(mission_type=0))
+        before = sim.stored_items(mission_type=0)
+        assert main(["clear", "--connect", url(sim.port), "--quiet"]) == 0
+        assert len(sim.stored_items(mission_type=0)) <= 1  # ArduPilot keeps home
+        code, payload, err = run_json(["upload", "--from", str(plan), "--connect", url(sim.port), "--json"], capsys)
+        assert code == 0, err
+        assert len(sim.stored_items(mission_type=0)) == len(before)
+        assert main(["download", "--connect", url(sim.port), "-o", str(plan), "--quiet"]) == 1  # exists
+
+
+def test_silent_vehicle_exits_3_naming_the_endpoint(capsys):
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    code, payload, err = run_json(["clear", "--connect", url(port), "--heartbeat-timeout", "0.5"], capsys)
+    s.close()
+    assert code == 3
+    assert f"127.0.0.1:{port}" in err and "ConnectError" in err
+
+
+def test_bad_connection_string_exits_3_with_hint(capsys):
+    assert main(["clear", "--connect", "bogus:1:2"]) == 3
+    assert "udpout:HOST:PORT" in capsys.readouterr().err
+
+
+def test_mavsdk_backend_through_the_cli(capsys):
+    with SimVehicle(autopilot="px4", port=0) as sim:
+        code, payload, err = run_json(
+            ["upload", str(EXAMPLE), "--connect", f"udpout://127.0.0.1:{sim.port}", "--backend", "mavsdk",
+             "--json"], capsys)
+        assert code == 0, err
+        assert payload["backend"] == "mavsdk" and all(t["verified"] for t in payload["transfers"])
+    assert main(["clear", "--connect", "udpout:127.0.0.1:9", "--backend", "mavsdk",
+                 "--signing-key", "00" * 32]) == 3
+
+
+def test_signed_upload_through_the_cli(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("MBPF_UAV_STATE_DIR", str(tmp_path))
+    key = bytes(range(7, 39))
+    keyfile = tmp_path / "vehicle.key"
+    keyfile.write_bytes(key)
+    with SimVehicle(autopilot="ardupilot", port=0, signing_key=key) as sim:
+        code, payload, err = run_json(["upload", str(EXAMPLE), "--connect", url(sim.port),
+                                       "--signing-key", str(keyfile), "--json"], capsys)
+        assert code == 0, err
+        assert sim.rejected_unsigned == 0
+
+
+def test_ctrl_c_mid_upload_exits_130_and_says_what_the_vehicle_holds(tmp_path):
+    """A real SIGINT to a real process, mid-upload over a slow (lossy) link."""
+    with SimVehicle(autopilot="ardupilot", port=0) as sim, \
+            FaultProxy(target_port=sim.port, loss=0.3, delay_s=0.05, seed=5) as proxy:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "mbpf_uav", "upload", str(EXAMPLE), "--connect", url(proxy.port), "--quiet"],
+            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            assert sim.wait_until(lambda s: len(s.stored_items(mission_type=0)) >= 4, 30.0)
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert proc.returncode == 130, err
+        assert "MissionCancelled" in err and "vehicle holds" in err
