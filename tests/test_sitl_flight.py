@@ -184,3 +184,26 @@ def test_telemetry_rates_and_content() -> None:
         assert (home.latitude, home.longitude, home.altitude) == (-353632610, 1491652300, 584000)
         gp = next(m for m in msgs if m.get_type() == "GLOBAL_POSITION_INT")
         assert (gp.lat, gp.lon, gp.relative_alt) == (-353632610, 1491652300, 0)
+
+
+def test_px4_offboard_global_velocity_target() -> None:
+    with SimVehicle("px4", speedup=5) as sim, Gcs(sim.port) as g:
+        g.hello()
+        assert g.command(ARM, 1) == ACCEPTED
+        assert g.command(TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, HOME[2] + 5.0) == ACCEPTED
+        assert sim.wait_until(lambda s: s.mode_name == "LOITER", 5.0)
+
+        def send() -> None:
+            g.mav.set_position_target_global_int_send(0, 1, 1, 6, VEL_MASK, 0, 0, 0,
+                                                      0.0, 3.0, 0.0, 0, 0, 0, 0, 0)
+
+        for _ in range(3):
+            send()
+            time.sleep(0.1)
+        assert g.command(SET_MODE, 1, 6) == ACCEPTED
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and sim.velocity_ned()[1] < 2.9:
+            send()
+            time.sleep(0.1)
+        vn, ve, vd = sim.velocity_ned()
+        assert ve == pytest.approx(3.0, abs=0.1) and abs(vn) < 0.1 and abs(vd) < 0.1

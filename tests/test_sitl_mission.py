@@ -57,9 +57,10 @@ def test_round_trip_matches_each_autopilot(flavour: str) -> None:
         else:
             assert {b["frame"] for b in back} == {6}
             assert back[0]["x"] == sent[0]["x"]
+        # what the vehicle says it holds is exactly what a download returns
         assert sim.stored_items() == [
-            {k: v for k, v in b.items() if k not in ("target_system", "target_component")} | {}
-            for b in back] or flavour == "px4"
+            {k: v for k, v in b.items() if k not in ("target_system", "target_component")}
+            for b in back]
 
 
 def test_request_message_and_opaque_id(flavour: str) -> None:
@@ -281,3 +282,45 @@ def test_ardupilot_refuses_clear_while_mission_runs() -> None:
         g.mav.mission_clear_all_send(1, 1, 0)
         assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == ERROR
         assert len(sim.stored_items()) == 5
+
+
+def test_ardupilot_param_range_and_unknown_command_codes() -> None:
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as g:
+        g.hello()
+        bad_lat = plan(3)
+        bad_lat[2] = dict(bad_lat[2], x=95 * 10**7)
+        assert g.upload(bad_lat).type == 10  # INVALID_PARAM5_X
+        bad_lon = plan(3)
+        bad_lon[2] = dict(bad_lon[2], y=-181 * 10**7)
+        assert g.upload(bad_lon).type == 11  # INVALID_PARAM6_Y
+        unknown = plan(3)
+        unknown[2] = dict(unknown[2], command=31337)
+        assert g.upload(unknown).type == 3  # UNSUPPORTED
+        # what failed mid-way stays: home + item 1 of the last attempt
+        assert len(sim.stored_items()) == 2
+
+
+def test_float_mission_item_is_accepted_and_served_in_kind(flavour: str) -> None:
+    with SimVehicle(flavour) as sim, Gcs(sim.port) as g:
+        g.hello()
+        sent = plan(4)
+        assert g.upload(sent, use_int=False).type == ACCEPTED
+        back = g.download(use_int=False)  # MISSION_REQUEST -> MISSION_ITEM (float degrees)
+        assert back is not None and len(back) == 4
+        # float32 degrees: up to ~1.7 m lost each way (why MISSION_ITEM is deprecated)
+        for s, b in zip(sent[1:], back[1:], strict=True):
+            assert abs(b["x"] * 1e7 - s["x"]) < 200 and abs(b["y"] * 1e7 - s["y"]) < 200
+
+
+def test_px4_repeated_count_at_seq0_re_requests() -> None:
+    with SimVehicle("px4") as sim, Gcs(sim.port) as g:
+        g.hello()
+        g.mav.mission_count_send(1, 1, 2, 0)
+        assert g.recv("MISSION_REQUEST_INT", 1.0, cond=_mine(g)).seq == 0
+        g.mav.mission_count_send(1, 1, 2, 0)  # "my COUNT was lost?"
+        assert g.recv("MISSION_REQUEST_INT", 0.2, cond=_mine(g)).seq == 0
+        items = plan(2)
+        g.send_item(items[0])
+        assert g.recv("MISSION_REQUEST_INT", 1.0, cond=_mine(g)).seq == 1
+        g.mav.mission_count_send(1, 1, 2, 0)  # now mid-transfer: busy
+        assert g.recv("MISSION_ACK", 1.0, cond=_mine(g)).type == ERROR
