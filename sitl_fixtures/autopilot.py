@@ -101,6 +101,7 @@ class Autopilot:
         self._rtl_alt = 0.0
         self._rtl_start: Vec = (0.0, 0.0, 0.0)
         self._prev_goal: Vec | None = None  # the last reached waypoint: start of the next leg
+        self._jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left (-1: for ever)
 
     # ---- derived state ------------------------------------------------------
     @property
@@ -355,9 +356,8 @@ class Autopilot:
     def _timers(self, proto_t: float) -> None:
         if not self.armed:
             return
-        if (self.profile.preflight_disarm_s > 0 or self.ap == "ardupilot") and not self.took_off:
-            limit = self.profile.preflight_disarm_s or 10.0  # ArduCopter DISARM_DELAY 10 s
-            if proto_t - self.armed_at_proto_t > limit:
+        if self.profile.preflight_disarm_s > 0 and not self.took_off:
+            if proto_t - self.armed_at_proto_t > self.profile.preflight_disarm_s:
                 self._do_disarm("Disarming: no takeoff" if self.ap == "ardupilot"
                                 else "Disarmed: no takeoff (auto preflight disarm)")
                 return
@@ -447,6 +447,7 @@ class Autopilot:
         self._leg_start = None
         self._hold_until = None
         self._prev_goal = None
+        self._jumps = {}
         self.mission_speed_m_s = None
 
     def _mission_velocity(self, sim_t: float) -> Vec:
@@ -460,6 +461,18 @@ class Autopilot:
                 return self._hold_velocity(self.hold_point)
             it = items[self.mission_seq]
             cmd = it["command"]
+            if cmd == R.DO_JUMP:
+                left = self._jumps.setdefault(self.mission_seq, int(it["param2"]))
+                target = int(it["param1"])
+                if left != 0 and 0 <= target < len(items):
+                    if left > 0:
+                        self._jumps[self.mission_seq] = left - 1
+                    self.mission_seq = target
+                    self._leg_start = None
+                    self._hold_until = None
+                else:
+                    self._advance()
+                continue
             if cmd == R.DO_CHANGE_SPEED:
                 if it["param2"] > 0:
                     self.mission_speed_m_s = float(it["param2"])

@@ -64,7 +64,7 @@ ARDUPILOT_PROFILE = FlavourProfile(
     rejects_nan_params=True,
     offboard_loss_s=0.0,  # ArduPilot has no offboard mode; guided targets time out instead
     guided_velocity_timeout_s=3.0,  # GUID_TIMEOUT
-    preflight_disarm_s=0.0,  # DISARM_DELAY is for landed-after-flight; not modelled on the ground
+    preflight_disarm_s=10.0,  # DISARM_DELAY: armed and landed this long -> disarm
     rtl_alt_m=15.0,  # RTL_ALT 1500 cm
     takeoff_default_alt_m=10.0,
 )

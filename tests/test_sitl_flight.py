@@ -207,3 +207,26 @@ def test_px4_offboard_global_velocity_target() -> None:
             time.sleep(0.1)
         vn, ve, vd = sim.velocity_ned()
         assert ve == pytest.approx(3.0, abs=0.1) and abs(vn) < 0.1 and abs(vd) < 0.1
+
+
+def test_do_jump_repeats_and_auto_disarm_without_takeoff() -> None:
+    items = [wp(0, 0, 0, 0), wp(1, 0, 0, 5, command=22), wp(2, 10, 0, 5), wp(3, 10, 10, 5),
+             waypoint(4, 0, 0, 0, command=177, frame=2, param1=2, param2=1),  # jump to 2, once
+             wp(5, 0, 0, 5, command=21)]
+    with SimVehicle("ardupilot", speedup=20) as sim, Gcs(sim.port) as g:
+        g.hello()
+        assert g.upload(items).type == 0
+        assert g.command(SET_MODE, 1, 4) == ACCEPTED and g.command(ARM, 1) == ACCEPTED
+        assert g.command(MISSION_START) == ACCEPTED
+        assert sim.wait_until(lambda s: not s.armed, 15.0)
+        assert sim.reached == [1, 2, 3, 2, 3, 5]
+    # armed on the ground without taking off: disarmed after 10 protocol seconds
+    for flavour in ("ardupilot", "px4"):
+        with SimVehicle(flavour, protocol_speedup=10) as sim, Gcs(sim.port) as g:
+            g.hello()
+            if flavour == "ardupilot":
+                assert g.command(SET_MODE, 1, 4) == ACCEPTED
+            assert g.command(ARM, 1) == ACCEPTED
+            t0 = time.monotonic()
+            assert sim.wait_until(lambda s: not s.armed, 3.0)
+            assert 0.9 < time.monotonic() - t0 < 1.6

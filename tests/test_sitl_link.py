@@ -46,6 +46,25 @@ def test_signing_accepts_signed_and_counts_the_rest() -> None:
             assert sim.rejected_unsigned >= before + 3
 
 
+def test_signing_rejects_a_replayed_packet() -> None:
+    from sitl_fixtures import signing, wire
+
+    with SimVehicle("ardupilot", signing_key=KEY) as sim, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        mav = wire.new_codec(255, 190)
+        signing.enable_outgoing(mav, KEY)
+        packet = wire.pack(mav, mav.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0))
+        s.sendto(packet, ("127.0.0.1", sim.port))
+        assert sim.wait_until(lambda v: v.mode_name == "GUIDED", 2.0)
+        s.sendto(wire.pack(mav, mav.command_long_encode(1, 1, 176, 0, 1, 5, 0, 0, 0, 0, 0)),
+                 ("127.0.0.1", sim.port))
+        assert sim.wait_until(lambda v: v.mode_name == "LOITER", 2.0)
+        before = sim.rejected_unsigned
+        s.sendto(packet, ("127.0.0.1", sim.port))  # the GUIDED command again, same timestamp
+        assert sim.wait_until(lambda v: v.rejected_unsigned == before + 1, 2.0)
+        assert sim.mode_name == "LOITER"
+
+
 # ---- fault proxy ---------------------------------------------------------------
 def test_proxy_counts_are_seeded_and_reproducible() -> None:
     def run(seed: int) -> dict:
@@ -179,11 +198,12 @@ def test_mavproxy_wp_load_and_list(flavour: str, tmp_path: Path) -> None:
         assert all(abs(round(float(r[8]) * 1e7) - it["x"]) <= 10 for r, it in zip(rows[1:], PLAN[1:]))
 
 
-def test_mavsdk_mission_raw_against_px4_flavour() -> None:
+@pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
+def test_mavsdk_mission_raw(flavour: str) -> None:
     from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
 
-    with SimVehicle("px4") as sim:
+    with SimVehicle(flavour) as sim:
         sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
             assert int(sdk.add_any_connection(f"udpout://127.0.0.1:{sim.port}")) == 0
@@ -195,9 +215,16 @@ def test_mavsdk_mission_raw_against_px4_flavour() -> None:
                                  x=it["x"], y=it["y"], z=float(it["z"]), mission_type=0)
                      for i, it in enumerate(PLAN[1:])]
             mission.upload_mission(items)
-            assert [it["x"] for it in sim.stored_items()] == [it.x for it in items]
+            stored = sim.stored_items()
             back = mission.download_mission()
-            assert [(b.seq, b.x, b.y, b.command) for b in back] == [(i.seq, i.x, i.y, i.command) for i in items]
+            if flavour == "px4":
+                assert [it["x"] for it in stored] == [it.x for it in items]
+                assert [(b.seq, b.x, b.y, b.command, b.frame) for b in back] == \
+                    [(i.seq, i.x, i.y, i.command, i.frame) for i in items]
+            else:  # MAVSDK's item 0 became home; the rest is read back with frame 3
+                assert [it["x"] for it in stored[1:]] == [it.x for it in items[1:]]
+                assert (back[0].x, back[0].frame) == (round(HOME[0] * 1e7), 0)
+                assert [(b.x, b.frame) for b in back[1:]] == [(i.x, 3) for i in items[1:]]
         finally:
             sdk.destroy()
 

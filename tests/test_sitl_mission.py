@@ -9,7 +9,12 @@ import pytest
 
 from sitl_fixtures import SimVehicle, geo
 from sitl_fixtures.gcs import Gcs, waypoint
-from sitl_fixtures.wire import MISSION_ACK_OPAQUE_OFFSET, MISSION_COUNT_OPAQUE_OFFSET, read_u32_extension
+from sitl_fixtures.wire import (
+    MISSION_ACK_OPAQUE_OFFSET,
+    MISSION_COUNT_OPAQUE_OFFSET,
+    MISSION_CURRENT_MISSION_ID_OFFSET,
+    read_u32_extension,
+)
 
 HOME = (-35.363261, 149.165230, 584.0)
 ACCEPTED, ERROR, UNSUPPORTED_FRAME, NO_SPACE = 0, 1, 2, 4
@@ -80,10 +85,12 @@ def test_request_message_and_opaque_id(flavour: str) -> None:
         g.mav.mission_request_list_send(1, 1, 0)
         count = g.recv("MISSION_COUNT", 2.0, cond=_mine(g))
         count_id = read_u32_extension(count, MISSION_COUNT_OPAQUE_OFFSET)
+        current = g.recv("MISSION_CURRENT", 2.0)
+        current_id = read_u32_extension(current, MISSION_CURRENT_MISSION_ID_OFFSET)
         if flavour == "px4":
-            assert ack_id != 0 and ack_id == count_id == sim.opaque_id(0)
+            assert ack_id != 0 and ack_id == count_id == current_id == sim.opaque_id(0)
         else:
-            assert ack_id == count_id == 0
+            assert ack_id == count_id == current_id == 0
 
 
 def test_ardupilot_truncates_on_count_and_keeps_a_mix() -> None:
