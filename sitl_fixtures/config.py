@@ -15,7 +15,8 @@ Two clocks
   and ArduPilot guided-velocity timeouts, the PX4 pre-flight auto-disarm
   and the telemetry rates. A client's retry logic is therefore judged
   against the vehicle's real re-request pace even when the flight runs
-  twenty times faster.
+  twenty times faster. ``protocol_speedup=None`` makes protocol time follow
+  ``speedup`` instead (every timer scaled, as a faster-than-real-time SITL does).
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ class SimConfig:
     autopilot: str = ARDUPILOT  # "ardupilot" or "px4"
     port: int = 0  # UDP port on 127.0.0.1; 0 picks a free one
     speedup: float = 1.0  # sim seconds per wall second (flight dynamics)
-    protocol_speedup: float = 1.0  # protocol seconds per wall second (timers judging the GCS)
+    protocol_speedup: float | None = 1.0  # protocol s per wall s (timers judging the GCS); None: = speedup
     home: tuple[float, float, float] = DEFAULT_HOME  # lat_deg, lon_deg, alt_amsl_m
     arm_delay_s: float = 0.0  # sim seconds after start before arming is allowed
     max_items: int | None = None  # None: the flavour's limit
@@ -117,7 +118,7 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.autopilot not in PROFILES:
             raise ValueError(f"autopilot must be one of {sorted(PROFILES)} (got {self.autopilot!r})")
-        if self.speedup <= 0 or self.protocol_speedup <= 0:
+        if self.speedup <= 0 or (self.protocol_speedup is not None and self.protocol_speedup <= 0):
             raise ValueError("speedup and protocol_speedup must be > 0")
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise ValueError(f"signing_key must be 32 bytes (got {len(self.signing_key)})")
@@ -125,6 +126,11 @@ class SimConfig:
             raise ValueError(f"port must be 0..65535 (got {self.port})")
         if self.max_items is not None and self.max_items < 0:
             raise ValueError("max_items must be >= 0")
+
+    @property
+    def protocol_rate(self) -> float:
+        """Protocol seconds per wall second."""
+        return self.speedup if self.protocol_speedup is None else self.protocol_speedup
 
     @property
     def profile(self) -> FlavourProfile:

@@ -102,12 +102,10 @@ def mission_current(mav: object, ap: object, items: list, opaque: tuple[int, int
 
 def autopilot_version(mav: object, ap: object) -> object:
     # MAV_PROTOCOL_CAPABILITY: MISSION_FLOAT 1, PARAM_FLOAT 2, MISSION_INT 4, COMMAND_INT 8,
-    # SET_POSITION_TARGET_GLOBAL_INT 128? (SET_POSITION_TARGET_LOCAL_NED 128, GLOBAL_INT 256),
-    # MAVLINK2 8192, MISSION_FENCE 16384, MISSION_RALLY 32768
+    # SET_POSITION_TARGET_LOCAL_NED 128, SET_POSITION_TARGET_GLOBAL_INT 256, MAVLINK2 8192,
+    # MISSION_FENCE 16384, MISSION_RALLY 32768
     caps = 1 | 2 | 4 | 8 | 128 | 256 | 8192 | 16384 | 32768
-    if ap.cfg.signing_key is not None:
-        caps |= 0  # signing has no capability bit
-    version = (4 << 24) | (5 << 16) | (0 << 8) if ap.ap == "ardupilot" else (1 << 24) | (15 << 16)
+    version = (4 << 24) | (5 << 16) if ap.ap == "ardupilot" else (1 << 24) | (15 << 16)
     return mav.autopilot_version_encode(caps, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
                                         0x5157 if ap.ap == "ardupilot" else 0x5158)
 

@@ -11,7 +11,8 @@ event the loop checks at least every 10 ms of wall time, joins the thread
 Clocks (see ``config.py``): flight dynamics, ``arm_delay_s``, hold times
 and :attr:`track` are in *sim* time (``speedup``); mission re-request and
 cancel timers, setpoint-stream timeouts, auto-disarm and telemetry rates
-are in *protocol* time (``protocol_speedup``, 1.0 = wall time by default).
+are in *protocol* time (``protocol_speedup``, 1.0 = wall time by default;
+None = follow ``speedup``).
 If the host is too slow to keep up with ``speedup``, sim time is dropped
 rather than run in a burst: ``speedup`` is an upper bound.
 """
@@ -58,7 +59,7 @@ class SimVehicle:
         port: int = 0,
         *,
         speedup: float = 1.0,
-        protocol_speedup: float = 1.0,
+        protocol_speedup: float | None = 1.0,
         home: tuple[float, float, float] = (-35.363261, 149.165230, 584.0),
         arm_delay_s: float = 0.0,
         max_items: int | None = None,
@@ -208,7 +209,7 @@ class SimVehicle:
 
     # ---- clocks -------------------------------------------------------------
     def _proto_now(self) -> float:
-        return (time.monotonic() - self._wall0) * self.config.protocol_speedup
+        return (time.monotonic() - self._wall0) * self.config.protocol_rate
 
     def _sim_target(self) -> float:
         return self._sim_base + (time.monotonic() - self._sim_wall_base) * self.config.speedup

@@ -243,12 +243,13 @@ def test_stop_is_prompt_and_frees_the_port() -> None:
     sims[0].stop()  # idempotent
 
 
-def test_cli_runs_until_interrupted() -> None:
+@pytest.mark.parametrize("entry", [["-m", "sitl_fixtures"], ["-m", "mbpf_uav", "sim"]])
+def test_cli_runs_until_interrupted(entry: list[str]) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    proc = subprocess.Popen([PY, "-m", "sitl_fixtures", "--autopilot", "px4", "--port", str(port),
+    proc = subprocess.Popen([PY, *entry, "--autopilot", "px4", "--port", str(port),
                              "--speedup", "5"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, env=env)
     try:

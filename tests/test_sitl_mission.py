@@ -195,6 +195,15 @@ def test_ardupilot_cancels_after_8_protocol_seconds() -> None:
         assert "Mission upload timeout" in sim.statustexts
 
 
+def test_protocol_timers_can_follow_speedup() -> None:
+    with SimVehicle("px4", speedup=5, protocol_speedup=None) as sim, Gcs(sim.port) as g:
+        g.hello()
+        g.mav.mission_count_send(1, 1, 3, 0)
+        t = _request_times(g, 0.4)
+        gaps = [b - a for a, b in zip(t, t[1:])]
+        assert len(gaps) >= 3 and all(abs(gap - 0.05) < 0.03 for gap in gaps[1:4]), gaps
+
+
 def test_px4_gives_up_after_5_protocol_seconds() -> None:
     with SimVehicle("px4", protocol_speedup=5) as sim, Gcs(sim.port) as g:
         g.hello()
