@@ -102,6 +102,7 @@ class Autopilot:
         self._rtl_start: Vec = (0.0, 0.0, 0.0)
         self._prev_goal: Vec | None = None  # the last reached waypoint: start of the next leg
         self._jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left (-1: for ever)
+        self._climb_first: Vec | None = None  # PX4: vertical climb before the first leg
 
     # ---- derived state ------------------------------------------------------
     @property
@@ -448,6 +449,7 @@ class Autopilot:
         self._hold_until = None
         self._prev_goal = None
         self._jumps = {}
+        self._climb_first = None
         self.mission_speed_m_s = None
 
     def _mission_velocity(self, sim_t: float) -> Vec:
@@ -517,6 +519,18 @@ class Autopilot:
             self._leg_start = self._prev_goal if self._prev_goal is not None else self.pos
             self._text(f"Mission: {self.mission_seq} {_CMD_NAMES.get(cmd, cmd)}", 6)
         goal = self._item_target(it)
+        if self.ap == "px4" and cmd not in (R.NAV_TAKEOFF, R.NAV_LAND):
+            # PX4 starting a mission on the ground climbs straight up first
+            # (to the item's altitude, at least MIS_TAKEOFF_ALT), then flies the leg.
+            if self._climb_first is None and not self.airborne:
+                depth = min(goal[2], -self.profile.takeoff_default_alt_m)
+                self._climb_first = (self.pos[0], self.pos[1], depth)
+            if self._climb_first is not None:
+                if abs(self.pos[2] - self._climb_first[2]) > 0.5:
+                    return goto_velocity(self.pos, (self._climb_first[0], self._climb_first[1], 0.0),
+                                         self._climb_first, self.body.limits)
+                self._leg_start = self._climb_first
+                self._climb_first = None
         if cmd == R.NAV_TAKEOFF:
             self._leg_start = (self.pos[0], self.pos[1], self._leg_start[2]) if not self.took_off else self._leg_start
             goal = (self._leg_start[0], self._leg_start[1], min(goal[2], self._leg_start[2]))

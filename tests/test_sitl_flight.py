@@ -230,3 +230,16 @@ def test_do_jump_repeats_and_auto_disarm_without_takeoff() -> None:
             t0 = time.monotonic()
             assert sim.wait_until(lambda s: not s.armed, 3.0)
             assert 0.9 < time.monotonic() - t0 < 1.6
+
+
+def test_px4_mission_from_the_ground_climbs_vertically_first() -> None:
+    items = [wp(0, 40, 0, 20), wp(1, 40, 30, 20)]
+    with SimVehicle("px4", speedup=20) as sim, Gcs(sim.port) as g:
+        g.hello()
+        assert g.upload(items).type == 0
+        assert g.command(ARM, 1) == ACCEPTED and g.command(SET_MODE, 1, 4, 4) == ACCEPTED
+        assert sim.wait_until(lambda s: s.reached == [0, 1], 15.0)
+        for _, n, e, d in sim.track:
+            if -d < 19.0 and math.hypot(n, e) < 1.0:
+                continue  # the climb over home
+            assert -d > 18.5 or math.hypot(n - 40, e) < 3 or math.hypot(n - 40, e - 30) < 3
