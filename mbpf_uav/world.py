@@ -578,50 +578,76 @@ class World:
         Obstacles farther than ``reach_m`` from a segment are ignored; a
         segment with none within reach gets ``inf``.
         """
-        a = np.atleast_2d(np.asarray(a, dtype=float))
-        b = np.atleast_2d(np.asarray(b, dtype=float))
-        m = len(a)
-        out = np.full(m, np.inf)
-        if m == 0:
-            return out
-        mid = (a + b) / 2.0
-        half = np.linalg.norm(b - a, axis=1) / 2.0
-        si, oi = self._convex.pairs_near(mid, half + reach_m)
-        if len(si) == 0:
-            return out
-        pa, d = a[si], b[si] - a[si]
-
-        def f(t):
-            p = pa + t[:, None] * d
-            c, inside = self._convex.closest(oi, p)
-            return np.where(inside, 0.0, np.linalg.norm(p - c, axis=1))
-
-        lo = np.zeros(len(si))
-        hi = np.ones(len(si))
-        x1 = hi - _INVPHI * (hi - lo)
-        x2 = lo + _INVPHI * (hi - lo)
-        f1, f2 = f(x1), f(x2)
-        best = np.minimum(np.minimum(f(lo), f(hi)), np.minimum(f1, f2))
-        for _ in range(_GOLDEN_ITERATIONS):
-            # f is convex in t: the minimum lies in [lo, x2] when f1 < f2, else in [x1, hi].
-            left = f1 < f2
-            hi = np.where(left, x2, hi)
-            lo = np.where(left, lo, x1)
-            new_x = np.where(left, hi - _INVPHI * (hi - lo), lo + _INVPHI * (hi - lo))
-            new_f = f(new_x)
-            x1, x2 = np.where(left, new_x, x2), np.where(left, x1, new_x)
-            f1, f2 = np.where(left, new_f, f2), np.where(left, f1, new_f)
-            best = np.minimum(best, new_f)
-        np.minimum.at(out, si, best)
+        a, b = _as_points(a), _as_points(b)
+        out = np.full(len(a), np.inf)
+        si, oi = self._segment_pairs(a, b, reach_m)
+        if len(si):
+            np.minimum.at(out, si, self._golden(oi, a[si], b[si] - a[si], threshold=None))
         return out
 
     def segments_free(self, a: np.ndarray, b: np.ndarray, clearance_m: float | None = None) -> np.ndarray:
-        """Exact test: True where segment a[i]-b[i] stays inside the bounds and >= clearance from obstacles."""
-        c = self.clearance_m if clearance_m is None else clearance_m
-        a = np.atleast_2d(np.asarray(a, dtype=float))
-        b = np.atleast_2d(np.asarray(b, dtype=float))
-        inside = self.bounds.contains(a) & self.bounds.contains(b)  # the bounds are convex
-        return inside & (self.segment_distances(a, b, c + 1e-6) > c)
+        """Exact test: True where segment a[i]-b[i] stays inside the bounds and > clearance from obstacles."""
+        c = self.clearance_m if clearance_m is None else float(clearance_m)
+        a, b = _as_points(a), _as_points(b)
+        free = self.bounds.contains(a) & self.bounds.contains(b)  # the bounds are convex
+        si, oi = self._segment_pairs(a, b, c + 1e-6)
+        if len(si):
+            hit = self._golden(oi, a[si], b[si] - a[si], threshold=c)
+            free[si[hit]] = False
+        return free
+
+    def _segment_pairs(self, a: np.ndarray, b: np.ndarray, reach_m: float):
+        mid = (a + b) / 2.0
+        half = np.linalg.norm(b - a, axis=1) / 2.0
+        return self._convex.pairs_near(mid, half + reach_m)
+
+    def _golden(self, oi: np.ndarray, pa: np.ndarray, d: np.ndarray, threshold: float | None):
+        """Minimum over t in [0, 1] of dist(pa + t d, piece oi), per pair, by golden section.
+
+        The distance to a convex solid is convex along a line, so the bracket
+        always holds the global minimum. With ``threshold`` the search stops
+        per pair as soon as the answer is decided: hit when a sampled distance
+        is <= threshold, free when a lower bound (the best sample minus the
+        segment length times the bracket width: the distance is 1-Lipschitz)
+        exceeds it. Returns the minima, or the hit flags with a threshold.
+        """
+        n = len(oi)
+        length = np.linalg.norm(d, axis=1)
+
+        def f(sel, t):
+            p = pa[sel] + t[:, None] * d[sel]
+            c, inside = self._convex.closest(oi[sel], p)
+            return np.where(inside, 0.0, np.linalg.norm(p - c, axis=1))
+
+        every = np.arange(n)
+        lo, hi = np.zeros(n), np.ones(n)
+        x1, x2 = hi - _INVPHI, lo + _INVPHI
+        f1, f2 = f(every, x1), f(every, x2)
+        best = np.minimum(np.minimum(f(every, lo), f(every, hi)), np.minimum(f1, f2))
+        hit = np.zeros(n, dtype=bool)
+        active = every
+        for _ in range(_GOLDEN_ITERATIONS):
+            if threshold is not None:
+                b = best[active]
+                newly_hit = b <= threshold
+                hit[active[newly_hit]] = True
+                lower = np.minimum(f1[active], f2[active]) - length[active] * (hi[active] - lo[active])
+                keep = ~newly_hit & (lower <= threshold)
+                active = active[keep]
+            if len(active) == 0:
+                break
+            A = active
+            left = f1[A] < f2[A]  # the minimum lies in [lo, x2] when f1 < f2, else in [x1, hi]
+            hi[A] = np.where(left, x2[A], hi[A])
+            lo[A] = np.where(left, lo[A], x1[A])
+            new_x = np.where(left, hi[A] - _INVPHI * (hi[A] - lo[A]), lo[A] + _INVPHI * (hi[A] - lo[A]))
+            new_f = f(A, new_x)
+            x1[A], x2[A] = np.where(left, new_x, x2[A]), np.where(left, x1[A], new_x)
+            f1[A], f2[A] = np.where(left, new_f, f2[A]), np.where(left, f1[A], new_f)
+            best[A] = np.minimum(best[A], new_f)
+        if threshold is None:
+            return best
+        return hit | (best <= threshold)
 
     def path_free(self, points: np.ndarray, clearance_m: float | None = None) -> bool:
         """Every segment of the polyline is free (a single point must itself be free)."""
@@ -645,3 +671,7 @@ class World:
             if best <= reach or reach >= whole:
                 return best
             reach = min(reach * 4.0, whole)
+
+
+def _as_points(a) -> np.ndarray:
+    return np.atleast_2d(np.asarray(a, dtype=float))

@@ -1,0 +1,106 @@
+"""MBPF: independent mobile points that slide down a sigmoid field (PAPER.md, "MBPF").
+
+The chain starts as points spread uniformly on the straight start-goal
+segment (``initial_points``). Densified-MBPF (PAPER.md, improvement 1)
+inserts extra points after every point in the collision zone at parameter
+steps ``lambda = sensitivity, 2 sensitivity, ... < 1`` and keeps those that are
+themselves in the collision zone (``densify``). Then every point outside the
+safe zone descends the field independently of the others along its
+normalised negative gradient until it is inside the safe zone, with start and
+goal fixed (``settle``).
+
+Our reading of the step: the paper moves points by fixed normalised gradient
+steps. Because our field is a sigmoid of an exact signed distance, the
+distance still to go is known, so each step is that distance (plus 5 %, at
+least 5 cm) capped at ``step_max_m``; for a convex obstacle one step usually
+lands in the safe zone. Iterations are bounded, and which points settled is
+reported, not hidden.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mbpf_uav.field import Field
+from mbpf_uav.planner.config import DensifyConfig, PlannerConfig
+
+
+@dataclass(frozen=True, kw_only=True)
+class MbpfReport:
+    """Per-point outcome of the descent."""
+
+    converged: np.ndarray  # (N,) bool, True where the point ended in the safe zone
+    iterations: np.ndarray  # (N,) int, steps each point took
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(np.all(self.converged))
+
+    @property
+    def fraction_converged(self) -> float:
+        return float(np.mean(self.converged)) if len(self.converged) else 1.0
+
+
+def initial_points(start: np.ndarray, goal: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points uniformly on the segment from ``start`` to ``goal`` (both included)."""
+    t = np.linspace(0.0, 1.0, max(int(n), 2))
+    return start[None, :] + t[:, None] * (goal - start)[None, :]
+
+
+def densify(points: np.ndarray, field: Field, config: DensifyConfig) -> np.ndarray:
+    """Densified-MBPF: extra points after each point in the collision zone (PAPER.md, improvement 1)."""
+    pts = np.asarray(points, dtype=float)
+    unsafe = ~field.is_safe(pts)
+    lam = np.arange(config.sensitivity, 1.0 - 1e-12, config.sensitivity)
+    rows = [pts[:1]]
+    for i in range(len(pts) - 1):
+        if i > 0:
+            rows.append(pts[i : i + 1])
+        if unsafe[i] and len(lam):
+            cand = pts[i] + lam[:, None] * (pts[i + 1] - pts[i])
+            rows.append(cand[~field.is_safe(cand)])
+    rows.append(pts[-1:])
+    return np.vstack(rows)
+
+
+def settle(points: np.ndarray, field: Field, config: PlannerConfig) -> tuple[np.ndarray, MbpfReport]:
+    """Move every interior point outside the safe zone down the field until it is safe."""
+    pts = np.array(points, dtype=float, copy=True)
+    n = len(pts)
+    iters = np.zeros(n, dtype=int)
+    interior = np.zeros(n, dtype=bool)
+    interior[1:-1] = True
+    axis = pts[-1] - pts[0]
+    axis = axis / max(np.linalg.norm(axis), 1e-12)
+    fallback = _perpendicular(axis)
+    active = interior.copy()
+    for _ in range(config.max_iterations):
+        idx = np.flatnonzero(active)
+        if len(idx) == 0:
+            break
+        e, g = field.excess(pts[idx])
+        safe = e > field.e_safe
+        active[idx[safe]] = False
+        idx, e, g = idx[~safe], e[~safe], g[~safe]
+        if len(idx) == 0:
+            break
+        norm = np.linalg.norm(g, axis=1)
+        g[norm < 1e-9] = fallback  # a point exactly on a medial axis: leave sideways
+        g /= np.maximum(np.linalg.norm(g, axis=1), 1e-12)[:, None]
+        step = np.clip(1.05 * (field.e_safe - e) + 0.05, 0.05, config.step_max_m)
+        pts[idx] += step[:, None] * g
+        iters[idx] += 1
+    converged = np.ones(n, dtype=bool)
+    converged[1:-1] = field.is_safe(pts[1:-1]) if n > 2 else converged[1:-1]
+    return pts, MbpfReport(converged=converged, iterations=iters)
+
+
+def _perpendicular(axis: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to ``axis``, preferring up."""
+    up = np.array([0.0, 0.0, 1.0])
+    v = up - np.dot(up, axis) * axis
+    if np.linalg.norm(v) < 1e-6:
+        v = np.array([0.0, 1.0, 0.0]) - axis[1] * axis
+    return v / np.linalg.norm(v)

@@ -1,0 +1,122 @@
+"""The planning pipeline: densify -> MBPF -> shortcut -> snake -> exact safety gate.
+
+The paper's improvements are separate alternatives; we chain them and keep
+every stage's ``Path`` with its metrics, so each improvement's effect can be
+measured (and each can be switched off to compare with the paper's
+variants). The final gate is exact: the result is ``OK`` only when the final
+path is collision-free with the clearance (``World.segments_free``), inside
+the bounds, and runs from the start to the goal.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from mbpf_uav.errors import UnsafePathError
+from mbpf_uav.field import Field
+from mbpf_uav.path import Path, make_path
+from mbpf_uav.planner.config import PlannerConfig
+from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points, settle
+from mbpf_uav.planner.shortcut import shortcut
+from mbpf_uav.planner.snake import snake
+from mbpf_uav.world import World
+
+
+class PlanStatus(Enum):
+    OK = "ok"
+    NO_SAFE_PATH = "no_safe_path"  # the goal is sealed off, or every repair failed
+    INVALID_START = "invalid_start"
+    INVALID_GOAL = "invalid_goal"
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanResult:
+    status: PlanStatus
+    stages: tuple[Path, ...]  # every stage's path, in order
+    mbpf: MbpfReport | None  # per-point convergence of the MBPF stage
+    message: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status is PlanStatus.OK
+
+    @property
+    def final(self) -> Path:
+        """The path that passed the gate. Raises UnsafePathError when there is none."""
+        if not self.ok:
+            raise UnsafePathError(self.message or f"no safe path ({self.status.value})")
+        return self.stages[-1]
+
+    def stage(self, name: str) -> Path:
+        for p in self.stages:
+            if p.stage == name:
+                return p
+        raise KeyError(name)
+
+
+def gate(world: World, path: np.ndarray, start: np.ndarray, goal: np.ndarray) -> str | None:
+    """The exact safety gate: None when ``path`` may leave the planner, else why not."""
+    pts = np.asarray(path, dtype=float)
+    if len(pts) < 2:
+        return "the path has fewer than two points"
+    if not np.all(np.isfinite(pts)):
+        return "the path has a non-finite coordinate"
+    if np.linalg.norm(pts[0] - start) > 1e-9 or np.linalg.norm(pts[-1] - goal) > 1e-9:
+        return "the path does not run from the start to the goal"
+    if not np.all(world.bounds.contains(pts)):
+        return "the path leaves the bounds"
+    free = world.segments_free(pts[:-1], pts[1:])
+    if not np.all(free):
+        k = int(np.argmin(free))
+        return f"segment {k} ({pts[k].round(2).tolist()} -> {pts[k + 1].round(2).tolist()}) violates the clearance"
+    return None
+
+
+def plan(world: World, start, goal, config: PlannerConfig | None = None) -> PlanResult:
+    """Plan a collision-free path from ``start`` to ``goal`` (ENU metres) in ``world``."""
+    cfg = config or PlannerConfig()
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    for label, p, status in (("start", start, PlanStatus.INVALID_START), ("goal", goal, PlanStatus.INVALID_GOAL)):
+        if not world.points_free(p[None])[0]:
+            return PlanResult(status=status, stages=(), mbpf=None, message=f"the {label} {p.tolist()} is not free")
+    fld = Field(world, safe_zone=cfg.safe_zone, steepness_per_m=cfg.steepness_per_m)
+    stages: list[Path] = []
+
+    t0 = time.perf_counter()
+    pts = initial_points(start, goal, cfg.points)
+    if cfg.densify is not None:
+        pts = densify(pts, fld, cfg.densify)
+        stages.append(make_path("densify", pts, world, time.perf_counter() - t0))
+
+    t0 = time.perf_counter()
+    pts, report = settle(pts, fld, cfg)
+    stages.append(make_path("mbpf", pts, world, time.perf_counter() - t0))
+
+    if cfg.shortcut:
+        t0 = time.perf_counter()
+        found = shortcut(pts, world, cfg)
+        if found is None:
+            return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=tuple(stages), mbpf=report,
+                              message="no collision-free path joins the start to the goal")
+        pts = found
+        stages.append(make_path("shortcut", pts, world, time.perf_counter() - t0))
+
+    if cfg.snake is not None:
+        t0 = time.perf_counter()
+        pts = snake(pts, world, cfg.snake, margin_m=cfg.margin_m)
+        stages.append(make_path("snake", pts, world, time.perf_counter() - t0))
+
+    why = gate(world, pts, start, goal)
+    status = PlanStatus.OK if why is None else PlanStatus.NO_SAFE_PATH
+    return PlanResult(status=status, stages=tuple(stages), mbpf=report,
+                      message="" if why is None else f"the final path failed the exact safety gate: {why}")
+
+
+def plan_scenario(scenario) -> PlanResult:
+    """Plan a loaded ``Scenario`` with its own planner configuration."""
+    return plan(scenario.world, scenario.start_m, scenario.goal_m, scenario.planner)

@@ -1,0 +1,127 @@
+"""Detour search: a visibility graph over points just outside the inflated obstacles.
+
+Used where a chain of mobile points cannot be joined by line of sight (our
+local repair, PAPER.md "what a quick prototype showed") and, over the whole
+world, as the near-shortest reference of the benchmarks. Nodes sit just
+outside each obstacle inflated by the clearance: the vertical edges of boxes
+and prisms (their convex corners pushed out to the miter point), a
+circumscribed polygon around cylinders, a circumscribed cloud around spheres,
+at the heights of the endpoints, on a height grid, and just above the tops.
+Edges are decided by the exact ``World.segments_free`` lazily: a shortest path
+on the complete graph is computed with Euclidean costs; when one of its edges
+is blocked, every edge out of that edge's first node is tested in one batch
+and the search runs again. Each node's edges are tested at most once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from mbpf_uav.world import Box, Cylinder, Prism, Sphere, World, YawedBox, convex_vertices, offset_vertices
+
+
+def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: np.ndarray,
+                 spacing_m: float = 6.0) -> np.ndarray:
+    """Candidate nodes around the given obstacles, ``delta_m`` outside their surface."""
+    lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
+    out: list[np.ndarray] = []
+    for i in obstacles:
+        ob = world.obstacles[i]
+        if isinstance(ob, Sphere):
+            out.append(_sphere_nodes(np.asarray(ob.center_m), ob.radius_m + delta_m))
+            continue
+        if isinstance(ob, Cylinder):
+            n = 8
+            r = (ob.radius_m + delta_m) / math.cos(math.pi / n)
+            ang = np.arange(n) * 2 * math.pi / n
+            xy = np.asarray(ob.center_m) + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+            z0, z1 = ob.z_min_m, ob.z_max_m
+        else:
+            assert isinstance(ob, (Box, YawedBox, Prism))
+            poly = ob.footprint()
+            keep = convex_vertices(poly)
+            xy = offset_vertices(poly, delta_m)[keep]
+            z0, z1 = ob.z_range_m
+        zs = _levels(z0 - delta_m, z1 + delta_m, z_levels, spacing_m)
+        out.append(np.column_stack([np.repeat(xy, len(zs), axis=0), np.tile(zs, len(xy))]))
+    if not out:
+        return np.zeros((0, 3))
+    nodes = np.vstack(out)
+    inside = np.all((nodes > lo + 1e-6) & (nodes < hi - 1e-6), axis=1)
+    return nodes[inside]
+
+
+def _levels(z_lo: float, z_hi: float, z_levels: np.ndarray, spacing_m: float) -> np.ndarray:
+    grid = np.arange(math.ceil(z_lo / spacing_m) * spacing_m, z_hi, spacing_m)
+    extra = z_levels[(z_levels > z_lo) & (z_levels < z_hi)]
+    return np.unique(np.concatenate([[z_lo, z_hi], grid, extra]))
+
+
+def _sphere_nodes(center: np.ndarray, r: float, n: int = 26) -> np.ndarray:
+    """A Fibonacci cloud whose hull encloses the sphere of radius ``r``."""
+    k = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * k / n)
+    theta = math.pi * (1 + 5**0.5) * k
+    dirs = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], axis=1)
+    return center + (r / 0.82) * dirs
+
+
+def obstacles_near(world: World, points: np.ndarray, reach_m: float) -> list[int]:
+    """Indices of obstacles whose bounding sphere lies within ``reach_m`` of any point."""
+    pi, owner = world._solid.pairs_near(np.atleast_2d(points), reach_m)
+    if len(owner) == 0:
+        return []
+    return sorted(set(world._owner(world._solid, owner).tolist()))
+
+
+def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, target_cost: np.ndarray,
+                    nodes: np.ndarray, clearance_m: float, max_batches: int = 400):
+    """Shortest free polyline from ``source`` to one of ``targets``, plus that target's cost.
+
+    Returns ``(polyline (K, 3) from source to the chosen target, target index)``
+    or None when no free connection exists through ``nodes``.
+    """
+    pts = np.vstack([source[None], nodes, targets])
+    n = len(pts)
+    first_target = 1 + len(nodes)
+    sink = n
+    # Edge state: 0 unknown, 1 free, -1 blocked; decided lazily, a whole row at a time.
+    state = np.zeros((n, n), dtype=np.int8)
+    np.fill_diagonal(state, -1)
+    state[first_target:, :] = -1  # targets are sinks: they only lead to the virtual sink
+    tested = np.zeros(n, dtype=bool)
+    tested[first_target:] = True
+    euclid = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+    weights = np.zeros((n + 1, n + 1))
+    weights[first_target:n, sink] = np.asarray(target_cost, dtype=float) + 1e-9
+    for _ in range(max_batches):
+        weights[:n, :n] = np.where(state >= 0, np.maximum(euclid, 1e-9), 0.0)
+        dist, pred = dijkstra(csr_matrix(weights), directed=True, indices=0, return_predecessors=True)
+        if not np.isfinite(dist[sink]):
+            return None
+        path = [int(pred[sink])]
+        while path[-1] != 0:
+            path.append(int(pred[path[-1]]))
+        path = path[::-1]
+        untested = [u for u, v in zip(path[:-1], path[1:]) if state[u, v] == 0]
+        if not untested:
+            return pts[path], path[-1] - first_target
+        for u in untested:
+            if not tested[u]:
+                _test_row(world, pts, state, tested, u, clearance_m)
+    return None
+
+
+def _test_row(world, pts, state, tested, u, clearance_m):
+    """Decide every unknown edge out of node ``u`` in one exact batch (edges are symmetric)."""
+    others = np.flatnonzero(state[u] == 0)
+    if len(others):
+        free = world.segments_free(np.repeat(pts[u][None], len(others), 0), pts[others], clearance_m)
+        state[u, others] = np.where(free, 1, -1)
+        back = state[others, u] == 0
+        state[others[back], u] = state[u, others[back]]
+    tested[u] = True

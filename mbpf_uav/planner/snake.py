@@ -1,0 +1,97 @@
+"""Snake-MBPF: the path as an active contour with internal energy only (PAPER.md, improvement 3).
+
+    E = sum_i alpha |v[i+1] - v[i]|^2 + beta |v[i+1] - 2 v[i] + v[i-1]|^2,  ends fixed.
+
+Each interior point looks at its 3x3x3 neighbourhood at step ``proximity``
+and moves to the position of least energy that is still safe; a sweep that
+changes nothing shrinks ``proximity`` by the factor ``variation``, and the
+snake stops when ``proximity < final_value``.
+
+Our reading, where the paper is loose: (1) "still in the safe zone" is the
+exact test that both segments joining the candidate to its neighbours keep
+the clearance plus the planning margin, so the snake never moves a point so
+that a neighbouring segment collides; (2) the path is first resampled to
+about ``spacing_m`` between points (a shortcut path has too few vertices for
+a contour); (3) points are updated in two interleaved halves (odd, then even
+indices), each half in one vectorised batch, so every candidate is judged
+against neighbours that do not move at the same time; (4) "reduce proximity
+by variation" is multiplicative.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from mbpf_uav.planner.config import SnakeConfig
+from mbpf_uav.planner.shortcut import planning_clearance
+from mbpf_uav.world import World
+
+_OFFSETS = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=3)))  # (27, 3), index 13 is (0,0,0)
+_STAY = 13
+
+
+def resample(points: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Insert points on every segment so that none is longer than ``spacing_m``."""
+    pts = np.asarray(points, dtype=float)
+    rows = [pts[:1]]
+    for a, b in zip(pts[:-1], pts[1:]):
+        k = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing_m)))
+        t = np.arange(1, k + 1)[:, None] / k
+        rows.append(a + t * (b - a))
+    return np.vstack(rows)
+
+
+def _energy(v: np.ndarray, idx: np.ndarray, cand: np.ndarray, alpha: float, beta: float) -> np.ndarray:
+    """Energy terms that involve point ``idx[j]`` if it moved to ``cand[j, k]``: (M, 27)."""
+    prev, nxt = v[idx - 1][:, None], v[idx + 1][:, None]
+    e = alpha * (np.sum((cand - prev) ** 2, axis=2) + np.sum((nxt - cand) ** 2, axis=2))
+    e += beta * np.sum((nxt - 2 * cand + prev) ** 2, axis=2)
+    n = len(v)
+    has_pp = idx - 2 >= 0
+    has_nn = idx + 2 <= n - 1
+    pp = v[np.maximum(idx - 2, 0)][:, None]
+    nn = v[np.minimum(idx + 2, n - 1)][:, None]
+    e += beta * has_pp[:, None] * np.sum((cand - 2 * prev + pp) ** 2, axis=2)
+    e += beta * has_nn[:, None] * np.sum((nn - 2 * nxt + cand) ** 2, axis=2)
+    return e
+
+
+def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: float = 0.1) -> np.ndarray:
+    """Relax a free polyline as an active contour; the result is free with the same clearance."""
+    v = resample(points, config.spacing_m)
+    if len(v) < 3:
+        return v
+    c = planning_clearance(world, v[0], v[-1], margin_m)
+    lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
+    proximity = config.proximity
+    halves = (np.arange(1, len(v) - 1, 2), np.arange(2, len(v) - 1, 2))
+    for _ in range(config.max_sweeps):
+        if proximity < config.final_value:
+            break
+        moved = 0
+        for idx in halves:
+            if len(idx) == 0:
+                continue
+            cand = v[idx][:, None, :] + proximity * _OFFSETS[None]  # (M, 27, 3)
+            energy = _energy(v, idx, cand, config.alpha, config.beta)
+            # Only candidates that lower the energy need the exact test.
+            better = energy < energy[:, _STAY : _STAY + 1] - 1e-12
+            inb = np.all((cand >= lo) & (cand <= hi), axis=2)
+            todo = better & inb
+            jj, kk = np.nonzero(todo)
+            ok = np.zeros_like(todo)
+            if len(jj):
+                p = cand[jj, kk]
+                free = world.segments_free(v[idx[jj] - 1], p, c) & world.segments_free(p, v[idx[jj] + 1], c)
+                ok[jj[free], kk[free]] = True
+            ok[:, _STAY] = True
+            energy = np.where(ok, energy, np.inf)
+            best = np.argmin(energy, axis=1)
+            move = best != _STAY
+            v[idx[move]] = cand[move, best[move]]
+            moved += int(move.sum())
+        if moved == 0:
+            proximity *= config.variation
+    return v
