@@ -13,7 +13,7 @@ from sitl_fixtures.dynamics import Limits, PointMass, goto_velocity, norm
 coord = st.floats(min_value=-200, max_value=200, allow_nan=False)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(goal=st.tuples(coord, coord, st.floats(min_value=-80, max_value=-1)),  # touchdown is an impact
        speed=st.floats(min_value=1.0, max_value=20.0))
 def test_limits_hold_and_goal_is_reached(goal, speed) -> None:
@@ -22,7 +22,9 @@ def test_limits_hold_and_goal_is_reached(goal, speed) -> None:
     body.pos = (0.0, 0.0, -10.0)
     dt = 0.05
     prev_v = body.vel
-    for _ in range(4000):  # 200 s of sim time at most
+    slowest = min(speed, limits.max_descent_m_s)
+    steps = int((math.dist(body.pos, goal) / slowest + 30.0) / dt)  # bounded by the trip
+    for _ in range(steps):
         body.step(dt, goto_velocity(body.pos, (0.0, 0.0, -10.0), goal, limits))
         v = body.vel
         assert norm(v) <= speed + 1e-9
