@@ -305,7 +305,7 @@ def _sub(r: _Reader, value: Any, where: str, cls):
     r.mapping(value, where, keys)
     out = {}
     for key, v in value.items():
-        if key == "max_sweeps":
+        if isinstance(getattr(cls(), key), int) and not isinstance(getattr(cls(), key), bool):
             out[key] = r.integer(v, f"{where}.{key}", minimum=1)
         else:
             out[key] = r.number(v, f"{where}.{key}", positive=key != "beta" and key != "alpha",

@@ -28,6 +28,7 @@ nothing ever "escapes" an obstacle through the ground.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -35,7 +36,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 _BIG = 1.0e4  # metres an obstacle is extended through a bounds face it touches
-_GOLDEN_ITERATIONS = 64
+_GOLDEN_ITERATIONS = 48  # bracket shrinks to 1e-10 of the segment
 _INVPHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -344,7 +345,9 @@ class _PieceSet:
     radii: np.ndarray  # (P,)
     kind_of: np.ndarray  # (P,) index into kinds
     local: np.ndarray  # (P,) index within its kind
-    tree: cKDTree | None = field(default=None, repr=False)
+    # One KD-tree per size class (bounding radius up to 2, 4, 8, ... m), so that a
+    # query widens its radius by its class's largest piece, not the world's.
+    trees: list = field(default_factory=list, repr=False)
 
     @property
     def max_radius(self) -> float:
@@ -365,18 +368,26 @@ class _PieceSet:
 
     def pairs_near(self, pts: np.ndarray, reach: np.ndarray | float):
         """(point index, piece index) pairs whose bounding sphere is within ``reach`` of the point."""
-        if self.tree is None or len(pts) == 0:
-            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        empty = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        if not self.trees or len(pts) == 0:
+            return empty
         reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(pts),))
-        lists = self.tree.query_ball_point(pts, reach + self.max_radius)
-        counts = np.fromiter((len(x) for x in lists), dtype=int, count=len(lists))
-        if counts.sum() == 0:
-            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-        pi = np.repeat(np.arange(len(pts)), counts)
-        oi = np.fromiter((j for x in lists for j in x), dtype=int, count=int(counts.sum()))
-        gap = np.linalg.norm(pts[pi] - self.centers[oi], axis=1) - self.radii[oi]
-        keep = gap <= reach[pi]
-        return pi[keep], oi[keep]
+        out_p, out_o = [], []
+        for tree, members, rmax in self.trees:
+            lists = tree.query_ball_point(pts, reach + rmax, return_sorted=False)
+            counts = np.fromiter(map(len, lists), dtype=int, count=len(lists))
+            total = int(counts.sum())
+            if total == 0:
+                continue
+            pi = np.repeat(np.arange(len(pts)), counts)
+            oi = members[np.fromiter(itertools.chain.from_iterable(lists), dtype=int, count=total)]
+            gap = np.linalg.norm(pts[pi] - self.centers[oi], axis=1) - self.radii[oi]
+            keep = gap <= reach[pi]
+            out_p.append(pi[keep])
+            out_o.append(oi[keep])
+        if not out_p:
+            return empty
+        return np.concatenate(out_p), np.concatenate(out_o)
 
 
 def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
@@ -417,8 +428,11 @@ def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
         kind_of=np.array(kind_of, dtype=int),
         local=np.array(local, dtype=int),
     )
-    if len(ps.centers):
-        ps.tree = cKDTree(ps.centers)
+    if len(ps.radii):
+        size_class = np.ceil(np.log2(np.maximum(ps.radii, 2.0))).astype(int)
+        for cls in np.unique(size_class):
+            members = np.flatnonzero(size_class == cls)
+            ps.trees.append((cKDTree(ps.centers[members]), members, float(ps.radii[members].max())))
     return ps
 
 
@@ -535,12 +549,11 @@ class World:
             c, inside = self._solid.closest(oi, pts[pi])
             d = np.linalg.norm(pts[pi] - c, axis=1)
             d = np.where(inside, -d, d)
-            order = np.lexsort((d, pi))
-            pi_s, d_s = pi[order], d[order]
-            first = np.ones(len(pi_s), dtype=bool)
-            first[1:] = pi_s[1:] != pi_s[:-1]
-            sel = order[first]
-            best[pi[sel]] = d[sel]
+            np.minimum.at(best, pi, d)
+            winner = np.flatnonzero(d == best[pi])
+            # one winner per point (ties: any of them)
+            _, first = np.unique(pi[winner], return_index=True)
+            sel = winner[first]
             closest[pi[sel]] = c[sel]
             owner[pi[sel]] = self._owner(self._solid, oi[sel])
         return best, closest, owner
@@ -585,23 +598,57 @@ class World:
             np.minimum.at(out, si, self._golden(oi, a[si], b[si] - a[si], threshold=None))
         return out
 
-    def segments_free(self, a: np.ndarray, b: np.ndarray, clearance_m: float | None = None) -> np.ndarray:
-        """Exact test: True where segment a[i]-b[i] stays inside the bounds and > clearance from obstacles."""
+    def segments_free(self, a: np.ndarray, b: np.ndarray, clearance_m: float | None = None, *,
+                      band_m: float = 0.0) -> np.ndarray:
+        """Exact test: True where segment a[i]-b[i] stays inside the bounds and > clearance from obstacles.
+
+        ``band_m`` > 0 makes the test conservative and faster: a segment whose
+        distance lies within ``band_m`` above the clearance may be called
+        blocked (never the other way round). The final gate uses 0.
+        """
         c = self.clearance_m if clearance_m is None else float(clearance_m)
         a, b = _as_points(a), _as_points(b)
         free = self.bounds.contains(a) & self.bounds.contains(b)  # the bounds are convex
-        si, oi = self._segment_pairs(a, b, c + 1e-6)
+        free &= ~self._sampled_hits(a, b, c)  # cheap and certain: a sample on the segment is too close
+        look = np.flatnonzero(free)
+        si, oi = self._segment_pairs(a[look], b[look], c + 1e-6)
+        si = look[si]
         if len(si):
-            hit = self._golden(oi, a[si], b[si] - a[si], threshold=c)
+            hit = self._golden(oi, a[si], b[si] - a[si], threshold=c, band=band_m)
             free[si[hit]] = False
         return free
+
+    def _sampled_hits(self, a: np.ndarray, b: np.ndarray, c: float) -> np.ndarray:
+        """True where a point sampled on a long segment is within ``c`` of an obstacle.
+
+        A pre-filter only: a hit found here is a real hit; segments without one
+        still go through the exact search.
+        """
+        hits = np.zeros(len(a), dtype=bool)
+        step = max(c, 1.0)
+        length = np.linalg.norm(b - a, axis=1)
+        long = np.flatnonzero(length > 3.0 * step)
+        if len(long) == 0 or not self._solid.trees:
+            return hits
+        k = np.minimum(np.ceil(length[long] / step).astype(int), 64)
+        seg = np.repeat(long, k)
+        first = np.repeat(np.cumsum(k) - k, k)
+        t = (np.arange(len(seg)) - first + 0.5) / np.repeat(k, k)
+        samples = a[seg] + t[:, None] * (b[seg] - a[seg])
+        pi, oi = self._solid.pairs_near(samples, c)
+        if len(pi):
+            cp, inside = self._solid.closest(oi, samples[pi])
+            close = inside | (np.linalg.norm(samples[pi] - cp, axis=1) <= c)
+            hits[seg[pi[close]]] = True
+        return hits
 
     def _segment_pairs(self, a: np.ndarray, b: np.ndarray, reach_m: float):
         mid = (a + b) / 2.0
         half = np.linalg.norm(b - a, axis=1) / 2.0
         return self._convex.pairs_near(mid, half + reach_m)
 
-    def _golden(self, oi: np.ndarray, pa: np.ndarray, d: np.ndarray, threshold: float | None):
+    def _golden(self, oi: np.ndarray, pa: np.ndarray, d: np.ndarray, threshold: float | None,
+                band: float = 0.0):
         """Minimum over t in [0, 1] of dist(pa + t d, piece oi), per pair, by golden section.
 
         The distance to a convex solid is convex along a line, so the bracket
@@ -609,7 +656,9 @@ class World:
         per pair as soon as the answer is decided: hit when a sampled distance
         is <= threshold, free when a lower bound (the best sample minus the
         segment length times the bracket width: the distance is 1-Lipschitz)
-        exceeds it. Returns the minima, or the hit flags with a threshold.
+        exceeds it. With a ``band``, a pair whose best sample is within the band
+        above the threshold once the bracket is narrower than the band counts
+        as a hit (conservative). Returns the minima, or the hit flags.
         """
         n = len(oi)
         length = np.linalg.norm(d, axis=1)
@@ -629,9 +678,10 @@ class World:
         for _ in range(_GOLDEN_ITERATIONS):
             if threshold is not None:
                 b = best[active]
-                newly_hit = b <= threshold
+                slack = length[active] * (hi[active] - lo[active])
+                newly_hit = (b <= threshold) | ((b <= threshold + band) & (slack <= band))
                 hit[active[newly_hit]] = True
-                lower = np.minimum(f1[active], f2[active]) - length[active] * (hi[active] - lo[active])
+                lower = np.minimum(f1[active], f2[active]) - slack
                 keep = ~newly_hit & (lower <= threshold)
                 active = active[keep]
             if len(active) == 0:
@@ -663,14 +713,13 @@ class World:
             return math.inf
         if len(pts) == 1:
             return float(self.signed_distance(pts)[0])
-        reach = max(4.0 * self.clearance_m, 10.0)
+        # Upper bound: the nearest vertex. Only pieces that could beat it are searched.
         whole = self._whole_world_reach()
-        while True:
-            d = self.segment_distances(pts[:-1], pts[1:], reach)
-            best = float(d.min())
-            if best <= reach or reach >= whole:
-                return best
-            reach = min(reach * 4.0, whole)
+        upper = float(np.min(self.nearest(pts, whole)[0]))
+        if upper <= 0.0:
+            return 0.0
+        d = self.segment_distances(pts[:-1], pts[1:], upper)
+        return float(min(upper, d.min()))
 
 
 def _as_points(a) -> np.ndarray:

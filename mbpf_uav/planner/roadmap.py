@@ -20,6 +20,7 @@ import math
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 from mbpf_uav.world import Box, Cylinder, Prism, Sphere, World, YawedBox, convex_vertices, offset_vertices
 
@@ -79,49 +80,62 @@ def obstacles_near(world: World, points: np.ndarray, reach_m: float) -> list[int
 
 
 def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, target_cost: np.ndarray,
-                    nodes: np.ndarray, clearance_m: float, max_batches: int = 400):
-    """Shortest free polyline from ``source`` to one of ``targets``, plus that target's cost.
+                    nodes: np.ndarray, clearance_m: float, *, neighbours: int = 24, band_m: float = 0.0,
+                    max_batches: int = 2000):
+    """Shortest free polyline from ``source`` to one of ``targets`` through ``nodes``.
 
+    Each point is joined to its ``neighbours`` nearest points (a k-nearest
+    visibility graph); reaching target ``t`` costs ``target_cost[t]`` more.
+    Edges are decided lazily with the exact test, all unknown edges of a node
+    in one batch, only when a tentative shortest path uses one of them.
     Returns ``(polyline (K, 3) from source to the chosen target, target index)``
-    or None when no free connection exists through ``nodes``.
+    or None when no free connection exists.
     """
     pts = np.vstack([source[None], nodes, targets])
     n = len(pts)
     first_target = 1 + len(nodes)
+    k = min(neighbours + 1, n)
+    _, nn = cKDTree(pts).query(pts, k=k)
+    nn = np.asarray(nn).reshape(n, k)
+    u = np.repeat(np.arange(n), k)
+    v = nn.ravel()
+    pairs = np.unique(np.sort(np.stack([u, v], axis=1), axis=1), axis=0)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    # Directed edges: both ways between non-targets, only into targets (they are sinks).
+    a, b = pairs[:, 0], pairs[:, 1]
+    fwd = a < first_target
+    back = b < first_target
+    src = np.concatenate([a[fwd], b[back]])
+    dst = np.concatenate([b[fwd], a[back]])
+    undirected = np.concatenate([np.flatnonzero(fwd), np.flatnonzero(back)])  # edge -> pair index
+    state = np.zeros(len(pairs), dtype=np.int8)  # per pair: 0 unknown, 1 free, -1 blocked
+    length = np.linalg.norm(pts[pairs[:, 1]] - pts[pairs[:, 0]], axis=1)
     sink = n
-    # Edge state: 0 unknown, 1 free, -1 blocked; decided lazily, a whole row at a time.
-    state = np.zeros((n, n), dtype=np.int8)
-    np.fill_diagonal(state, -1)
-    state[first_target:, :] = -1  # targets are sinks: they only lead to the virtual sink
+    t_idx = np.arange(first_target, n)
+    t_w = np.asarray(target_cost, dtype=float) + 1e-9
     tested = np.zeros(n, dtype=bool)
-    tested[first_target:] = True
-    euclid = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
-    weights = np.zeros((n + 1, n + 1))
-    weights[first_target:n, sink] = np.asarray(target_cost, dtype=float) + 1e-9
+    edge_of = {(int(s), int(d)): int(e) for s, d, e in zip(src, dst, undirected)}
     for _ in range(max_batches):
-        weights[:n, :n] = np.where(state >= 0, np.maximum(euclid, 1e-9), 0.0)
-        dist, pred = dijkstra(csr_matrix(weights), directed=True, indices=0, return_predecessors=True)
+        ok = state[undirected] >= 0
+        rows = np.concatenate([src[ok], t_idx])
+        cols = np.concatenate([dst[ok], np.full(len(t_idx), sink)])
+        w = np.concatenate([np.maximum(length[undirected][ok], 1e-9), t_w])
+        graph = csr_matrix((w, (rows, cols)), shape=(n + 1, n + 1))
+        dist, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
         if not np.isfinite(dist[sink]):
             return None
         path = [int(pred[sink])]
         while path[-1] != 0:
             path.append(int(pred[path[-1]]))
         path = path[::-1]
-        untested = [u for u, v in zip(path[:-1], path[1:]) if state[u, v] == 0]
-        if not untested:
+        unknown = [(x, y) for x, y in zip(path[:-1], path[1:]) if state[edge_of[(x, y)]] == 0]
+        if not unknown:
             return pts[path], path[-1] - first_target
-        for u in untested:
-            if not tested[u]:
-                _test_row(world, pts, state, tested, u, clearance_m)
+        for x, _ in unknown:
+            if not tested[x]:
+                mine = np.flatnonzero(((pairs[:, 0] == x) | (pairs[:, 1] == x)) & (state == 0))
+                if len(mine):
+                    free = world.segments_free(pts[pairs[mine, 0]], pts[pairs[mine, 1]], clearance_m, band_m=band_m)
+                    state[mine] = np.where(free, 1, -1)
+                tested[x] = True
     return None
-
-
-def _test_row(world, pts, state, tested, u, clearance_m):
-    """Decide every unknown edge out of node ``u`` in one exact batch (edges are symmetric)."""
-    others = np.flatnonzero(state[u] == 0)
-    if len(others):
-        free = world.segments_free(np.repeat(pts[u][None], len(others), 0), pts[others], clearance_m)
-        state[u, others] = np.where(free, 1, -1)
-        back = state[others, u] == 0
-        state[others[back], u] = state[u, others[back]]
-    tested[u] = True

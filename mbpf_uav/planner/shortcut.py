@@ -24,6 +24,9 @@ from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.roadmap import detour_nodes, obstacles_near, shortest_detour
 from mbpf_uav.world import World
 
+BAND_M = 1e-3  # conservative band of the exact test while planning (the final gate uses none)
+_WINDOW = 48  # later chain nodes tried from each node in the first pass
+
 
 def planning_clearance(world: World, start: np.ndarray, goal: np.ndarray, margin_m: float) -> float:
     """The clearance the post-processing keeps: the world's plus a margin the endpoints allow."""
@@ -49,8 +52,8 @@ def shortcut(points: np.ndarray, world: World, config: PlannerConfig) -> np.ndar
     for _ in range(2 * n + 2):
         if i == n - 1:
             break
-        later = chain[i + 1 :]
-        free = world.segments_free(np.repeat(chain[i][None], len(later), 0), later, c)
+        later = chain[i + 1 : i + 1 + _WINDOW]  # a second, unwindowed pass joins the windows
+        free = world.segments_free(np.repeat(chain[i][None], len(later), 0), later, c, band_m=BAND_M)
         if np.any(free):
             i = i + 1 + int(np.flatnonzero(free)[-1])
             out.append(chain[i])
@@ -71,7 +74,7 @@ def _greedy(pts: np.ndarray, world: World, c: float) -> np.ndarray:
     i = 0
     while i < len(pts) - 1:
         later = pts[i + 1 :]
-        free = world.segments_free(np.repeat(pts[i][None], len(later), 0), later, c)
+        free = world.segments_free(np.repeat(pts[i][None], len(later), 0), later, c, band_m=BAND_M)
         free[0] = True  # consecutive vertices of a free polyline stay joined
         i = i + 1 + int(np.flatnonzero(free)[-1])
         out.append(pts[i])
@@ -97,7 +100,7 @@ def _bridge(world: World, chain: np.ndarray, i: int, c: float):
             seen = tuple(near)
             nodes = detour_nodes(world, near, delta, z_levels)
             nodes = nodes[world.points_free(nodes, c)] if len(nodes) else nodes
-            found = shortest_detour(world, source, targets, target_cost, nodes, c)
+            found = shortest_detour(world, source, targets, target_cost, nodes, c, band_m=BAND_M)
             if found is not None:
                 polyline, k = found
                 return polyline, i + 1 + int(k)

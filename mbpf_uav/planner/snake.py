@@ -25,7 +25,7 @@ import itertools
 import numpy as np
 
 from mbpf_uav.planner.config import SnakeConfig
-from mbpf_uav.planner.shortcut import planning_clearance
+from mbpf_uav.planner.shortcut import BAND_M, planning_clearance
 from mbpf_uav.world import World
 
 _OFFSETS = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=3)))  # (27, 3), index 13 is (0,0,0)
@@ -67,9 +67,11 @@ def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: fl
     lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
     proximity = config.proximity
     halves = (np.arange(1, len(v) - 1, 2), np.arange(2, len(v) - 1, 2))
+    level_sweeps = 0
     for _ in range(config.max_sweeps):
         if proximity < config.final_value:
             break
+        level_sweeps += 1
         moved = 0
         for idx in halves:
             if len(idx) == 0:
@@ -84,7 +86,10 @@ def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: fl
             ok = np.zeros_like(todo)
             if len(jj):
                 p = cand[jj, kk]
-                free = world.segments_free(v[idx[jj] - 1], p, c) & world.segments_free(p, v[idx[jj] + 1], c)
+                m = len(p)
+                both = world.segments_free(np.vstack([v[idx[jj] - 1], p]), np.vstack([p, v[idx[jj] + 1]]), c,
+                                           band_m=BAND_M)
+                free = both[:m] & both[m:]
                 ok[jj[free], kk[free]] = True
             ok[:, _STAY] = True
             energy = np.where(ok, energy, np.inf)
@@ -92,6 +97,7 @@ def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: fl
             move = best != _STAY
             v[idx[move]] = cand[move, best[move]]
             moved += int(move.sum())
-        if moved == 0:
+        if moved == 0 or level_sweeps >= config.sweeps_per_level:
             proximity *= config.variation
+            level_sweeps = 0
     return v
