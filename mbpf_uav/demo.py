@@ -1,0 +1,433 @@
+"""The ``make demo`` run: plan, export, fly on the built-in simulator in AUTO and in offboard, report.
+
+Steps, each timed and announced on one line through ``say``:
+
+1. plan the mission file (nothing is written when the planner refuses);
+2. export ``.plan``, ``.waypoints``, ``.geojson``, ``.csv`` and a ``.png``
+   into the output directory (the demo owns it: files of a previous run are
+   replaced);
+3. start a simulated vehicle (``sitl_fixtures.SimVehicle``) on a free port
+   of 127.0.0.1, home at the scenario's home, faster than real time;
+4. connect, upload the mission (and fence, rally), read everything back and
+   verify it field by field;
+5. arm and fly the mission in AUTO (ArduPilot) / MISSION (PX4) until the
+   goal's MISSION_ITEM_REACHED, then let the end action (RTL/LAND) finish;
+6. on a second, fresh simulated vehicle, fly the same path in GUIDED /
+   OFFBOARD (``fly_offboard``);
+7. judge both flown tracks (the simulator's ground truth, from the ground
+   to the goal; the end action's return flight is the autopilot's own and
+   is not judged): the exact smallest clearance, the largest distance from
+   the planned path, and ``World.path_free`` with half the clearance.
+
+Any failing step raises :class:`DemoFailed` naming the step; nothing here
+prints except through ``say``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from mbpf_uav.errors import MbpfError
+
+MAV_CMD_MISSION_START = 300
+END_NEEDS_LANDING = ("rtl", "land")
+
+
+class DemoFailed(MbpfError):
+    """One step of the demo failed; ``step`` names it."""
+
+    def __init__(self, step: str, message: str, *, exit_code: int = 3, report: Any = None) -> None:
+        super().__init__(f"step '{step}' failed: {message}")
+        self.step = step
+        self.exit_code = exit_code
+        self.report = report  # the DemoReport, when the flights happened but a check failed
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemoOptions:
+    mission: str = "missions/case2.yaml"
+    out: str = "out"
+    autopilot: str | None = None  # None: the mission file's vehicle.autopilot
+    speedup: float = 10.0  # sim seconds per wall second (flight dynamics)
+    heartbeat_timeout_s: float = 10.0
+    flight_timeout_margin_s: float = 30.0  # wall seconds on top of the expected flight
+    end_timeout_s: float = 30.0  # wall seconds for the end action (RTL/LAND) to land
+
+    def __post_init__(self) -> None:
+        if not (self.speedup > 0 and math.isfinite(self.speedup)):
+            raise ValueError(f"speedup must be > 0 (got {self.speedup})")
+        if self.autopilot not in (None, "ardupilot", "px4"):
+            raise ValueError(f"autopilot must be 'ardupilot' or 'px4' (got {self.autopilot!r})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlightResult:
+    """One flown track, judged against the world and the planned path."""
+
+    mode: str  # "AUTO" / "MISSION" / "GUIDED" / "OFFBOARD"
+    wall_s: float  # wall time of the flight step
+    flight_time_s: float  # sim seconds from liftoff to the goal
+    max_tracking_error_m: float  # largest distance from the track to the planned path
+    min_clearance_m: float  # exact smallest distance from the track to any obstacle
+    free: bool  # World.path_free(track, clearance_m = clearance / 2)
+    samples: int  # track points judged
+    end: str  # what the end action did
+    track_enu_m: np.ndarray = field(repr=False)  # (N, 3) judged track
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemoReport:
+    scenario: str
+    autopilot: str
+    clearance_m: float
+    path_length_m: float
+    path_points: int
+    mission_items: int
+    items_uploaded: int
+    items_verified: int
+    upload_s: float  # upload + read back + verify of the mission (wall)
+    files: dict[str, FsPath]
+    auto: FlightResult
+    offboard: FlightResult
+    step_s: dict[str, float]
+    total_s: float
+
+    @property
+    def ok(self) -> bool:
+        return self.auto.free and self.offboard.free and self.items_uploaded == self.items_verified
+
+    def table(self) -> str:
+        half = self.clearance_m / 2
+        rows = [
+            ("scenario", f"{self.scenario} ({self.autopilot})"),
+            ("path length", f"{self.path_length_m:.1f} m ({self.path_points} points)"),
+            ("mission items", f"{self.mission_items} uploaded {self.items_uploaded}, verified {self.items_verified}"),
+            ("upload + verify", f"{self.upload_s:.2f} s"),
+        ]
+        for f in (self.auto, self.offboard):
+            rows += [
+                (f"{f.mode} flight", f"{f.flight_time_s:.1f} s sim, {f.wall_s:.1f} s wall; end: {f.end}"),
+                (f"{f.mode} max tracking error", f"{f.max_tracking_error_m:.2f} m"),
+                (f"{f.mode} min clearance", f"{f.min_clearance_m:.2f} m "
+                 f"({'PASS' if f.free else 'FAIL'}: >= {half:g} m, {f.samples} track points)"),
+            ]
+        rows.append(("total wall time", f"{self.total_s:.1f} s"))
+        width = max(len(k) for k, _ in rows)
+        return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
+
+
+# ------------------------------------------------------------------------------ geometry
+
+
+def track_enu(track_ned: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(t_s, ENU (N, 3))`` from a ``(t, north, east, down)`` track relative to home."""
+    a = np.asarray(track_ned, dtype=float).reshape(-1, 4)
+    return a[:, 0], np.column_stack([a[:, 2], a[:, 1], -a[:, 3]])
+
+
+def cut_at_goal(t_s: np.ndarray, enu: np.ndarray, goal: np.ndarray, until_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The track up to ``until_s``, ending where it came closest to ``goal``."""
+    keep = t_s <= until_s
+    t, p = t_s[keep], enu[keep]
+    if len(p) == 0:
+        return t, p
+    k = int(np.argmin(np.linalg.norm(p - goal, axis=1)))
+    return t[: k + 1], p[: k + 1]
+
+
+def dedupe(points: np.ndarray) -> np.ndarray:
+    """Drop consecutive repeated points (a vehicle sitting still)."""
+    if len(points) < 2:
+        return points
+    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return points[np.concatenate([[True], step > 1e-9])]
+
+
+def distance_to_polyline(points: np.ndarray, poly: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """Distance (m) from each of ``points`` (N, 3) to the polyline ``poly`` (M, 3)."""
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    l2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    out = np.empty(len(points))
+    for s in range(0, len(points), chunk):  # bounded memory: chunk x segments
+        p = points[s:s + chunk]
+        ap = p[:, None, :] - a[None]
+        u = np.clip(np.einsum("nij,ij->ni", ap, ab) / l2, 0.0, 1.0)
+        d = np.linalg.norm(ap - u[..., None] * ab[None], axis=2)
+        out[s:s + chunk] = d.min(axis=1)
+    return out
+
+
+def judge(mode: str, world, reference: np.ndarray, t_s: np.ndarray, enu: np.ndarray, *,
+          wall_s: float, end: str) -> FlightResult:
+    """Clearance, tracking error and the half-clearance check of one track."""
+    pts = dedupe(enu)
+    if len(pts) < 2:
+        raise DemoFailed(mode.lower(), "the vehicle did not move (empty track)")
+    moving = np.flatnonzero(enu[:, 2] > 0.2)
+    liftoff = t_s[moving[0]] if len(moving) else t_s[0]
+    return FlightResult(
+        mode=mode, wall_s=wall_s, flight_time_s=float(t_s[-1] - liftoff),
+        max_tracking_error_m=float(distance_to_polyline(pts, reference).max()),
+        min_clearance_m=float(world.path_min_clearance(pts)),
+        free=bool(world.path_free(pts, clearance_m=world.clearance_m / 2)),
+        samples=len(pts), end=end, track_enu_m=pts,
+    )  # fmt: skip
+
+
+# ------------------------------------------------------------------------------ steps
+
+
+class _Clock:
+    def __init__(self, say: Callable[[str], None]) -> None:
+        self.say = say
+        self.t0 = time.monotonic()
+        self.steps: dict[str, float] = {}
+
+    def done(self, step: str, started: float, text: str) -> None:
+        dt = time.monotonic() - started
+        self.steps[step] = dt
+        self.say(f"[{time.monotonic() - self.t0:6.1f} s] {step:<9} {text} ({dt:.2f} s)")
+
+
+def _step(step: str, exit_code: int = 3):
+    """Turn any MbpfError inside the step into DemoFailed naming it."""
+
+    class _Guard:
+        def __enter__(self):
+            return self
+
+        def __exit__(self, kind, exc, tb):
+            if exc is None or isinstance(exc, DemoFailed) or not isinstance(exc, (MbpfError, OSError)):
+                return False
+            raise DemoFailed(step, f"{type(exc).__name__}: {exc}",
+                             exit_code=getattr(exc, "exit_code", exit_code) if isinstance(exc, MbpfError)
+                             else exit_code) from exc
+
+    return _Guard()
+
+
+def export_files(scenario, result, plan, out_dir: FsPath) -> dict[str, FsPath]:
+    """Write every format and the picture into ``out_dir``, replacing a previous run's files."""
+    from mbpf_uav import formats as fmt
+    from mbpf_uav.plot import plot_plan
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = scenario.name
+    files = {k: out_dir / f"{stem}.{k}" for k in ("plan", "waypoints", "geojson", "csv", "png")}
+    fmt.write_plan(plan, files["plan"], force=True)
+    fmt.write_waypoints(plan, files["waypoints"], force=True)
+    fmt.write_geojson(plan, files["geojson"], result.final.points, scenario.world, force=True)
+    fmt.write_csv(plan, files["csv"], force=True)
+    plot_plan(scenario, result, plan, files["png"])
+    return files
+
+
+def _sim(autopilot: str, origin, speedup: float):
+    from sitl_fixtures import SimVehicle
+
+    return SimVehicle(autopilot, port=0, speedup=speedup,
+                      home=(origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)).start()
+
+
+def _upload_verify(link, plan) -> tuple[int, int, float, list[str]]:
+    """Upload mission (+fence, rally), read back, verify. Returns (uploaded, verified, mission s, notes)."""
+    from mbpf_uav.mavlink import mission_protocol as mp
+    from mbpf_uav.mavlink.verify import verify
+
+    notes = []
+    uploaded = verified = 0
+    mission_s = 0.0
+    for mtype, items, name in ((0, plan.mission, "mission"), (1, plan.fence, "fence"), (2, plan.rally, "rally")):
+        if not items:
+            continue
+        t = time.monotonic()
+        mp.upload(link, list(items), mtype)
+        held = mp.download(link, mtype)
+        bad = verify(list(items), held, link.autopilot)
+        if bad:
+            shown = "; ".join(str(m) for m in bad[:3])
+            raise DemoFailed("upload", f"{name} read back differs: {shown}")
+        if mtype == 0:
+            uploaded, verified, mission_s = len(items), len(held), time.monotonic() - t
+        else:
+            notes.append(f"{len(items)} {name}")
+    return uploaded, verified, mission_s, notes
+
+
+def _fly_auto(link, sim, plan, timeout_s: float, end_timeout_s: float) -> tuple[float, str]:
+    """Arm, start the mission, wait for the goal; returns (sim time at the goal, end text)."""
+    from mbpf_uav.items import Cmd
+    from mbpf_uav.mavlink import commands as C
+
+    items = plan.mission
+    goal_seq = max(it.seq for it in items if it.command == Cmd.NAV_WAYPOINT)
+    last = items[-1]
+    tel = C.Telemetry(link)
+    tel.last_heartbeat_s = time.monotonic()
+    C.wait_ready(tel, timeout_s=30.0)
+    reached: list[int] = []
+    if link.autopilot == "ardupilot":
+        C.set_mode(tel, "GUIDED")
+        C.arm(tel, timeout_s=30.0)
+        result = C.command_long(tel, MAV_CMD_MISSION_START, (0, 0), what="mission start")
+        if result != 0:
+            raise DemoFailed("auto", f"mission start refused ({C.ACK_NAMES.get(result, result)}){C._said(tel)}")  # noqa: SLF001
+        want = "AUTO"
+        C.request_heartbeat(tel)
+        if not tel.pump_until(lambda: tel.mode_name == want, 5.0):
+            raise DemoFailed("auto", f"mission started, but the vehicle is in {tel.mode_name}")
+    else:
+        C.arm(tel, timeout_s=30.0)
+        C.set_mode(tel, "MISSION")
+        want = "MISSION"
+    deadline = time.monotonic() + timeout_s
+    t_goal: float | None = None
+    while time.monotonic() < deadline:  # bounded by the deadline; each pump waits <= 0.1 s
+        msg = tel.pump(0.1)
+        if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED":
+            reached.append(int(msg.seq))
+            if int(msg.seq) == goal_seq:
+                t_goal = sim.sim_time_s
+                break
+        if tel.heartbeat_age_s() > 3.0:
+            raise DemoFailed("auto", f"no heartbeat for {tel.heartbeat_age_s():.1f} s")
+        if tel.mode_name not in (want, "?"):
+            raise DemoFailed("auto", f"the vehicle left {want} (now {tel.mode_name}){C._said(tel)}")  # noqa: SLF001
+    if t_goal is None:
+        raise DemoFailed("auto", f"goal (item {goal_seq}) not reached within {timeout_s:.0f} s "
+                                 f"(reached {reached[-5:]}){C._said(tel)}")  # noqa: SLF001
+    end = "goal reached"
+    if last.command in (Cmd.NAV_RETURN_TO_LAUNCH, Cmd.NAV_LAND):
+        what = "RTL" if last.command == Cmd.NAV_RETURN_TO_LAUNCH else "LAND"
+        t = time.monotonic()
+        if tel.pump_until(lambda: not tel.armed, end_timeout_s):
+            end = f"{what}, landed and disarmed {time.monotonic() - t:.1f} s later"
+        else:
+            raise DemoFailed("auto", f"{what} did not land within {end_timeout_s:g} s (mode {tel.mode_name})")
+    return t_goal, end
+
+
+def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: None) -> DemoReport:
+    """Run every step; returns the report or raises :class:`DemoFailed` naming the failed step."""
+    from mbpf_uav.mavlink.link import connect
+    from mbpf_uav.mavlink.offboard import OffboardOptions, fly_offboard
+    from mbpf_uav.mission import mission_for_scenario
+    from mbpf_uav.planner import plan_scenario
+    from mbpf_uav.scenario import load_scenario
+    from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+
+    clock = _Clock(say)
+
+    # 1. plan
+    t = time.monotonic()
+    with _step("plan", 1):
+        scenario = load_scenario(options.mission)
+        if options.autopilot and options.autopilot != scenario.vehicle.autopilot:
+            scenario = replace(scenario, vehicle=replace(scenario.vehicle, autopilot=options.autopilot))
+        result = plan_scenario(scenario)
+        if not result.ok:
+            raise DemoFailed("plan", f"no safe path for {scenario.source} ({result.status.value}): "
+                                     f"{result.message}; nothing written", exit_code=2)
+        path = result.final
+        plan = mission_for_scenario(scenario, path)
+    world = scenario.world
+    autopilot = plan.autopilot
+    clock.done("plan", t, f"{scenario.source}: {path.length_m:.1f} m, {len(path.points)} points -> "
+                          f"{len(plan.mission)} mission items ({autopilot})")
+
+    # 2. export
+    t = time.monotonic()
+    with _step("export", 1):
+        files = export_files(scenario, result, plan, FsPath(options.out))
+    clock.done("export", t, f"{len(files)} files in {options.out}/: "
+                            + ", ".join(p.suffix[1:] for p in files.values()))
+
+    limits = limits_from_vehicle(scenario.vehicle)
+    with _step("plan", 1):
+        traj = trajectory_from_path(path.points, limits, world=world, yaw="path")
+    goal = np.asarray(path.points[-1], dtype=float)
+    reference = np.vstack([[0.0, 0.0, 0.0], path.points])  # from the ground at home
+    expected_s = max(traj.duration_s, path.length_m / scenario.vehicle.cruise_speed_m_s)
+    flight_timeout_s = 3.0 * expected_s / options.speedup + options.flight_timeout_margin_s
+    url = "udpout:127.0.0.1:{}"
+
+    # 3-5. simulated vehicle, upload + verify, AUTO
+    t = time.monotonic()
+    with _step("sim"):
+        sim = _sim(autopilot, scenario.origin, options.speedup)
+    try:
+        with _step("connect"):
+            link = connect(url.format(sim.port), heartbeat_timeout_s=options.heartbeat_timeout_s)
+        try:
+            clock.done("sim", t, f"{autopilot} SimVehicle x{options.speedup:g} on 127.0.0.1:{sim.port}, connected")
+            if link.autopilot != autopilot:
+                raise DemoFailed("connect", f"the vehicle is {link.autopilot}, the mission is for {autopilot}")
+            t = time.monotonic()
+            with _step("upload"):
+                uploaded, verified, upload_s, notes = _upload_verify(link, plan)
+            extra = f" (+ {', '.join(notes)})" if notes else ""
+            clock.done("upload", t, f"{uploaded} items uploaded, {verified} read back and verified{extra}")
+            t = time.monotonic()
+            with _step("auto"):
+                t_goal, end = _fly_auto(link, sim, plan, flight_timeout_s, options.end_timeout_s)
+            ts, enu = cut_at_goal(*track_enu(sim.track), goal, t_goal)
+            mode = "AUTO" if autopilot == "ardupilot" else "MISSION"
+            auto = judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=end)
+            clock.done("auto", t, f"{mode}: goal after {auto.flight_time_s:.1f} s sim; {end}")
+        finally:
+            link.close()
+    finally:
+        sim.stop()
+
+    # 6. offboard on a fresh vehicle
+    t = time.monotonic()
+    with _step("sim"):
+        sim = _sim(autopilot, scenario.origin, options.speedup)
+    try:
+        with _step("connect"):
+            link = connect(url.format(sim.port), heartbeat_timeout_s=options.heartbeat_timeout_s)
+        try:
+            opts = OffboardOptions(time_scale=options.speedup,
+                                   max_tracking_error_m=world.clearance_m / 2 if world.clearance_m > 0 else 5.0,
+                                   end=scenario.vehicle.end)
+            with _step("offboard"):
+                rep = fly_offboard(link, traj, opts)
+            if not rep.ok:
+                raise DemoFailed("offboard", f"{rep.outcome.value}: {rep.message}; {rep.action}")
+            ts, enu = cut_at_goal(*track_enu(sim.track), goal, sim.sim_time_s)
+            mode = "GUIDED" if autopilot == "ardupilot" else "OFFBOARD"
+            off = judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=rep.action)
+            clock.done("offboard", t, f"{mode}: {traj.duration_s:.1f} s trajectory, goal after "
+                                      f"{off.flight_time_s:.1f} s sim; {rep.action}")
+        finally:
+            link.close()
+    finally:
+        sim.stop()
+
+    # 7. judge
+    t = time.monotonic()
+    report = DemoReport(
+        scenario=scenario.name, autopilot=autopilot, clearance_m=world.clearance_m,
+        path_length_m=float(path.length_m), path_points=len(path.points), mission_items=len(plan.mission),
+        items_uploaded=uploaded, items_verified=verified, upload_s=upload_s, files=files,
+        auto=auto, offboard=off, step_s=clock.steps, total_s=time.monotonic() - clock.t0,
+    )  # fmt: skip
+    verdict = ", ".join(f"{f.mode} {f.min_clearance_m:.2f} m {'PASS' if f.free else 'FAIL'}"
+                        for f in (auto, off))
+    clock.done("check", t, f"clearance >= {world.clearance_m / 2:g} m: {verdict}")
+    report = replace(report, total_s=time.monotonic() - clock.t0)
+    if uploaded != verified:
+        raise DemoFailed("upload", f"{uploaded} items uploaded but {verified} read back", report=report)
+    for f in (auto, off):
+        if not f.free:
+            raise DemoFailed("check", f"the {f.mode} track comes within {f.min_clearance_m:.2f} m of an obstacle "
+                                      f"(needs > {world.clearance_m / 2:g} m) or leaves the bounds", report=report)
+    return report
