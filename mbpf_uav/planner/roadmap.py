@@ -94,11 +94,18 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
     pts = np.vstack([source[None], nodes, targets])
     n = len(pts)
     first_target = 1 + len(nodes)
-    k = min(neighbours + 1, n)
-    _, nn = cKDTree(pts).query(pts, k=k)
-    nn = np.asarray(nn).reshape(n, k)
-    u = np.repeat(np.arange(n), k)
-    v = nn.ravel()
+    # k-nearest edges among source and nodes, and from every target to its k
+    # nearest non-targets (targets crowd each other out of a joint k-nearest list).
+    free_pts = pts[:first_target]
+    tree = cKDTree(free_pts)
+    k = min(neighbours + 1, first_target)
+    _, nn = tree.query(free_pts, k=k)
+    nn = np.asarray(nn).reshape(first_target, k)
+    kt = min(neighbours, first_target)
+    _, tn = tree.query(pts[first_target:], k=kt)
+    tn = np.asarray(tn).reshape(n - first_target, kt)
+    u = np.concatenate([np.repeat(np.arange(first_target), k), np.repeat(np.arange(first_target, n), kt)])
+    v = np.concatenate([nn.ravel(), tn.ravel()])
     pairs = np.unique(np.sort(np.stack([u, v], axis=1), axis=1), axis=0)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     # Directed edges: both ways between non-targets, only into targets (they are sinks).

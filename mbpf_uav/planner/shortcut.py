@@ -105,6 +105,12 @@ def _bridge(world: World, chain: np.ndarray, i: int, c: float):
                 polyline, k = found
                 return polyline, i + 1 + int(k)
         if reach >= diag:
-            return None
+            # Last resort before giving up: the complete (lazy) visibility graph.
+            found = shortest_detour(world, source, targets, target_cost, nodes, c, band_m=BAND_M,
+                                    neighbours=len(nodes) + 1)
+            if found is None:
+                return None
+            polyline, k = found
+            return polyline, i + 1 + int(k)
         reach = min(reach * 2.0, diag)
 

@@ -59,17 +59,30 @@ def _energy(v: np.ndarray, idx: np.ndarray, cand: np.ndarray, alpha: float, beta
 
 
 def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: float = 0.1) -> np.ndarray:
-    """Relax a free polyline as an active contour; the result is free with the same clearance."""
-    v = resample(points, config.spacing_m)
-    if len(v) < 3:
-        return v
-    c = planning_clearance(world, v[0], v[-1], margin_m)
+    """Relax a free polyline as an active contour; the result is free with the same clearance.
+
+    Coarse to fine (our addition): the snake runs at 4x, 2x, then 1x
+    ``spacing_m``, with ``proximity`` and ``final_value`` scaled alike, because a
+    fine contour moves a long way only over very many sweeps.
+    """
+    pts = np.asarray(points, dtype=float)
+    c = planning_clearance(world, pts[0], pts[-1], margin_m)
+    v = pts
+    for scale in (4.0, 2.0, 1.0):
+        v = resample(v, config.spacing_m * scale)
+        if len(v) >= 3:
+            _relax(v, world, config, c, config.proximity * scale, config.final_value * scale)
+    return v
+
+
+def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, proximity: float,
+           final_value: float) -> None:
+    """Sweeps of the 3x3x3 search at one resolution, in place."""
     lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
-    proximity = config.proximity
     halves = (np.arange(1, len(v) - 1, 2), np.arange(2, len(v) - 1, 2))
     level_sweeps = 0
     for _ in range(config.max_sweeps):
-        if proximity < config.final_value:
+        if proximity < final_value:
             break
         level_sweeps += 1
         moved = 0
@@ -81,9 +94,8 @@ def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: fl
             # Only candidates that lower the energy need the exact test.
             better = energy < energy[:, _STAY : _STAY + 1] - 1e-12
             inb = np.all((cand >= lo) & (cand <= hi), axis=2)
-            todo = better & inb
-            jj, kk = np.nonzero(todo)
-            ok = np.zeros_like(todo)
+            jj, kk = np.nonzero(better & inb)
+            ok = np.zeros(better.shape, dtype=bool)
             if len(jj):
                 p = cand[jj, kk]
                 m = len(p)
@@ -100,4 +112,3 @@ def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: fl
         if moved == 0 or level_sweeps >= config.sweeps_per_level:
             proximity *= config.variation
             level_sweeps = 0
-    return v
