@@ -221,7 +221,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 meds[c] = med
             peers = [m for c, m in meds.items() if c != "mbpf-uav" and m is not None]
             ours = meds.get("mbpf-uav")
-            ratio = f"{min(peers) / ours:.1f}x faster" if peers and ours else "—"
+            if ours and peers:
+                ratio = f"{min(peers) / ours:.1f}x faster"
+            elif ours:
+                ratio = "peers failed every run"
+            else:
+                ratio = "—"
             print(f"| {n} | {loss:.0%} | " + " | ".join(cells) + f" | {ratio} |", flush=True)
     return 0
 
