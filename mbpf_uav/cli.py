@@ -52,6 +52,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("mbpf-uav: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `mbpf-uav plan x.yaml --json | head`
+        sys.stderr.close()
+        return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -453,8 +453,27 @@ def _poly_bsphere(verts: np.ndarray, z0: float, z1: float):
     return np.array([cxy[0], cxy[1], zc]), math.hypot(rxy, (z1 - z0) / 2.0)
 
 
+def effective_solid(ob: Obstacle, lo: np.ndarray, hi: np.ndarray) -> Obstacle:
+    """The solid an obstacle stands for in planning.
+
+    A ``no_fly`` obstacle becomes a geofence exclusion zone, which autopilots
+    enforce in 2D; so it is solid from the ground to the ceiling, and no path
+    is planned over or under it (a sphere becomes its vertical cylinder).
+    """
+    if not ob.no_fly:
+        return ob
+    if isinstance(ob, Sphere):
+        return Cylinder(center_m=ob.center_m[:2], radius_m=ob.radius_m, z_min_m=float(lo[2]), z_max_m=float(hi[2]))
+    if isinstance(ob, Box):
+        return Box(min_m=(ob.min_m[0], ob.min_m[1], float(lo[2])), max_m=(ob.max_m[0], ob.max_m[1], float(hi[2])))
+    if isinstance(ob, YawedBox):
+        return YawedBox(center_m=(ob.center_m[0], ob.center_m[1], float(lo[2] + hi[2]) / 2),
+                        size_m=(ob.size_m[0], ob.size_m[1], float(hi[2] - lo[2])), yaw_deg=ob.yaw_deg)
+    return replace(ob, z_min_m=float(lo[2]), z_max_m=float(hi[2]), no_fly=False)
+
+
 def _obstacle_entries(ob: Obstacle, owner: int, lo: np.ndarray, hi: np.ndarray, convex: bool):
-    """Pieces of one obstacle. ``convex=True`` cuts prism footprints into triangles."""
+    """Pieces of one (effective) obstacle. ``convex=True`` cuts prism footprints into triangles."""
     if isinstance(ob, Box):
         mn, mx = np.array(ob.min_m, float), np.array(ob.max_m, float)
         mn = np.where(mn <= lo, mn - _BIG, mn)
@@ -524,11 +543,13 @@ class World:
         self.bounds = bounds
         self.clearance_m = float(clearance_m)
         lo, hi = np.asarray(bounds.min_m, float), np.asarray(bounds.max_m, float)
+        # What is solid for planning: obstacles[i] as planned around (no_fly ones full height).
+        self.solids: tuple = tuple(effective_solid(ob, lo, hi) for ob in self.obstacles)
         self._solid = _build_pieceset(
-            [e for i, ob in enumerate(self.obstacles) for e in _obstacle_entries(ob, i, lo, hi, False)]
+            [e for i, ob in enumerate(self.solids) for e in _obstacle_entries(ob, i, lo, hi, False)]
         )
         self._convex = _build_pieceset(
-            [e for i, ob in enumerate(self.obstacles) for e in _obstacle_entries(ob, i, lo, hi, True)]
+            [e for i, ob in enumerate(self.solids) for e in _obstacle_entries(ob, i, lo, hi, True)]
         )
 
     # ---- points

@@ -31,7 +31,7 @@ def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: n
     lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
     out: list[np.ndarray] = []
     for i in obstacles:
-        ob = world.obstacles[i]
+        ob = world.solids[i]
         if isinstance(ob, Sphere):
             out.append(_sphere_nodes(np.asarray(ob.center_m), ob.radius_m + delta_m))
             continue

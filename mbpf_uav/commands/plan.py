@@ -1,0 +1,77 @@
+"""``mbpf-uav plan MISSION [--json] [--plot out.png]``: plan and report every stage.
+
+Exit codes: 0 a safe path was found, 2 no safe path (``no_safe_path``), 1 bad
+input (the mission file, or the plot path).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "plan", help="plan a mission file and print each stage's figures",
+        description="Plan MISSION with MBPF (densify -> mbpf -> shortcut -> snake) and check the final "
+                    "path exactly against every obstacle inflated by the clearance.",
+        epilog="exit codes: 0 ok, 1 bad input, 2 no safe path")
+    p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON (stages and final path)")
+    p.add_argument("--plot", metavar="PNG", help="draw the world, every stage and the waypoints to PNG")
+    p.set_defaults(run=run)
+
+
+def result_json(result) -> dict:
+    """The ``--json`` shape: status, stages with their metrics, and the final path (ENU m)."""
+    path = [[round(float(x), 4) for x in p] for p in result.stages[-1].points] if result.ok else []
+    return {
+        "status": "ok" if result.ok else "no_safe_path",
+        "stages": [s.summary() for s in result.stages],
+        "path": path,
+    }
+
+
+def stage_table(result) -> str:
+    rows = [("stage", "length_m", "points", "free", "min_clear_m", "max_turn_deg", "time_s")]
+    for s in result.stages:
+        clear = "-" if not math.isfinite(s.min_clearance_m) else f"{s.min_clearance_m:.2f}"
+        rows.append((s.stage, f"{s.length_m:.2f}", str(s.n_points), "yes" if s.collision_free else "NO",
+                     clear, f"{s.max_turn_deg:.1f}", f"{s.time_s:.3f}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from mbpf_uav.planner import plan_scenario
+    from mbpf_uav.scenario import load_scenario
+
+    scenario = load_scenario(args.mission)
+    result = plan_scenario(scenario)
+    if args.plot:
+        from mbpf_uav.mission import mission_for_scenario
+        from mbpf_uav.plot import plot_plan
+
+        plan = mission_for_scenario(scenario, result.final) if result.ok else None
+        plot_plan(scenario, result, plan, args.plot)
+    if args.json:
+        print(json.dumps(result_json(result)))
+    else:
+        print(f"{scenario.name}: {scenario.source}")
+        print(stage_table(result))
+        if result.ok:
+            final = result.final
+            print(f"status: ok - final path {final.length_m:.1f} m, {final.n_points} points, exactly clear "
+                  f"of every obstacle by {final.min_clearance_m:.2f} m (clearance {scenario.world.clearance_m} m)")
+        if args.plot:
+            print(f"picture: {args.plot}")
+    if not result.ok:
+        print(f"mbpf-uav: {scenario.source}: no safe path ({result.status.value}): {result.message}",
+              file=sys.stderr)
+        return 2
+    return 0
