@@ -37,7 +37,7 @@ import numpy as np
 from mbpf_uav.errors import MbpfError
 
 MAV_CMD_MISSION_START = 300
-END_NEEDS_LANDING = ("rtl", "land")
+WALL_BUDGET_S = 120.0  # the "under 2 minutes on 2 cores"
 
 
 class DemoFailed(MbpfError):
@@ -109,7 +109,7 @@ class DemoReport:
             ("scenario", f"{self.scenario} ({self.autopilot})"),
             ("path length", f"{self.path_length_m:.1f} m ({self.path_points} points)"),
             ("mission items", f"{self.mission_items} uploaded {self.items_uploaded}, verified {self.items_verified}"),
-            ("upload + verify", f"{self.upload_s:.2f} s"),
+            ("upload + verify", f"{self.upload_s * 1e3:.0f} ms (mission: upload, read back, compare)"),
         ]
         for f in (self.auto, self.offboard):
             rows += [
@@ -118,7 +118,8 @@ class DemoReport:
                 (f"{f.mode} min clearance", f"{f.min_clearance_m:.2f} m "
                  f"({'PASS' if f.free else 'FAIL'}: >= {half:g} m, {f.samples} track points)"),
             ]
-        rows.append(("total wall time", f"{self.total_s:.1f} s"))
+        rows.append(("tracks judged", "simulator ground truth, from the ground at home to the goal"))
+        rows.append(("total wall time", f"{self.total_s:.1f} s (budget {WALL_BUDGET_S:.0f} s)"))
         width = max(len(k) for k, _ in rows)
         return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 

@@ -141,3 +141,27 @@ def test_track_helpers() -> None:
     d = D.distance_to_polyline(pc, poly)
     assert d == pytest.approx([0.0, 0.0, 1.0, 0.0])
     assert len(D.dedupe(np.array([[0.0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0]]))) == 2
+
+
+def test_failed_flight_names_the_step_and_stops_the_vehicle(tmp_path: Path, monkeypatch, capsys) -> None:
+    from mbpf_uav.errors import CommandError
+
+    sims = []
+    real_sim = D._sim
+
+    def tracked(*a, **kw):
+        sims.append(real_sim(*a, **kw))
+        return sims[-1]
+
+    def refuse(*_a, **_kw):
+        raise CommandError("arm: refused for 30 s (last answer: FAILED)")
+
+    monkeypatch.setattr(D, "_sim", tracked)
+    monkeypatch.setattr(D, "_fly_auto", refuse)
+    rc = cli.main(["demo", "--mission", str(MISSION), "--out", str(tmp_path / "out")])
+    printed = capsys.readouterr()
+    assert rc == 3
+    assert printed.err.strip() == ("mbpf-uav demo: step 'auto' failed: CommandError: "
+                                   "arm: refused for 30 s (last answer: FAILED)")
+    assert "upload " in printed.out and "offboard " not in printed.out
+    assert len(sims) == 1 and not sims[0].running
