@@ -214,8 +214,10 @@ def deliver(
         out.append(res)
         start = time.monotonic()
         try:
-            session.upload(session.link, items, int(mtype),
-                           progress=bar.callback(f"upload {name}") if bar else None)
+            report = session.upload(session.link, items, int(mtype),
+                                    progress=bar.callback(f"upload {name}") if bar else None)
+            if not report.ack_received:
+                res.note = "the vehicle's final MISSION_ACK never arrived: judged by the read-back"
             held = session.download(session.link, int(mtype),
                                     progress=bar.callback(f"verify {name}") if bar else None)
         except (MissionTransferError, KeyboardInterrupt) as exc:

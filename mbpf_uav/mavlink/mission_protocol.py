@@ -84,7 +84,7 @@ class TransferTuning:
     rtt_factor: float = 3.0  # resend after max(item_resend_s, rtt_factor * smoothed RTT)
     item_resend_max_s: float = 1.0  # ceiling of the adaptive resend timer
     max_retries: int = 60  # resends of one message (count, item, request) before giving up
-    ack_retries: int = 6  # resends of the last item while waiting for the final ACK
+    ack_retries: int = 10  # resends of the last item while waiting for the final ACK (then verify)
     stall_timeout_s: float = 8.0  # no progress for this long: the vehicle stopped answering
     busy_retries: int = 8  # DENIED/ERROR before the first request: another transfer holds it
     busy_backoff_s: float = 1.0  # wait before retrying after DENIED
