@@ -293,11 +293,14 @@ def _fly_auto(link, sim, plan, timeout_s: float, end_timeout_s: float) -> tuple[
     t_goal: float | None = None
     while time.monotonic() < deadline:  # bounded by the deadline; each pump waits <= 0.1 s
         msg = tel.pump(0.1)
-        if msg is not None and msg.get_type() == "MISSION_ITEM_REACHED":
+        kind = msg.get_type() if msg is not None else ""
+        if kind == "MISSION_ITEM_REACHED":
             reached.append(int(msg.seq))
-            if int(msg.seq) == goal_seq:
-                t_goal = sim.sim_time_s
-                break
+        # the goal's REACHED, or (should that one datagram be lost) MISSION_CURRENT past the goal
+        if (kind == "MISSION_ITEM_REACHED" and int(msg.seq) == goal_seq) or (
+                kind == "MISSION_CURRENT" and int(msg.seq) > goal_seq):
+            t_goal = sim.sim_time_s
+            break
         if tel.heartbeat_age_s() > 3.0:
             raise DemoFailed("auto", f"no heartbeat for {tel.heartbeat_age_s():.1f} s")
         if tel.mode_name not in (want, "?"):

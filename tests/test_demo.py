@@ -31,6 +31,7 @@ obstacles:   # four walls and a roof around the goal: no way in
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
 def test_demo_end_to_end(flavour: str, tmp_path: Path, monkeypatch, capsys) -> None:
     from mbpf_uav.formats import read_mission_file
