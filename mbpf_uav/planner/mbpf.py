@@ -46,7 +46,9 @@ class MbpfReport:
 def initial_points(start: np.ndarray, goal: np.ndarray, n: int) -> np.ndarray:
     """``n`` points uniformly on the segment from ``start`` to ``goal`` (both included)."""
     t = np.linspace(0.0, 1.0, max(int(n), 2))
-    return start[None, :] + t[:, None] * (goal - start)[None, :]
+    pts = start[None, :] + t[:, None] * (goal - start)[None, :]
+    pts[0], pts[-1] = start, goal  # exactly, not to the last bit
+    return pts
 
 
 def densify(points: np.ndarray, field: Field, config: DensifyConfig) -> np.ndarray:

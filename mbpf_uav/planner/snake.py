@@ -38,8 +38,9 @@ def resample(points: np.ndarray, spacing_m: float) -> np.ndarray:
     rows = [pts[:1]]
     for a, b in zip(pts[:-1], pts[1:]):
         k = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing_m)))
-        t = np.arange(1, k + 1)[:, None] / k
+        t = np.arange(1, k)[:, None] / k
         rows.append(a + t * (b - a))
+        rows.append(b[None])  # exactly b: a + 1 * (b - a) can differ from b in the last bit
     return np.vstack(rows)
 
 

@@ -1,0 +1,191 @@
+"""The planner's invariants, the shape of the paper's Table 1, and every shipped mission."""
+
+from __future__ import annotations
+
+import glob
+import os
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mbpf_uav.field import Field
+from mbpf_uav.path import polyline_length
+from mbpf_uav.planner import DensifyConfig, PlannerConfig, PlanStatus, SnakeConfig, gate, plan, plan_scenario
+from mbpf_uav.planner.mbpf import densify, initial_points, settle
+from mbpf_uav.planner.shortcut import shortcut
+from mbpf_uav.planner.snake import snake
+from mbpf_uav.scenario import load_scenario
+from mbpf_uav.world import Bounds, Box, Sphere, World
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(__file__)))
+from benchmarks.worlds import random_world  # noqa: E402
+
+MISSIONS = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "missions", "*.yaml")))
+
+
+@pytest.fixture(scope="module")
+def planned():
+    """Every shipped mission, planned once."""
+    out = {}
+    for path in MISSIONS:
+        sc = load_scenario(path)
+        out[sc.name] = (sc, plan_scenario(sc))
+    return out
+
+
+def test_every_shipped_mission_plans_ok_and_exactly_free(planned):
+    assert {"case1", "case2", "city", "forest", "example"} <= set(planned)
+    for name, (sc, result) in planned.items():
+        assert result.ok, (name, result.message)
+        final = result.final
+        assert final.collision_free, name
+        assert gate(sc.world, final.points, sc.start_m, sc.goal_m) is None, name
+        assert final.min_clearance_m > sc.world.clearance_m, name
+        np.testing.assert_array_equal(final.points[0], sc.start_m)
+        np.testing.assert_array_equal(final.points[-1], sc.goal_m)
+
+
+def test_city_and_forest_are_the_size_promised(planned):
+    assert len(planned["city"][0].world.obstacles) >= 95
+    assert len(planned["forest"][0].world.obstacles) >= 290
+
+
+def test_case1_mbpf_converges_but_is_long_and_postprocessing_halves_it(planned):
+    """Table 1, case 1: MBPF converges (free), shortcut and snake are each >= 50 % shorter."""
+    sc, result = planned["case1"]
+    assert sc.planner.points == 100 and sc.planner.safe_zone == 0.0005 and sc.planner.densify is None
+    mbpf = result.stage("mbpf")
+    assert result.mbpf.all_converged
+    assert mbpf.collision_free
+    for name in ("shortcut", "snake"):
+        stage = result.stage(name)
+        assert stage.collision_free
+        assert stage.length_m <= 0.5 * mbpf.length_m, (name, stage.length_m, mbpf.length_m)
+
+
+def test_case2_mbpf_collides_and_postprocessing_repairs_and_shortens(planned):
+    """Table 1, case 2: plain MBPF collides; shortcut and snake are free and >= 20 % shorter."""
+    sc, result = planned["case2"]
+    assert sc.planner.points == 255 and sc.planner.safe_zone == 0.05
+    mbpf = result.stage("mbpf")
+    assert not mbpf.collision_free
+    for name in ("shortcut", "snake"):
+        stage = result.stage(name)
+        assert stage.collision_free
+        assert stage.length_m <= 0.8 * mbpf.length_m, (name, stage.length_m, mbpf.length_m)
+
+
+def test_stage_names_follow_the_pipeline(planned):
+    _, r1 = planned["case1"]
+    assert [s.stage for s in r1.stages] == ["mbpf", "shortcut", "snake"]
+    _, rx = planned["example"]
+    assert [s.stage for s in rx.stages] == ["densify", "mbpf", "shortcut", "snake"]
+
+
+def test_shortcut_never_longer_and_snake_stays_free(planned):
+    for name, (sc, result) in planned.items():
+        short = result.stage("shortcut")
+        assert short.length_m <= result.stage("mbpf").length_m + 1e-9 or not result.stage("mbpf").collision_free
+        assert result.stage("snake").collision_free, name
+
+
+def _wall_world() -> World:
+    return World(obstacles=[Box(min_m=(20, -30, 0), max_m=(20.5, 30, 40))],
+                 bounds=Bounds(min_m=(-5, -50, 0), max_m=(45, 50, 60)), clearance_m=2.0)
+
+
+def test_thin_wall_across_the_line_is_passed_on_one_side():
+    world = _wall_world()
+    result = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None))
+    assert not result.stage("mbpf").collision_free  # points settle on both faces
+    assert result.ok
+    assert world.path_free(result.final.points)
+
+
+def test_each_improvement_can_be_switched_off():
+    world = _wall_world()
+    bare = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, shortcut=False, snake=None))
+    assert [s.stage for s in bare.stages] == ["mbpf"]
+    assert bare.status is PlanStatus.NO_SAFE_PATH  # plain MBPF collides, and the gate says so
+    with pytest.raises(Exception, match="safety gate"):
+        bare.final  # noqa: B018
+
+
+def test_sealed_goal_is_no_safe_path_never_a_colliding_path():
+    walls = [
+        Box(min_m=(40, 40, 0), max_m=(60, 41, 30)), Box(min_m=(40, 59, 0), max_m=(60, 60, 30)),
+        Box(min_m=(40, 40, 0), max_m=(41, 60, 30)), Box(min_m=(59, 40, 0), max_m=(60, 60, 30)),
+        Box(min_m=(40, 40, 29), max_m=(60, 60, 30)),
+    ]
+    world = World(obstacles=walls, bounds=Bounds(min_m=(0, 0, 0), max_m=(100, 100, 50)), clearance_m=1.0)
+    result = plan(world, [5, 5, 10], [50, 50, 10], PlannerConfig(points=30))
+    assert result.status is PlanStatus.NO_SAFE_PATH
+    assert not result.ok
+
+
+def test_invalid_start_is_reported():
+    world = _wall_world()
+    result = plan(world, [20.2, 0, 10], [40, 0, 10])
+    assert result.status is PlanStatus.INVALID_START
+
+
+def test_densify_inserts_points_only_after_unsafe_points():
+    world = World(obstacles=[Sphere(center_m=(50, 0, 10), radius_m=5)],
+                  bounds=Bounds(min_m=(-5, -50, 0), max_m=(105, 50, 60)), clearance_m=2.0)
+    fld = Field(world, safe_zone=0.05)
+    pts = initial_points(np.array([0.0, 0, 10]), np.array([100.0, 0, 10]), 11)
+    dense = densify(pts, fld, DensifyConfig(sensitivity=0.25))
+    assert len(dense) > len(pts)
+    # the original points are all still there, in order, and every inserted point is unsafe
+    orig = [i for i, p in enumerate(dense) if np.any(np.all(np.isclose(pts, p), axis=1))]
+    assert len(orig) == len(pts)
+    inserted = np.delete(dense, orig, axis=0)
+    assert not np.any(fld.is_safe(inserted))
+    assert np.all(np.diff(dense[:, 0]) > 0)  # still ordered along the segment
+
+
+def test_mbpf_points_settle_in_the_safe_zone_with_fixed_endpoints():
+    world = World(obstacles=[Sphere(center_m=(50, 0.5, 10), radius_m=5)],
+                  bounds=Bounds(min_m=(-5, -50, 0), max_m=(105, 50, 60)), clearance_m=2.0)
+    fld = Field(world, safe_zone=0.05)
+    pts = initial_points(np.array([0.0, 0, 10]), np.array([100.0, 0, 10]), 50)
+    out, report = settle(pts, fld, PlannerConfig())
+    assert report.all_converged
+    assert np.all(fld.is_safe(out[1:-1]))
+    np.testing.assert_array_equal(out[0], pts[0])
+    np.testing.assert_array_equal(out[-1], pts[-1])
+    moved = np.linalg.norm(out - pts, axis=1) > 0
+    assert np.all(~moved | ~fld.is_safe(pts))  # only points that were unsafe moved
+
+
+def test_shortcut_output_is_free_and_no_longer_than_a_free_input():
+    world, s, g = random_world(20, 3)
+    pts = plan(world, s, g).stage("snake").points
+    short = shortcut(pts, world, PlannerConfig())
+    assert world.path_free(short)
+    assert polyline_length(short) <= polyline_length(pts) + 1e-9
+
+
+def test_snake_keeps_the_path_free_with_the_clearance():
+    world, s, g = random_world(30, 5)
+    short = plan(world, s, g, PlannerConfig(snake=None)).final.points
+    relaxed = snake(short, world, SnakeConfig(alpha=1.0, beta=2.0))
+    assert world.path_free(relaxed)
+    np.testing.assert_array_equal(relaxed[0], short[0])
+    np.testing.assert_array_equal(relaxed[-1], short[-1])
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+@given(n=st.integers(min_value=3, max_value=40), seed=st.integers(min_value=0, max_value=10_000))
+def test_every_ok_path_on_random_worlds_is_exactly_free_and_keeps_its_endpoints(n, seed):
+    world, s, g = random_world(n, seed)
+    result = plan(world, s, g)
+    assert result.ok, result.message  # these worlds always have a path: the ceiling is open
+    pts = result.final.points
+    assert world.path_free(pts)
+    np.testing.assert_array_equal(pts[0], s)
+    np.testing.assert_array_equal(pts[-1], g)
+    assert gate(world, pts, s, g) is None
