@@ -271,7 +271,7 @@ def _planner(r: _Reader, raw: Any) -> PlannerConfig:
         where = f"planner.{key}"
         if key == "points":
             out[key] = r.integer(value, where, minimum=2)
-        elif key in ("max_iterations", "repair_rounds"):
+        elif key == "max_iterations":
             out[key] = r.integer(value, where, minimum=0)
         elif key == "safe_zone":
             v = r.number(value, where, positive=True)

@@ -30,7 +30,6 @@ class PlannerConfig:
     margin_m: float = 0.1  # planning margin beyond the clearance, so the exact gate never sits on the edge
     step_max_m: float = 2.0  # largest single MBPF move of one point
     max_iterations: int = 200  # MBPF iterations per point
-    repair_rounds: int = 6  # adaptive densification rounds on colliding segments
     densify: DensifyConfig | None = field(default_factory=DensifyConfig)  # None: plain MBPF
     shortcut: bool = True  # Visibility-Maps shortcutting
     snake: SnakeConfig | None = field(default_factory=SnakeConfig)  # None: no active contour
