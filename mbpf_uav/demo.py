@@ -79,6 +79,7 @@ class FlightResult:
     free: bool  # World.path_free(track, clearance_m = clearance / 2)
     samples: int  # track points judged
     end: str  # what the end action did
+    end_min_clearance_m: float | None = None  # the end action's own flight after the goal (not judged)
     track_enu_m: np.ndarray = field(repr=False)  # (N, 3) judged track
 
 
@@ -119,6 +120,11 @@ class DemoReport:
                  f"({'PASS' if f.free else 'FAIL'}: >= {half:g} m, {f.samples} track points)"),
             ]
         rows.append(("tracks judged", "simulator ground truth, from the ground at home to the goal"))
+        for f in (self.auto, self.offboard):
+            if f.end_min_clearance_m is not None and f.end_min_clearance_m <= half:
+                rows.append(("WARNING", f"after the goal, the {f.mode} end action ({f.end.split(',')[0]}) flew "
+                                        f"{f.end_min_clearance_m:.2f} m from an obstacle: the autopilot returns "
+                                        "in a straight line; the end action is not planned"))
         rows.append(("total wall time", f"{self.total_s:.1f} s (budget {WALL_BUDGET_S:.0f} s)"))
         width = max(len(k) for k, _ in rows)
         return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
@@ -382,9 +388,13 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
             t = time.monotonic()
             with _step("auto"):
                 t_goal, end = _fly_auto(link, sim, plan, flight_timeout_s, options.end_timeout_s)
-            ts, enu = cut_at_goal(*track_enu(sim.track), goal, t_goal)
+            t_all, enu_all = track_enu(sim.track)
+            ts, enu = cut_at_goal(t_all, enu_all, goal, t_goal)
+            after = dedupe(enu_all[len(ts) - 1:])
+            end_clear = float(world.path_min_clearance(after)) if len(after) >= 2 else None
             mode = "AUTO" if autopilot == "ardupilot" else "MISSION"
-            auto = judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=end)
+            auto = replace(judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=end),
+                           end_min_clearance_m=end_clear)
             clock.done("auto", t, f"{mode}: goal after {auto.flight_time_s:.1f} s sim; {end}")
         finally:
             link.close()

@@ -83,6 +83,10 @@ def test_demo_end_to_end(flavour: str, tmp_path: Path, monkeypatch, capsys) -> N
         # the judged track ends at the goal
         assert np.linalg.norm(f.track_enu_m[-1] - load_scenario(MISSION).goal_m) < 2.0
     assert report.total_s <= wall
+    # the end action's own return flight is measured (and warned about), not judged
+    assert report.auto.end_min_clearance_m is not None
+    if report.auto.end_min_clearance_m <= world.clearance_m / 2:
+        assert "WARNING" in printed.out
 
     # a second run into the same directory replaces the demo's own files (no --force needed)
     (out / f"{stem}.plan").write_text("stale")
