@@ -210,6 +210,9 @@ def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world
             f"not collision-free with the clearance {world.clearance_m:g} m; change vehicle.takeoff_alt_m"
         )
 
+    if world is not None and options.end == "rtl":
+        _check_return_leg(world, kept[-1], options)
+
     fence_recs: tuple[MissionItemInt, ...] = ()
     if fence is not None:
         if world is None:
@@ -245,6 +248,22 @@ def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world
     wp.setflags(write=False)
     return MissionPlan(autopilot=options.autopilot, origin=origin, waypoints_enu=wp, options=options,
                        mission=items, fence=fence_recs, rally=rally_recs)
+
+
+def _check_return_leg(world, goal: np.ndarray, options: VehicleOptions) -> None:
+    """``end: rtl`` is flown by the autopilot, not along the plan: it climbs to its RTL
+    altitude (or stays higher) and flies straight home. Refuse it when that leg is not safe."""
+    z = max(float(goal[2]), options.rtl_altitude_m)
+    legs = np.array([goal, [goal[0], goal[1], z], [0.0, 0.0, z]], dtype=float)
+    free = world.segments_free(legs[:-1], legs[1:])
+    if not np.all(free):
+        k = int(np.argmin(free))
+        raise MissionBuildError(
+            f"vehicle.end: rtl: the {options.autopilot} vehicle returns home in a straight line at "
+            f"{z:g} m above home, and the leg {_fmt(legs[k])} -> {_fmt(legs[k + 1])} is not clear of the "
+            f"obstacles by {world.clearance_m:g} m (or leaves the bounds); use end: land or end: loiter, "
+            "or set vehicle.rtl_alt_m (and the vehicle's RTL altitude parameter) high enough"
+        )
 
 
 def mission_for_scenario(scenario, path) -> MissionPlan:

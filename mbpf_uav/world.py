@@ -669,7 +669,7 @@ class World:
         return self._convex.pairs_near(mid, half + reach_m)
 
     def _golden(self, oi: np.ndarray, pa: np.ndarray, d: np.ndarray, threshold: float | None,
-                band: float = 0.0):
+                band: float = 0.0, global_min: bool = False):
         """Minimum over t in [0, 1] of dist(pa + t d, piece oi), per pair, by golden section.
 
         The distance to a convex solid is convex along a line, so the bracket
@@ -679,7 +679,9 @@ class World:
         segment length times the bracket width: the distance is 1-Lipschitz)
         exceeds it. With a ``band``, a pair whose best sample is within the band
         above the threshold once the bracket is narrower than the band counts
-        as a hit (conservative). Returns the minima, or the hit flags.
+        as a hit (conservative). With ``global_min`` only the smallest minimum
+        over all pairs matters: a pair stops once its lower bound exceeds the
+        best sample of any pair. Returns the minima, or the hit flags.
         """
         n = len(oi)
         length = np.linalg.norm(d, axis=1)
@@ -705,6 +707,10 @@ class World:
                 lower = np.minimum(f1[active], f2[active]) - slack
                 keep = ~newly_hit & (lower <= threshold)
                 active = active[keep]
+            elif global_min:
+                slack = length[active] * (hi[active] - lo[active])
+                lower = np.minimum(f1[active], f2[active]) - slack
+                active = active[lower < best.min()]
             if len(active) == 0:
                 break
             A = active
@@ -739,7 +745,11 @@ class World:
         upper = float(np.min(self.nearest(pts, whole)[0]))
         if upper <= 0.0:
             return 0.0
-        d = self.segment_distances(pts[:-1], pts[1:], upper)
+        a, b = pts[:-1], pts[1:]
+        si, oi = self._segment_pairs(a, b, upper)
+        if len(si) == 0:
+            return upper
+        d = self._golden(oi, a[si], b[si] - a[si], threshold=None, global_min=True)
         return float(min(upper, d.min()))
 
 

@@ -21,4 +21,4 @@ obstacles:
   - {type: sphere, center: [82, 0, 18.5], radius_m: 1.5}
   - {type: sphere, center: [92, 0, 21.5], radius_m: 1.5}
 planner: {points: 100, safe_zone: 0.0005, densify: false}
-vehicle: {autopilot: ardupilot, cruise_speed_m_s: 5.0, end: rtl}
+vehicle: {autopilot: ardupilot, cruise_speed_m_s: 5.0, end: land}

@@ -18,4 +18,4 @@ obstacles:
     z_min_m: 0
     z_max_m: 30
 planner: {points: 255, safe_zone: 0.05, densify: false}
-vehicle: {autopilot: ardupilot, cruise_speed_m_s: 5.0, takeoff_alt_m: 15, end: rtl}
+vehicle: {autopilot: ardupilot, cruise_speed_m_s: 5.0, takeoff_alt_m: 15, end: land}

@@ -109,4 +109,4 @@ obstacles:
   - {type: box, center: [285.0, 225.0, 30.04], size: [12.6, 12.2, 60.08], yaw_deg: 21.0}
   - {type: box, center: [285.0, 255.0, 25.76], size: [12.4, 9.8, 51.53], yaw_deg: -19.9}
   - {type: prism, polygon: [[286.14, 277.55], [292.45, 286.14], [287.01, 290.14], [284.69, 286.99], [281.55, 289.31], [277.55, 283.86]], z_min_m: 0, z_max_m: 55.9}
-vehicle: {autopilot: px4, cruise_speed_m_s: 8.0, end: rtl}
+vehicle: {autopilot: px4, cruise_speed_m_s: 8.0, end: rtl, rtl_alt_m: 80}

@@ -12,3 +12,4 @@ obstacles:
   - {type: cylinder, center: [80, -10], radius_m: 3, z_min_m: 0, z_max_m: 40}
   - {type: prism, polygon: [[0, 5], [10, 5], [5, 13]], z_min_m: 0, z_max_m: 25}
 planner: {points: 100, safe_zone: 0.0005, densify: {sensitivity: 0.1}, shortcut: true, snake: {alpha: 1.0, beta: 1.0}}
+vehicle: {autopilot: ardupilot, cruise_speed_m_s: 5.0, end: land}

@@ -48,7 +48,7 @@ def city(seed: int = 7) -> str:
                 yaw = rng.uniform(-30, 30)
                 lines.append(f"  - {{type: box, center: [{cx:.1f}, {cy:.1f}, {h / 2:.2f}], "
                              f"size: [{sx:.1f}, {sy:.1f}, {h:.2f}], yaw_deg: {yaw:.1f}}}")
-    lines.append("vehicle: {autopilot: px4, cruise_speed_m_s: 8.0, end: rtl}")
+    lines.append("vehicle: {autopilot: px4, cruise_speed_m_s: 8.0, end: rtl, rtl_alt_m: 80}")
     return "\n".join(lines) + "\n"
 
 

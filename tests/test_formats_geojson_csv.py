@@ -52,7 +52,7 @@ def test_geojson_shows_path_waypoints_obstacles_fence(tmp_path, plan, world, pat
     back = geodetic_to_enu(HOME, coords[:, 1], coords[:, 0], coords[:, 2] - HOME.alt_amsl_m)  # lon, lat, AMSL
     assert np.allclose(back, path_points, atol=0.01)
     wps = [f for f in doc["features"] if f["properties"]["kind"] == "waypoint"]
-    assert [f["properties"]["name"] for f in wps] == ["NAV_TAKEOFF", "NAV_WAYPOINT", "NAV_WAYPOINT"]
+    assert [f["properties"]["name"] for f in wps] == ["NAV_TAKEOFF", "NAV_WAYPOINT", "NAV_WAYPOINT", "NAV_LOITER_UNLIM"]
     assert all(f["geometry"]["type"] == "Point" for f in wps)
     obstacles = [f for f in doc["features"] if f["properties"]["kind"] == "obstacle"]
     box = obstacles[0]

@@ -170,7 +170,7 @@ def check_mission_items(items: list[MissionItemInt], *, home: bool) -> None:
 
 
 def test_exact_fields_for_ardupilot(world, dense_path):
-    opts = VehicleOptions(cruise_speed_m_s=7.5, acceptance_radius_m=1.5, hold_s=2.0)
+    opts = VehicleOptions(cruise_speed_m_s=7.5, acceptance_radius_m=1.5, hold_s=2.0, end="loiter")
     plan = mission_from_path(dense_path, HOME, opts, world=world)
     items = to_mavlink_items(plan)
     check_mission_items(items, home=True)
@@ -185,7 +185,7 @@ def test_exact_fields_for_ardupilot(world, dense_path):
                for w in wps)
     # the first vertex is the takeoff position, so the first waypoint is the second vertex
     assert len(wps) == len(plan.waypoints_enu) - 1
-    assert items[-1].command == Cmd.NAV_RETURN_TO_LAUNCH
+    assert items[-1].command == Cmd.NAV_LOITER_UNLIM  # the return home is blocked by the no-fly box
     assert plan.takeoff_alt_m == 10.0
 
 
@@ -285,11 +285,27 @@ def test_a_path_over_a_no_fly_obstacle_is_refused():
     low = World(obstacles=[Box(min_m=(40.0, -5.0, 0.0), max_m=(50.0, 5.0, 8.0), no_fly=True)], bounds=BOUNDS,
                 clearance_m=2.0)
     over = np.array([[0.0, 0.0, 20.0], [100.0, 0.0, 20.0]])
-    assert low.path_free(over)
-    with pytest.raises(MissionBuildError, match=r"enters the exclusion fence of obstacles\[0\]"):
-        mission_from_path(over, HOME, VehicleOptions(), world=low, fence=FenceOptions())
-    plan = mission_from_path(over, HOME, VehicleOptions(), world=low, fence=FenceOptions(no_fly=False))
-    assert len(plan.fence) == 4
+    # Fences are 2D, so the world plans around a no-fly obstacle at every altitude,
+    # and a path over it is refused before any fence is built.
+    assert not low.path_free(over)
+    with pytest.raises(MissionBuildError):
+        mission_from_path(over, HOME, VehicleOptions(end="land"), world=low, fence=FenceOptions())
+    around = np.array([[0.0, 0.0, 20.0], [45.0, 10.0, 20.0], [100.0, 0.0, 20.0]])
+    assert low.path_free(around)
+    plan = mission_from_path(around, HOME, VehicleOptions(end="land"), world=low, fence=FenceOptions())
+    assert len(plan.fence) == 4 + 4  # the inclusion polygon and the obstacle's exclusion polygon
+
+
+def test_rtl_end_is_refused_when_the_straight_return_home_collides():
+    wall = World(obstacles=[Box(min_m=(40.0, -30.0, 0.0), max_m=(42.0, 30.0, 30.0))], bounds=BOUNDS,
+                 clearance_m=2.0)
+    path = np.array([[0.0, 0.0, 40.0], [100.0, 0.0, 40.0], [100.0, 0.0, 10.0]])
+    assert wall.path_free(path)
+    with pytest.raises(MissionBuildError, match=r"vehicle.end: rtl: .* straight line at 15 m above home"):
+        mission_from_path(path, HOME, VehicleOptions(end="rtl"), world=wall)
+    assert mission_from_path(path, HOME, VehicleOptions(end="land"), world=wall)
+    assert mission_from_path(path, HOME, VehicleOptions(end="rtl", rtl_alt_m=35.0), world=wall)
+    assert mission_from_path(path, HOME, VehicleOptions(end="rtl", autopilot="px4"), world=wall)  # 60 m
 
 
 def test_home_outside_the_inclusion_fence_is_refused():
