@@ -451,8 +451,6 @@ def test_polygon_problem_accepts_simple_polygons(poly) -> None:
     assert polygon_problem(np.array(poly, dtype=float)) is None
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: polygon_problem accepts a polygon whose edge runs back "
-                   "along another edge (collinear overlap); triangulate then covers 11 m^2 for a 3 m^2 polygon")
 def test_polygon_problem_rejects_collinear_overlapping_edges() -> None:
     # (2,0)->(1,0) runs back along (0,0)->(4,0): not a simple polygon
     poly = np.array([(0, 0), (4, 0), (4, 2), (2, 2), (2, 0), (1, 0), (1, -2)], dtype=float)
