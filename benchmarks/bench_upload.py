@@ -210,15 +210,20 @@ def main(argv: Sequence[str] | None = None) -> int:
           f" median of successful runs (successes/runs), {runs} seeded runs per cell.\n")
     header = "| items | loss | " + " | ".join(clients) + " | ours vs faster peer |"
     print(header)
+    failures: list[str] = []
     print("|" + "---|" * (len(clients) + 3))
     for n in sizes:
         for loss in losses:
             budget = args.budget or 30.0 + 0.5 * n
             cells, meds = [], {}
             for c in clients:
-                text, med = summarise(cell(c, n, loss, runs, budget))
+                results = cell(c, n, loss, runs, budget)
+                text, med = summarise(results)
                 cells.append(text)
                 meds[c] = med
+                whys = sorted({r.why for r in results if not r.ok and r.why})
+                if whys:
+                    failures.append(f"{n} items, {loss:.0%}, {c}: {', '.join(whys)}")
             peers = [m for c, m in meds.items() if c != "mbpf-uav" and m is not None]
             ours = meds.get("mbpf-uav")
             if ours and peers:
@@ -228,6 +233,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 ratio = "—"
             print(f"| {n} | {loss:.0%} | " + " | ".join(cells) + f" | {ratio} |", flush=True)
+    if failures:
+        print("\nFailed runs: " + "; ".join(failures))
     return 0
 
 
