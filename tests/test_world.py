@@ -440,6 +440,9 @@ def test_band_is_conservative(a, b, band, clearance) -> None:
     ([(0, 0), (4, 0), (0, 2), (5, 3), (1, 3)], "intersects itself"),
     ([(0, 0), (2, 0), (2, 0), (2, 2), (0, 2)], "repeated"),
     ([(0, 0), (2, 0), (2, 2), (0, 2), (0, 0)], "repeated"),  # closed ring, GeoJSON style
+    ([(0, 0), (2, 0), (1, 1), (2, 2), (0, 2), (1, 1)], "intersects itself"),  # hourglass: a vertex twice
+    ([(0, 0), (4, 0), (4, 3), (2, 0), (0, 3)], "intersects itself"),  # a vertex on another edge
+    ([(0, 0), (4, 0), (4, 2), (4, 1), (0, 2)], "intersects itself"),  # an edge folds back on the previous
 ])
 def test_polygon_problem_names_the_problem(poly, word) -> None:
     why = polygon_problem(np.array(poly, dtype=float))
@@ -455,6 +458,21 @@ def test_polygon_problem_rejects_collinear_overlapping_edges() -> None:
     # (2,0)->(1,0) runs back along (0,0)->(4,0): not a simple polygon
     poly = np.array([(0, 0), (4, 0), (4, 2), (2, 2), (2, 0), (1, 0), (1, -2)], dtype=float)
     assert polygon_problem(poly) is not None
+
+
+@pytest.mark.parametrize("poly", [
+    [(0, 0), (1, 0), (2, 0), (2, 1), (0, 1)],
+    [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2), (1, 2), (0, 2), (0, 1)],
+    [(0, 0), (10, 0), (10, 1)] + [(float(x), 1.0) for x in range(9, -1, -1)],
+    list(U_POLY), list(L_POLY)[::-1],
+], ids=["mid_edge", "square_midpoints", "comb_edge", "U", "L_cw"])
+def test_polygons_with_collinear_vertices_are_accepted_and_triangulated_exactly(poly) -> None:
+    p = np.array(poly, dtype=float)
+    assert polygon_problem(p) is None
+    tris = triangulate(p)
+    assert len(tris) == len(p) - 2 and all(t.shape == (3, 2) for t in tris)
+    assert all(polygon_area(t) >= 0 for t in tris)
+    assert sum(polygon_area(t) for t in tris) == pytest.approx(abs(polygon_area(p)), rel=1e-12)
 
 
 def _star(draw_radii, angles_jitter) -> np.ndarray:
