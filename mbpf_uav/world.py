@@ -36,6 +36,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 _BIG = 1.0e4  # metres an obstacle is extended through a bounds face it touches
+# Bounding spheres (the spatial index) cover only the part of a piece within this
+# pad of the bounds: for a point inside the bounds, the nearest point of a piece
+# extended through a bounds face lies in that part (the extension is straight out).
+_BSPHERE_PAD_M = 1.0
 _GOLDEN_ITERATIONS = 48  # bracket shrinks to 1e-10 of the segment
 _INVPHI = (math.sqrt(5.0) - 1.0) / 2.0
 
@@ -456,6 +460,11 @@ def _clip_z(z0: float, z1: float, lo: float, hi: float) -> tuple[float, float]:
     return (z0 - _BIG if z0 <= lo else z0), (z1 + _BIG if z1 >= hi else z1)
 
 
+def _in_bounds_z(z0: float, z1: float, lo: np.ndarray, hi: np.ndarray) -> tuple[float, float]:
+    """The part of a vertical range that a point inside the bounds can be nearest to."""
+    return max(z0, lo[2] - _BSPHERE_PAD_M), min(z1, hi[2] + _BSPHERE_PAD_M)
+
+
 def _bsphere_from_box(center, half) -> tuple[np.ndarray, float]:
     return np.asarray(center, dtype=float), float(np.linalg.norm(half))
 
@@ -494,7 +503,9 @@ def _obstacle_entries(ob: Obstacle, owner: int, lo: np.ndarray, hi: np.ndarray, 
         mn = np.where(mn <= lo, mn - _BIG, mn)
         mx = np.where(mx >= hi, mx + _BIG, mx)
         c, h = (mn + mx) / 2.0, (mx - mn) / 2.0
-        prm = {"center": c, "half": h, "cos": 1.0, "sin": 0.0, "_bsphere": _bsphere_from_box(c, h)}
+        bmn, bmx = np.maximum(mn, lo - _BSPHERE_PAD_M), np.minimum(mx, hi + _BSPHERE_PAD_M)
+        prm = {"center": c, "half": h, "cos": 1.0, "sin": 0.0,
+               "_bsphere": _bsphere_from_box((bmn + bmx) / 2.0, (bmx - bmn) / 2.0)}
         return [("obb", prm, owner)]
     if isinstance(ob, YawedBox):
         c = np.array(ob.center_m, float)
@@ -502,24 +513,29 @@ def _obstacle_entries(ob: Obstacle, owner: int, lo: np.ndarray, hi: np.ndarray, 
         z0, z1 = _clip_z(c[2] - h[2], c[2] + h[2], lo[2], hi[2])
         c[2], h[2] = (z0 + z1) / 2.0, (z1 - z0) / 2.0
         yaw = math.radians(ob.yaw_deg)
+        bz0, bz1 = _in_bounds_z(z0, z1, lo, hi)
+        bc = np.array([c[0], c[1], (bz0 + bz1) / 2.0])
+        bh = np.array([h[0], h[1], (bz1 - bz0) / 2.0])
         prm = {"center": c, "half": h, "cos": math.cos(yaw), "sin": math.sin(yaw),
-               "_bsphere": _bsphere_from_box(c, h)}
+               "_bsphere": _bsphere_from_box(bc, bh)}
         return [("obb", prm, owner)]
     if isinstance(ob, Sphere):
         c = np.array(ob.center_m, float)
         return [("sphere", {"center": c, "radius": ob.radius_m, "_bsphere": (c, ob.radius_m)}, owner)]
     if isinstance(ob, Cylinder):
         z0, z1 = _clip_z(ob.z_min_m, ob.z_max_m, lo[2], hi[2])
-        c3 = np.array([ob.center_m[0], ob.center_m[1], (z0 + z1) / 2.0])
+        bz0, bz1 = _in_bounds_z(z0, z1, lo, hi)
+        c3 = np.array([ob.center_m[0], ob.center_m[1], (bz0 + bz1) / 2.0])
         prm = {"center": np.array(ob.center_m, float), "radius": ob.radius_m, "z_min": z0,
-               "z_max": z1, "_bsphere": (c3, math.hypot(ob.radius_m, (z1 - z0) / 2.0))}
+               "z_max": z1, "_bsphere": (c3, math.hypot(ob.radius_m, (bz1 - bz0) / 2.0))}
         return [("cyl", prm, owner)]
     if isinstance(ob, Prism):
         z0, z1 = _clip_z(ob.z_min_m, ob.z_max_m, lo[2], hi[2])
         poly = ob.footprint()
         parts = triangulate(poly) if convex else [poly]
+        bz0, bz1 = _in_bounds_z(z0, z1, lo, hi)
         return [("poly", {"verts": part, "z_min": z0, "z_max": z1,
-                          "_bsphere": _poly_bsphere(part, z0, z1)}, owner) for part in parts]
+                          "_bsphere": _poly_bsphere(part, bz0, bz1)}, owner) for part in parts]
     raise TypeError(f"unknown obstacle {ob!r}")
 
 

@@ -81,6 +81,21 @@ def _greedy(pts: np.ndarray, world: World, c: float) -> np.ndarray:
     return np.vstack(out)
 
 
+def _targets_within(targets: np.ndarray, source: np.ndarray, radius_m: float, most: int = 64) -> np.ndarray:
+    """Indices of the later chain nodes a detour in this region may aim for.
+
+    Those within ``radius_m`` of the source (at most ``most``, spread along the
+    chain, always including the furthest along), else the ten nearest: far
+    targets only add long, mostly blocked edges to test.
+    """
+    near = np.flatnonzero(np.linalg.norm(targets - source, axis=1) <= radius_m)
+    if len(near) == 0:
+        return np.argsort(np.linalg.norm(targets - source, axis=1))[:10]
+    if len(near) > most:
+        near = near[np.unique(np.linspace(0, len(near) - 1, most).round().astype(int))]
+    return near
+
+
 def _bridge(world: World, chain: np.ndarray, i: int, c: float):
     """Shortest detour from chain[i] to a later chain node, searching a growing region."""
     source = chain[i]
@@ -100,10 +115,11 @@ def _bridge(world: World, chain: np.ndarray, i: int, c: float):
             seen = tuple(near)
             nodes = detour_nodes(world, near, delta, z_levels)
             nodes = nodes[world.points_free(nodes, c)] if len(nodes) else nodes
-            found = shortest_detour(world, source, targets, target_cost, nodes, c, band_m=BAND_M)
+            pick = _targets_within(targets, source, 1.5 * reach)
+            found = shortest_detour(world, source, targets[pick], target_cost[pick], nodes, c, band_m=BAND_M)
             if found is not None:
                 polyline, k = found
-                return polyline, i + 1 + int(k)
+                return polyline, i + 1 + int(pick[k])
         if reach >= diag:
             # Last resort before giving up: the complete (lazy) visibility graph.
             found = shortest_detour(world, source, targets, target_cost, nodes, c, band_m=BAND_M,
