@@ -513,3 +513,78 @@ def test_triangulate_covers_star_polygons_exactly(poly) -> None:
     for t in tris:
         c = t.mean(axis=0)
         assert _point_in_polygon(c[0], c[1], [tuple(v) for v in poly])
+
+
+# --------------------------------------------------------------------------- random worlds
+
+_RB = Bounds(min_m=(0.0, 0.0, 0.0), max_m=(100.0, 100.0, 40.0))
+
+
+def _extend(z0: float, z1: float) -> tuple[float, float]:
+    """What the world promises for a vertical range touching the ground or ceiling: it goes on through."""
+    return (z0 - 1e4 if z0 <= 0.0 else z0), (z1 + 1e4 if z1 >= 40.0 else z1)
+
+
+def _random_world(rng, clearance: float):
+    obs, refs = [], []
+    for _ in range(int(rng.integers(1, 12))):
+        kind = int(rng.integers(0, 5))
+        c = rng.uniform(_RB.min_m, _RB.max_m)
+        s = rng.uniform(0.01, 30.0, 3)
+        z0, z1 = _extend(c[2] - s[2] / 2, c[2] + s[2] / 2)
+        if kind == 0:
+            mn, mx = c - s / 2, c + s / 2
+            obs.append(Box(min_m=tuple(mn), max_m=tuple(mx)))
+            lo = np.where(mn <= np.array(_RB.min_m), mn - 1e4, mn)
+            hi = np.where(mx >= np.array(_RB.max_m), mx + 1e4, mx)
+            refs.append(lambda p, lo=lo, hi=hi: ref_box(p, (lo + hi) / 2, (hi - lo) / 2))
+        elif kind == 1:
+            yaw = float(rng.uniform(-180, 180))
+            obs.append(YawedBox(center_m=tuple(c), size_m=tuple(s), yaw_deg=yaw))
+            cc = np.array([c[0], c[1], (z0 + z1) / 2])
+            ss = np.array([s[0], s[1], z1 - z0])
+            refs.append(lambda p, cc=cc, ss=ss, yaw=yaw: ref_yawed(p, cc, ss, yaw))
+        elif kind == 2:
+            obs.append(Sphere(center_m=tuple(c), radius_m=s[0] / 2))
+            refs.append(lambda p, c=c, r=s[0] / 2: ref_sphere(p, c, r))
+        elif kind == 3:
+            obs.append(Cylinder(center_m=tuple(c[:2]), radius_m=s[0] / 2, z_min_m=c[2] - s[2] / 2,
+                                z_max_m=c[2] + s[2] / 2))
+            refs.append(lambda p, c=c, r=s[0] / 2, z0=z0, z1=z1: ref_cylinder(p, c[:2], r, z0, z1))
+        else:
+            n = int(rng.integers(3, 12))
+            poly = _star(rng.uniform(0.5, 15.0, n), rng.uniform(-0.4, 0.4, n)) + c[:2]
+            if polygon_problem(poly) is not None:
+                continue
+            obs.append(Prism(polygon_m=tuple(map(tuple, poly)), z_min_m=c[2] - s[2] / 2, z_max_m=c[2] + s[2] / 2))
+            refs.append(lambda p, poly=poly, z0=z0, z1=z1: ref_prism(p, poly, z0, z1))
+    return World(obstacles=obs, bounds=_RB, clearance_m=clearance), refs
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_worlds_agree_with_references(seed: int) -> None:
+    rng = np.random.default_rng(1000 + seed)
+    clearance = float(rng.choice([0.0, 0.5, 2.0, 5.0]))
+    world, refs = _random_world(rng, clearance)
+    lo, hi = np.array(_RB.min_m), np.array(_RB.max_m)
+    pts = rng.uniform(lo, hi, (400, 3))
+    want = np.min([r(pts) for r in refs], axis=0)
+    np.testing.assert_allclose(world.signed_distance(pts), want, atol=1e-9, rtol=0)
+    m = 150
+    a = rng.uniform(lo, hi, (m, 3))
+    b = np.clip(a + rng.normal(size=(m, 3)) * rng.choice([1.0, 10.0, 60.0], (m, 1)), lo, hi)
+    free = world.segments_free(a, b)
+    dist = world.segment_distances(a, b, 1e3)
+    n = 600
+    t = np.linspace(0.0, 1.0, n + 1)
+    s = (a[:, None] + t[None, :, None] * (b - a)[:, None]).reshape(-1, 3)
+    sampled = np.maximum(np.min([r(s) for r in refs], axis=0).reshape(m, n + 1).min(axis=1), 0.0)
+    length = np.linalg.norm(b - a, axis=1)
+    assert not np.any(free & (sampled < clearance - 1e-9))
+    assert np.all(dist[~free] <= clearance + 1e-9)
+    assert np.all(dist[free] > clearance)
+    assert np.all(dist <= sampled + 1e-9)
+    assert np.all(sampled <= dist + length / (2 * n) + 1e-9)
+    path = rng.uniform(lo, hi, (5, 3))
+    assert world.path_min_clearance(path) == pytest.approx(
+        max(world.segment_distances(path[:-1], path[1:], 1e5).min(), 0.0), abs=1e-9)
