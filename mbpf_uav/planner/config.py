@@ -29,7 +29,7 @@ class PlannerConfig:
     steepness_per_m: float = 1.0  # sigmoid steepness k of the potential
     margin_m: float = 0.1  # planning margin beyond the clearance, so the exact gate never sits on the edge
     step_max_m: float = 2.0  # largest single MBPF move of one point
-    max_iterations: int = 200  # MBPF iterations per point
+    max_iterations: int = 60  # MBPF iterations per point (converging points need ~20 at most)
     densify: DensifyConfig | None = field(default_factory=DensifyConfig)  # None: plain MBPF
     shortcut: bool = True  # Visibility-Maps shortcutting
     snake: SnakeConfig | None = field(default_factory=SnakeConfig)  # None: no active contour
