@@ -71,8 +71,11 @@ class _Reader:
 
     def number(self, value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(where, f"must be a number (got {_kind(value)} {value!r})")
-        v = float(value)
+            raise self.fail(where, f"must be a number (got {_kind(value)} {_short(value)})")
+        try:
+            v = float(value)
+        except OverflowError:
+            raise self.fail(where, f"must be finite (got a number with {len(str(value))} digits)") from None
         if not math.isfinite(v):
             raise self.fail(where, f"must be finite (got {value!r})")
         if positive and v <= 0:
@@ -101,6 +104,11 @@ class _Reader:
 
 def _kind(value: Any) -> str:
     return {dict: "mapping", list: "list", str: "text", type(None): "nothing"}.get(type(value), type(value).__name__)
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _join(where: str, key: str) -> str:
@@ -159,7 +167,7 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>") -> Scenario:
     for i, axis in enumerate("xyz"):
         if bmax[i] <= bmin[i]:
             raise r.fail("bounds", f"max {axis} ({bmax[i]}) must be greater than min {axis} ({bmin[i]})")
-    bounds = Bounds(min_m=tuple(bmin), max_m=tuple(bmax))
+    bounds = Bounds(min_m=tuple(map(float, bmin)), max_m=tuple(map(float, bmax)))
 
     clearance = r.number(data.get("clearance_m", 2.0), "clearance_m", nonneg=True)
     obstacles_raw = data["obstacles"]
@@ -187,7 +195,9 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>") -> Scenario:
 
 def _check_endpoint(r: _Reader, world: World, label: str, p: np.ndarray) -> None:
     if not world.bounds.contains(p[None])[0]:
-        raise r.fail(label, f"{p.tolist()} is outside the bounds {list(world.bounds.min_m)}..{list(world.bounds.max_m)}")
+        lo = [float(x) for x in world.bounds.min_m]
+        hi = [float(x) for x in world.bounds.max_m]
+        raise r.fail(label, f"{p.tolist()} is outside the bounds {lo}..{hi}")
     if not world.obstacles:
         return
     d, _, owner = world.nearest(p[None], world.clearance_m + 1.0)
@@ -210,7 +220,7 @@ def _obstacle(r: _Reader, ob: Any, where: str):
     if not isinstance(ob, Mapping):
         raise r.fail(where, f"must be a mapping (got {_kind(ob)})")
     kind = ob.get("type")
-    if kind not in _OBSTACLE_KEYS:
+    if not isinstance(kind, str) or kind not in _OBSTACLE_KEYS:
         raise r.fail(f"{where}.type", f"must be one of box, sphere, cylinder, prism (got {kind!r})")
     allowed, required = _OBSTACLE_KEYS[kind]
     r.mapping(ob, where, allowed, required)

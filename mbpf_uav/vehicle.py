@@ -57,7 +57,10 @@ class VehicleOptions:
 def _positive(value: Any, where: str, *, allow_zero: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(f"{where}: must be a number (got {value!r})")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ScenarioError(f"{where}: must be finite (got a number with {len(str(value))} digits)") from None
     if not math.isfinite(v):
         raise ScenarioError(f"{where}: must be finite (got {value!r})")
     if v < 0 or (v == 0 and not allow_zero):

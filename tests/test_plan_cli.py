@@ -152,9 +152,7 @@ def test_missing_file_exit_1(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("name", ["huge_integer.yaml", "unhashable_type.yaml"])
-@pytest.mark.xfail(strict=True, reason="BUG: the loader raises OverflowError / TypeError (not ScenarioError) "
-                   "on these files, so `plan` dies with a traceback instead of a one-line message")
-def test_bad_file_without_traceback_xfail(name: str) -> None:
+def test_bad_number_or_type_file_without_traceback(name: str) -> None:
     proc = _run("plan", str(BAD / name))
     assert proc.returncode == 1
     assert "Traceback" not in proc.stderr
@@ -219,9 +217,6 @@ def test_plot_of_a_sealed_goal_still_writes_a_png(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("target", ["missing_dir/out.png", "out.txt"], ids=["missing_dir", "bad_suffix"])
-@pytest.mark.xfail(strict=True, reason="BUG: a bad --plot path (missing directory: FileNotFoundError; "
-                   "unsupported suffix: matplotlib ValueError) escapes as a traceback; plan.py documents exit 1 "
-                   "for a bad plot path")
 def test_bad_plot_path_is_one_line_exit_1(target: str, tmp_path: Path) -> None:
     proc = _run("plan", str(CASE1), "--plot", str(tmp_path / target))
     assert proc.returncode == 1

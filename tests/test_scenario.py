@@ -271,30 +271,22 @@ def test_bad_fixture_files(fixture: str, want: str) -> None:
 # --------------------------------------------------------------------------- bugs the loader lets through
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: an integer too large for a float (e.g. 1 followed by 400 zeros) "
-                   "raises OverflowError from float() in _Reader.number instead of a ScenarioError")
 def test_huge_integer_is_a_scenario_error() -> None:
     rest = _one_error(BAD / "huge_integer.yaml")
     assert rest.startswith("obstacles[0].radius_m: ")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: an unhashable obstacle type (`type: [sphere]`) raises TypeError "
-                   "from `kind not in _OBSTACLE_KEYS` instead of a ScenarioError")
 def test_unhashable_obstacle_type_is_a_scenario_error() -> None:
     rest = _one_error(BAD / "unhashable_type.yaml")
     assert rest.startswith("obstacles[0].type: must be one of")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: the out-of-bounds message prints numpy reprs "
-                   "('[np.float64(-20.0), ...]') because Bounds holds np.float64 values")
 def test_out_of_bounds_message_prints_plain_numbers(tmp_path: Path) -> None:
     rest = _one_error(_write(tmp_path, _mutated(lambda d: d.update(start=[0, 0, 41]))))
     assert "np.float64" not in rest
     assert rest.endswith("outside the bounds [-20.0, -30.0, 0.0]..[80.0, 30.0, 40.0]"), rest
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: a vehicle number too large for a float raises OverflowError "
-                   "from vehicle._positive instead of a ScenarioError")
 def test_huge_integer_in_vehicle_is_a_scenario_error(tmp_path: Path) -> None:
     body = yaml.safe_dump(_mutated(lambda d: d["vehicle"].pop("cruise_speed_m_s")), sort_keys=False)
     body = body.replace("vehicle:\n", "vehicle:\n  cruise_speed_m_s: 1" + "0" * 400 + "\n")

@@ -47,11 +47,26 @@ def stage_table(result) -> str:
     return "\n".join(lines)
 
 
+def _check_plot_target(target: str) -> None:
+    """Refuse a picture path that cannot be written, before any planning."""
+    from pathlib import Path
+
+    from mbpf_uav.errors import FormatError
+
+    out = Path(target)
+    if out.suffix.lower() != ".png":
+        raise FormatError(f"{target}: --plot writes PNG pictures; give a file name ending in .png")
+    if not out.parent.is_dir():
+        raise FormatError(f"{target}: the directory {out.parent} does not exist")
+
+
 def run(args: argparse.Namespace) -> int:
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
 
     scenario = load_scenario(args.mission)
+    if args.plot:
+        _check_plot_target(args.plot)
     result = plan_scenario(scenario)
     if args.plot:
         from mbpf_uav.mission import mission_for_scenario
