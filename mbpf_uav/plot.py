@@ -144,7 +144,7 @@ def plot_plan(scenario, result, mission_plan, out_path) -> FsPath:
     ax2.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0)
     status = "ok" if result.ok else f"FAILED: {result.status.value}"
     fig.suptitle(f"{scenario.name}: {status} (clearance {world.clearance_m:g} m)")
-    fig.subplots_adjust(left=0.02, right=0.80, wspace=0.15)
+    fig.subplots_adjust(left=0.02, right=0.80, wspace=0.32)  # room for the 3D panel's up label
     out = FsPath(out_path)
     fig.savefig(out)
     return out
