@@ -79,7 +79,7 @@ class Field:
         return e, g
 
     def value(self, points: np.ndarray) -> np.ndarray:
-        """Potential in (0, 1) for (N, 3) points."""
+        """Potential in [0, 1) for (N, 3) points (obstacles beyond the safe distance + 1 m count as 0)."""
         e, _ = self.excess(points)
         return _sigmoid(-self.k * e)
 
