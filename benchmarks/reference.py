@@ -41,10 +41,10 @@ from mbpf_uav.world import World
 
 @dataclass(frozen=True, kw_only=True)
 class ReferenceConfig:
-    spacing_m: float = 3.5  # height spacing of the nodes on vertical obstacle edges
-    neighbours: int = 80  # k of the k-nearest visibility graph
+    spacing_m: float = 10.0  # height spacing of nodes on vertical edges (measured: 10 m with k=150 beats 3.5 m with k=80)
+    neighbours: int = 150  # k of the k-nearest visibility graph
     corridor_m: float = 60.0  # first half-width of the node corridor round the start-goal line
-    subdivide_m: float = 2.0  # segment length before vertex tightening
+    subdivide_m: float = 1.0  # segment length before vertex tightening
     tighten_sweeps: int = 200  # bound on tightening sweeps
 
 
@@ -128,35 +128,45 @@ def _subdivide(pts: np.ndarray, step_m: float) -> np.ndarray:
     return np.vstack(rows)
 
 
-def _tighten(world: World, v: np.ndarray, c: float, sweeps: int) -> np.ndarray:
-    """Move interior vertices towards their neighbours' midpoint while both segments stay free."""
+def _tighten(world: World, v: np.ndarray, c: float, sweeps: int, push_m: float = 0.03) -> np.ndarray:
+    """Elastic-band tightening: move interior vertices towards their neighbours' midpoint.
+
+    A candidate that comes closer than ``c + push_m`` to its nearest obstacle
+    is pushed back out along that obstacle's normal (so vertices slide along
+    the clearance surface instead of stopping at first contact); a move is
+    kept only when it shortens the two segments at the vertex and both stay
+    exactly free.
+    """
     v = v.copy()
     if len(v) < 3:
         return v
     halves = (np.arange(1, len(v) - 1, 2), np.arange(2, len(v) - 1, 2))
+    total = _length(v)
     for _ in range(sweeps):
-        moved = 0.0
         for idx in halves:
             if len(idx) == 0:
                 continue
             target = 0.5 * (v[idx - 1] + v[idx + 1])
             todo = np.arange(len(idx))
-            for frac in (1.0, 0.5, 0.25, 0.125, 0.0625):
+            for frac in (1.0, 0.5, 0.25, 0.1):
                 if len(todo) == 0:
                     break
                 j = idx[todo]
                 cand = v[j] + frac * (target[todo] - v[j])
-                step = np.linalg.norm(cand - v[j], axis=1)
-                live = step > 1e-4
-                todo, j, cand, step = todo[live], j[live], cand[live], step[live]
-                if len(todo) == 0:
-                    break
+                d, cp, _ = world.nearest(cand, c + push_m)
+                near = np.isfinite(d) & (d < c + push_m) & (d > 1e-9)
+                out = cand[near] - cp[near]
+                cand[near] = cp[near] + (c + push_m) * out / np.linalg.norm(out, axis=1)[:, None]
+                old = np.linalg.norm(v[j] - v[j - 1], axis=1) + np.linalg.norm(v[j + 1] - v[j], axis=1)
+                new = np.linalg.norm(cand - v[j - 1], axis=1) + np.linalg.norm(v[j + 1] - cand, axis=1)
+                gain = (new < old - 1e-6) & (d > 1e-9)
                 m = len(j)
                 both = world.segments_free(np.vstack([v[j - 1], cand]), np.vstack([cand, v[j + 1]]), c)
-                ok = both[:m] & both[m:]
+                ok = gain & both[:m] & both[m:]
                 v[j[ok]] = cand[ok]
-                moved += float(step[ok].sum())
                 todo = todo[~ok]
-        if moved < 1e-3:
+        now = _length(v)
+        if total - now < 1e-5 * now:
             break
+        total = now
     return v

@@ -1,0 +1,244 @@
+"""Planner benchmark: our pipeline vs OMPL RRTConnect and RRT*, against a near-shortest reference.
+
+    python -m benchmarks.bench_planner [--quick] [--seeds N] [--seeds-1000 N] [--json FILE]
+
+On seeded random worlds (``benchmarks.worlds.random_world``) every method
+gets the same start, goal, world and clearance. OMPL plans in R^3 inside the
+world's bounds with a StateValidityChecker that calls ``World.points_free``
+and a custom MotionValidator that calls the exact ``World.segments_free``, so
+OMPL's edges are decided exactly like ours. RRTConnect stops at its first
+solution; RRT* minimises path length and runs its full budget; both paths are
+then simplified (``SimpleSetup.simplifySolution``) and the time reported is
+solve + simplify wall time. Every output, ours and OMPL's, is re-checked with
+``World.path_free``; "success" means OK *and* exactly collision-free.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from benchmarks.reference import reference_length
+from benchmarks.worlds import random_world
+from mbpf_uav.planner import plan
+
+COUNTS = (10, 100, 300, 1000)
+QUICK_COUNTS = (10, 100)
+BUDGETS_S = (0.1, 0.5, 2.0)
+
+
+# --------------------------------------------------------------------------- OMPL
+
+
+def ompl_plan(world, start, goal, planner: str, budget_s: float):
+    """``(ok, points or None, wall_s)`` for OMPL ``planner`` ("RRTConnect" or "RRTstar")."""
+    from ompl import base as ob, geometric as og
+
+    space = ob.RealVectorStateSpace(3)
+    bounds = ob.RealVectorBounds(3)
+    for i in range(3):
+        bounds.setLow(i, float(world.bounds.min_m[i]))
+        bounds.setHigh(i, float(world.bounds.max_m[i]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+
+    def valid(state) -> bool:
+        return bool(world.points_free(np.array([[state[0], state[1], state[2]]]))[0])
+
+    class ExactMotion(ob.MotionValidator):
+        def checkMotion(self, s1, s2, *rest) -> bool:
+            a = np.array([[s1[0], s1[1], s1[2]]])
+            b = np.array([[s2[0], s2[1], s2[2]]])
+            return bool(world.segments_free(a, b)[0])
+
+    si.setStateValidityChecker(valid)
+    motion = ExactMotion(si)
+    si.setMotionValidator(motion)
+    si.setup()
+    ss = og.SimpleSetup(si)
+    s, g = space.allocState(), space.allocState()
+    for i in range(3):
+        s[i], g[i] = float(start[i]), float(goal[i])
+    ss.setStartAndGoalStates(s, g)
+    if planner == "RRTstar":
+        ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+        ss.setPlanner(og.RRTstar(si))
+    else:
+        ss.setPlanner(og.RRTConnect(si))
+    t0 = time.perf_counter()
+    solved = ss.solve(budget_s)
+    exact = bool(solved) and ss.haveExactSolutionPath()
+    pts = None
+    if exact:
+        ss.simplifySolution(budget_s)
+        path = ss.getSolutionPath()
+        pts = np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())])
+    wall = time.perf_counter() - t0
+    return exact, pts, wall
+
+
+# --------------------------------------------------------------------------- runs
+
+
+def run_world(n: int, seed: int, budgets=BUDGETS_S, planners=("RRTConnect", "RRTstar")) -> dict:
+    """Every method on one world; lengths are absolute (m), the reference is kept alongside."""
+    world, start, goal = random_world(n, seed)
+    t0 = time.perf_counter()
+    ref = reference_length(world, start, goal)
+    row = {"n": n, "seed": seed, "ref_m": None if ref is None else ref[0], "ref_s": time.perf_counter() - t0,
+           "runs": []}
+    t0 = time.perf_counter()
+    res = plan(world, start, goal)
+    wall = time.perf_counter() - t0
+    ok = res.ok and world.path_free(res.final.points)
+    row["runs"].append({"method": "ours", "ok": bool(ok), "length_m": res.final.length_m if ok else None,
+                        "time_s": wall, "stages": {p.stage: [p.length_m, p.time_s] for p in res.stages}})
+    for planner in planners:
+        for b in budgets:
+            exact, pts, wall = ompl_plan(world, start, goal, planner, b)
+            free = exact and world.path_free(pts)
+            length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if free else None
+            row["runs"].append({"method": f"{planner}@{b:g}s", "ok": bool(free), "exact_solution": exact,
+                                "length_m": length, "time_s": wall})
+    return row
+
+
+def _stats(rows: list[dict], method: str) -> dict:
+    runs = [(r, x) for r in rows for x in r["runs"] if x["method"] == method]
+    ratios = [x["length_m"] / r["ref_m"] for r, x in runs if x["ok"] and r["ref_m"]]
+    times = [x["time_s"] for _, x in runs]
+    return {
+        "n": len(runs),
+        "success": sum(x["ok"] for _, x in runs) / max(len(runs), 1),
+        "len_med": float(np.median(ratios)) if ratios else float("nan"),
+        "len_p90": float(np.percentile(ratios, 90)) if ratios else float("nan"),
+        "time_med": float(np.median(times)) if times else float("nan"),
+    }
+
+
+def methods_of(rows: list[dict]) -> list[str]:
+    seen: list[str] = []
+    for r in rows:
+        for x in r["runs"]:
+            if x["method"] not in seen:
+                seen.append(x["method"])
+    return seen
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Per obstacle count: each method's statistics, RRT*'s best budget and the targets."""
+    out: dict = {}
+    for n in sorted({r["n"] for r in rows}):
+        sub = [r for r in rows if r["n"] == n]
+        stats = {m: _stats(sub, m) for m in methods_of(sub)}
+        stars = {m: s for m, s in stats.items() if m.startswith("RRTstar") and np.isfinite(s["len_med"])}
+        best = min(stars, key=lambda m: stars[m]["len_med"]) if stars else None
+        ours = stats["ours"]
+        out[n] = {
+            "stats": stats,
+            "rrtstar_best": best,
+            "ref_time_med": float(np.median([r["ref_s"] for r in sub])),
+            "targets": {
+                "free_100pct": ours["success"] == 1.0,
+                "len_within_3pct": ours["len_med"] <= 1.03,
+                "time_le_fifth_rrtstar": (best is not None and ours["time_med"] <= stars[best]["time_med"] / 5.0),
+            },
+        }
+    return out
+
+
+def table(rows: list[dict]) -> str:
+    """The markdown table: one line per obstacle count and method."""
+    summ = summarise(rows)
+    lines = ["| obstacles | method | worlds | success | length/ref median | length/ref p90 | time median (s) "
+             "| ours time / its time |", "|---|---|---|---|---|---|---|---|"]
+    for n, s in summ.items():
+        ours_t = s["stats"]["ours"]["time_med"]
+        for m, st in s["stats"].items():
+            mark = " (best RRT*)" if m == s["rrtstar_best"] else ""
+            ratio = "" if m == "ours" else f"{ours_t / st['time_med']:.2f}"
+            lines.append(f"| {n} | {m}{mark} | {st['n']} | {100 * st['success']:.0f} % | {st['len_med']:.4f} "
+                         f"| {st['len_p90']:.4f} | {st['time_med']:.3f} | {ratio} |")
+    lines.append("")
+    for n, s in summ.items():
+        t = s["targets"]
+        best = s["rrtstar_best"]
+        star_t = s["stats"][best]["time_med"] if best else float("nan")
+        lines.append(f"- {n} obstacles: RRT* best median length at {best}; ours collision-free 100 %: "
+                     f"{_yes(t['free_100pct'])}; median length within 3 %: {_yes(t['len_within_3pct'])} "
+                     f"({s['stats']['ours']['len_med']:.4f}); time <= 1/5 of best RRT*: "
+                     f"{_yes(t['time_le_fifth_rrtstar'])} (ours/RRT* = {s['stats']['ours']['time_med'] / star_t:.2f}); "
+                     f"reference took {s['ref_time_med']:.1f} s median")
+    if 100 in summ and 1000 in summ:
+        r = summ[1000]["stats"]["ours"]["time_med"] / summ[100]["stats"]["ours"]["time_med"]
+        lines.append(f"- ours at 1000 vs 100 obstacles: {r:.1f}x the median time (target <= 10x): {_yes(r <= 10.0)}")
+    stage = _stage_medians(rows)
+    if stage:
+        lines.append("")
+        lines.append("| obstacles | " + " | ".join(f"{k} time (s) / length (m)" for k in stage[next(iter(stage))]) + " |")
+        lines.append("|---|" + "---|" * len(stage[next(iter(stage))]))
+        for n, st in stage.items():
+            lines.append(f"| {n} | " + " | ".join(f"{t:.3f} / {length:.1f}" for length, t in st.values()) + " |")
+    return "\n".join(lines)
+
+
+def _stage_medians(rows):
+    out: dict = {}
+    for n in sorted({r["n"] for r in rows}):
+        stages = [x["stages"] for r in rows if r["n"] == n for x in r["runs"] if x["method"] == "ours"]
+        names = list(stages[0]) if stages else []
+        out[n] = {k: tuple(float(np.median([s[k][i] for s in stages if k in s])) for i in (0, 1)) for k in names}
+    return out
+
+
+def _yes(flag: bool) -> str:
+    return "met" if flag else "**missed**"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_planner", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="counts 10 and 100, 3 seeds")
+    ap.add_argument("--seeds", type=int, default=None, help="seeds per obstacle count (default 10, quick 3)")
+    ap.add_argument("--seeds-1000", type=int, default=3,
+                    help="seeds for 1000 obstacles (default 3: our planner takes ~90 s there)")
+    ap.add_argument("--counts", type=int, nargs="+", default=None)
+    ap.add_argument("--budgets", type=float, nargs="+", default=list(BUDGETS_S))
+    ap.add_argument("--json", default=None, help="write every run to this file")
+    args = ap.parse_args(argv)
+    try:
+        from ompl import util as ou
+    except ImportError as exc:
+        print(f"bench_planner: ompl is not importable ({exc}); pip install ompl", file=sys.stderr)
+        return 2
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(20240611)
+    counts = args.counts or (QUICK_COUNTS if args.quick else COUNTS)
+    seeds = args.seeds or (3 if args.quick else 10)
+    rows = []
+    t_all = time.perf_counter()
+    for n in counts:
+        k = min(seeds, args.seeds_1000) if n >= 1000 else seeds
+        for seed in range(k):
+            row = run_world(n, seed, tuple(args.budgets))
+            rows.append(row)
+            ours = row["runs"][0]
+            print(f"# {n} obstacles seed {seed}: ours {ours['time_s']:.2f} s "
+                  f"{'ok' if ours['ok'] else 'FAILED'}, reference {row['ref_s']:.1f} s", file=sys.stderr, flush=True)
+    print(f"## Planner: ours vs OMPL (counts {list(counts)}, {seeds} seeds"
+          f"{f', {args.seeds_1000} at 1000' if 1000 in counts else ''}; budgets {args.budgets} s; "
+          f"total {time.perf_counter() - t_all:.0f} s)\n")
+    print(table(rows))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"rows": rows, "summary": {str(k): v for k, v in summarise(rows).items()}}, fh, indent=1,
+                      default=str)
+    ok = all(x["ok"] for r in rows for x in r["runs"] if x["method"] == "ours")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
