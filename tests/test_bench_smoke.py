@@ -1,0 +1,38 @@
+"""Smoke test of the planner benchmark: the reference is valid and strong, the table code runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchmarks.reference import reference_length
+from benchmarks.worlds import random_world
+from mbpf_uav.planner import plan
+
+
+def test_reference_is_free_and_not_longer_than_the_planner():
+    world, start, goal = random_world(10, 2)  # seed 2: the straight line is blocked
+    assert not world.path_free(np.vstack([start, goal]))
+    length, path = reference_length(world, start, goal)
+    assert world.path_free(path)
+    assert np.allclose(path[0], start) and np.allclose(path[-1], goal)
+    assert length == pytest.approx(float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()))
+    ours = plan(world, start, goal)
+    assert ours.ok
+    assert length <= 1.03 * ours.final.length_m
+
+
+def test_bench_planner_table_runs_on_one_tiny_world():
+    try:
+        import ompl.base  # noqa: F401
+    except ImportError as exc:
+        pytest.skip(f"the ompl Python package cannot be imported: {exc}")
+    from benchmarks import bench_planner
+
+    row = bench_planner.run_world(10, 2, budgets=(0.05,))
+    assert [x["method"] for x in row["runs"]] == ["ours", "RRTConnect@0.05s", "RRTstar@0.05s"]
+    for x in row["runs"]:
+        if x["ok"]:
+            assert x["length_m"] >= row["ref_m"] * 0.97
+    text = bench_planner.table([row])
+    assert "| 10 | ours |" in text and "RRTstar@0.05s" in text
