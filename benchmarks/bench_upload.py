@@ -228,7 +228,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ours = meds.get("mbpf-uav")
             if ours and peers:
                 ratio = f"{min(peers) / ours:.1f}x faster"
-            elif ours:
+            elif ours and len(meds) > 1:
                 ratio = "peers failed every run"
             else:
                 ratio = "—"
