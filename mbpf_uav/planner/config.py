@@ -27,7 +27,7 @@ class PlannerConfig:
     points: int = 100  # initial points on the straight start-goal segment (start and goal included)
     safe_zone: float = 0.05  # field value below which a point is safe (PAPER.md); see field.py for metres
     steepness_per_m: float = 1.0  # sigmoid steepness k of the potential
-    margin_m: float = 0.1  # planning margin beyond the clearance, so the exact gate never sits on the edge
+    margin_m: float = 0.5  # planning margin beyond the clearance: the gate never sits on the edge, and a flown track that cuts a corner by the acceptance radius still keeps the clearance
     step_max_m: float = 2.0  # largest single MBPF move of one point
     max_iterations: int = 60  # MBPF iterations per point (converging points need ~20 at most)
     densify: DensifyConfig | None = field(default_factory=DensifyConfig)  # None: plain MBPF
