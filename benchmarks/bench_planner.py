@@ -176,6 +176,8 @@ def table(rows: list[dict]) -> str:
     if 100 in summ and 1000 in summ:
         r = summ[1000]["stats"]["ours"]["time_med"] / summ[100]["stats"]["ours"]["time_med"]
         lines.append(f"- ours at 1000 vs 100 obstacles: {r:.1f}x the median time (target <= 10x): {_yes(r <= 10.0)}")
+    bad = sum(1 for r in rows for x in r["runs"] if x.get("exact_solution") and not x["ok"])
+    lines.append(f"- OMPL exact solutions that failed the exact re-check (World.path_free): {bad}")
     stage = _stage_medians(rows)
     if stage:
         lines.append("")
@@ -203,8 +205,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_planner", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="counts 10 and 100, 3 seeds")
     ap.add_argument("--seeds", type=int, default=None, help="seeds per obstacle count (default 10, quick 3)")
-    ap.add_argument("--seeds-1000", type=int, default=3,
-                    help="seeds for 1000 obstacles (default 3: our planner takes ~90 s there)")
+    ap.add_argument("--seeds-1000", type=int, default=10,
+                    help="cap on seeds at 1000 obstacles (the reference takes ~1 min per world there)")
     ap.add_argument("--counts", type=int, nargs="+", default=None)
     ap.add_argument("--budgets", type=float, nargs="+", default=list(BUDGETS_S))
     ap.add_argument("--json", default=None, help="write every run to this file")
