@@ -121,10 +121,20 @@ class MissionServer:
         elif kind == "MISSION_CLEAR_ALL":
             self._on_clear(msg, src)
         elif kind == "MISSION_ACK":
-            pass  # the GCS ends a download; nothing is held for it
+            self._on_ack(msg, src)
         else:
             return False
         return True
+
+    def _on_ack(self, msg: object, src: tuple[int, int]) -> None:
+        """A GCS ends a download with ACCEPTED (nothing is held for it). PX4 also takes a
+        non-zero ACK from the upload's partner as "cancel" and goes idle at once, keeping
+        the old plan; ArduPilot waits for its own timeout."""
+        up = self._upload
+        if (up is not None and self._p.name == "px4" and src == up.partner
+                and getattr(msg, "type", 0) != R.ACCEPTED
+                and getattr(msg, "mission_type", 0) == up.mission_type):
+            self._upload = None
 
     def tick(self, now: float) -> None:
         """Re-request a lost item, or give the upload up."""

@@ -340,3 +340,21 @@ def test_px4_repeated_count_at_seq0_re_requests() -> None:
         assert g.recv("MISSION_REQUEST_INT", 1.0, cond=_mine(g)).seq == 1
         g.mav.mission_count_send(1, 1, 2, 0)  # now mid-transfer: busy
         assert g.recv("MISSION_ACK", 1.0, cond=_mine(g)).type == ERROR
+
+
+def test_px4_goes_idle_when_the_gcs_cancels_an_upload() -> None:
+    """PX4 takes a non-zero MISSION_ACK from its upload partner as a cancel: the old plan
+    stays and the next upload is served at once (no 'busy' until the 5 s timeout)."""
+    with SimVehicle("px4") as sim, Gcs(sim.port) as g:
+        g.hello()
+        first = plan(4)[1:]
+        assert g.upload([dict(it, seq=i) for i, it in enumerate(first)]).type == ACCEPTED
+        g.conn.mav.mission_count_send(1, 1, 6, 0)
+        assert g.recv("MISSION_REQUEST_INT", timeout_s=2.0, cond=_mine(g)) is not None
+        g.conn.mav.mission_ack_send(1, 1, CANCELLED, 0)
+        assert len(sim.stored_items()) == len(first)  # the old plan is kept
+        second = plan(6)[1:]
+        # within 3 s, i.e. before the vehicle's own 5 s transfer timeout could have freed it
+        ack = g.upload([dict(it, seq=i) for i, it in enumerate(second)], timeout_s=3.0)
+        assert ack is not None and ack.type == ACCEPTED
+        assert len(sim.stored_items()) == len(second)
