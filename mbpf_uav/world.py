@@ -773,7 +773,12 @@ class World:
             return float(self.signed_distance(pts)[0])
         # Upper bound: the nearest vertex. Only pieces that could beat it are searched.
         whole = self._whole_world_reach()
-        upper = float(np.min(self.nearest(pts, whole)[0]))
+        reach = max(4.0 * self.clearance_m, 10.0)
+        while True:  # widen the search only until some vertex has an obstacle within reach
+            upper = float(np.min(self.nearest(pts, reach)[0]))
+            if np.isfinite(upper) or reach >= whole:
+                break
+            reach = min(4.0 * reach, whole)
         if upper <= 0.0:
             return 0.0
         a, b = pts[:-1], pts[1:]

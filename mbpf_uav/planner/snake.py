@@ -63,16 +63,19 @@ def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: fl
     """Relax a free polyline as an active contour; the result is free with the same clearance.
 
     Coarse to fine (our addition): the snake runs at 4x, 2x, then 1x
-    ``spacing_m``, with ``proximity`` and ``final_value`` scaled alike, because a
-    fine contour moves a long way only over very many sweeps.
+    ``spacing_m`` with ``proximity`` scaled alike, because a fine contour moves a
+    long way only over very many sweeps. The coarse passes stop at a quarter of
+    their first proximity; only the finest goes down to ``final_value``.
     """
     pts = np.asarray(points, dtype=float)
     c = planning_clearance(world, pts[0], pts[-1], margin_m)
     v = pts
     for scale in (4.0, 2.0, 1.0):
         v = resample(v, config.spacing_m * scale)
+        # the coarse passes only make the big moves; the finest one goes down to final_value
+        final = config.final_value if scale == 1.0 else config.proximity * scale / 4.0
         if len(v) >= 3:
-            _relax(v, world, config, c, config.proximity * scale, config.final_value * scale)
+            _relax(v, world, config, c, config.proximity * scale, final)
     return v
 
 
