@@ -392,14 +392,23 @@ class _PieceSet:
             return empty
         reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(pts),))
         out_p, out_o = [], []
+        uniform = float(reach.max()) <= 1.5 * float(reach.min()) + 1.0
+        query = cKDTree(pts) if uniform and len(pts) > 32 else None
         for tree, members, rmax in self.trees:
-            lists = tree.query_ball_point(pts, reach + rmax, return_sorted=False)
-            counts = np.fromiter(map(len, lists), dtype=int, count=len(lists))
-            total = int(counts.sum())
-            if total == 0:
-                continue
-            pi = np.repeat(np.arange(len(pts)), counts)
-            oi = members[np.fromiter(itertools.chain.from_iterable(lists), dtype=int, count=total)]
+            if query is not None:
+                # one vectorised tree-against-tree query when every point asks about as far
+                hits = query.sparse_distance_matrix(tree, float(reach.max()) + rmax, output_type="ndarray")
+                if len(hits) == 0:
+                    continue
+                pi, oi = hits["i"].astype(int), members[hits["j"]]
+            else:
+                lists = tree.query_ball_point(pts, reach + rmax, return_sorted=False)
+                counts = np.fromiter(map(len, lists), dtype=int, count=len(lists))
+                total = int(counts.sum())
+                if total == 0:
+                    continue
+                pi = np.repeat(np.arange(len(pts)), counts)
+                oi = members[np.fromiter(itertools.chain.from_iterable(lists), dtype=int, count=total)]
             gap = np.linalg.norm(pts[pi] - self.centers[oi], axis=1) - self.radii[oi]
             keep = gap <= reach[pi]
             out_p.append(pi[keep])
