@@ -30,6 +30,16 @@ from mbpf_uav.items import MissionItemInt, MissionType
 from mbpf_uav.mavlink.link import Endpoint, parse_endpoint
 from mbpf_uav.mavlink.mission_protocol import TYPE_NAMES, Progress, UploadReport
 
+
+def release_mavsdk(owner: Any) -> None:
+    """Destroy ``owner._sdk`` and ``owner._config`` (native MAVSDK objects) once, in that order."""
+    sdk, owner._sdk = getattr(owner, "_sdk", None), None
+    if sdk is not None:
+        sdk.destroy()
+    cfg, owner._config = getattr(owner, "_config", None), None
+    if cfg is not None:
+        cfg.destroy()
+
 _UPLOAD = {0: "upload_mission_async", 1: "upload_geofence_async", 2: "upload_rally_points_async"}
 _DOWNLOAD = {0: "download_mission_async", 1: "download_geofence_async", 2: "download_rallypoints_async"}
 
@@ -82,12 +92,7 @@ class MavsdkLink:
         return True
 
     def close(self) -> None:
-        sdk, self._sdk = getattr(self, "_sdk", None), None
-        if sdk is not None:
-            sdk.destroy()
-        cfg, self._config = getattr(self, "_config", None), None
-        if cfg is not None:
-            cfg.destroy()
+        release_mavsdk(self)
 
     def __enter__(self) -> MavsdkLink:
         return self

@@ -19,6 +19,7 @@ import numpy as np
 
 from mbpf_uav.errors import ConnectError, OffboardError
 from mbpf_uav.mavlink.link import Endpoint, parse_endpoint
+from mbpf_uav.mavlink.mavsdk_backend import release_mavsdk
 from mbpf_uav.mavlink.offboard import OffboardOptions, OffboardReport, Outcome, StreamTiming
 from mbpf_uav.trajectory import Trajectory, trajectory_from_path
 
@@ -83,12 +84,7 @@ class MavsdkSystem:
         raise OffboardError(f"no local position estimate from the vehicle within {timeout_s:g} s (MAVSDK)")
 
     def close(self) -> None:
-        sdk, self._sdk = getattr(self, "_sdk", None), None
-        if sdk is not None:
-            sdk.destroy()
-        cfg, self._config = getattr(self, "_config", None), None
-        if cfg is not None:
-            cfg.destroy()
+        release_mavsdk(self)
 
 
 def stream(sys_: MavsdkSystem, traj: Trajectory, rate_hz: float, *, time_scale: float = 1.0,
