@@ -76,12 +76,14 @@ def _packages():
             yield importlib.import_module(info.name)
 
 
-@pytest.mark.parametrize("pkg", list(_packages()), ids=lambda p: p.__name__)
+def test_the_package_declares_its_public_api() -> None:
+    assert "__all__" in vars(mbpf_uav) and "plan" in mbpf_uav.__all__
+
+
+# Sub-packages that only group modules (mavlink, commands, planner's stages) need no __all__.
+@pytest.mark.parametrize("pkg", [p for p in _packages() if hasattr(p, "__all__")], ids=lambda p: p.__name__)
 def test_all_if_defined_is_sorted_unique_and_resolves(pkg) -> None:
-    names = getattr(pkg, "__all__", None)
-    if names is None:
-        pytest.skip(f"{pkg.__name__} defines no __all__")
-    names = list(names)
+    names = list(pkg.__all__)
     assert names == sorted(names), f"{pkg.__name__}.__all__ is not sorted"
     assert len(set(names)) == len(names), f"{pkg.__name__}.__all__ has duplicates"
     missing = [n for n in names if not hasattr(pkg, n)]
