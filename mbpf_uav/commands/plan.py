@@ -79,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"{scenario.name}: {scenario.source}")
         print(stage_table(result))
+        if result.mbpf is not None:
+            rep = result.mbpf
+            print(f"mbpf: {int(rep.converged.sum())} of {len(rep.converged)} points settled in the safe zone "
+                  f"(safe_zone {scenario.planner.safe_zone:g}), at most {int(rep.iterations.max(initial=0))} steps")
         if result.ok:
             final = result.final
             print(f"status: ok - final path {final.length_m:.1f} m, {final.n_points} points, exactly clear "
