@@ -158,6 +158,9 @@ def fly_mavsdk(url: str, trajectory: Trajectory, options: OffboardOptions | None
         timing, _ = stream(sys_, trajectory, opts.rate_hz, time_scale=opts.time_scale, tick=tick)
     except KeyboardInterrupt:
         outcome, message, timing = Outcome.INTERRUPTED, "interrupted (Ctrl-C)", StreamTiming.from_times(np.zeros(0), opts.rate_hz)
+    except BaseException:
+        sys_.close()  # release the native MAVSDK instance now, not in a later garbage collection
+        raise
     try:
         action = {"land": "land", "rtl": "return_to_launch"}.get(opts.end if outcome is Outcome.COMPLETED else opts.on_abort, "hold")
         getattr(sys_.action, action)()
