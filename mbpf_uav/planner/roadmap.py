@@ -138,11 +138,13 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
         unknown = [(x, y) for x, y in zip(path[:-1], path[1:]) if state[edge_of[(x, y)]] == 0]
         if not unknown:
             return pts[path], path[-1] - first_target
-        for x, _ in unknown:
-            if not tested[x]:
-                mine = np.flatnonzero(((pairs[:, 0] == x) | (pairs[:, 1] == x)) & (state == 0))
-                if len(mine):
-                    free = world.segments_free(pts[pairs[mine, 0]], pts[pairs[mine, 1]], clearance_m, band_m=band_m)
-                    state[mine] = np.where(free, 1, -1)
-                tested[x] = True
+        # every unknown edge of every node that the tentative path leaves through untested edges,
+        # decided in one exact batch
+        nodes_x = np.array(sorted({x for x, _ in unknown if not tested[x]}), dtype=int)
+        mine = np.flatnonzero(np.isin(pairs[:, 0], nodes_x) | np.isin(pairs[:, 1], nodes_x))
+        mine = mine[state[mine] == 0]
+        if len(mine):
+            free = world.segments_free(pts[pairs[mine, 0]], pts[pairs[mine, 1]], clearance_m, band_m=band_m)
+            state[mine] = np.where(free, 1, -1)
+        tested[nodes_x] = True
     return None
