@@ -7,28 +7,9 @@ import pytest
 
 from mbpf_uav.errors import OffboardError
 from mbpf_uav.mavlink.mavsdk_offboard import fly_mavsdk
-from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
-from mbpf_uav.planner import plan_scenario
-from mbpf_uav.scenario import load_scenario
-from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+from mbpf_uav.mavlink.offboard import Outcome
 from sitl_fixtures import SimVehicle
-
-SPEEDUP = 10.0
-
-
-@pytest.fixture(scope="module")
-def example():
-    scenario = load_scenario("missions/example.yaml")
-    result = plan_scenario(scenario)
-    assert result.ok
-    traj = trajectory_from_path(result.final.points, limits_from_vehicle(scenario.vehicle), world=scenario.world)
-    return scenario, traj
-
-
-def _options(**kw) -> OffboardOptions:
-    base = {"time_scale": SPEEDUP, "rate_hz": 20.0, "max_tracking_error_m": 3.0, "hold_timeout_s": 10.0}
-    base.update(kw)
-    return OffboardOptions(**base)
+from test_offboard import SPEEDUP, _options, example  # noqa: F401 - the same flight set-up as the pymavlink tests
 
 
 def test_mavsdk_backend_flies_the_path_clear_of_obstacles_on_px4(example):
