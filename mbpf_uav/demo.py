@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path as FsPath
 from typing import Any
@@ -244,6 +245,24 @@ def _sim(autopilot: str, origin, speedup: float):
                       home=(origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)).start()
 
 
+@contextmanager
+def _vehicle(autopilot: str, origin, options):
+    """A fresh simulated vehicle and a link to it; both are closed on the way out."""
+    from mbpf_uav.mavlink.link import connect
+
+    with _step("sim"):
+        sim = _sim(autopilot, origin, options.speedup)
+    try:
+        with _step("connect"):
+            link = connect(f"udpout:127.0.0.1:{sim.port}", heartbeat_timeout_s=options.heartbeat_timeout_s)
+        try:
+            yield sim, link
+        finally:
+            link.close()
+    finally:
+        sim.stop()
+
+
 def _upload_verify(link, plan) -> tuple[int, int, float, list[str]]:
     """Upload mission (+fence, rally), read back, verify. Returns (uploaded, verified, mission s, notes)."""
     from mbpf_uav.mavlink import mission_protocol as mp
@@ -327,7 +346,6 @@ def _fly_auto(link, sim, plan, timeout_s: float, end_timeout_s: float) -> tuple[
 
 def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: None) -> DemoReport:
     """Run every step; returns the report or raises :class:`DemoFailed` naming the failed step."""
-    from mbpf_uav.mavlink.link import connect
     from mbpf_uav.mavlink.offboard import OffboardOptions, fly_offboard
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.planner import plan_scenario
@@ -367,64 +385,44 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     reference = np.vstack([[0.0, 0.0, 0.0], path.points])  # from the ground at home
     expected_s = max(traj.duration_s, path.length_m / scenario.vehicle.cruise_speed_m_s)
     flight_timeout_s = 3.0 * expected_s / options.speedup + options.flight_timeout_margin_s
-    url = "udpout:127.0.0.1:{}"
-
     # 3-5. simulated vehicle, upload + verify, AUTO
     t = time.monotonic()
-    with _step("sim"):
-        sim = _sim(autopilot, scenario.origin, options.speedup)
-    try:
-        with _step("connect"):
-            link = connect(url.format(sim.port), heartbeat_timeout_s=options.heartbeat_timeout_s)
-        try:
-            clock.done("sim", t, f"{autopilot} SimVehicle x{options.speedup:g} on 127.0.0.1:{sim.port}, connected")
-            if link.autopilot != autopilot:
-                raise DemoFailed("connect", f"the vehicle is {link.autopilot}, the mission is for {autopilot}")
-            t = time.monotonic()
-            with _step("upload"):
-                uploaded, verified, upload_s, notes = _upload_verify(link, plan)
-            extra = f" (+ {', '.join(notes)})" if notes else ""
-            clock.done("upload", t, f"{uploaded} items uploaded, {verified} read back and verified{extra}")
-            t = time.monotonic()
-            with _step("auto"):
-                t_goal, end = _fly_auto(link, sim, plan, flight_timeout_s, options.end_timeout_s)
-            t_all, enu_all = track_enu(sim.track)
-            ts, enu = cut_at_goal(t_all, enu_all, goal, t_goal)
-            after = dedupe(enu_all[len(ts) - 1:])
-            end_clear = float(world.path_min_clearance(after)) if len(after) >= 2 else None
-            mode = "AUTO" if autopilot == "ardupilot" else "MISSION"
-            auto = replace(judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=end),
-                           end_min_clearance_m=end_clear)
-            clock.done("auto", t, f"{mode}: goal after {auto.flight_time_s:.1f} s sim; {end}")
-        finally:
-            link.close()
-    finally:
-        sim.stop()
+    with _vehicle(autopilot, scenario.origin, options) as (sim, link):
+        clock.done("sim", t, f"{autopilot} SimVehicle x{options.speedup:g} on 127.0.0.1:{sim.port}, connected")
+        if link.autopilot != autopilot:
+            raise DemoFailed("connect", f"the vehicle is {link.autopilot}, the mission is for {autopilot}")
+        t = time.monotonic()
+        with _step("upload"):
+            uploaded, verified, upload_s, notes = _upload_verify(link, plan)
+        extra = f" (+ {', '.join(notes)})" if notes else ""
+        clock.done("upload", t, f"{uploaded} items uploaded, {verified} read back and verified{extra}")
+        t = time.monotonic()
+        with _step("auto"):
+            t_goal, end = _fly_auto(link, sim, plan, flight_timeout_s, options.end_timeout_s)
+        t_all, enu_all = track_enu(sim.track)
+        ts, enu = cut_at_goal(t_all, enu_all, goal, t_goal)
+        after = dedupe(enu_all[len(ts) - 1:])
+        end_clear = float(world.path_min_clearance(after)) if len(after) >= 2 else None
+        mode = "AUTO" if autopilot == "ardupilot" else "MISSION"
+        auto = replace(judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=end),
+                       end_min_clearance_m=end_clear)
+        clock.done("auto", t, f"{mode}: goal after {auto.flight_time_s:.1f} s sim; {end}")
 
     # 6. offboard on a fresh vehicle
     t = time.monotonic()
-    with _step("sim"):
-        sim = _sim(autopilot, scenario.origin, options.speedup)
-    try:
-        with _step("connect"):
-            link = connect(url.format(sim.port), heartbeat_timeout_s=options.heartbeat_timeout_s)
-        try:
-            opts = OffboardOptions(time_scale=options.speedup,
-                                   max_tracking_error_m=world.clearance_m / 2 if world.clearance_m > 0 else 5.0,
-                                   end=scenario.vehicle.end)
-            with _step("offboard"):
-                rep = fly_offboard(link, traj, opts)
-            if not rep.ok:
-                raise DemoFailed("offboard", f"{rep.outcome.value}: {rep.message}; {rep.action}")
-            ts, enu = cut_at_goal(*track_enu(sim.track), goal, sim.sim_time_s)
-            mode = "GUIDED" if autopilot == "ardupilot" else "OFFBOARD"
-            off = judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=rep.action)
-            clock.done("offboard", t, f"{mode}: {traj.duration_s:.1f} s trajectory, goal after "
-                                      f"{off.flight_time_s:.1f} s sim; {rep.action}")
-        finally:
-            link.close()
-    finally:
-        sim.stop()
+    with _vehicle(autopilot, scenario.origin, options) as (sim, link):
+        opts = OffboardOptions(time_scale=options.speedup,
+                               max_tracking_error_m=world.clearance_m / 2 if world.clearance_m > 0 else 5.0,
+                               end=scenario.vehicle.end)
+        with _step("offboard"):
+            rep = fly_offboard(link, traj, opts)
+        if not rep.ok:
+            raise DemoFailed("offboard", f"{rep.outcome.value}: {rep.message}; {rep.action}")
+        ts, enu = cut_at_goal(*track_enu(sim.track), goal, sim.sim_time_s)
+        mode = "GUIDED" if autopilot == "ardupilot" else "OFFBOARD"
+        off = judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=rep.action)
+        clock.done("offboard", t, f"{mode}: {traj.duration_s:.1f} s trajectory, goal after "
+                                  f"{off.flight_time_s:.1f} s sim; {rep.action}")
 
     # 7. judge
     t = time.monotonic()
