@@ -368,10 +368,6 @@ class _PieceSet:
     # query widens its radius by its class's largest piece, not the world's.
     trees: list = field(default_factory=list, repr=False)
 
-    @property
-    def max_radius(self) -> float:
-        return float(self.radii.max()) if len(self.radii) else 0.0
-
     def closest(self, piece: np.ndarray, pts: np.ndarray):
         """Closest surface point of ``piece[i]`` to ``pts[i]``, and inside flags."""
         out = np.empty_like(pts)
