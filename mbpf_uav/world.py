@@ -615,6 +615,13 @@ class World:
             owner[pi[sel]] = self._owner(self._solid, oi[sel])
         return best, closest, owner
 
+    def obstacles_near(self, points: np.ndarray, reach_m: float) -> list[int]:
+        """Sorted indices of obstacles whose bounding sphere lies within ``reach_m`` of any point."""
+        _, piece = self._solid.pairs_near(np.atleast_2d(np.asarray(points, dtype=float)), reach_m)
+        if len(piece) == 0:
+            return []
+        return sorted(set(self._owner(self._solid, piece).tolist()))
+
     @staticmethod
     def _owner(ps: _PieceSet, piece: np.ndarray) -> np.ndarray:
         out = np.empty(len(piece), dtype=int)

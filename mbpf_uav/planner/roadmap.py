@@ -73,10 +73,7 @@ def _sphere_nodes(center: np.ndarray, r: float, n: int = 26) -> np.ndarray:
 
 def obstacles_near(world: World, points: np.ndarray, reach_m: float) -> list[int]:
     """Indices of obstacles whose bounding sphere lies within ``reach_m`` of any point."""
-    pi, owner = world._solid.pairs_near(np.atleast_2d(points), reach_m)
-    if len(owner) == 0:
-        return []
-    return sorted(set(world._owner(world._solid, owner).tolist()))
+    return world.obstacles_near(points, reach_m)
 
 
 def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, target_cost: np.ndarray,
