@@ -17,13 +17,14 @@ after the stream stops, and takes NAV_TAKEOFF's param7 as AMSL.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from sitl_fixtures import geo
 from sitl_fixtures import item_rules as R
 from sitl_fixtures import modes as M
-from sitl_fixtures.config import SimConfig
+from sitl_fixtures.config import TIMER_EVENTS_KEPT, SimConfig
 from sitl_fixtures.dynamics import Limits, PointMass, goto_velocity, norm
 
 # MAV_RESULT
@@ -91,6 +92,8 @@ class Autopilot:
         self.setpoint_times: list[float] = []  # protocol times of recent setpoints
         self.climb_to_m: float | None = None  # takeoff: target height above home
         self.failsafe = False
+        # timer-driven events as (name, protocol time it fired, protocol time it counts from)
+        self.timer_events: deque[tuple[str, float, float]] = deque(maxlen=TIMER_EVENTS_KEPT)
         # mission execution
         self.mission_seq = 1 if self.profile.home_at_seq0 else 0
         self.mission_speed_m_s: float | None = None
@@ -359,18 +362,21 @@ class Autopilot:
             return
         if self.profile.preflight_disarm_s > 0 and not self.took_off:
             if proto_t - self.armed_at_proto_t > self.profile.preflight_disarm_s:
+                self.timer_events.append(("preflight_disarm", proto_t, self.armed_at_proto_t))
                 self._do_disarm("Disarming: no takeoff" if self.ap == "ardupilot"
                                 else "Disarmed: no takeoff (auto preflight disarm)")
                 return
         if self.ap == "px4" and self.mode.behaviour == M.Behaviour.GUIDED:
             last = self.setpoint_times[-1] if self.setpoint_times else -1e9
             if proto_t - last > self.profile.offboard_loss_s:
+                self.timer_events.append(("offboard_lost", proto_t, last))
                 self._text("Failsafe: no offboard signal, holding", 3)
                 self.mode = M.by_name(self.ap, "LOITER")
                 self.hold_point = self.pos
                 self.failsafe = True
         if (self.ap == "ardupilot" and self.target is not None and self.target.kind == "vel"
                 and proto_t - self.target.proto_t > self.profile.guided_velocity_timeout_s):
+            self.timer_events.append(("guided_velocity_timeout", proto_t, self.target.proto_t))
             self.target = None  # GUID_TIMEOUT: stop and hold here
             self.hold_point = self.pos
 

@@ -27,6 +27,7 @@ ARDUPILOT = "ardupilot"
 PX4 = "px4"
 
 DEFAULT_HOME = (-35.363261, 149.165230, 584.0)
+TIMER_EVENTS_KEPT = 256  # the newest timer events a SimVehicle remembers for tests
 
 
 @dataclass(frozen=True, kw_only=True)

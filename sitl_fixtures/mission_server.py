@@ -28,11 +28,12 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from sitl_fixtures import item_rules as R
-from sitl_fixtures.config import FlavourProfile
+from sitl_fixtures.config import TIMER_EVENTS_KEPT, FlavourProfile
 from sitl_fixtures.wire import is_mavlink1
 
 Sender = Callable[..., None]  # send(msg, to=(sysid, compid) | None, extension=b"")
@@ -80,6 +81,8 @@ class MissionServer:
         self._opaque: dict[int, int] = {R.MISSION: 0, R.FENCE: 0, R.RALLY: 0}
         self._upload: _Upload | None = None
         self.ignored_items = 0  # items that arrived with no matching transfer
+        # timer-driven events as (name, protocol time it fired, protocol time it counts from)
+        self.timer_events: deque[tuple[str, float, float]] = deque(maxlen=TIMER_EVENTS_KEPT)
 
     # ---- what the vehicle holds --------------------------------------------------
     def items(self, mission_type: int = R.MISSION) -> list[dict]:
@@ -142,6 +145,7 @@ class MissionServer:
         if up is None:
             return
         if now - up.last_receive_t > self._p.transfer_timeout_s:
+            self.timer_events.append(("mission_upload_timeout", now, up.last_receive_t))
             self._upload = None
             if self._p.name == "ardupilot":
                 self._text("Mission upload timeout", 4)
@@ -150,6 +154,7 @@ class MissionServer:
                 self._text("Operation timeout", 2)
             return
         if now - up.last_request_t >= self._p.item_retry_s:
+            self.timer_events.append(("mission_rerequest", now, up.last_request_t))
             self._request(up, now)
 
     # ---- upload ----------------------------------------------------------------

@@ -193,6 +193,21 @@ class SimVehicle:
             return list(self._texts)
 
     @property
+    def timer_events(self) -> list[tuple[str, float, float]]:
+        """Timer-driven events: (name, protocol time it fired, protocol time it counted from).
+
+        ``offboard_lost`` counts from the last setpoint (PX4 ``COM_OF_LOSS_T``),
+        ``guided_velocity_timeout`` from the velocity target (ArduPilot
+        ``GUID_TIMEOUT``), ``preflight_disarm`` from arming,
+        ``mission_rerequest`` from the previous request and
+        ``mission_upload_timeout`` from the last item received. Tests judge the
+        timers by these, not by a wall clock that a loaded machine stretches.
+        """
+        with self._lock:
+            events = [*self.autopilot.timer_events, *self.server.timer_events]
+        return sorted(events, key=lambda e: e[1])
+
+    @property
     def reached(self) -> list[int]:
         with self._lock:
             return list(self._reached)

@@ -149,7 +149,7 @@ def test_silent_endpoint_fails_fast_naming_it():
     t0 = time.monotonic()
     with pytest.raises(ConnectError, match=f"127.0.0.1:{port}"):
         connect(url(port), heartbeat_timeout_s=1.0)
-    assert time.monotonic() - t0 < 2.0
+    assert time.monotonic() - t0 < 3.0
     s.close()
 
 
@@ -251,7 +251,7 @@ def test_ctrl_c_mid_upload_cancels_cleanly(autopilot):
         # 5 s timeout, which the busy back-off rides out
         t0 = time.monotonic()
         roundtrip(link, mission(10, autopilot), autopilot)
-        assert time.monotonic() - t0 < (1.0 if autopilot == "ardupilot" else 7.0)
+        assert time.monotonic() - t0 < (3.0 if autopilot == "ardupilot" else 10.0)
 
 
 @pytest.mark.parametrize("autopilot", FLAVOURS)

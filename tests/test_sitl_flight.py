@@ -133,9 +133,9 @@ def test_ardupilot_guided_position_velocity_and_timeout() -> None:
         # velocity target, then silence: it stops within GUID_TIMEOUT (3 s wall) + braking
         _stream(g, 1, 0.0, 1, VEL_MASK, vx=2.0)
         assert sim.wait_until(lambda s: s.velocity_ned()[0] > 1.5, 2.0)
-        t0 = time.monotonic()
-        assert sim.wait_until(lambda s: abs(s.velocity_ned()[0]) < 0.1, 5.0)
-        assert 2.8 < time.monotonic() - t0 < 4.5
+        assert sim.wait_until(lambda s: abs(s.velocity_ned()[0]) < 0.1, 6.0)
+        ((name, fired, since),) = sim.timer_events
+        assert name == "guided_velocity_timeout" and 3.0 < fired - since < 3.5  # GUID_TIMEOUT
         # global position target, relative altitude
         lat, lon, _ = geo.ned_to_global(HOME, -10.0, 5.0, 0.0)
         g.mav.set_position_target_global_int_send(0, 1, 1, 6, POS_MASK, round(lat * 1e7),
@@ -154,9 +154,9 @@ def test_px4_offboard_needs_stream_and_drops_out() -> None:
         while time.monotonic() < deadline and sim.position_ned()[2] > -4.5:
             _stream(g, 1, 0.1, 1, POS_MASK, 0.0, 0.0, -5.0)
         assert sim.position_ned()[2] < -4.5
-        t0 = time.monotonic()
         assert sim.wait_until(lambda s: s.mode_name == "LOITER", 3.0)
-        assert 0.9 < time.monotonic() - t0 < 1.5  # COM_OF_LOSS_T, wall time
+        ((name, fired, since),) = sim.timer_events
+        assert name == "offboard_lost" and 1.0 < fired - since < 1.5  # COM_OF_LOSS_T
         assert g.recv("HEARTBEAT", 2.0, cond=lambda m: (m.custom_mode >> 16) & 0xFF == 4) is not None
 
 
@@ -227,9 +227,9 @@ def test_do_jump_repeats_and_auto_disarm_without_takeoff() -> None:
             if flavour == "ardupilot":
                 assert g.command(SET_MODE, 1, 4) == ACCEPTED
             assert g.command(ARM, 1) == ACCEPTED
-            t0 = time.monotonic()
-            assert sim.wait_until(lambda s: not s.armed, 3.0)
-            assert 0.9 < time.monotonic() - t0 < 1.6
+            assert sim.wait_until(lambda s: not s.armed, 4.0)
+            ((name, fired, since),) = sim.timer_events
+            assert name == "preflight_disarm" and 10.0 < fired - since < 12.0
 
 
 def test_px4_mission_from_the_ground_climbs_vertically_first() -> None:

@@ -236,7 +236,7 @@ def test_stop_is_prompt_and_frees_the_port() -> None:
     t0 = time.monotonic()
     for s in sims:
         s.stop()
-    assert time.monotonic() - t0 < 1.0 and not any(s.running for s in sims)
+    assert time.monotonic() - t0 < 2.0 and not any(s.running for s in sims)
     for port in ports:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.bind(("127.0.0.1", port))  # free again

@@ -179,8 +179,12 @@ def test_rerequest_pace_is_wall_time_even_when_flight_is_fast(flavour_: str, ret
         g.mav.mission_count_send(1, 1, 3, 0)
         t = _request_times(g, 2.4 * retry_s + 0.3)
         assert len(t) >= 3
-        gaps = [b - a for a, b in zip(t, t[1:])]
-        assert all(abs(gap - retry_s) < 0.15 for gap in gaps[:2]), gaps
+        # wall time: a loaded machine can only stretch the pace, never shrink it
+        assert t[2] - t[0] > 2 * retry_s - 0.05, t
+        # the pace itself, on the vehicle's own (protocol = wall) clock
+        rerequests = [e for e in sim.timer_events if e[0] == "mission_rerequest"][:2]
+        assert len(rerequests) == 2
+        assert all(retry_s <= fired - since < retry_s + 0.1 for _, fired, since in rerequests), rerequests
 
 
 def test_ardupilot_cancels_after_8_protocol_seconds() -> None:
@@ -191,7 +195,9 @@ def test_ardupilot_cancels_after_8_protocol_seconds() -> None:
         g.mav.mission_count_send(1, 1, 3, 0)
         ack = g.recv("MISSION_ACK", 3.0, cond=_mine(g))
         assert ack is not None and ack.type == CANCELLED
-        assert 0.8 < time.monotonic() - start < 1.6
+        assert time.monotonic() - start > 0.9  # 8 protocol s at 8x: about a wall second
+        ((_, fired, since),) = [e for e in sim.timer_events if e[0] == "mission_upload_timeout"]
+        assert 8.0 < fired - since < 9.0
         assert "Mission upload timeout" in sim.statustexts
 
 
