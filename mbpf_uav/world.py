@@ -12,10 +12,10 @@ segments in local ENU metres:
 The exact segment test works on convex pieces: a box, a yawed box, a sphere,
 a vertical cylinder, and a vertical prism whose footprint is cut into
 triangles (ear clipping). For a convex solid ``C`` the distance
-``f(t) = dist(a + t (b - a), C)`` is a convex function of ``t`` on [0, 1], so a
-golden-section search finds its global minimum to ~1e-12 of the segment's
-length: a thin wall between two samples cannot be missed, because there are
-no samples. A segment collides when that minimum is below the inflation.
+``f(t) = dist(a + t (b - a), C)`` is a convex function of ``t`` on [0, 1], so
+``line_search.segment_minima`` proves its minimum from tangent lines: a thin
+wall between two samples cannot be missed, because there are no samples. A
+segment collides when that minimum is below the inflation.
 
 Only nearby obstacles are evaluated: a ``scipy.spatial.cKDTree`` over the
 pieces' bounding spheres gives the candidate (point, piece) pairs, so cost
@@ -35,13 +35,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
+from mbpf_uav.line_search import segment_minima
+
 _BIG = 1.0e4  # metres an obstacle is extended through a bounds face it touches
 # Bounding spheres (the spatial index) cover only the part of a piece within this
 # pad of the bounds: for a point inside the bounds, the nearest point of a piece
 # extended through a bounds face lies in that part (the extension is straight out).
 _BSPHERE_PAD_M = 1.0
-_GOLDEN_ITERATIONS = 48  # bracket shrinks to 1e-10 of the segment
-_INVPHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 # --------------------------------------------------------------------------- shapes
@@ -659,7 +659,7 @@ class World:
         out = np.full(len(a), np.inf)
         si, oi = self._segment_pairs(a, b, reach_m)
         if len(si):
-            np.minimum.at(out, si, self._golden(oi, a[si], b[si] - a[si], threshold=None))
+            np.minimum.at(out, si, segment_minima(self._convex.closest, oi, a[si], b[si] - a[si]))
         return out
 
     def segments_free(self, a: np.ndarray, b: np.ndarray, clearance_m: float | None = None, *,
@@ -678,7 +678,7 @@ class World:
         si, oi = self._segment_pairs(a[look], b[look], c + 1e-6)
         si = look[si]
         if len(si):
-            hit = self._golden(oi, a[si], b[si] - a[si], threshold=c, band=band_m)
+            hit = segment_minima(self._convex.closest, oi, a[si], b[si] - a[si], threshold=c, band_m=band_m)
             free[si[hit]] = False
         return free
 
@@ -711,64 +711,6 @@ class World:
         half = np.linalg.norm(b - a, axis=1) / 2.0
         return self._convex.pairs_near(mid, half + reach_m)
 
-    def _golden(self, oi: np.ndarray, pa: np.ndarray, d: np.ndarray, threshold: float | None,
-                band: float = 0.0, global_min: bool = False):
-        """Minimum over t in [0, 1] of dist(pa + t d, piece oi), per pair, by golden section.
-
-        The distance to a convex solid is convex along a line, so the bracket
-        always holds the global minimum. With ``threshold`` the search stops
-        per pair as soon as the answer is decided: hit when a sampled distance
-        is <= threshold, free when a lower bound (the best sample minus the
-        segment length times the bracket width: the distance is 1-Lipschitz)
-        exceeds it. With a ``band``, a pair whose best sample is within the band
-        above the threshold once the bracket is narrower than the band counts
-        as a hit (conservative). With ``global_min`` only the smallest minimum
-        over all pairs matters: a pair stops once its lower bound exceeds the
-        best sample of any pair. Returns the minima, or the hit flags.
-        """
-        n = len(oi)
-        length = np.linalg.norm(d, axis=1)
-
-        def f(sel, t):
-            p = pa[sel] + t[:, None] * d[sel]
-            c, inside = self._convex.closest(oi[sel], p)
-            return np.where(inside, 0.0, np.linalg.norm(p - c, axis=1))
-
-        every = np.arange(n)
-        lo, hi = np.zeros(n), np.ones(n)
-        x1, x2 = hi - _INVPHI, lo + _INVPHI
-        f1, f2 = f(every, x1), f(every, x2)
-        best = np.minimum(np.minimum(f(every, lo), f(every, hi)), np.minimum(f1, f2))
-        hit = np.zeros(n, dtype=bool)
-        active = every
-        for _ in range(_GOLDEN_ITERATIONS):
-            if threshold is not None:
-                b = best[active]
-                slack = length[active] * (hi[active] - lo[active])
-                newly_hit = (b <= threshold) | ((b <= threshold + band) & (slack <= band))
-                hit[active[newly_hit]] = True
-                lower = np.minimum(f1[active], f2[active]) - slack
-                keep = ~newly_hit & (lower <= threshold)
-                active = active[keep]
-            elif global_min:
-                slack = length[active] * (hi[active] - lo[active])
-                lower = np.minimum(f1[active], f2[active]) - slack
-                active = active[lower < best.min()]
-            if len(active) == 0:
-                break
-            A = active
-            left = f1[A] < f2[A]  # the minimum lies in [lo, x2] when f1 < f2, else in [x1, hi]
-            hi[A] = np.where(left, x2[A], hi[A])
-            lo[A] = np.where(left, lo[A], x1[A])
-            new_x = np.where(left, hi[A] - _INVPHI * (hi[A] - lo[A]), lo[A] + _INVPHI * (hi[A] - lo[A]))
-            new_f = f(A, new_x)
-            x1[A], x2[A] = np.where(left, new_x, x2[A]), np.where(left, x1[A], new_x)
-            f1[A], f2[A] = np.where(left, new_f, f2[A]), np.where(left, f1[A], new_f)
-            best[A] = np.minimum(best[A], new_f)
-        if threshold is None:
-            return best
-        return hit | (best <= threshold)
-
     def path_free(self, points: np.ndarray, clearance_m: float | None = None) -> bool:
         """Every segment of the polyline is free (a single point must itself be free)."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
@@ -797,7 +739,7 @@ class World:
         si, oi = self._segment_pairs(a, b, upper)
         if len(si) == 0:
             return upper
-        d = self._golden(oi, a[si], b[si] - a[si], threshold=None, global_min=True)
+        d = segment_minima(self._convex.closest, oi, a[si], b[si] - a[si], global_min=True)
         return float(min(upper, d.min()))
 
 

@@ -103,8 +103,10 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
     tn = np.asarray(tn).reshape(n - first_target, kt)
     u = np.concatenate([np.repeat(np.arange(first_target), k), np.repeat(np.arange(first_target, n), kt)])
     v = np.concatenate([nn.ravel(), tn.ravel()])
-    pairs = np.unique(np.sort(np.stack([u, v], axis=1), axis=1), axis=0)
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    keys = np.unique(np.minimum(u, v).astype(np.int64) * n + np.maximum(u, v))  # undirected, sorted
+    pairs = np.stack([keys // n, keys % n], axis=1)
+    keep = pairs[:, 0] != pairs[:, 1]
+    pairs, keys = pairs[keep], keys[keep]
     # Directed edges: both ways between non-targets, only into targets (they are sinks).
     a, b = pairs[:, 0], pairs[:, 1]
     fwd = a < first_target
@@ -118,7 +120,6 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
     t_idx = np.arange(first_target, n)
     t_w = np.asarray(target_cost, dtype=float) + 1e-9
     tested = np.zeros(n, dtype=bool)
-    edge_of = {(int(s), int(d)): int(e) for s, d, e in zip(src, dst, undirected)}
     for _ in range(max_batches):
         ok = state[undirected] >= 0
         rows = np.concatenate([src[ok], t_idx])
@@ -132,12 +133,15 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
         while path[-1] != 0:
             path.append(int(pred[path[-1]]))
         path = path[::-1]
-        unknown = [(x, y) for x, y in zip(path[:-1], path[1:]) if state[edge_of[(x, y)]] == 0]
-        if not unknown:
+        hops = np.array(path)
+        x, y = hops[:-1], hops[1:]
+        edge = np.searchsorted(keys, np.minimum(x, y).astype(np.int64) * n + np.maximum(x, y))
+        unknown = state[edge] == 0
+        if not unknown.any():
             return pts[path], path[-1] - first_target
         # every unknown edge of every node that the tentative path leaves through untested edges,
         # decided in one exact batch
-        nodes_x = np.array(sorted({x for x, _ in unknown if not tested[x]}), dtype=int)
+        nodes_x = np.unique(x[unknown & ~tested[x]])
         mine = np.flatnonzero(np.isin(pairs[:, 0], nodes_x) | np.isin(pairs[:, 1], nodes_x))
         mine = mine[state[mine] == 0]
         if len(mine):
