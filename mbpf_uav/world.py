@@ -18,7 +18,7 @@ wall between two samples cannot be missed, because there are no samples. A
 segment collides when that minimum is below the inflation.
 
 Only nearby obstacles are evaluated: a ``scipy.spatial.cKDTree`` over the
-pieces' bounding spheres gives the candidate (point, piece) pairs, so cost
+pieces' bounding columns gives the candidate (point, piece) pairs, so cost
 follows the path, not points x obstacles.
 
 Obstacles that touch a side of the bounds (the ground, most often) are
@@ -38,10 +38,10 @@ from scipy.spatial import cKDTree
 from mbpf_uav.line_search import segment_minima
 
 _BIG = 1.0e4  # metres an obstacle is extended through a bounds face it touches
-# Bounding spheres (the spatial index) cover only the part of a piece within this
+# Bounding columns (the spatial index) cover only the part of a piece within this
 # pad of the bounds: for a point inside the bounds, the nearest point of a piece
 # extended through a bounds face lies in that part (the extension is straight out).
-_BSPHERE_PAD_M = 1.0
+_COLUMN_PAD_M = 1.0
 
 
 # --------------------------------------------------------------------------- shapes
@@ -357,15 +357,23 @@ class _Kind:
 
 @dataclass
 class _PieceSet:
-    """A set of solids of several kinds, indexed by one KD-tree over bounding spheres."""
+    """A set of solids of several kinds, indexed by KD-trees over bounding columns.
+
+    A piece's bounding column is the vertical cylinder around it (axis, radius,
+    z range). Obstacles here are mostly tall and thin (buildings, trunks,
+    poles), which a column fits far more tightly than a sphere does, so fewer
+    far-away pieces reach the exact tests.
+    """
 
     kinds: list[_Kind]
-    centers: np.ndarray  # (P, 3) bounding-sphere centres, all kinds concatenated
-    radii: np.ndarray  # (P,)
+    axis_xy: np.ndarray  # (P, 2) bounding-column axes, all kinds concatenated
+    radius_xy: np.ndarray  # (P,) bounding-column radii
+    z_lo: np.ndarray  # (P,) bounding-column bottoms
+    z_hi: np.ndarray  # (P,) bounding-column tops
     kind_of: np.ndarray  # (P,) index into kinds
     local: np.ndarray  # (P,) index within its kind
-    # One KD-tree per size class (bounding radius up to 2, 4, 8, ... m), so that a
-    # query widens its radius by its class's largest piece, not the world's.
+    # One 2-D KD-tree over the axes per size class (column radius up to 8, 16, 32 ... m),
+    # so that a query widens its radius by its class's widest piece, not the world's.
     trees: list = field(default_factory=list, repr=False)
 
     def closest(self, piece: np.ndarray, pts: np.ndarray):
@@ -382,14 +390,15 @@ class _PieceSet:
         return out, inside
 
     def pairs_near(self, pts: np.ndarray, reach: np.ndarray | float):
-        """(point index, piece index) pairs whose bounding sphere is within ``reach`` of the point."""
+        """(point index, piece index) pairs whose bounding column is within ``reach`` of the point."""
         empty = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
         if not self.trees or len(pts) == 0:
             return empty
         reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(pts),))
         out_p, out_o = [], []
         uniform = float(reach.max()) <= 1.5 * float(reach.min()) + 1.0
-        query = cKDTree(pts) if uniform and len(pts) > 32 else None
+        xy = pts[:, :2]
+        query = cKDTree(xy) if uniform and len(pts) > 32 else None
         for tree, members, rmax in self.trees:
             if query is not None:
                 # one vectorised tree-against-tree query when every point asks about as far
@@ -398,15 +407,17 @@ class _PieceSet:
                     continue
                 pi, oi = hits["i"].astype(int), members[hits["j"]]
             else:
-                lists = tree.query_ball_point(pts, reach + rmax, return_sorted=False)
+                lists = tree.query_ball_point(xy, reach + rmax, return_sorted=False)
                 counts = np.fromiter(map(len, lists), dtype=int, count=len(lists))
                 total = int(counts.sum())
                 if total == 0:
                     continue
                 pi = np.repeat(np.arange(len(pts)), counts)
                 oi = members[np.fromiter(itertools.chain.from_iterable(lists), dtype=int, count=total)]
-            gap = np.linalg.norm(pts[pi] - self.centers[oi], axis=1) - self.radii[oi]
-            keep = gap <= reach[pi]
+            across = np.maximum(np.linalg.norm(xy[pi] - self.axis_xy[oi], axis=1) - self.radius_xy[oi], 0.0)
+            z = pts[pi, 2]
+            up = np.maximum(np.maximum(self.z_lo[oi] - z, z - self.z_hi[oi]), 0.0)
+            keep = across * across + up * up <= reach[pi] ** 2
             out_p.append(pi[keep])
             out_o.append(oi[keep])
         if not out_p:
@@ -417,7 +428,7 @@ class _PieceSet:
 def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
     """``entries``: (kind name, one piece's params as scalars/arrays, owner index)."""
     kinds: list[_Kind] = []
-    centers, radii, kind_of, local = [], [], [], []
+    columns, kind_of, local = [], [], []
     by_kind: dict[str, list[tuple[dict, int]]] = {}
     for name, prm, owner in entries:
         by_kind.setdefault(name, []).append((prm, owner))
@@ -434,29 +445,30 @@ def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
                 "z_max": np.array([prm["z_max"] for prm, _ in items]),
             }
         else:
-            keys = [k for k in items[0][0] if k != "_bsphere"]
+            keys = [k for k in items[0][0] if k != "_column"]
             params = {k: np.array([prm[k] for prm, _ in items], dtype=float) for k in keys}
         kinds.append(_Kind(name, params, np.array([o for _, o in items], dtype=int)))
         for li, (prm, _) in enumerate(items):
-            c, r = prm["_bsphere"]
-            centers.append(c)
-            radii.append(r)
+            columns.append(prm["_column"])
             kind_of.append(ki)
             local.append(li)
     for kind in kinds:
-        kind.params.pop("_bsphere", None)
+        kind.params.pop("_column", None)
+    col = np.array(columns, dtype=float).reshape(-1, 5)  # x, y, radius, z_lo, z_hi
     ps = _PieceSet(
         kinds=kinds,
-        centers=np.array(centers, dtype=float).reshape(-1, 3),
-        radii=np.array(radii, dtype=float),
+        axis_xy=col[:, :2],
+        radius_xy=col[:, 2],
+        z_lo=col[:, 3],
+        z_hi=col[:, 4],
         kind_of=np.array(kind_of, dtype=int),
         local=np.array(local, dtype=int),
     )
-    if len(ps.radii):
-        size_class = np.ceil(np.log2(np.maximum(ps.radii, 2.0))).astype(int)
+    if len(ps.radius_xy):
+        size_class = np.ceil(np.log2(np.maximum(ps.radius_xy, 8.0))).astype(int)
         for cls in np.unique(size_class):
             members = np.flatnonzero(size_class == cls)
-            ps.trees.append((cKDTree(ps.centers[members]), members, float(ps.radii[members].max())))
+            ps.trees.append((cKDTree(ps.axis_xy[members]), members, float(ps.radius_xy[members].max())))
     return ps
 
 
@@ -467,19 +479,18 @@ def _clip_z(z0: float, z1: float, lo: float, hi: float) -> tuple[float, float]:
 
 def _in_bounds_z(z0: float, z1: float, lo: np.ndarray, hi: np.ndarray) -> tuple[float, float]:
     """The part of a vertical range that a point inside the bounds can be nearest to."""
-    return max(z0, lo[2] - _BSPHERE_PAD_M), min(z1, hi[2] + _BSPHERE_PAD_M)
+    return max(z0, lo[2] - _COLUMN_PAD_M), min(z1, hi[2] + _COLUMN_PAD_M)
 
 
-def _bsphere_from_box(center, half) -> tuple[np.ndarray, float]:
-    return np.asarray(center, dtype=float), float(np.linalg.norm(half))
+def _column(x: float, y: float, radius: float, z0: float, z1: float) -> tuple[float, ...]:
+    """A bounding column: the vertical cylinder (axis x, y; radius; z0..z1) around a piece."""
+    return (float(x), float(y), float(radius), float(z0), float(z1))
 
 
-def _poly_bsphere(verts: np.ndarray, z0: float, z1: float):
+def _poly_column(verts: np.ndarray, z0: float, z1: float) -> tuple[float, ...]:
     lo, hi = verts.min(axis=0), verts.max(axis=0)
     cxy = (lo + hi) / 2.0
-    rxy = float(np.max(np.linalg.norm(verts - cxy, axis=1)))
-    zc = (z0 + z1) / 2.0
-    return np.array([cxy[0], cxy[1], zc]), math.hypot(rxy, (z1 - z0) / 2.0)
+    return _column(cxy[0], cxy[1], float(np.max(np.linalg.norm(verts - cxy, axis=1))), z0, z1)
 
 
 def effective_solid(ob: Obstacle, lo: np.ndarray, hi: np.ndarray) -> Obstacle:
@@ -508,9 +519,10 @@ def _obstacle_entries(ob: Obstacle, owner: int, lo: np.ndarray, hi: np.ndarray, 
         mn = np.where(mn <= lo, mn - _BIG, mn)
         mx = np.where(mx >= hi, mx + _BIG, mx)
         c, h = (mn + mx) / 2.0, (mx - mn) / 2.0
-        bmn, bmx = np.maximum(mn, lo - _BSPHERE_PAD_M), np.minimum(mx, hi + _BSPHERE_PAD_M)
+        bmn, bmx = np.maximum(mn, lo - _COLUMN_PAD_M), np.minimum(mx, hi + _COLUMN_PAD_M)
+        bc, bh = (bmn + bmx) / 2.0, (bmx - bmn) / 2.0
         prm = {"center": c, "half": h, "cos": 1.0, "sin": 0.0,
-               "_bsphere": _bsphere_from_box((bmn + bmx) / 2.0, (bmx - bmn) / 2.0)}
+               "_column": _column(bc[0], bc[1], math.hypot(bh[0], bh[1]), bmn[2], bmx[2])}
         return [("obb", prm, owner)]
     if isinstance(ob, YawedBox):
         c = np.array(ob.center_m, float)
@@ -519,20 +531,18 @@ def _obstacle_entries(ob: Obstacle, owner: int, lo: np.ndarray, hi: np.ndarray, 
         c[2], h[2] = (z0 + z1) / 2.0, (z1 - z0) / 2.0
         yaw = math.radians(ob.yaw_deg)
         bz0, bz1 = _in_bounds_z(z0, z1, lo, hi)
-        bc = np.array([c[0], c[1], (bz0 + bz1) / 2.0])
-        bh = np.array([h[0], h[1], (bz1 - bz0) / 2.0])
         prm = {"center": c, "half": h, "cos": math.cos(yaw), "sin": math.sin(yaw),
-               "_bsphere": _bsphere_from_box(bc, bh)}
+               "_column": _column(c[0], c[1], math.hypot(h[0], h[1]), bz0, bz1)}
         return [("obb", prm, owner)]
     if isinstance(ob, Sphere):
         c = np.array(ob.center_m, float)
-        return [("sphere", {"center": c, "radius": ob.radius_m, "_bsphere": (c, ob.radius_m)}, owner)]
+        col = _column(c[0], c[1], ob.radius_m, c[2] - ob.radius_m, c[2] + ob.radius_m)
+        return [("sphere", {"center": c, "radius": ob.radius_m, "_column": col}, owner)]
     if isinstance(ob, Cylinder):
         z0, z1 = _clip_z(ob.z_min_m, ob.z_max_m, lo[2], hi[2])
         bz0, bz1 = _in_bounds_z(z0, z1, lo, hi)
-        c3 = np.array([ob.center_m[0], ob.center_m[1], (bz0 + bz1) / 2.0])
         prm = {"center": np.array(ob.center_m, float), "radius": ob.radius_m, "z_min": z0,
-               "z_max": z1, "_bsphere": (c3, math.hypot(ob.radius_m, (bz1 - bz0) / 2.0))}
+               "z_max": z1, "_column": _column(ob.center_m[0], ob.center_m[1], ob.radius_m, bz0, bz1)}
         return [("cyl", prm, owner)]
     if isinstance(ob, Prism):
         z0, z1 = _clip_z(ob.z_min_m, ob.z_max_m, lo[2], hi[2])
@@ -540,7 +550,7 @@ def _obstacle_entries(ob: Obstacle, owner: int, lo: np.ndarray, hi: np.ndarray, 
         parts = triangulate(poly) if convex else [poly]
         bz0, bz1 = _in_bounds_z(z0, z1, lo, hi)
         return [("poly", {"verts": part, "z_min": z0, "z_max": z1,
-                          "_bsphere": _poly_bsphere(part, bz0, bz1)}, owner) for part in parts]
+                          "_column": _poly_column(part, bz0, bz1)}, owner) for part in parts]
     raise TypeError(f"unknown obstacle {ob!r}")
 
 
@@ -616,7 +626,7 @@ class World:
         return best, closest, owner
 
     def obstacles_near(self, points: np.ndarray, reach_m: float) -> list[int]:
-        """Sorted indices of obstacles whose bounding sphere lies within ``reach_m`` of any point."""
+        """Sorted indices of obstacles whose bounding column lies within ``reach_m`` of any point."""
         _, piece = self._solid.pairs_near(np.atleast_2d(np.asarray(points, dtype=float)), reach_m)
         if len(piece) == 0:
             return []
