@@ -699,9 +699,11 @@ class World:
         still go through the exact search.
         """
         hits = np.zeros(len(a), dtype=bool)
-        step = max(c, 1.0)
+        # Sparse on purpose: the exact search is cheap now, the samples only spare it the
+        # long segments that plainly run through an obstacle.
+        step = 3.0 * max(c, 1.0)
         length = np.linalg.norm(b - a, axis=1)
-        long = np.flatnonzero(length > 3.0 * step)
+        long = np.flatnonzero(length > 2.0 * step)
         if len(long) == 0 or not self._solid.trees:
             return hits
         k = np.minimum(np.ceil(length[long] / step).astype(int), 64)
