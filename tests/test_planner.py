@@ -189,3 +189,26 @@ def test_every_ok_path_on_random_worlds_is_exactly_free_and_keeps_its_endpoints(
     np.testing.assert_array_equal(pts[0], s)
     np.testing.assert_array_equal(pts[-1], g)
     assert gate(world, pts, s, g) is None
+
+
+def _contour_energy(v: np.ndarray, alpha: float, beta: float) -> float:
+    first = np.sum((v[1:] - v[:-1]) ** 2)
+    second = np.sum((v[2:] - 2 * v[1:-1] + v[:-2]) ** 2)
+    return float(alpha * first + beta * second)
+
+
+@pytest.mark.parametrize("n", [3, 4, 5, 9])
+def test_snake_energy_change_matches_the_whole_contour_energy(n: int) -> None:
+    from mbpf_uav.planner.snake import _OFFSETS, _energy
+
+    rng = np.random.default_rng(n)
+    v = rng.uniform(-5, 5, (n, 3))
+    idx = np.arange(1, n - 1)
+    alpha, beta, step = 0.7, 1.3, 0.4
+    got = _energy(v, idx, step, alpha, beta)
+    base = _contour_energy(v, alpha, beta)
+    for j, i in enumerate(idx):
+        for k, o in enumerate(_OFFSETS):
+            moved = v.copy()
+            moved[i] += step * o
+            assert got[j, k] == pytest.approx(_contour_energy(moved, alpha, beta) - base, abs=1e-9)

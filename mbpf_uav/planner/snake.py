@@ -30,6 +30,7 @@ from mbpf_uav.world import World
 
 _OFFSETS = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=3)))  # (27, 3), index 13 is (0,0,0)
 _STAY = 13
+_OFFSET_NORM2 = np.sum(_OFFSETS**2, axis=1)
 
 
 def resample(points: np.ndarray, spacing_m: float) -> np.ndarray:
@@ -44,19 +45,25 @@ def resample(points: np.ndarray, spacing_m: float) -> np.ndarray:
     return np.vstack(rows)
 
 
-def _energy(v: np.ndarray, idx: np.ndarray, cand: np.ndarray, alpha: float, beta: float) -> np.ndarray:
-    """Energy terms that involve point ``idx[j]`` if it moved to ``cand[j, k]``: (M, 27)."""
-    prev, nxt = v[idx - 1][:, None], v[idx + 1][:, None]
-    e = alpha * (np.sum((cand - prev) ** 2, axis=2) + np.sum((nxt - cand) ** 2, axis=2))
-    e += beta * np.sum((nxt - 2 * cand + prev) ** 2, axis=2)
+def _energy(v: np.ndarray, idx: np.ndarray, step: float, alpha: float, beta: float) -> np.ndarray:
+    """Change of the energy if point ``idx[j]`` moved by ``step * _OFFSETS[k]``: (M, 27), 0 at ``_STAY``.
+
+    Every term that involves the point is a squared norm of a linear
+    combination in which the point has a fixed coefficient, so the change is
+    exactly ``step * grad . o + step**2 * kappa |o|^2`` with the gradient at the
+    point and ``kappa`` the sum of the squared coefficients: one small matrix
+    product instead of 27 evaluations of every term.
+    """
     n = len(v)
-    has_pp = idx - 2 >= 0
-    has_nn = idx + 2 <= n - 1
-    pp = v[np.maximum(idx - 2, 0)][:, None]
-    nn = v[np.minimum(idx + 2, n - 1)][:, None]
-    e += beta * has_pp[:, None] * np.sum((cand - 2 * prev + pp) ** 2, axis=2)
-    e += beta * has_nn[:, None] * np.sum((nn - 2 * nxt + cand) ** 2, axis=2)
-    return e
+    p, prev, nxt = v[idx], v[idx - 1], v[idx + 1]
+    has_pp = (idx - 2 >= 0)[:, None]
+    has_nn = (idx + 2 <= n - 1)[:, None]
+    pp = v[np.maximum(idx - 2, 0)]
+    nn = v[np.minimum(idx + 2, n - 1)]
+    grad = 2 * alpha * (2 * p - prev - nxt) - 4 * beta * (nxt - 2 * p + prev)
+    grad += 2 * beta * has_pp * (p - 2 * prev + pp) + 2 * beta * has_nn * (nn - 2 * nxt + p)
+    kappa = 2 * alpha + beta * (4 + has_pp[:, 0] + has_nn[:, 0])
+    return step * (grad @ _OFFSETS.T) + step * step * kappa[:, None] * _OFFSET_NORM2[None]
 
 
 def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: float = 0.1) -> np.ndarray:
@@ -94,7 +101,7 @@ def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, proximity
             if len(idx) == 0:
                 continue
             cand = v[idx][:, None, :] + proximity * _OFFSETS[None]  # (M, 27, 3)
-            energy = _energy(v, idx, cand, config.alpha, config.beta)
+            energy = _energy(v, idx, proximity, config.alpha, config.beta)
             # Only candidates that lower the energy need the exact test.
             better = energy < energy[:, _STAY : _STAY + 1] - 1e-12
             inb = np.all((cand >= lo) & (cand <= hi), axis=2)
