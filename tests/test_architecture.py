@@ -118,3 +118,14 @@ def test_help_lists_every_command() -> None:
     # in the documented order
     positions = [listed.index(f"    {name}") for name in COMMANDS]
     assert positions == sorted(positions)
+
+
+def test_planner_stages_do_not_import_each_other() -> None:
+    import ast
+
+    stages = {"mbpf", "shortcut", "snake"}
+    for stage in stages:
+        tree = ast.parse((ROOT / "mbpf_uav" / "planner" / f"{stage}.py").read_text())
+        imported = {node.module.rsplit(".", 1)[-1] for node in ast.walk(tree)
+                    if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("mbpf_uav.planner.")}
+        assert not imported & (stages - {stage}), f"planner/{stage}.py imports {imported & stages}"

@@ -20,22 +20,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from mbpf_uav.planner.clearance import BAND_M, planning_clearance
 from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.roadmap import detour_nodes, obstacles_near, shortest_detour
 from mbpf_uav.world import World
 
-BAND_M = 1e-3  # conservative band of the exact test while planning (the final gate uses none)
 _WINDOW = 48  # later chain nodes tried from each node in the first pass
-
-
-def planning_clearance(world: World, start: np.ndarray, goal: np.ndarray, margin_m: float) -> float:
-    """The clearance the post-processing keeps: the world's plus a margin the endpoints allow."""
-    c = world.clearance_m
-    if not world.obstacles:
-        return c
-    d = world.signed_distance(np.vstack([start, goal]), reach_m=c + margin_m + 1.0)
-    room = float(np.min(d)) - c
-    return c + max(0.0, min(margin_m, 0.5 * room))
 
 
 def shortcut(points: np.ndarray, world: World, config: PlannerConfig) -> np.ndarray | None:

@@ -24,8 +24,8 @@ import itertools
 
 import numpy as np
 
+from mbpf_uav.planner.clearance import BAND_M, planning_clearance
 from mbpf_uav.planner.config import SnakeConfig
-from mbpf_uav.planner.shortcut import BAND_M, planning_clearance
 from mbpf_uav.world import World
 
 _OFFSETS = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=3)))  # (27, 3), index 13 is (0,0,0)
