@@ -33,7 +33,6 @@ def random_world(n_obstacles: int, seed: int, *, clearance_m: float = 2.0, heigh
             size = rng.uniform([3.0, 3.0, 8.0], [14.0, 14.0, height_m * 0.9])
             ob = Box(min_m=(xy[0] - size[0] / 2, xy[1] - size[1] / 2, 0.0),
                      max_m=(xy[0] + size[0] / 2, xy[1] + size[1] / 2, size[2]))
-            centre, reach = np.array([xy[0], xy[1], size[2] / 2]), float(np.linalg.norm(size / 2))
             lo, hi = np.array(ob.min_m), np.array(ob.max_m)
             dist = lambda p: float(np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0)))  # noqa: E731
         elif kind == 1:

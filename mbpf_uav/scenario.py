@@ -10,7 +10,6 @@ and a start equal to the goal.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path as FsPath
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from mbpf_uav.checks import checked_number, kind_name
 from mbpf_uav.errors import ScenarioError
 from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.planner.config import DensifyConfig, PlannerConfig, SnakeConfig
@@ -59,7 +59,7 @@ class _Reader:
 
     def mapping(self, value: Any, where: str, allowed: set[str], required: set[str] = frozenset()):
         if not isinstance(value, Mapping):
-            raise self.fail(where, f"must be a mapping (got {_kind(value)})")
+            raise self.fail(where, f"must be a mapping (got {kind_name(value)})")
         for key in value:
             if key not in allowed:
                 known = ", ".join(sorted(allowed))
@@ -70,19 +70,10 @@ class _Reader:
         return value
 
     def number(self, value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(where, f"must be a number (got {_kind(value)} {_short(value)})")
         try:
-            v = float(value)
-        except OverflowError:
-            raise self.fail(where, f"must be finite (got a number with {len(str(value))} digits)") from None
-        if not math.isfinite(v):
-            raise self.fail(where, f"must be finite (got {value!r})")
-        if positive and v <= 0:
-            raise self.fail(where, f"must be > 0 (got {value!r})")
-        if nonneg and v < 0:
-            raise self.fail(where, f"must be >= 0 (got {value!r})")
-        return v
+            return checked_number(value, positive=positive, nonneg=nonneg)
+        except ValueError as exc:
+            raise self.fail(where, str(exc)) from None
 
     def vector(self, value: Any, where: str, n: int) -> np.ndarray:
         if not isinstance(value, (list, tuple)) or len(value) != n:
@@ -100,15 +91,6 @@ class _Reader:
         if not isinstance(value, bool):
             raise self.fail(where, f"must be true or false (got {value!r})")
         return value
-
-
-def _kind(value: Any) -> str:
-    return {dict: "mapping", list: "list", str: "text", type(None): "nothing"}.get(type(value), type(value).__name__)
-
-
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _join(where: str, key: str) -> str:
@@ -172,7 +154,7 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>") -> Scenario:
     clearance = r.number(data.get("clearance_m", 2.0), "clearance_m", nonneg=True)
     obstacles_raw = data["obstacles"]
     if not isinstance(obstacles_raw, list):
-        raise r.fail("obstacles", f"must be a list (got {_kind(obstacles_raw)})")
+        raise r.fail("obstacles", f"must be a list (got {kind_name(obstacles_raw)})")
     obstacles = [_obstacle(r, ob, f"obstacles[{i}]") for i, ob in enumerate(obstacles_raw)]
     world = World(obstacles=obstacles, bounds=bounds, clearance_m=clearance)
 
@@ -187,7 +169,7 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>") -> Scenario:
     vehicle = VehicleOptions.from_mapping(data.get("vehicle"), where=f"{source}: vehicle")
     fence = data.get("fence")
     if fence is not None and not isinstance(fence, Mapping):
-        raise r.fail("fence", f"must be a mapping (got {_kind(fence)})")
+        raise r.fail("fence", f"must be a mapping (got {kind_name(fence)})")
     rally = _rally(r, data.get("rally"), bounds)
     return Scenario(name=name, source=source, origin=origin, world=world, start_m=start, goal_m=goal,
                     planner=planner, vehicle=vehicle, fence=fence, rally=rally)
@@ -218,7 +200,7 @@ _OBSTACLE_KEYS = {
 
 def _obstacle(r: _Reader, ob: Any, where: str):
     if not isinstance(ob, Mapping):
-        raise r.fail(where, f"must be a mapping (got {_kind(ob)})")
+        raise r.fail(where, f"must be a mapping (got {kind_name(ob)})")
     kind = ob.get("type")
     if not isinstance(kind, str) or kind not in _OBSTACLE_KEYS:
         raise r.fail(f"{where}.type", f"must be one of box, sphere, cylinder, prism (got {kind!r})")
@@ -262,7 +244,7 @@ def _obstacle(r: _Reader, ob: Any, where: str):
                         z_min_m=z0, z_max_m=z1, no_fly=no_fly)
     poly_raw = ob["polygon"]
     if not isinstance(poly_raw, list):
-        raise r.fail(f"{where}.polygon", f"must be a list of [x, y] vertices (got {_kind(poly_raw)})")
+        raise r.fail(f"{where}.polygon", f"must be a list of [x, y] vertices (got {kind_name(poly_raw)})")
     poly = np.array([r.vector(v, f"{where}.polygon[{i}]", 2) for i, v in enumerate(poly_raw)]).reshape(-1, 2)
     problem = polygon_problem(poly)
     if problem:
@@ -327,7 +309,7 @@ def _rally(r: _Reader, raw: Any, bounds: Bounds) -> tuple[tuple[float, float, fl
     if raw is None:
         return ()
     if not isinstance(raw, list):
-        raise r.fail("rally", f"must be a list of [x, y, z] points (got {_kind(raw)})")
+        raise r.fail("rally", f"must be a list of [x, y, z] points (got {kind_name(raw)})")
     pts = []
     for i, p in enumerate(raw):
         v = r.vector(p, f"rally[{i}]", 3)

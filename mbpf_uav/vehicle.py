@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
+from mbpf_uav.checks import checked_number
 from mbpf_uav.errors import ScenarioError
 
 _DEFAULT_MAX_ITEMS = {"ardupilot": 700, "px4": 500}
@@ -55,17 +55,10 @@ class VehicleOptions:
 
 
 def _positive(value: Any, where: str, *, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where}: must be a number (got {value!r})")
     try:
-        v = float(value)
-    except OverflowError:
-        raise ScenarioError(f"{where}: must be finite (got a number with {len(str(value))} digits)") from None
-    if not math.isfinite(v):
-        raise ScenarioError(f"{where}: must be finite (got {value!r})")
-    if v < 0 or (v == 0 and not allow_zero):
-        raise ScenarioError(f"{where}: must be {'>= 0' if allow_zero else '> 0'} (got {value!r})")
-    return v
+        return checked_number(value, positive=not allow_zero, nonneg=allow_zero)
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
 
 
 def _check(key: str, value: Any, where: str) -> Any:
