@@ -72,7 +72,7 @@ def _sphere_nodes(center: np.ndarray, r: float, n: int = 26) -> np.ndarray:
 
 
 def obstacles_near(world: World, points: np.ndarray, reach_m: float) -> list[int]:
-    """Indices of obstacles whose bounding sphere lies within ``reach_m`` of any point."""
+    """Indices of obstacles whose bounding column lies within ``reach_m`` of any point."""
     return world.obstacles_near(points, reach_m)
 
 
