@@ -86,7 +86,7 @@ def reference_length(world: World, start, goal, config: ReferenceConfig | None =
 
 
 def _corridor(world: World, start: np.ndarray, goal: np.ndarray, width_m: float) -> list[int]:
-    """Obstacles whose bounding sphere comes within ``width_m`` of the start-goal segment."""
+    """Obstacles whose bounding column comes within ``width_m`` of the start-goal segment."""
     n = max(2, int(np.ceil(np.linalg.norm(goal - start) / max(width_m, 1.0))) + 1)
     t = np.linspace(0.0, 1.0, n)[:, None]
     samples = start + t * (goal - start)
