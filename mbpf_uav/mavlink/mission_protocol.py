@@ -358,11 +358,7 @@ class _Upload:
                 continue
 
     def _sleep_draining(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while (remaining := deadline - time.monotonic()) > 0:
-            msg = self.link.recv(remaining)
-            if msg is not None and msg.get_type() == "STATUSTEXT":
-                self.texts.append(str(msg.text))
+        self.texts.extend(_drain(self.link, seconds))
 
     def _texts(self) -> str:
         return f"; vehicle said: {' | '.join(self.texts[-3:])}" if self.texts else ""
@@ -412,28 +408,11 @@ def _download(
 ) -> list[MissionItemInt]:
     name = TYPE_NAMES.get(mtype, str(mtype))
     ts, tc = link.target_system, link.target_component
-    count: int | None = None
-    for _ in range(t.max_retries + 1):
-        link.send("mission_request_list", ts, tc, mtype)
-        deadline = time.monotonic() + t.count_resend_s
-        while (remaining := deadline - time.monotonic()) > 0:
-            msg = link.recv(remaining)
-            if msg is None:
-                break
-            if msg.get_type() == "MISSION_COUNT" and _msg_mission_type(msg) == mtype:
-                count = int(msg.count)
-                break
-            if msg.get_type() == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
-                if int(msg.type) not in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
-                    raise MissionRejected(
-                        f"vehicle answered {result_name(int(msg.type))} to the {name} download"
-                    )
-        if count is not None:
-            break
-    if count is None:
-        raise MissionTimeout(
-            f"{name} download: no MISSION_COUNT after {t.max_retries + 1} MISSION_REQUEST_LIST"
-        )
+    # DENIED / ERROR to the request list: the vehicle is taking an upload (ArduPilot
+    # until its 8 s timeout, e.g. after an interrupted one; PX4 while busy): wait it out.
+    answer = _ask(link, mtype, "mission_request_list", t, what=f"the {name} download", want="MISSION_COUNT",
+                  busy=(MAV_MISSION_DENIED, MAV_MISSION_ERROR))
+    count = int(answer.count)
     items = _fetch_items(link, mtype, count, progress, t, window=_download_window(link, t))
     for _ in range(2):  # the final ACK is ours; a lost one leaves PX4 waiting, so send two
         link.send("mission_ack", ts, tc, MAV_MISSION_ACCEPTED, mtype)
@@ -469,8 +448,16 @@ def _fetch_items(
         sent_at[seq] = time.monotonic()
         link.send("mission_request_int", ts, tc, seq, mtype)
 
+    # A refusal stands only if no item follows within the grace: ArduPilot answers a late
+    # duplicate of an item from the upload before with ERROR, which is not about this download.
+    refused: tuple[int, float] | None = None
     while len(got) < count:
         now = time.monotonic()
+        if refused is not None and now >= refused[1]:
+            raise MissionRejected(
+                f"vehicle answered {result_name(refused[0])} during the {name} download"
+                f" at item {min(sent_at, default=next_seq)}"
+            )
         if now - last_progress > t.stall_timeout_s:
             raise MissionTimeout(
                 f"{name} download: vehicle stopped answering at item {min(sent_at, default=0)} of {count}"
@@ -482,6 +469,8 @@ def _fetch_items(
             if now - at >= rtt.resend_s:
                 request(seq)
         wake = min(sent_at.values()) + rtt.resend_s
+        if refused is not None:
+            wake = min(wake, refused[1])
         msg = link.recv(max(wake - time.monotonic(), 0.0))
         if msg is None:
             continue
@@ -494,15 +483,13 @@ def _fetch_items(
                 del sent_at[seq]
                 got[seq] = _to_item(msg, mtype)
                 last_progress = time.monotonic()
+                refused = None
                 if progress is not None:
                     progress(len(got), count)
         elif kind == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
             code = int(msg.type)
-            if code not in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
-                raise MissionRejected(
-                    f"vehicle answered {result_name(code)} during the {name} download"
-                    f" at item {min(sent_at, default=next_seq)}"
-                )
+            if code not in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE) and refused is None:
+                refused = (code, time.monotonic() + max(t.reject_grace_s, 2.0 * rtt.resend_s))
     return [got[i] for i in range(count)]
 
 
@@ -512,20 +499,55 @@ def clear(
     """Clear ``mission_type`` on the vehicle (MISSION_CLEAR_ALL, resent until acknowledged)."""
     mtype = int(mission_type)
     name = TYPE_NAMES.get(mtype, str(mtype))
-    ts, tc = link.target_system, link.target_component
     try:
-        for _ in range(tuning.max_retries + 1):
-            link.send("mission_clear_all", ts, tc, mtype)
-            deadline = time.monotonic() + tuning.count_resend_s
-            while (remaining := deadline - time.monotonic()) > 0:
-                msg = link.recv(remaining)
-                if msg is None:
-                    break
-                if msg.get_type() == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
-                    code = int(msg.type)
-                    if code == MAV_MISSION_ACCEPTED:
-                        return
-                    raise MissionRejected(f"vehicle answered {result_name(code)} to clearing the {name}")
+        _ask(link, mtype, "mission_clear_all", tuning, what=f"clearing the {name}", want="MISSION_ACK", busy=())
     except KeyboardInterrupt:
         raise MissionCancelled(f"{name} clear cancelled (Ctrl-C)") from None
-    raise MissionTimeout(f"{name} clear: no MISSION_ACK after {tuning.max_retries + 1} MISSION_CLEAR_ALL")
+
+
+def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, want: str,
+         busy: tuple[int, ...]) -> Any:
+    """Send ``request`` (MISSION_REQUEST_LIST or MISSION_CLEAR_ALL) until the vehicle answers it.
+
+    ``want`` is ``MISSION_COUNT`` (a download's first answer; an ACK then is a
+    refusal or a stale ACK of another transfer) or ``MISSION_ACK`` (ACCEPTED is
+    the answer, any other code a refusal). The request is resent every
+    ``count_resend_s``; a refusal whose code is in ``busy`` is retried after a
+    back-off, up to ``busy_retries`` times; any other refusal raises.
+    """
+    busy_left = t.busy_retries
+    for _ in range(t.max_retries + 1):
+        link.send(request, link.target_system, link.target_component, mtype)
+        deadline = time.monotonic() + t.count_resend_s
+        while (remaining := deadline - time.monotonic()) > 0:
+            msg = link.recv(remaining)
+            if msg is None or _msg_mission_type(msg) != mtype:
+                continue
+            kind = msg.get_type()
+            if kind == want == "MISSION_COUNT":
+                return msg
+            if kind != "MISSION_ACK":
+                continue
+            code = int(msg.type)
+            if want == "MISSION_ACK" and code == MAV_MISSION_ACCEPTED:
+                return msg
+            if want == "MISSION_COUNT" and code in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
+                continue  # stale: the end of an earlier transfer
+            if code in busy and busy_left > 0:
+                busy_left -= 1
+                _drain(link, t.busy_backoff_s)
+                break  # ask again
+            hint = " (still busy after waiting; another ground station's transfer?)" if code in busy else ""
+            raise MissionRejected(f"vehicle answered {result_name(code)} to {what}{hint}")
+    raise MissionTimeout(f"{what}: no {want} after {t.max_retries + 1} {request.upper()}")
+
+
+def _drain(link: Link, seconds: float) -> list[str]:
+    """Wait ``seconds`` reading (and dropping) what arrives; return any STATUSTEXT said meanwhile."""
+    texts = []
+    deadline = time.monotonic() + seconds
+    while (remaining := deadline - time.monotonic()) > 0:
+        msg = link.recv(remaining)
+        if msg is not None and msg.get_type() == "STATUSTEXT":
+            texts.append(str(msg.text))
+    return texts
