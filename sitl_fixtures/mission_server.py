@@ -13,11 +13,18 @@ request message        MISSION_REQUEST (40)            MISSION_REQUEST_INT (51)
 seq 0 (mission)        home; written item ignored      first item
 on MISSION_COUNT       truncate stored list now        keep old list until done
 item out of sequence   ACK INVALID_SEQUENCE, go on     ignored (re-requested)
+item, no upload        ACK ERROR                       ignored
+clear mid-upload       ACK ERROR, upload goes on       accepted, upload dropped
+read past the end      mission: COUNT + ACK ERROR      ACK INVALID_SEQUENCE
 other GCS mid-upload   ACK DENIED to it, go on         ACK ERROR to it, go on
 re-request / give up   1 s / 8 s, ACK CANCELLED        250 ms / 5 s, STATUSTEXT only
 plan version           opaque_id 0                     opaque_id = CRC32 of the plan
 clear while flying     ACK ERROR (mission running)     accepted
 =====================  ==============================  ===========================
+
+ArduPilot rows cite ``libraries/GCS_MAVLink/MissionItemProtocol.cpp`` (MIP),
+``MissionItemProtocol_Waypoints.cpp`` (MIPW) and ``GCS_Common.cpp``
+(``GCS_MAVLINK::handle_mission_item``) of ArduPilot master.
 
 All timers run on the *protocol* clock given to :meth:`tick` and
 :meth:`handle` (wall time unless the vehicle was built with another
@@ -197,17 +204,25 @@ class MissionServer:
     def _on_item(self, msg: object, src: tuple[int, int], now: float) -> None:
         up = self._upload
         mission_type = msg.mission_type
+        ardupilot = self._p.name == "ardupilot"
         if up is None or mission_type != up.mission_type:
             self.ignored_items += 1
+            if ardupilot:
+                # GCS_MAVLINK::handle_mission_item: `if (!prot->receiving)
+                # send_mission_ack(msg, type, MAV_MISSION_ERROR)`. A late or duplicated
+                # item after the final ACK (or after a cancel) gets ERROR, not silence.
+                self._ack(src, R.ERROR, mission_type)
             return
-        if src != up.partner:
-            if self._p.name == "ardupilot":
-                self._ack(src, R.DENIED, mission_type)
-            return
-        if msg.seq != up.next_seq:
-            if self._p.name == "ardupilot":
-                # Out of sequence: tell the GCS, keep the transfer (it recovers).
+        if ardupilot:
+            # MIP handle_mission_item checks the seq first (`cmd.seq != request_i` ->
+            # INVALID_SEQUENCE, the transfer goes on), then the sender (-> DENIED).
+            if msg.seq != up.next_seq:
                 self._ack(src, R.INVALID_SEQUENCE, mission_type)
+                return
+            if src != up.partner:
+                self._ack(src, R.DENIED, mission_type)
+                return
+        elif src != up.partner or msg.seq != up.next_seq:
             return
         up.last_receive_t = now
         item = R.item_from_message(msg, mission_type)
@@ -243,6 +258,11 @@ class MissionServer:
         self._send(msg, to=up.partner)
 
     # ---- download and clear ----------------------------------------------------
+    def _receiving(self, mission_type: int) -> bool:
+        """ArduPilot is taking an upload of ``mission_type`` (MIP's ``receiving``)."""
+        return (self._p.name == "ardupilot" and self._upload is not None
+                and self._upload.mission_type == mission_type)
+
     def _on_request_list(self, msg: object, src: tuple[int, int]) -> None:
         mission_type = msg.mission_type
         if mission_type not in self._stores:
@@ -256,7 +276,14 @@ class MissionServer:
         mission_type = msg.mission_type
         items = self.items(mission_type) if mission_type in self._stores else []
         if msg.seq >= len(items):
-            self._ack(src, R.INVALID_SEQUENCE, mission_type)
+            if self._p.name == "ardupilot" and mission_type == R.MISSION:
+                # MIPW get_item: "try to educate the GCS on the actual size of the
+                # mission": MISSION_COUNT, then ACK ERROR.
+                self._send(self._mav.mission_count_encode(src[0], src[1], len(items), mission_type),
+                           to=src, extension=self._opaque_ext(mission_type))
+                self._ack(src, R.ERROR, mission_type)
+            else:
+                self._ack(src, R.INVALID_SEQUENCE, mission_type)
             return
         it = items[msg.seq]
         if as_int:
@@ -282,6 +309,9 @@ class MissionServer:
             return
         if (self._p.name == "ardupilot" and R.MISSION in types and self._mission_running()):
             self._ack(src, R.ERROR, mission_type)  # AP_Mission::clear refuses while running
+            return
+        if any(self._receiving(t) for t in types):
+            self._ack(src, R.ERROR, mission_type)  # MIP handle_mission_clear_all: `!receiving`
             return
         if self._upload is not None and self._upload.mission_type in types:
             self._upload = None

@@ -364,3 +364,104 @@ def test_px4_goes_idle_when_the_gcs_cancels_an_upload() -> None:
         ack = g.upload([dict(it, seq=i) for i, it in enumerate(second)], timeout_s=3.0)
         assert ack is not None and ack.type == ACCEPTED
         assert len(sim.stored_items()) == len(second)
+
+
+def _answer(g: Gcs, items: list[dict], timeout_s: float = 5.0):
+    """Answer the vehicle's requests (no MISSION_COUNT sent here) until its final ACK."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        m = g.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"], 1.0, cond=_mine(g))
+        if m is not None and m.get_type() == "MISSION_ACK" and m.type != INVALID_SEQUENCE:
+            return m
+        if m is not None and m.get_type() != "MISSION_ACK":
+            g.send_item(items[m.seq])
+    return None
+
+
+def test_ardupilot_answers_an_item_outside_an_upload_with_error() -> None:
+    """GCS_MAVLINK::handle_mission_item: `if (!prot->receiving)` -> MISSION_ACK ERROR. A GCS
+    that resends its last item because the final ACK was lost hears ERROR, not silence."""
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as g:
+        g.hello()
+        items = plan(3)
+        assert g.upload(items).type == ACCEPTED
+        g.send_item(items[2])  # as if our final ACK had been lost
+        ack = g.recv("MISSION_ACK", 2.0, cond=_mine(g))
+        assert ack is not None and ack.type == ERROR
+        assert len(sim.stored_items()) == 3  # the mission itself is untouched
+        g.send_item(dict(items[1], mission_type=1), mission_type=1)  # no fence upload either
+        ack = g.recv("MISSION_ACK", 2.0, cond=_mine(g))
+        assert ack is not None and (ack.type, ack.mission_type) == (ERROR, 1)
+
+
+def test_ardupilot_checks_the_seq_before_the_sender() -> None:
+    """MissionItemProtocol::handle_mission_item: `cmd.seq != request_i` -> INVALID_SEQUENCE
+    first, then a foreign sysid -> DENIED; the owner's transfer goes on either way."""
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as a, Gcs(sim.port, system_id=254) as b:
+        a.hello()
+        b.hello()
+        items = plan(3)
+        a.mav.mission_count_send(1, 1, 3, 0)
+        req = a.recv("MISSION_REQUEST", 2.0, cond=_mine(a))
+        assert req is not None and req.seq == 0
+        b.send_item(items[2])  # wrong seq and wrong sender
+        assert b.recv("MISSION_ACK", 2.0, cond=_mine(b)).type == INVALID_SEQUENCE
+        b.send_item(items[0])  # the awaited seq, wrong sender
+        assert b.recv("MISSION_ACK", 2.0, cond=_mine(b)).type == DENIED
+        a.send_item(items[0])
+        ack = _answer(a, items)
+        assert ack is not None and ack.type == ACCEPTED and len(sim.stored_items()) == 3
+
+
+def test_ardupilot_read_past_the_end_recounts_then_errors() -> None:
+    """MissionItemProtocol_Waypoints::get_item: a seq past the end gets MISSION_COUNT (to
+    "educate the GCS on the actual size") and then MISSION_ACK ERROR."""
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as g:
+        g.hello()
+        assert g.upload(plan(3)).type == ACCEPTED
+        g.mav.mission_request_int_send(1, 1, 7, 0)
+        count = g.recv("MISSION_COUNT", 2.0, cond=_mine(g))
+        assert count is not None and count.count == 3
+        assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == ERROR
+
+
+def test_ardupilot_refuses_clear_mid_upload_and_the_upload_goes_on() -> None:
+    """MissionItemProtocol::handle_mission_clear_all: `success = success && !receiving`."""
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as g:
+        g.hello()
+        items = plan(3)
+        g.mav.mission_count_send(1, 1, 3, 0)
+        assert g.recv("MISSION_REQUEST", 2.0, cond=_mine(g)).seq == 0
+        g.mav.mission_clear_all_send(1, 1, 0)
+        assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == ERROR
+        assert sim.server.uploading
+        g.send_item(items[0])
+        ack = _answer(g, items)
+        assert ack is not None and ack.type == ACCEPTED and len(sim.stored_items()) == 3
+
+
+def test_ardupilot_last_item_unanswered_is_re_requested_then_cancelled() -> None:
+    """What a GCS that stops answering after sending its last item once (MAVProxy) meets when
+    that item is lost: ArduPilot re-requests it every second, cancels after 8 s without an
+    item (ACK OPERATION_CANCELLED), and holds what arrived. protocol_speedup=8: ~1 wall s."""
+    with SimVehicle("ardupilot", protocol_speedup=8) as sim, Gcs(sim.port) as g:
+        g.hello()
+        items = plan(3)
+        g.mav.mission_count_send(1, 1, 3, 0)
+        seen = []
+        ack = None
+        while ack is None:
+            m = g.recv(["MISSION_REQUEST", "MISSION_ACK"], 3.0, cond=_mine(g))
+            assert m is not None, seen
+            if m.get_type() == "MISSION_ACK":
+                ack = m
+            else:
+                seen.append(m.seq)
+                if m.seq < 2:
+                    g.send_item(items[m.seq])  # seq 2 "lost": never arrives
+        assert ack.type == CANCELLED
+        assert seen[:3] == [0, 1, 2] and set(seen[2:]) == {2} and len(seen) >= 4, seen
+        rerequests = [e for e in sim.timer_events if e[0] == "mission_rerequest"]
+        # on the vehicle's clock; a loaded machine can only stretch the pace
+        assert rerequests and all(fired - since >= 1.0 for _, fired, since in rerequests)
+        assert len(sim.stored_items()) == 2  # home + item 1: not what was sent
