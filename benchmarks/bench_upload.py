@@ -4,10 +4,32 @@ All three clients talk to the same simulated ArduPilot vehicle through the
 same seeded ``FaultProxy`` (loss applied each way), one cell per
 (items, loss). A run is: upload N items, read them all back, compare with
 ``verify``; it counts only if the read-back matches. Connection set-up is not
-timed. MAVProxy is driven through its console (``wp load`` then ``wp save``);
-MAVSDK through ``mission_raw`` (upload, download).
+timed. No client gets a whole-transfer retry: a run is one transfer as the
+tool does it.
+
+* mbpf-uav: ``mission_protocol.upload`` then ``download``.
+* MAVSDK 4.x: ``mission_raw`` upload then download, library defaults (its
+  0.5 s transfer timeout, 5 retries).
+* MAVProxy: driven at its console as an operator would: ``watch
+  MISSION_REQUEST`` to see the vehicle take the command, ``wp load`` (typed
+  again only if the vehicle never asks for an item: MAVProxy does not resend
+  a lost MISSION_COUNT), then its "Got MISSION_ACK" line; ``wp save`` (typed
+  again only until "Requesting N waypoints" shows the count arrived), then
+  "Saved N waypoints". MAVProxy writes 6 decimals, so its run is judged by
+  what the vehicle holds.
+
+Budget: a run that takes longer counts as failed. The default
+(:func:`default_budget_s`) is per cell, several times the slowest success
+measured there: 60 s lossless; 60 s + 2.4 s/item up to 10 % loss (MAVProxy,
+the slowest to succeed, needs 60-80 s for 100 items, 310-400 s for 500);
+600 s at 30 % (MAVProxy needs 180-200 s for 100 items; for 500 only mbpf-uav
+finishes, in < 40 s). ``--budget S`` sets one budget for every cell.
+
+``--jobs J`` runs the lossy runs J at a time (each in its own process,
+longest first); lossless runs always go one at a time. Progress goes to stderr.
 
     python -m benchmarks.bench_upload [--quick] [--runs N] [--sizes 100,500] [--losses 0,0.1,0.3]
+        [--clients mbpf-uav,MAVProxy,MAVSDK] [--budget S] [--jobs J]
 """
 
 from __future__ import annotations
@@ -22,6 +44,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -60,14 +83,17 @@ def run_ours(port: int, items: list[MissionItemInt], budget_s: float, sim: objec
 
     with connect(f"udpout:127.0.0.1:{port}", sysid=250, heartbeat_timeout_s=15) as link:
         t0 = time.monotonic()
+        stage = "upload"
         try:
             mp.upload(link, items)
+            stage = "download"
             held = mp.download(link, 0)
         except MbpfError as exc:
-            return Run(ok=False, elapsed_s=time.monotonic() - t0, why=type(exc).__name__)
+            return Run(ok=False, elapsed_s=time.monotonic() - t0, why=f"{stage}: {_why(exc)}")
         dt = time.monotonic() - t0
         bad = verify(items, held, link.autopilot)
-        return Run(ok=not bad and dt <= budget_s, elapsed_s=dt, why="mismatch" if bad else "")
+        why = "mismatch" if bad else ("over budget" if dt > budget_s else "")
+        return Run(ok=not bad and dt <= budget_s, elapsed_s=dt, why=why)
 
 
 def run_mavsdk(port: int, items: list[MissionItemInt], budget_s: float, sim: object = None) -> Run:
@@ -77,14 +103,26 @@ def run_mavsdk(port: int, items: list[MissionItemInt], budget_s: float, sim: obj
 
     with mb.connect(f"udpout://127.0.0.1:{port}", sysid=249, heartbeat_timeout_s=15) as link:
         t0 = time.monotonic()
+        stage = "upload"
         try:
             mb.upload(link, items, timeout_s=budget_s)
+            stage = "download"
             held = mb.download(link, 0, timeout_s=max(budget_s - (time.monotonic() - t0), 1.0))
         except MbpfError as exc:
-            return Run(ok=False, elapsed_s=time.monotonic() - t0, why=type(exc).__name__)
+            # MAVSDK's own last warning names the mechanism ("mission_request_int: retries
+            # exceeded" = the vehicle re-requested an item MAVSDK had already sent too often).
+            warn = next((m.split(": ", 1)[1] for m in reversed(link.log) if m.startswith("WARN")), "")
+            detail = f"{_why(exc)} ({warn})" if warn else _why(exc)
+            return Run(ok=False, elapsed_s=time.monotonic() - t0, why=f"{stage}: {detail}")
         dt = time.monotonic() - t0
         bad = verify(items, held, link.autopilot)
         return Run(ok=not bad, elapsed_s=dt, why="mismatch" if bad else "")
+
+
+def _why(exc: Exception) -> str:
+    """The error class, plus the vehicle's MAV_MISSION_RESULT when the message names one."""
+    code = re.search(r"MAV_MISSION_[A-Z_]+", str(exc))
+    return f"{type(exc).__name__} {code.group(0)[12:]}" if code else type(exc).__name__
 
 
 class _Console:
@@ -97,7 +135,8 @@ class _Console:
                                      stderr=subprocess.STDOUT, text=True, bufsize=1,
                                      env=dict(os.environ, PYTHONUNBUFFERED="1"))
         self.lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._pump, daemon=True).start()
+        self._pumper = threading.Thread(target=self._pump, daemon=True)
+        self._pumper.start()
 
     def _pump(self) -> None:
         assert self.proc.stdout is not None
@@ -127,9 +166,36 @@ class _Console:
         except (OSError, subprocess.TimeoutExpired, ValueError):
             self.proc.kill()
             self.proc.wait(timeout=3)
+        self._pumper.join(timeout=2)  # ends at EOF once MAVProxy has exited
+        for pipe in (self.proc.stdin, self.proc.stdout):
+            if pipe is not None:
+                try:
+                    pipe.close()
+                except OSError:
+                    pass
+
+
+# MAVProxy console lines the operator reads (MAVProxy 1.8.x).
+_ACK_LINE = re.compile(r"Got MISSION_ACK: TYPE_MISSION: (\w+)")  # mavproxy_link.py, on any MISSION_ACK
+_REQUEST_LINE = re.compile(r"< MISSION_REQUEST \{")  # `watch MISSION_REQUEST`: the vehicle asks for an item
+_SENT_LINE = re.compile(r"Loaded \d+ waypoints in [\d.]+s")  # mission_item_protocol.py: last item answered
+_COUNT_LINE = re.compile(r"Requesting (\d+) waypoints")  # on MISSION_COUNT during `wp save`
+START_S = 3.0  # nothing within this of a command: it (or the vehicle's first answer) was lost; type it again
+SETTLE_S = 3.0  # after "Loaded ...", this long without an ACK or a request: the final ACK was lost
+STALL_S = 10.0  # mid-upload, this long without a request: ArduPilot cancelled (8 s) and that ACK was lost
 
 
 def run_mavproxy(port: int, items: list[MissionItemInt], budget_s: float, sim: object = None) -> Run:
+    """MAVProxy driven as an operator at its console would.
+
+    ``watch MISSION_REQUEST`` shows whether the vehicle took the command. MAVProxy
+    never resends a lost MISSION_COUNT or MISSION_REQUEST_LIST, so a command that
+    draws no answer within START_S is typed again; once the vehicle answers, the
+    transfer is left to MAVProxy (typing ``wp save`` again would restart a download
+    that is still making progress). The upload ends on MAVProxy's "Got MISSION_ACK"
+    line; any result but ACCEPTED (or ArduPilot's recoverable INVALID_SEQUENCE) is a
+    failed run, not retried, as for the other clients.
+    """
     from mbpf_uav.formats.wpl import waypoints_text
     from mbpf_uav.mavlink.verify import verify
 
@@ -141,20 +207,16 @@ def run_mavproxy(port: int, items: list[MissionItemInt], budget_s: float, sim: o
         try:
             if con.wait_for(lambda s: "online system" in s or "Detected vehicle" in s, 20.0) is None:
                 return Run(ok=False, elapsed_s=0.0, why="no-connect")
+            con.send("watch MISSION_REQUEST")
+            if con.wait_for(lambda s: "Watching" in s, 5.0) is None:
+                return Run(ok=False, elapsed_s=0.0, why="no-console")
             t0 = time.monotonic()
-            con.send(f"wp load {src}")
-            if con.wait_for(lambda s: re.search(r"Loaded \d+ waypoints in [\d.]+s", s) is not None,
-                            budget_s) is None:
-                return Run(ok=False, elapsed_s=time.monotonic() - t0, why="upload-timeout")
-            # MAVProxy prints "Loaded" when the last item is sent; its ACK arrives after.
-            # MAVProxy never re-sends MISSION_REQUEST_LIST when the count is lost: repeat
-            # the command every few seconds, as an operator would.
-            saved = None
-            while saved is None and (left := budget_s - (time.monotonic() - t0)) > 0:
-                con.send(f"wp save {back}")
-                saved = con.wait_for(lambda s: "Saved" in s and str(back) in s, min(left, 5.0))
-            if saved is None:
-                return Run(ok=False, elapsed_s=time.monotonic() - t0, why="download-timeout")
+            why = _mavproxy_upload(con, src, t0 + budget_s)
+            if why:
+                return Run(ok=False, elapsed_s=time.monotonic() - t0, why=why)
+            why = _mavproxy_download(con, back, len(items), t0 + budget_s)
+            if why:
+                return Run(ok=False, elapsed_s=time.monotonic() - t0, why=why)
             dt = time.monotonic() - t0
         finally:
             con.close()
@@ -164,23 +226,104 @@ def run_mavproxy(port: int, items: list[MissionItemInt], budget_s: float, sim: o
         return Run(ok=not bad, elapsed_s=dt, why="mismatch" if bad else "")
 
 
+def _mavproxy_upload(con: _Console, src: Path, deadline: float) -> str:
+    """``wp load`` until the vehicle answers it; then wait for the final ACK. '' on success."""
+    con.send(f"wp load {src}")
+    started = sent_all = False
+    last = time.monotonic()  # the command, the latest request or "Loaded"
+    while (now := time.monotonic()) < deadline:
+        quiet = now - last
+        if not started and quiet > START_S:
+            con.send(f"wp load {src}")  # MISSION_COUNT (or every request for seq 0) lost
+            last = now
+            continue
+        if sent_all and quiet > SETTLE_S:
+            return ""  # the vehicle went quiet after the last item: its ACK was lost; verify judges
+        if started and quiet > STALL_S:
+            return "upload-stalled"  # ArduPilot gave up after 8 s without an item; its ACK was lost
+        line = con.wait_for(lambda s: bool(_ACK_LINE.search(s) or _REQUEST_LINE.search(s)
+                                           or _SENT_LINE.search(s)), min(0.25, deadline - now))
+        if line is None:
+            continue
+        if (ack := _ACK_LINE.search(line)) is not None:
+            if ack.group(1) == "ACCEPTED":
+                return ""
+            if ack.group(1) != "INVALID_SEQUENCE":
+                return f"upload-{ack.group(1).lower()}"
+            continue
+        last = time.monotonic()
+        if _SENT_LINE.search(line):
+            sent_all = True
+        else:
+            started = True
+    return "upload-timeout"
+
+
+def _mavproxy_download(con: _Console, back: Path, n: int, deadline: float) -> str:
+    """``wp save`` until the vehicle answers with its count; then wait for "Saved". '' on success."""
+    asked_at = None
+    counted = False
+    while (now := time.monotonic()) < deadline:
+        if not counted and (asked_at is None or now - asked_at > START_S):
+            con.send(f"wp save {back}")  # MISSION_REQUEST_LIST or the MISSION_COUNT lost
+            asked_at = now
+        line = con.wait_for(lambda s: bool(_COUNT_LINE.search(s) or _ACK_LINE.search(s)
+                                           or ("Saved" in s and str(back) in s)),
+                            min(0.25, deadline - now))
+        if line is None:
+            continue
+        if _COUNT_LINE.search(line):
+            counted = True  # MAVProxy now fetches the items and re-requests lost ones itself
+        elif (ack := _ACK_LINE.search(line)) is not None and ack.group(1) == "DENIED":
+            asked_at = time.monotonic()  # ArduPilot still receiving an upload: ask again later
+        elif "Saved" in line:
+            got = re.search(r"Saved (\d+) waypoints", line)
+            return "" if got and int(got.group(1)) == n else "download-short"
+    return "download-timeout"
+
+
 CLIENTS: dict[str, Callable[..., Run]] = {
     "mbpf-uav": run_ours, "MAVProxy": run_mavproxy, "MAVSDK": run_mavsdk,
 }
 
 
-def cell(client: str, n: int, loss: float, runs: int, budget_s: float) -> list[Run]:
+def one_run(client: str, n: int, loss: float, i: int, budget_s: float) -> Run:
+    """Run ``i`` of a cell: a fresh vehicle (seed i) behind a fresh proxy (seed 1000 + i)."""
     from sitl_fixtures import FaultProxy, SimVehicle
 
-    out = []
-    for i in range(runs):
-        with SimVehicle(autopilot="ardupilot", port=0, seed=i) as sim, \
-                FaultProxy(target_port=sim.port, loss=loss, seed=1000 + i) as proxy:
-            try:
-                out.append(CLIENTS[client](proxy.port, mission(n), budget_s, sim))
-            except Exception as exc:  # noqa: BLE001  (a peer crashing is a failed run, not a crash)
-                out.append(Run(ok=False, elapsed_s=budget_s, why=type(exc).__name__))
-    return out
+    with SimVehicle(autopilot="ardupilot", port=0, seed=i) as sim, \
+            FaultProxy(target_port=sim.port, loss=loss, seed=1000 + i) as proxy:
+        try:
+            return CLIENTS[client](proxy.port, mission(n), budget_s, sim)
+        except Exception as exc:  # noqa: BLE001  (a peer crashing is a failed run, not a crash)
+            return Run(ok=False, elapsed_s=budget_s, why=type(exc).__name__)
+
+
+def _one_run_args(args: tuple[str, int, float, int, float]) -> Run:
+    return one_run(*args)
+
+
+def cell(client: str, n: int, loss: float, runs: int, budget_s: float) -> list[Run]:
+    """``runs`` seeded runs, one after the other."""
+    return [one_run(client, n, loss, i, budget_s) for i in range(runs)]
+
+
+def default_budget_s(n: int, loss: float) -> float:
+    """Seconds a run may take before it counts as failed: several times the slowest success.
+
+    Calibrated on this simulator (ArduPilot's 1 s re-request and 8 s cancel):
+    lossless, every client needs < 5 s: 60 s. Up to 10 % loss MAVProxy is the
+    slowest client that succeeds (60-80 s for 100 items, 310-400 s for 500):
+    60 s + 2.4 s per item (300 s, 1260 s). Above that, 600 s: MAVProxy needed
+    180-200 s for 100 items; for 500 items only mbpf-uav finished (in < 40 s)
+    and MAVProxy, at its pace, would need about 1400 s, while ArduPilot's 8 s
+    cancel ends about 90 % of its uploads first.
+    """
+    if loss <= 0.0:
+        return 60.0
+    if loss <= 0.1:
+        return 60.0 + 2.4 * n
+    return 600.0
 
 
 def summarise(runs: Sequence[Run]) -> tuple[str, float | None]:
@@ -192,6 +335,40 @@ def summarise(runs: Sequence[Run]) -> tuple[str, float | None]:
     return f"{med:.2f} s ({rate})", med
 
 
+def _run_all(tasks: list[tuple[str, int, float, int, float]], jobs: int) -> dict[tuple, Run]:
+    """Every (client, n, loss, i, budget) task: lossless ones one at a time (the fast clients'
+    sub-second times must not share the CPU), lossy ones ``jobs`` at a time, each in its own
+    process, longest first. Lossy runs wait on the vehicle's 1 s re-request and the clients'
+    own timers (0.1-4 s), which sharing the CPU barely stretches; it can only slow a run down."""
+    out: dict[tuple, Run] = {}
+    serial = [t for t in tasks if jobs <= 1 or t[2] <= 0.0]
+    pooled = [t for t in tasks if t not in serial]
+    for k, t in enumerate(serial, 1):
+        out[t] = one_run(*t)
+        _progress(k, len(tasks), t, out[t])
+    if pooled:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        cost = {"MAVProxy": 100.0, "MAVSDK": 1.0, "mbpf-uav": 2.0}  # rough s per item and loss
+        pooled.sort(key=lambda t: -cost.get(t[0], 1.0) * t[1] * t[2])
+        # spawn, not fork: MAVSDK's native threads do not survive a fork
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(_one_run_args, t): t for t in pooled}
+            for k, fut in enumerate(as_completed(futures), len(serial) + 1):
+                t = futures[fut]
+                out[t] = fut.result()
+                _progress(k, len(tasks), t, out[t])
+    return out
+
+
+def _progress(k: int, total: int, task: tuple, run: Run) -> None:
+    client, n, loss, i, _ = task
+    state = "ok" if run.ok else f"FAILED {run.why}"
+    print(f"[{k}/{total}] {client} {n} items {loss:.0%} run {i}: {run.elapsed_s:.2f} s {state}",
+          file=sys.stderr, flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_upload", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 runs per cell instead of 20")
@@ -199,42 +376,53 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--sizes", default="100,500", help="mission sizes (default 100,500)")
     ap.add_argument("--losses", default="0,0.1,0.3", help="loss each way (default 0,0.1,0.3)")
     ap.add_argument("--clients", default=",".join(CLIENTS), help="which clients (default all)")
-    ap.add_argument("--budget", type=float, default=None, help="seconds per run before it counts as failed"
-                    " (default 30 + 0.5 s per item)")
+    ap.add_argument("--budget", type=float, default=None, help="seconds per run before it counts as"
+                    " failed, every cell (default: default_budget_s, per cell)")
+    ap.add_argument("--jobs", type=int, default=1, help="lossy runs at once, each in its own process"
+                    " (default 1; lossless runs always one at a time)")
     args = ap.parse_args(list(argv) if argv is not None else None)
     runs = args.runs or (3 if args.quick else 20)
     sizes = [int(s) for s in args.sizes.split(",")]
     losses = [float(x) for x in args.losses.split(",")]
     clients = [c for c in args.clients.split(",") if c]
-    print(f"Upload + read back + verify, simulated ArduPilot (1 s re-request), loss each way;"
-          f" median of successful runs (successes/runs), {runs} seeded runs per cell.\n")
-    header = "| items | loss | " + " | ".join(clients) + " | ours vs faster peer |"
+    budgets = {(n, loss): args.budget or default_budget_s(n, loss) for n in sizes for loss in losses}
+    tasks = [(c, n, loss, i, budgets[n, loss]) for n in sizes for loss in losses for c in clients
+             for i in range(runs)]
+    t0 = time.monotonic()
+    results = _run_all(tasks, args.jobs)
+    print(f"Upload + read back + verify, simulated ArduPilot (1 s re-request, 8 s cancel), loss each"
+          f" way; median of successful runs (successes/runs), {runs} seeded runs per cell;"
+          f" lossy runs {args.jobs} at a time.\n")
+    header = "| items | loss | budget | " + " | ".join(clients) + " | ours vs faster peer |"
     print(header)
+    print("|" + "---|" * (len(clients) + 4))
     failures: list[str] = []
-    print("|" + "---|" * (len(clients) + 3))
     for n in sizes:
         for loss in losses:
-            budget = args.budget or 30.0 + 0.5 * n
+            budget = budgets[n, loss]
             cells, meds = [], {}
             for c in clients:
-                results = cell(c, n, loss, runs, budget)
-                text, med = summarise(results)
+                rs = [results[(c, n, loss, i, budget)] for i in range(runs)]
+                text, med = summarise(rs)
                 cells.append(text)
                 meds[c] = med
-                whys = sorted({r.why for r in results if not r.ok and r.why})
+                whys = Counter(r.why or "?" for r in rs if not r.ok)
                 if whys:
-                    failures.append(f"{n} items, {loss:.0%}, {c}: {', '.join(whys)}")
+                    failures.append(f"{n} items, {loss:.0%}, {c}: "
+                                    + ", ".join(f"{w} x{k}" for w, k in whys.most_common()))
             peers = [m for c, m in meds.items() if c != "mbpf-uav" and m is not None]
             ours = meds.get("mbpf-uav")
             if ours and peers:
-                ratio = f"{min(peers) / ours:.1f}x faster"
+                r = min(peers) / ours
+                ratio = f"{r:.1f}x faster" if r >= 1 else f"{1 / r:.1f}x slower"
             elif ours and len(meds) > 1:
                 ratio = "peers failed every run"
             else:
                 ratio = "—"
-            print(f"| {n} | {loss:.0%} | " + " | ".join(cells) + f" | {ratio} |", flush=True)
+            print(f"| {n} | {loss:.0%} | {budget:.0f} s | " + " | ".join(cells) + f" | {ratio} |")
     if failures:
-        print("\nFailed runs: " + "; ".join(failures))
+        print("\nFailed runs:\n" + "\n".join(f"- {f}" for f in failures))
+    print(f"\nWall time {time.monotonic() - t0:.0f} s.", flush=True)
     return 0
 
 
