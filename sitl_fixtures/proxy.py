@@ -64,6 +64,7 @@ class FaultProxy:
         self._tiebreak = itertools.count()
         self._held: dict[str, tuple[float, socket.socket, bytes, tuple[str, int]] | None] = {UP: None, DOWN: None}
         self._cut_until = 0.0
+        self._targeted: dict[tuple[str, int], int] = {}  # (way, msgid) -> datagrams still to drop
         self._stats = {"forwarded": 0, "dropped": 0, "duplicated": 0, "reordered": 0, "cut": 0,
                        "up": 0, "down": 0}
 
@@ -107,6 +108,17 @@ class FaultProxy:
         """Drop everything, both ways, for ``seconds`` wall seconds from now."""
         with self._lock:
             self._cut_until = max(self._cut_until, time.monotonic() + seconds)
+
+    def drop_next(self, way: str, msgid: int, count: int = 1) -> None:
+        """Drop the next ``count`` datagrams going ``way`` ("up"/"down") that carry message ``msgid``.
+
+        A targeted fault, for tests of one exact loss (say the final MISSION_ACK),
+        on top of the seeded random ones.
+        """
+        if way not in (UP, DOWN):
+            raise ValueError(f"way must be 'up' or 'down' (got {way!r})")
+        with self._lock:
+            self._targeted[(way, msgid)] = self._targeted.get((way, msgid), 0) + count
 
     @property
     def is_cut(self) -> bool:
@@ -165,6 +177,11 @@ class FaultProxy:
                 self._stats["dropped"] += 1
                 self._stats["cut"] += 1
                 return
+            key = (way, _msgid(data))
+            if self._targeted.get(key, 0) > 0:
+                self._targeted[key] -= 1
+                self._stats["dropped"] += 1
+                return
             faulty = self.direction in (BOTH, way)
             if faulty and self.loss and self._rng.random() < self.loss:
                 self._stats["dropped"] += 1
@@ -208,3 +225,12 @@ class FaultProxy:
             except OSError:
                 with self._lock:
                     self._stats["dropped"] += 1
+
+
+def _msgid(data: bytes) -> int:
+    """Message id of the first MAVLink frame in a datagram (-1 if it is not MAVLink)."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return -1

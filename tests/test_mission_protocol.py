@@ -267,3 +267,37 @@ def test_mavsdk_backend_same_records_same_verification(autopilot):
             assert verify(items, held, autopilot) == []
         ours = sim.stored_items(mission_type=0)
         assert len(ours) == 100
+
+
+MISSION_ACK_ID = 47
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_lost_final_ack_still_ends_in_a_verified_upload(autopilot):
+    # The vehicle took every item but its ACCEPTED never arrives: we resend the last item,
+    # which ArduPilot (no upload open any more) answers with ERROR and PX4 ignores.
+    with SimVehicle(autopilot=autopilot, port=0) as sim, \
+            FaultProxy(target_port=sim.port, seed=5) as proxy, \
+            connect(url(proxy.port), heartbeat_timeout_s=5) as link:
+        items = mission(30, autopilot)
+        proxy.drop_next("down", MISSION_ACK_ID)
+        report = mp.upload(link, items)
+        assert not report.ack_received and proxy.stats["dropped"] == 1
+        assert verify(items, mp.download(link, MissionType.MISSION), autopilot) == []
+
+
+def test_stale_refusal_during_a_download_is_not_the_downloads_end():
+    # A stray item (a late duplicate of an upload that is over) makes ArduPilot answer ERROR;
+    # arriving in the middle of a download, that ERROR is about nothing the download asked.
+    with SimVehicle(autopilot="ardupilot", port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        items = mission(60, "ardupilot")
+        roundtrip(link, items, "ardupilot")
+        stray = items[5]
+
+        def progress(done, total):
+            if done == 10:
+                link.send("mission_item_int", link.target_system, link.target_component, stray.seq,
+                          int(stray.frame), int(stray.command), 0, 1, stray.param1, stray.param2,
+                          stray.param3, stray.param4, stray.x, stray.y, stray.z, 0)
+
+        assert verify(items, mp.download(link, MissionType.MISSION, progress=progress), "ardupilot") == []

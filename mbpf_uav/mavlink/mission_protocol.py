@@ -339,6 +339,11 @@ class _Upload:
                     continue  # a stale ACK of an earlier transfer
                 if code == MAV_MISSION_INVALID_SEQUENCE:
                     continue  # ArduPilot: a duplicate item; it keeps asking for the right one
+                if code == MAV_MISSION_ERROR and self.sent_last and pending is None:
+                    # ArduPilot answers ERROR to an item when no upload is open: our resend of
+                    # the last item after its final ACK was lost. Done or not, the read-back
+                    # decides (a real refusal mid-way would have come before the last item).
+                    return self._report(start, acked=False)
                 if code in (MAV_MISSION_DENIED, MAV_MISSION_ERROR) and self.highest < 0:
                     if busy_left <= 0:
                         raise MissionRejected(
