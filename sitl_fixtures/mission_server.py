@@ -14,6 +14,7 @@ seq 0 (mission)        home; written item ignored      first item
 on MISSION_COUNT       truncate stored list now        keep old list until done
 item out of sequence   ACK INVALID_SEQUENCE, go on     ignored (re-requested)
 item, no upload        ACK ERROR                       ignored
+read mid-upload        ACK DENIED                      served
 clear mid-upload       ACK ERROR, upload goes on       accepted, upload dropped
 read past the end      mission: COUNT + ACK ERROR      ACK INVALID_SEQUENCE
 other GCS mid-upload   ACK DENIED to it, go on         ACK ERROR to it, go on
@@ -268,12 +269,20 @@ class MissionServer:
         if mission_type not in self._stores:
             self._ack(src, R.UNSUPPORTED, mission_type)
             return
+        if self._receiving(mission_type):
+            # MIP handle_mission_request_list: "someone is uploading a mission; reject
+            # fetching of points until done or timeout" -> DENIED (to anyone, uploader too).
+            self._ack(src, R.DENIED, mission_type)
+            return
         count = len(self._stores[mission_type])
         out = self._mav.mission_count_encode(src[0], src[1], count, mission_type)
         self._send(out, to=src, extension=self._opaque_ext(mission_type))
 
     def _on_request(self, msg: object, src: tuple[int, int], *, as_int: bool) -> None:
         mission_type = msg.mission_type
+        if self._receiving(mission_type):
+            self._ack(src, R.DENIED, mission_type)  # MIP handle_mission_request_int: same rule
+            return
         items = self.items(mission_type) if mission_type in self._stores else []
         if msg.seq >= len(items):
             if self._p.name == "ardupilot" and mission_type == R.MISSION:

@@ -465,3 +465,24 @@ def test_ardupilot_last_item_unanswered_is_re_requested_then_cancelled() -> None
         # on the vehicle's clock; a loaded machine can only stretch the pace
         assert rerequests and all(fired - since >= 1.0 for _, fired, since in rerequests)
         assert len(sim.stored_items()) == 2  # home + item 1: not what was sent
+
+
+def test_ardupilot_denies_reading_a_list_while_it_is_uploaded() -> None:
+    """MissionItemProtocol::handle_mission_request_list / _request_int: "someone is uploading a
+    mission; reject fetching of points until done or timeout" -> DENIED, to the uploader too;
+    another list type is served."""
+    with SimVehicle("ardupilot") as sim, Gcs(sim.port) as g:
+        g.hello()
+        items = plan(3)
+        g.mav.mission_count_send(1, 1, 3, 0)
+        assert g.recv("MISSION_REQUEST", 2.0, cond=_mine(g)).seq == 0
+        g.mav.mission_request_list_send(1, 1, 0)
+        assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == DENIED
+        g.mav.mission_request_int_send(1, 1, 0, 0)
+        assert g.recv("MISSION_ACK", 2.0, cond=_mine(g)).type == DENIED
+        g.mav.mission_request_list_send(1, 1, 1)  # the fence is not being uploaded
+        fence_count = g.recv("MISSION_COUNT", 2.0, cond=_mine(g))
+        assert fence_count is not None and fence_count.mission_type == 1
+        g.send_item(items[0])
+        assert _answer(g, items).type == ACCEPTED
+        assert len(g.download()) == 3  # served again once the upload is done
