@@ -203,7 +203,7 @@ def test_second_ground_station(autopilot):
         b.send("mission_count", b.target_system, b.target_component, 10, 0)
         t0 = time.monotonic()
         with pytest.raises(MissionRejected, match="busy"):
-            mp.upload(a, mission(5, autopilot), tuning=mp.TransferTuning(busy_retries=1, busy_backoff_s=0.3))
+            mp.upload(a, mission(5, autopilot), tuning=mp.TransferTuning(busy_wait_s=0.5, busy_backoff_s=0.3))
         assert time.monotonic() - t0 < 3.0
 
 

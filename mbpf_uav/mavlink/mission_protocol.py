@@ -86,7 +86,10 @@ class TransferTuning:
     max_retries: int = 60  # resends of one message (count, item, request) before giving up
     ack_retries: int = 10  # resends of the last item while waiting for the final ACK (then verify)
     stall_timeout_s: float = 8.0  # no progress for this long: the vehicle stopped answering
-    busy_retries: int = 8  # DENIED/ERROR before the first request: another transfer holds it
+    # DENIED/ERROR before the transfer starts: another transfer holds the vehicle. Retry
+    # for this long: past ArduPilot's 8 s upload timeout (the longest a vehicle stays busy
+    # after an interrupted upload) and PX4's 5 s.
+    busy_wait_s: float = 12.0
     busy_backoff_s: float = 1.0  # wait before retrying after DENIED
     download_window: int = 8  # requests in flight on ArduPilot downloads (PX4: 1)
     reject_grace_s: float = 0.6  # a refusal stands if no request follows within this
@@ -252,7 +255,7 @@ class _Upload:
     def run(self) -> UploadReport:
         t = self.t
         start = time.monotonic()
-        busy_left = t.busy_retries
+        busy_until = start + t.busy_wait_s
         self._send_count()
         retries = 0  # resends of the current message (count, or item `highest`)
         last_progress = start
@@ -345,12 +348,11 @@ class _Upload:
                     # decides (a real refusal mid-way would have come before the last item).
                     return self._report(start, acked=False)
                 if code in (MAV_MISSION_DENIED, MAV_MISSION_ERROR) and self.highest < 0:
-                    if busy_left <= 0:
+                    if time.monotonic() >= busy_until:
                         raise MissionRejected(
                             f"vehicle answered {result_name(code)} to the {self.name} upload:"
                             " it is busy (another ground station's transfer?)" + self._texts()
                         )
-                    busy_left -= 1
                     self._sleep_draining(t.busy_backoff_s)  # another GCS holds the vehicle
                     self._send_count()
                     retries = 0
@@ -518,9 +520,9 @@ def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, 
     refusal or a stale ACK of another transfer) or ``MISSION_ACK`` (ACCEPTED is
     the answer, any other code a refusal). The request is resent every
     ``count_resend_s``; a refusal whose code is in ``busy`` is retried after a
-    back-off, up to ``busy_retries`` times; any other refusal raises.
+    back-off for up to ``busy_wait_s``; any other refusal raises.
     """
-    busy_left = t.busy_retries
+    busy_until = time.monotonic() + t.busy_wait_s
     for _ in range(t.max_retries + 1):
         link.send(request, link.target_system, link.target_component, mtype)
         deadline = time.monotonic() + t.count_resend_s
@@ -538,8 +540,7 @@ def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, 
                 return msg
             if want == "MISSION_COUNT" and code in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
                 continue  # stale: the end of an earlier transfer
-            if code in busy and busy_left > 0:
-                busy_left -= 1
+            if code in busy and time.monotonic() < busy_until:
                 _drain(link, t.busy_backoff_s)
                 break  # ask again
             hint = " (still busy after waiting; another ground station's transfer?)" if code in busy else ""
