@@ -224,6 +224,10 @@ def deliver(
             if bar:
                 bar.close()
             err = exc if isinstance(exc, MbpfError) else MissionCancelled(f"{name} upload cancelled")
+            if sys.stderr.isatty():  # the read-back may wait out the vehicle's own upload timeout
+                print(f"mbpf-uav: {name} upload failed; reading back what the vehicle now holds"
+                      " (a vehicle still busy with the upload may take up to 12 s to answer)...",
+                      file=sys.stderr, flush=True)
             res.note = describe_holdings(session, int(mtype), items)
             raise type(err)(f"{err}; {res.note}") from exc
         finally:
