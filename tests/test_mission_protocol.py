@@ -301,3 +301,15 @@ def test_stale_refusal_during_a_download_is_not_the_downloads_end():
                           stray.param3, stray.param4, stray.x, stray.y, stray.z, 0)
 
         assert verify(items, mp.download(link, MissionType.MISSION, progress=progress), "ardupilot") == []
+
+
+def test_mavsdk_backend_honours_target_system():
+    from mbpf_uav.mavlink import mavsdk_backend as mb
+
+    from sitl_fixtures.config import SimConfig
+
+    with SimVehicle(config=SimConfig(autopilot="px4", port=0, system_id=3)) as sim:
+        with mb.connect(url(sim.port), heartbeat_timeout_s=10, target_system=3) as link:
+            assert link.target_system == 3
+        with pytest.raises(ConnectError, match=r"no heartbeat from system 7 .*heard system 3"):
+            mb.connect(url(sim.port), heartbeat_timeout_s=1.5, target_system=7)

@@ -86,7 +86,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
 
         sysid = args.sysid
         link = mb.connect(args.connect, sysid=sysid, compid=args.compid,
-                          heartbeat_timeout_s=args.heartbeat_timeout)
+                          heartbeat_timeout_s=args.heartbeat_timeout, target_system=args.target_system)
         try:
             yield Session(link=link, backend="mavsdk", upload=mb.upload, download=mb.download,
                           clear=mb.clear)

@@ -58,7 +58,8 @@ def _mavsdk() -> Any:
 class MavsdkLink:
     """One MAVSDK instance connected to one autopilot (use :func:`connect`)."""
 
-    def __init__(self, *, endpoint: Endpoint, sysid: int, compid: int, heartbeat_timeout_s: float) -> None:
+    def __init__(self, *, endpoint: Endpoint, sysid: int, compid: int, heartbeat_timeout_s: float,
+                 target_system: int | None = None) -> None:
         mavsdk = _mavsdk()
         from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
 
@@ -77,6 +78,8 @@ class MavsdkLink:
                     f"no heartbeat from any autopilot at {endpoint} within {heartbeat_timeout_s:g} s"
                     " (MAVSDK backend)"
                 )
+            if target_system is not None:
+                system = self._system_with_id(system, target_system, heartbeat_timeout_s)
         except BaseException:
             self.close()
             raise
@@ -85,6 +88,20 @@ class MavsdkLink:
         kind = system.autopilot_type().name.lower()
         self.autopilot = kind if kind in ("ardupilot", "px4") else "generic"
         self.raw = MissionRaw(system)
+
+    def _system_with_id(self, first: Any, sysid: int, timeout_s: float) -> Any:
+        """The system whose id is ``sysid`` (``--target-system``), heard within ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            systems = [first, *self._sdk.get_systems()]
+            for system in systems:
+                if int(system.get_system_id()) == sysid:
+                    return system
+            if time.monotonic() >= deadline:
+                heard = sorted({int(x.get_system_id()) for x in systems})
+                raise ConnectError(f"no heartbeat from system {sysid} at {self.endpoint} within"
+                                   f" {timeout_s:g} s (heard system {', '.join(map(str, heard))}; MAVSDK backend)")
+            time.sleep(0.1)
 
     def _log(self, level: Any, message: str, file: Any, line: int) -> bool:
         self.log.append(f"{getattr(level, 'name', level)}: {message}")
@@ -102,11 +119,13 @@ class MavsdkLink:
 
 
 def connect(
-    url: str | Endpoint, *, sysid: int = 245, compid: int = 190, heartbeat_timeout_s: float = 10.0
+    url: str | Endpoint, *, sysid: int = 245, compid: int = 190, heartbeat_timeout_s: float = 10.0,
+    target_system: int | None = None,
 ) -> MavsdkLink:
-    """Open ``url`` with MAVSDK and wait for the first autopilot."""
+    """Open ``url`` with MAVSDK and wait for the first autopilot (or the one ``target_system``)."""
     endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
-    return MavsdkLink(endpoint=endpoint, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s)
+    return MavsdkLink(endpoint=endpoint, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s,
+                      target_system=target_system)
 
 
 def _to_raw(item: MissionItemInt) -> Any:
