@@ -26,7 +26,10 @@ the slowest to succeed, needs 60-80 s for 100 items, 310-400 s for 500);
 finishes, in < 40 s). ``--budget S`` sets one budget for every cell.
 
 ``--jobs J`` runs the lossy runs J at a time (each in its own process,
-longest first); lossless runs always go one at a time. Progress goes to stderr.
+longest first; default 8, so the full matrix takes about 40 min instead of
+about 5 h: those runs mostly wait on the vehicle's 1 s re-request timer, and
+sharing the CPU made MAVProxy 5-10 % slower in a spot check); lossless runs
+always go one at a time. Progress goes to stderr.
 
     python -m benchmarks.bench_upload [--quick] [--runs N] [--sizes 100,500] [--losses 0,0.1,0.3]
         [--clients mbpf-uav,MAVProxy,MAVSDK] [--budget S] [--jobs J]
@@ -378,8 +381,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--clients", default=",".join(CLIENTS), help="which clients (default all)")
     ap.add_argument("--budget", type=float, default=None, help="seconds per run before it counts as"
                     " failed, every cell (default: default_budget_s, per cell)")
-    ap.add_argument("--jobs", type=int, default=1, help="lossy runs at once, each in its own process"
-                    " (default 1; lossless runs always one at a time)")
+    ap.add_argument("--jobs", type=int, default=8, help="lossy runs at once, each in its own process"
+                    " (default 8: they mostly wait on the vehicle's timers; lossless runs always one at a time)")
     args = ap.parse_args(list(argv) if argv is not None else None)
     runs = args.runs or (3 if args.quick else 20)
     sizes = [int(s) for s in args.sizes.split(",")]
