@@ -139,6 +139,11 @@ class _Rtt:
         guess = t.item_resend_s if self.srtt_s is None else t.rtt_factor * self.srtt_s
         return min(max(t.item_resend_s, guess), t.item_resend_max_s)
 
+    @property
+    def refusal_grace_s(self) -> float:
+        """How long a refusal waits for a later answer that would show it was stale."""
+        return max(self.tuning.reject_grace_s, 2.0 * self.resend_s)
+
 
 def _cancel(link: Link, mission_type: int, what: str) -> MissionCancelled:
     for _ in range(2):  # the ACK may be lost; a duplicate is harmless
@@ -360,7 +365,7 @@ class _Upload:
                     next_resend = last_progress + t.count_resend_s
                     continue
                 if pending is None:
-                    grace = max(t.reject_grace_s, 2.0 * self.rtt.resend_s)
+                    grace = self.rtt.refusal_grace_s
                     pending = (code, now + grace, self._where())
                 continue
 
@@ -496,7 +501,7 @@ def _fetch_items(
         elif kind == "MISSION_ACK" and _msg_mission_type(msg) == mtype:
             code = int(msg.type)
             if code not in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE) and refused is None:
-                refused = (code, time.monotonic() + max(t.reject_grace_s, 2.0 * rtt.resend_s))
+                refused = (code, time.monotonic() + rtt.refusal_grace_s)
     return [got[i] for i in range(count)]
 
 
