@@ -302,15 +302,6 @@ def one_run(client: str, n: int, loss: float, i: int, budget_s: float) -> Run:
             return Run(ok=False, elapsed_s=budget_s, why=type(exc).__name__)
 
 
-def _one_run_args(args: tuple[str, int, float, int, float]) -> Run:
-    return one_run(*args)
-
-
-def cell(client: str, n: int, loss: float, runs: int, budget_s: float) -> list[Run]:
-    """``runs`` seeded runs, one after the other."""
-    return [one_run(client, n, loss, i, budget_s) for i in range(runs)]
-
-
 def default_budget_s(n: int, loss: float) -> float:
     """Seconds a run may take before it counts as failed: several times the slowest success.
 
@@ -357,7 +348,7 @@ def _run_all(tasks: list[tuple[str, int, float, int, float]], jobs: int) -> dict
         pooled.sort(key=lambda t: -cost.get(t[0], 1.0) * t[1] * t[2])
         # spawn, not fork: MAVSDK's native threads do not survive a fork
         with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(_one_run_args, t): t for t in pooled}
+            futures = {pool.submit(one_run, *t): t for t in pooled}
             for k, fut in enumerate(as_completed(futures), len(serial) + 1):
                 t = futures[fut]
                 out[t] = fut.result()

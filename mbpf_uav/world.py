@@ -452,8 +452,6 @@ def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
             columns.append(prm["_column"])
             kind_of.append(ki)
             local.append(li)
-    for kind in kinds:
-        kind.params.pop("_column", None)
     col = np.array(columns, dtype=float).reshape(-1, 5)  # x, y, radius, z_lo, z_hi
     ps = _PieceSet(
         kinds=kinds,
