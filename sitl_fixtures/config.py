@@ -21,6 +21,8 @@ Two clocks
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 ARDUPILOT = "ardupilot"
@@ -105,6 +107,7 @@ class SimConfig:
     arm_delay_s: float = 0.0  # sim seconds after start before arming is allowed
     max_items: int | None = None  # None: the flavour's limit
     signing_key: bytes | None = None  # 32 bytes: accept only correctly signed messages
+    utc_clock_s: Callable[[], float] = time.time  # UTC s now; the signing timestamp follows it
     max_speed_m_s: float = 12.0  # horizontal and 3-D speed limit
     max_climb_m_s: float = 2.5  # vertical speed limit upwards (WPNAV_SPEED_UP)
     max_descent_m_s: float = 1.5  # vertical speed limit downwards (WPNAV_SPEED_DN)

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import select
 import socket
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from sitl_fixtures import signing, wire
@@ -33,15 +35,17 @@ class UdpLink:
     """A bound UDP socket plus the peers behind it."""
 
     def __init__(self, *, port: int, system_id: int, component_id: int,
-                 signing_key: bytes | None) -> None:
+                 signing_key: bytes | None, clock_s: Callable[[], float] = time.time) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.sock.setblocking(False)
         self.port = self.sock.getsockname()[1]
         self.codec = wire.new_codec(system_id, component_id)
-        self._key = signing_key
-        if signing_key is not None:
-            signing.enable_outgoing(self.codec, signing_key)
+        # One signing state for every peer and for what we send (see signing.py).
+        self.signing = None if signing_key is None else signing.VehicleSigning(
+            signing_key, clock_s=clock_s)
+        if self.signing is not None:
+            self.signing.sign_with(self.codec)
         self.peers: dict[tuple[str, int], Peer] = {}
         self.rejected_signature = 0
         self.bad_data = 0
@@ -84,8 +88,8 @@ class UdpLink:
                 oldest = min(self.peers.values(), key=lambda p: p.last_heard_s)
                 del self.peers[oldest.address]
             parser = wire.new_codec()
-            if self._key is not None:
-                signing.enable_checking(parser, self._key)
+            if self.signing is not None:
+                self.signing.check_with(parser)
             peer = Peer(address=addr, parser=parser)
             self.peers[addr] = peer
         peer.last_heard_s = now_s
@@ -101,12 +105,14 @@ class UdpLink:
             return
         v2 = v1 = None
         for peer in targets:
-            if peer.mavlink1 and self._key is None and msg.get_msgId() < 256:
+            if peer.mavlink1 and self.signing is None and msg.get_msgId() < 256:
                 if v1 is None:
                     v1 = wire.pack(self.codec, msg, mavlink1=True)
                 data = v1
             else:
                 if v2 is None:
+                    if self.signing is not None:
+                        self.signing.follow_clock()
                     v2 = wire.pack(self.codec, msg, extension=extension)
                 data = v2
             try:

@@ -104,7 +104,7 @@ class SimVehicle:
             raise RuntimeError("SimVehicle already started")
         cfg = self.config
         self._link = UdpLink(port=cfg.port, system_id=cfg.system_id, component_id=cfg.component_id,
-                             signing_key=cfg.signing_key)
+                             signing_key=cfg.signing_key, clock_s=cfg.utc_clock_s)
         self._wall0 = self._sim_wall_base = time.monotonic()
         self._sim_base = 0.0
         self._track.append((0.0, *self.autopilot.pos))
@@ -186,6 +186,13 @@ class SimVehicle:
     def rejected_unsigned(self) -> int:
         with self._lock:
             return 0 if self._link is None else self._link.rejected_signature
+
+    @property
+    def signing_streams(self) -> dict[tuple[int, int, int], int]:
+        """Last accepted signing timestamp per (link id, system, component); {} unsigned."""
+        with self._lock:
+            link = self._link
+            return {} if link is None or link.signing is None else link.signing.stream_timestamps
 
     @property
     def statustexts(self) -> list[str]:

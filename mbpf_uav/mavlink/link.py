@@ -29,7 +29,16 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402  (MAVLINK20 must be set first)
 
 from mbpf_uav.errors import ConnectError  # noqa: E402
-from mbpf_uav.mavlink.signing import SigningConfig, TimestampStore  # noqa: E402
+from mbpf_uav.mavlink.signing import (  # noqa: E402
+    NEW_STREAM_WINDOW_TICKS,
+    TICKS_PER_S,
+    SigningConfig,
+    TimestampStore,
+    is_signed,
+    now_ticks,
+    packet_timestamp,
+    signature_matches,
+)
 
 EndpointKind = Literal["udpin", "udpout", "tcp", "serial"]
 Autopilot = Literal["ardupilot", "px4", "generic"]
@@ -39,6 +48,7 @@ MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_INVALID = 8
 MAV_AUTOPILOT_PX4 = 12
 MAV_STATE_ACTIVE = 4
+MSG_ID_HEARTBEAT = 0
 DEFAULT_BAUD = 57600
 
 _HOST_PORT = re.compile(r"^(?P<host>\[[^\]]*\]|[^:]*):(?P<port>\d{1,5})$")
@@ -137,6 +147,23 @@ def autopilot_from_heartbeat(autopilot_code: int) -> Autopilot:
     return "generic"
 
 
+def _check_signature_first(mav: Any, key: bytes) -> None:
+    """Make pymavlink verify a frame's signature before it records the frame's timestamp.
+
+    pymavlink's ``check_signature`` stores a stream's timestamp before it
+    compares the signature, so one forged frame with a future timestamp would
+    make it drop every real frame of that stream; the MAVLink C library
+    checks the signature first, and so do we.
+    """
+    pymavlink_check = mav.check_signature
+
+    def check(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        return signature_matches(key, msgbuf) and bool(
+            pymavlink_check(msgbuf, src_system, src_component))
+
+    mav.check_signature = check
+
+
 class Link:
     """A connected MAVLink 2 link to one autopilot (use :func:`connect`).
 
@@ -165,14 +192,17 @@ class Link:
         self._lock = threading.Lock()
         self._closed = threading.Event()
         self._stamps = TimestampStore(signing) if signing is not None else None
+        self._signing_refusal: str | None = None  # why the vehicle's signed heartbeat was dropped
+        self._wanted_system = 0  # the system wait_heartbeat waits for (0: any)
         if signing is not None and self._stamps is not None:
             conn.setup_signing(
                 signing.key,
                 sign_outgoing=True,
                 allow_unsigned_callback=None,
-                initial_timestamp=self._stamps.start(),
+                initial_timestamp=self._stamps.start(clock_s=signing.utc_clock_s()),
                 link_id=signing.link_id,
             )
+            _check_signature_first(conn.mav, signing.key)
         self._heartbeat_period_s = heartbeat_period_s
         self._heartbeat = threading.Thread(
             target=self._heartbeat_loop, name=f"mbpf-gcs-heartbeat-{endpoint}", daemon=True
@@ -189,7 +219,20 @@ class Link:
         if self._closed.is_set():
             raise ConnectError(f"link to {self.endpoint} is closed")
         with self._lock:
+            self._follow_clock()
             getattr(self._conn.mav, f"{name}_send")(*fields)
+
+    def _follow_clock(self) -> None:
+        """Keep our signing timestamp at or after the clock (call under the lock).
+
+        pymavlink adds one per signed packet only; a long session would fall
+        behind the clock, and a vehicle that restarts refuses a stream more
+        than 60 s behind its own timestamp.
+        """
+        if self.signing is not None:
+            state = self._conn.mav.signing
+            state.timestamp = max(int(state.timestamp),
+                                  now_ticks(clock_s=self.signing.utc_clock_s()))
 
     def recv(self, timeout_s: float) -> Any | None:
         """The next message from the autopilot addressed to us (or broadcast), or None.
@@ -203,7 +246,11 @@ class Link:
             with self._lock:
                 msg = self._conn.recv_msg()
             if msg is not None:
-                if self._wanted(msg):
+                if msg.get_type() == "BAD_DATA":
+                    self._note_refused(msg)
+                    if self._signing_refusal is not None:
+                        return None  # wait_heartbeat reports it
+                elif self._wanted(msg):
                     return msg
                 continue
             remaining = deadline - time.monotonic()
@@ -211,9 +258,42 @@ class Link:
                 return None
             self._conn.select(min(remaining, 0.1))
 
+    def _note_refused(self, bad: Any) -> None:
+        """Remember why pymavlink dropped a vehicle's signed HEARTBEAT, if it did.
+
+        With a key, pymavlink drops a signed frame it cannot verify as BAD_DATA:
+        either the signature is not ours (another key), or it is ours but the
+        timestamp breaks the rules (a new stream more than 60 s behind us).
+        """
+        if self.signing is None or self.target_system:
+            return
+        if self._wanted_system and bad.get_srcSystem() != self._wanted_system:
+            return
+        frame = bytes(getattr(bad, "data", b"") or b"")
+        if not is_signed(frame) or len(frame) < 16:
+            return
+        sysid, msg_id = frame[5], int.from_bytes(frame[7:10], "little")
+        payload = frame[10:10 + frame[1]] + bytes(9)  # MAVLink 2 trims trailing zeros
+        if msg_id != MSG_ID_HEARTBEAT or payload[4] == MAV_TYPE_GCS:
+            return
+        if payload[5] == MAV_AUTOPILOT_INVALID:
+            return
+        peer = f"system {sysid} at {self.endpoint}"
+        if not signature_matches(self.signing.key, frame):
+            self._signing_refusal = (
+                f"{peer} signs its messages with another key than ours"
+                " (check --signing-key; the vehicle's key is set with SETUP_SIGNING)"
+            )
+            return
+        behind_ticks = int(self._conn.mav.signing.timestamp) - packet_timestamp(frame)
+        if behind_ticks > NEW_STREAM_WINDOW_TICKS:
+            self._signing_refusal = (
+                f"{peer} signs with our key but its signing timestamp is"
+                f" {behind_ticks / TICKS_PER_S:.0f} s behind"
+                " ours (more than the 60 s MAVLink 2 signing allows): check the vehicle's clock"
+            )
+
     def _wanted(self, msg: Any) -> bool:
-        if msg.get_type() == "BAD_DATA":
-            return False
         if self.target_system and msg.get_srcSystem() != self.target_system:
             return False
         if self.target_component and msg.get_type() != "HEARTBEAT":
@@ -230,6 +310,7 @@ class Link:
     def wait_heartbeat(self, *, target_system: int | None, timeout_s: float) -> None:
         """Wait for an autopilot heartbeat; learn its ids and flavour."""
         deadline = time.monotonic() + timeout_s
+        self._wanted_system = target_system or 0
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -239,12 +320,20 @@ class Link:
                     " (is the vehicle on, the address and port right, and signing matched?)"
                 )
             msg = self.recv(remaining)
+            if self._signing_refusal is not None:
+                raise ConnectError(self._signing_refusal)
             if msg is None or msg.get_type() != "HEARTBEAT":
                 continue
             if msg.type == MAV_TYPE_GCS or msg.autopilot == MAV_AUTOPILOT_INVALID:
                 continue
             if target_system and msg.get_srcSystem() != target_system:
                 continue
+            if self.signing is None and is_signed(bytes(msg.get_msgbuf())):
+                raise ConnectError(
+                    f"system {msg.get_srcSystem()} at {self.endpoint} signs its messages"
+                    " (MAVLink 2 signing) and we have no key, so it would ignore us:"
+                    " pass --signing-key"
+                )
             self.target_system = msg.get_srcSystem()
             self.target_component = msg.get_srcComponent()
             self.autopilot = autopilot_from_heartbeat(msg.autopilot)
@@ -254,6 +343,7 @@ class Link:
         while not self._closed.is_set():
             try:
                 with self._lock:
+                    self._follow_clock()
                     self._conn.mav.heartbeat_send(
                         MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, MAV_STATE_ACTIVE
                     )

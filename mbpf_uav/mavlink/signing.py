@@ -13,17 +13,23 @@ into pymavlink. MAVSDK does not sign, so only the pymavlink backend uses this.
 from __future__ import annotations
 
 import hashlib
+import hmac
 import os
 import string
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from mbpf_uav.errors import ConnectError
 
 KEY_BYTES = 32
 _EPOCH_2015_S = 1420070400  # 2015-01-01T00:00:00Z
-_TICKS_PER_S = 100_000  # MAVLink signing timestamp unit: 10 us
+TICKS_PER_S = 100_000  # MAVLink signing timestamp unit: 10 us
+NEW_STREAM_WINDOW_TICKS = 60 * TICKS_PER_S  # a receiver refuses a new stream older than this
+_SIGNED_FLAG = 0x01  # MAVLINK_IFLAG_SIGNED in a MAVLink 2 header's incompat_flags
+_MAVLINK2_MAGIC = 0xFD
+_SIGNATURE_BLOCK_BYTES = 13  # link id (1), timestamp (6), signature (6)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,6 +39,7 @@ class SigningConfig:
     key: bytes  # 32 bytes
     link_id: int = 0  # 0..255, one per physical link
     state_dir: Path | None = None  # None: $MBPF_UAV_STATE_DIR or ~/.local/state/mbpf-uav
+    utc_clock_s: Callable[[], float] = field(default=time.time, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if len(self.key) != KEY_BYTES:
@@ -74,7 +81,29 @@ def load_key(spec: str) -> bytes:
 def now_ticks(*, clock_s: float | None = None) -> int:
     """The signing timestamp for a wall-clock time, in 10 us units since 2015."""
     t = time.time() if clock_s is None else clock_s
-    return int(max(t - _EPOCH_2015_S, 0.0) * _TICKS_PER_S)
+    return int(max(t - _EPOCH_2015_S, 0.0) * TICKS_PER_S)
+
+
+def is_signed(packet: bytes) -> bool:
+    """True when ``packet`` (one MAVLink frame's bytes) is a signed MAVLink 2 frame."""
+    return len(packet) > 2 and packet[0] == _MAVLINK2_MAGIC and bool(packet[2] & _SIGNED_FLAG)
+
+
+def signature_matches(key: bytes, packet: bytes) -> bool:
+    """True when the signature of a signed MAVLink 2 frame is right for ``key``.
+
+    The signature is the first 6 bytes of SHA-256(key + the frame up to and
+    including its timestamp), as the MAVLink 2 signing spec defines.
+    """
+    if not is_signed(packet) or len(packet) < _SIGNATURE_BLOCK_BYTES + 12:
+        return False
+    expected = hashlib.sha256(bytes(key) + bytes(packet[:-6])).digest()[:6]
+    return hmac.compare_digest(expected, bytes(packet[-6:]))
+
+
+def packet_timestamp(packet: bytes) -> int:
+    """The 48-bit signing timestamp of a signed MAVLink 2 frame (10 us ticks since 2015)."""
+    return int.from_bytes(bytes(packet[-12:-6]), "little")
 
 
 class TimestampStore:
