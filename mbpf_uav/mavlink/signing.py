@@ -2,9 +2,12 @@
 
 A signed MAVLink 2 frame carries a 48-bit timestamp in 10 us units since
 2015-01-01; a receiver drops any frame whose timestamp is not newer than the
-last one it saw from that (system, component, link id). The wall clock can
-step back (NTP, a board without RTC), so the last timestamp used with a key is
-stored in a small state file and every run starts strictly after it.
+last one it saw from that (link id, system, component), and refuses a stream
+it has never seen whose timestamp is more than 60 s behind its own. So our
+timestamp follows the clock while a link is open (``link.py``), never goes
+back, and grows by one per frame. The wall clock can step back (NTP, a board
+without RTC), so the last timestamp used with a key is stored in a small state
+file and every run starts strictly after it.
 
 This module only reads keys and keeps timestamps; ``link.py`` installs them
 into pymavlink. MAVSDK does not sign, so only the pymavlink backend uses this.
