@@ -13,8 +13,25 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from sitl_fixtures.config import ARDUPILOT_PROFILE, PX4_PROFILE, FlavourProfile, SimConfig  # noqa: E402
-from sitl_fixtures.proxy import FaultProxy  # noqa: E402
-from sitl_fixtures.vehicle import SimVehicle  # noqa: E402
+import importlib  # noqa: E402
+from typing import TYPE_CHECKING, Any  # noqa: E402
+
+if TYPE_CHECKING:
+    from sitl_fixtures.config import ARDUPILOT_PROFILE, PX4_PROFILE, FlavourProfile, SimConfig
+    from sitl_fixtures.proxy import FaultProxy
+    from sitl_fixtures.vehicle import SimVehicle
 
 __all__ = ["ARDUPILOT_PROFILE", "PX4_PROFILE", "FaultProxy", "FlavourProfile", "SimConfig", "SimVehicle"]
+
+# Imported on first use (PEP 562): ``mbpf-uav sim --help`` must not load pymavlink.
+_LAZY = {"ARDUPILOT_PROFILE": "config", "PX4_PROFILE": "config", "FlavourProfile": "config",
+         "SimConfig": "config", "FaultProxy": "proxy", "SimVehicle": "vehicle"}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sitl_fixtures' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"sitl_fixtures.{module}"), name)
+    globals()[name] = value
+    return value
