@@ -1,8 +1,8 @@
-"""The sigmoid potential field of MBPF (PAPER.md, "MBPF").
+"""The sigmoid potential field of MBPF (docs/method.md, "MBPF").
 
 We read the paper's "sigmoid field" as a sigmoid of the signed distance to
 the nearest obstacle, so its level sets follow every obstacle's shape and
-``safe_zone`` maps exactly to metres (PAPER.md allows this reading):
+``safe_zone`` maps exactly to metres (docs/method.md, "Our reading"):
 
     phi(p) = 1 / (1 + exp(k * e(p))),   e(p) = d(p) - clearance_m
 
@@ -14,8 +14,8 @@ inside, falling to 0 away from it, and
 
 which is ``safe_distance_m``. Taking the nearest obstacle (the max of the
 obstacles' potentials) rather than their sum keeps that mapping exact and
-avoids the flat ridge that a sum builds in narrow gaps (PAPER.md, prototype
-reason 3). The bounds enter as one more "obstacle" whose offset is chosen so
+avoids the flat ridge that a sum builds in narrow gaps (docs/method.md, "Our
+reading" of MBPF). The bounds enter as one more "obstacle" whose offset is chosen so
 that the safe zone ends ``bounds_margin_m`` inside them, whatever ``s``.
 Obstacles farther than ``safe_distance_m`` + 1 m are not evaluated: they
 cannot change whether a point is safe.

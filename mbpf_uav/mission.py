@@ -30,7 +30,7 @@ last  end action             RTL (20), NAV_LAND (21) at the goal, or NAV_LOITER_
 ====  =====================  ============================================
 
 The takeoff item carries the start's latitude/longitude for both autopilots:
-PX4 uses it (MAVLINK_NOTES), ArduCopter takes off where it stands and ignores
+PX4 uses it (docs/autopilots.md), ArduCopter takes off where it stands and ignores
 it, so sending the start is harmless and keeps the two lists identical but
 for the home item. The vehicle is expected to launch below the start. The
 first NAV_WAYPOINT is the path's first vertex only if that differs from the
@@ -38,7 +38,7 @@ takeoff position ``(start x, start y, takeoff altitude)``; the climb from the
 takeoff position to that vertex is checked like every other segment.
 
 NaN. No item ever carries NaN or inf. ArduPilot rejects NaN in every param
-except param4 of NAV_WAYPOINT/NAV_LAND/NAV_TAKEOFF (MAVLINK_NOTES.md), and
+except param4 of NAV_WAYPOINT/NAV_LAND/NAV_TAKEOFF (docs/autopilots.md), and
 reads param4 of a waypoint back as stored; yaw param4 is therefore 0.0.
 ArduCopter ignores param4 of NAV_WAYPOINT and NAV_TAKEOFF (its heading comes
 from WP_YAW_BEHAVIOR, ArduCopter/autoyaw.cpp); the MAVLink spec gives NaN as

@@ -3,7 +3,7 @@
 ``SimConfig`` is what a caller chooses (port, speed-up, limits, key);
 ``FlavourProfile`` is what an autopilot family does on the wire (which
 request message it sends, how long it waits, whether uploads are atomic).
-The two profiles below carry the facts from /work/shared/MAVLINK_NOTES.md.
+The two profiles below carry the facts in docs/autopilots.md.
 
 Two clocks
 ----------

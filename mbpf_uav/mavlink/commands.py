@@ -3,7 +3,7 @@
 ``Telemetry`` is the one reader of the link while commands run: every wait
 pumps it, so heartbeats, positions and acknowledgements are recorded
 whatever the caller waits for. Every wait has a timeout; every retry loop
-is bounded. Mode numbers follow MAVLINK_NOTES.md: ArduCopter's custom mode
+is bounded. Mode numbers follow docs/autopilots.md: ArduCopter's custom mode
 is a plain number (GUIDED 4, LOITER 5, RTL 6, LAND 9); PX4 packs a main
 mode in bits 16-23 and an AUTO sub-mode in bits 24-31, and DO_SET_MODE takes
 them as param2 and param3.

@@ -7,7 +7,7 @@ the vehicle leaves the ground (:class:`~mbpf_uav.errors.CommandError`,
 end, Ctrl-C, a lost heartbeat, a tracking error, the vehicle leaving the
 mode) is an outcome in the report, with where the vehicle was.
 
-Sequence (MAVLINK_NOTES.md): wait for a position estimate; ArduPilot: GUIDED,
+Sequence (docs/autopilots.md): wait for a position estimate; ArduPilot: GUIDED,
 arm (retried), NAV_TAKEOFF to the path's first altitude, then stream; PX4:
 stream a hold setpoint first, then OFFBOARD (PX4 refuses it without a
 stream), arm, climb along a vertical trajectory, then the path. At the end

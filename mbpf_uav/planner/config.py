@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True, kw_only=True)
 class DensifyConfig:
-    sensitivity: float = 0.1  # lambda step (0..1) of points inserted after a point in collision (PAPER.md, improvement 1)
+    sensitivity: float = 0.1  # lambda step (0..1) of points inserted after a point in collision (docs/method.md, improvement 1)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -25,7 +25,7 @@ class SnakeConfig:
 @dataclass(frozen=True, kw_only=True)
 class PlannerConfig:
     points: int = 100  # initial points on the straight start-goal segment (start and goal included)
-    safe_zone: float = 0.05  # field value below which a point is safe (PAPER.md); see field.py for metres
+    safe_zone: float = 0.05  # field value below which a point is safe (docs/method.md); see field.py for metres
     steepness_per_m: float = 1.0  # sigmoid steepness k of the potential
     margin_m: float = 0.5  # planning margin beyond the clearance: the gate never sits on the edge, and a flown track that cuts a corner by the acceptance radius still keeps the clearance
     step_max_m: float = 2.0  # largest single MBPF move of one point

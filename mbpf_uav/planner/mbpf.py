@@ -1,7 +1,7 @@
-"""MBPF: independent mobile points that slide down a sigmoid field (PAPER.md, "MBPF").
+"""MBPF: independent mobile points that slide down a sigmoid field (docs/method.md, "MBPF").
 
 The chain starts as points spread uniformly on the straight start-goal
-segment (``initial_points``). Densified-MBPF (PAPER.md, improvement 1)
+segment (``initial_points``). Densified-MBPF (docs/method.md, improvement 1)
 inserts extra points after every point in the collision zone at parameter
 steps ``lambda = sensitivity, 2 sensitivity, ... < 1`` and keeps those that are
 themselves in the collision zone (``densify``). Then every point outside the
@@ -52,7 +52,7 @@ def initial_points(start: np.ndarray, goal: np.ndarray, n: int) -> np.ndarray:
 
 
 def densify(points: np.ndarray, field: Field, config: DensifyConfig) -> np.ndarray:
-    """Densified-MBPF: extra points after each point in the collision zone (PAPER.md, improvement 1)."""
+    """Densified-MBPF: extra points after each point in the collision zone (docs/method.md, improvement 1)."""
     pts = np.asarray(points, dtype=float)
     unsafe = ~field.is_safe(pts)
     lam = np.arange(config.sensitivity, 1.0 - 1e-12, config.sensitivity)

@@ -1,7 +1,7 @@
 """Detour search: a visibility graph over points just outside the inflated obstacles.
 
 Used where a chain of mobile points cannot be joined by line of sight (our
-local repair, PAPER.md "what a quick prototype showed") and, over the whole
+local repair, docs/method.md, improvement 2) and, over the whole
 world, as the near-shortest reference of the benchmarks. Nodes sit just
 outside each obstacle inflated by the clearance: the vertical edges of boxes
 and prisms (their convex corners pushed out to the miter point), a

@@ -1,4 +1,4 @@
-"""Visibility-Maps shortcutting of the MBPF chain (PAPER.md, improvement 2), with local repair.
+"""Visibility-Maps shortcutting of the MBPF chain (docs/method.md, improvement 2), with local repair.
 
 From the current node, join it directly to the furthest later node that it
 sees, drop the nodes between, and continue from the node reached. The paper
@@ -9,8 +9,8 @@ in one batch.
 
 Beyond the paper: chain nodes that did not settle into a free position are
 dropped first, and where the current node sees no later node at all (a
-segment of the raw chain that cuts a corner or crosses a wall, PAPER.md
-prototype reasons 1-2) the gap is bridged by the shortest detour through a
+segment of the raw chain that cuts a corner or crosses a wall, docs/method.md,
+improvement 2) the gap is bridged by the shortest detour through a
 visibility graph around the obstacles near that gap (``roadmap``), choosing
 the later node that minimises detour plus remaining chain. The region grows
 until it covers the world; only then is there no safe path.

@@ -1,4 +1,4 @@
-"""Snake-MBPF: the path as an active contour with internal energy only (PAPER.md, improvement 3).
+"""Snake-MBPF: the path as an active contour with internal energy only (docs/method.md, improvement 3).
 
     E = sum_i alpha |v[i+1] - v[i]|^2 + beta |v[i+1] - 2 v[i] + v[i-1]|^2,  ends fixed.
 
