@@ -212,10 +212,8 @@ def test_signing_refuses_unsigned_and_accepts_signed(tmp_path):
 
     key = bytes(range(1, 33))
     with SimVehicle(autopilot="ardupilot", port=0, signing_key=key) as sim:
-        with connect(url(sim.port), heartbeat_timeout_s=5) as plain:
-            with pytest.raises(MissionTimeout):
-                mp.upload(plain, mission(5, "ardupilot"),
-                          tuning=mp.TransferTuning(max_retries=3, count_resend_s=0.1))
+        with pytest.raises(ConnectError, match="signs its messages .* we have no key"):
+            connect(url(sim.port), heartbeat_timeout_s=5)  # named at once, not a timeout later
         assert sim.rejected_unsigned > 0
         cfg = SigningConfig(key=key, link_id=1, state_dir=tmp_path)
         with connect(url(sim.port), signing=cfg, heartbeat_timeout_s=5) as signed:
@@ -225,7 +223,7 @@ def test_signing_refuses_unsigned_and_accepts_signed(tmp_path):
             roundtrip(again, mission(5, "ardupilot"), "ardupilot")
         assert int((tmp_path / next(p.name for p in tmp_path.iterdir())).read_text()) > int(first)
         wrong = SigningConfig(key=bytes(32), state_dir=tmp_path)
-        with pytest.raises(ConnectError):  # the vehicle's signed heartbeats fail our check
+        with pytest.raises(ConnectError, match="another key than ours"):
             connect(url(sim.port), signing=wrong, heartbeat_timeout_s=1.0)
 
 
