@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from mbpf_uav.errors import ScenarioError
+from mbpf_uav.checks import Reader
 from mbpf_uav.geo import GeoOrigin, deg_to_e7, enu_to_geodetic
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
 from mbpf_uav.world import Box, Cylinder, Prism, Sphere, YawedBox, offset_vertices, polygon_area
@@ -47,27 +47,19 @@ class FenceOptions:
     exclusion_margin_m: float = 0.0  # grow every exclusion outward by this
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any] | None, *, where: str) -> FenceOptions | None:
-        """Validate a ``fence:`` mapping (None: no fence). Errors name ``where`` and the key."""
+    def from_mapping(cls, data: Mapping[str, Any] | None, *, where: str = "fence",
+                     reader: Reader | None = None) -> FenceOptions | None:
+        """Validate a ``fence:`` mapping (None: no fence). Errors name the file, ``where`` and the key."""
+        r = reader or Reader("<mission>")
         if data is None:
             return None
-        if not isinstance(data, Mapping):
-            raise ScenarioError(f"{where}: must be a mapping (got {type(data).__name__})")
-        known = {f.name for f in fields(cls)}
+        r.mapping(data, where, {f.name for f in fields(cls)})
         out: dict[str, Any] = {}
         for key, value in data.items():
-            if key not in known:
-                raise ScenarioError(f"{where}.{key}: unknown key (known: {', '.join(sorted(known))})")
             if key in ("inclusion", "no_fly"):
-                if not isinstance(value, bool):
-                    raise ScenarioError(f"{where}.{key}: must be true or false (got {value!r})")
+                out[key] = r.boolean(value, f"{where}.{key}")
             else:
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                    raise ScenarioError(f"{where}.{key}: must be a finite number (got {value!r})")
-                if value < 0:
-                    raise ScenarioError(f"{where}.{key}: must be >= 0 (got {value!r})")
-                value = float(value)
-            out[key] = value
+                out[key] = r.number(value, f"{where}.{key}", nonneg=True, maximum=1000.0)
         return cls(**out)
 
 

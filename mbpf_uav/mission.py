@@ -268,8 +268,7 @@ def _check_return_leg(world, goal: np.ndarray, options: VehicleOptions) -> None:
 
 def mission_for_scenario(scenario, path) -> MissionPlan:
     """:func:`mission_from_path` with the scenario's vehicle, world, fence and rally points."""
-    fence = FenceOptions.from_mapping(scenario.fence, where=f"{scenario.source}: fence")
-    return mission_from_path(path, scenario.origin, scenario.vehicle, world=scenario.world, fence=fence,
+    return mission_from_path(path, scenario.origin, scenario.vehicle, world=scenario.world, fence=scenario.fence,
                              rally=scenario.rally)
 
 

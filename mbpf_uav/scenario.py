@@ -9,7 +9,11 @@ and a start equal to the goal.
 
 from __future__ import annotations
 
+import functools
 import json
+import os
+import re
+import stat
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path as FsPath
@@ -18,9 +22,11 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mbpf_uav.checks import checked_number, kind_name
+from mbpf_uav.checks import Reader, kind_name, short_repr
 from mbpf_uav.errors import ScenarioError
 from mbpf_uav.geo import GeoOrigin
+from mbpf_uav.geofence import FenceOptions
+from mbpf_uav.limits import LIMITS, MissionLimits
 from mbpf_uav.planner.config import DensifyConfig, PlannerConfig, SnakeConfig
 from mbpf_uav.vehicle import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
@@ -38,7 +44,7 @@ class Scenario:
     goal_m: np.ndarray  # (3,) ENU
     planner: PlannerConfig
     vehicle: VehicleOptions
-    fence: Mapping[str, Any] | None = None  # raw `fence:` section, validated by the mission builder
+    fence: FenceOptions | None = None  # the `fence:` section; None: no geofence
     rally: tuple[tuple[float, float, float], ...] = ()  # rally points, ENU metres
 
 
@@ -48,134 +54,202 @@ _TOP_KEYS = {
 }  # fmt: skip
 
 
-class _Reader:
-    """Typed access to a parsed mapping that raises ScenarioError naming file and key."""
+def read_mapping(path: str | FsPath, *, limits: MissionLimits = LIMITS) -> tuple[str, Any]:
+    """Parse a YAML or JSON mission file; the error names the file and the line.
 
-    def __init__(self, source: str) -> None:
-        self.source = source
-
-    def fail(self, where: str, msg: str) -> ScenarioError:
-        return ScenarioError(f"{self.source}: {where}: {msg}" if where else f"{self.source}: {msg}")
-
-    def mapping(self, value: Any, where: str, allowed: set[str], required: set[str] = frozenset()):
-        if not isinstance(value, Mapping):
-            raise self.fail(where, f"must be a mapping (got {kind_name(value)})")
-        for key in value:
-            if key not in allowed:
-                known = ", ".join(sorted(allowed))
-                raise self.fail(_join(where, str(key)), f"unknown key (known: {known})")
-        for key in sorted(required):
-            if key not in value:
-                raise self.fail(_join(where, key), "is required")
-        return value
-
-    def number(self, value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
-        try:
-            return checked_number(value, positive=positive, nonneg=nonneg)
-        except ValueError as exc:
-            raise self.fail(where, str(exc)) from None
-
-    def vector(self, value: Any, where: str, n: int) -> np.ndarray:
-        if not isinstance(value, (list, tuple)) or len(value) != n:
-            raise self.fail(where, f"must be a list of {n} numbers (got {value!r})")
-        return np.array([self.number(v, f"{where}[{i}]") for i, v in enumerate(value)])
-
-    def integer(self, value: Any, where: str, *, minimum: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(where, f"must be a whole number (got {value!r})")
-        if value < minimum:
-            raise self.fail(where, f"must be >= {minimum} (got {value!r})")
-        return value
-
-    def boolean(self, value: Any, where: str) -> bool:
-        if not isinstance(value, bool):
-            raise self.fail(where, f"must be true or false (got {value!r})")
-        return value
-
-
-def _join(where: str, key: str) -> str:
-    return f"{where}.{key}" if where else key
-
-
-def read_mapping(path: str | FsPath) -> tuple[str, Any]:
-    """Parse a YAML or JSON file; the error names the file and the line."""
+    Only a regular file of at most ``limits.file_bytes`` is read (a FIFO or a
+    device is refused before any read, so nothing blocks). Duplicate keys
+    and YAML aliases (``*name``) are errors; YAML takes YAML 1.2 numbers
+    (``1e6`` as well as ``1.0e+6``).
+    """
     source = str(path)
-    try:
-        text = FsPath(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"{source}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{source}: cannot read ({exc})") from None
+    text = _read_text(source, limits.file_bytes)
     try:
         if source.lower().endswith(".json"):
-            data = json.loads(text)
+            data = json.loads(text, object_pairs_hook=_json_object)
         else:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=_yaml_loader())  # noqa: S506 - a SafeLoader subclass
     except json.JSONDecodeError as exc:
         raise ScenarioError(f"{source}: line {exc.lineno}: invalid JSON ({exc.msg})") from None
+    except _DuplicateKey as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f"line {mark.line + 1}: " if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ScenarioError(f"{source}: {line}invalid YAML ({problem})") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: nested too deeply to be a mission file") from None
     return source, data
 
 
+def _read_text(source: str, most_bytes: int) -> str:
+    """The file's text, refusing anything but a regular file of at most ``most_bytes``."""
+    try:
+        fd = os.open(source, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise ScenarioError(f"{source}: no such file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read ({exc.strerror or exc})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a directory" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode)
+                    else "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "not a file")
+            raise ScenarioError(f"{source}: is {kind}, not a regular file")
+        if st.st_size > most_bytes:
+            raise ScenarioError(f"{source}: is {st.st_size} bytes; the mission file limit file_bytes is "
+                                f"{most_bytes} bytes")
+        chunks, total = [], 0
+        while total <= most_bytes:
+            chunk = os.read(fd, min(1 << 20, most_bytes + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+        if total > most_bytes:
+            raise ScenarioError(f"{source}: is more than {most_bytes} bytes; the mission file limit file_bytes")
+    except OSError as exc:
+        raise ScenarioError(f"{source}: cannot read ({exc.strerror or exc})") from None
+    finally:
+        os.close(fd)
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{source}: cannot read (not UTF-8 text: byte {exc.start})") from None
+
+
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _json_object(pairs: list[tuple[str, Any]]) -> dict:
+    out: dict = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(f"duplicate key {short_repr(key)} (each key may appear once)")
+        out[key] = value
+    return out
+
+
+@functools.cache
+def _yaml_loader() -> type:
+    """PyYAML's safe loader (libyaml when present) that refuses duplicate keys and aliases."""
+    base = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+    class MissionLoader(base):  # type: ignore[misc, valid-type]
+        def construct_object(self, node, deep=False):
+            if node in self.constructed_objects or node in self.recursive_objects:
+                raise yaml.constructor.ConstructorError(
+                    None, None, "aliases (*name) are not allowed in mission files: write the value out",
+                    node.start_mark)
+            return super().construct_object(node, deep=deep)
+
+        def construct_mapping(self, node, deep=False):
+            seen: set = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    raise yaml.constructor.ConstructorError(
+                        None, None, "merge keys (<<) are not allowed in mission files", key_node.start_mark)
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    dup = key in seen
+                except TypeError:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"a key must be text or a number (got {kind_name(key)})",
+                        key_node.start_mark) from None
+                if dup:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {short_repr(key)} (each key may appear once)",
+                        key_node.start_mark)
+                seen.add(key)
+            # keys were constructed above: build the mapping from them without constructing twice
+            return {self.constructed_objects[k]: self.construct_object(v, deep=deep) for k, v in node.value}
+
+    # YAML 1.2 numbers: 1e6, 1.5e3 and 2.0e-3 are floats (PyYAML reads YAML 1.1, where they are text).
+    MissionLoader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+        list("-+0123456789"),
+    )
+    return MissionLoader
+
+
 def load_scenario(path: str | FsPath) -> Scenario:
-    """Read and validate a mission file. Raises ScenarioError naming the file and key."""
+    """Read and validate a mission file, every section. Raises ScenarioError naming the file and key."""
     source, data = read_mapping(path)
     return scenario_from_mapping(data, source=source)
 
 
-def scenario_from_mapping(data: Any, *, source: str = "<mission>") -> Scenario:
-    r = _Reader(source)
+def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: MissionLimits = LIMITS) -> Scenario:
+    """Validate a parsed mission file (every section) into a ``Scenario``."""
+    r = Reader(source)
     r.mapping(data, "", _TOP_KEYS, {"home", "start", "goal", "bounds", "obstacles"})
-    name = data.get("name", FsPath(source).stem)
-    if not isinstance(name, str) or not name:
-        raise r.fail("name", f"must be non-empty text (got {name!r})")
+    name = r.text(data["name"], "name") if "name" in data else FsPath(source).stem
+    if "description" in data and not isinstance(data["description"], str):
+        raise r.fail("description", f"must be text (got {kind_name(data['description'])})")
 
     home = r.mapping(data["home"], "home", {"lat_deg", "lon_deg", "alt_amsl_m"},
                      {"lat_deg", "lon_deg", "alt_amsl_m"})
-    lat = r.number(home["lat_deg"], "home.lat_deg")
-    lon = r.number(home["lon_deg"], "home.lon_deg")
-    if not -90.0 <= lat <= 90.0:
-        raise r.fail("home.lat_deg", f"must be within [-90, 90] (got {lat})")
-    if not -180.0 <= lon <= 180.0:
-        raise r.fail("home.lon_deg", f"must be within [-180, 180] (got {lon})")
-    origin = GeoOrigin(lat_deg=lat, lon_deg=lon, alt_amsl_m=r.number(home["alt_amsl_m"], "home.alt_amsl_m"))
+    lat = r.number(home["lat_deg"], "home.lat_deg", minimum=-90.0, maximum=90.0)
+    lon = r.number(home["lon_deg"], "home.lon_deg", minimum=-180.0, maximum=180.0)
+    alt = r.number(home["alt_amsl_m"], "home.alt_amsl_m", minimum=-1000.0, maximum=10_000.0)
+    origin = GeoOrigin(lat_deg=lat, lon_deg=lon, alt_amsl_m=alt)
 
     b = r.mapping(data["bounds"], "bounds", {"min", "max"}, {"min", "max"})
-    bmin, bmax = r.vector(b["min"], "bounds.min", 3), r.vector(b["max"], "bounds.max", 3)
+    bmin, bmax = _point(r, b["min"], "bounds.min", 3, limits), _point(r, b["max"], "bounds.max", 3, limits)
     for i, axis in enumerate("xyz"):
         if bmax[i] <= bmin[i]:
             raise r.fail("bounds", f"max {axis} ({bmax[i]}) must be greater than min {axis} ({bmin[i]})")
+        if bmax[i] - bmin[i] > limits.extent_m:
+            raise r.fail("bounds", f"are {bmax[i] - bmin[i]:g} m along {axis}; the mission file limit extent_m "
+                                   f"is {limits.extent_m:g} m")
     bounds = Bounds(min_m=tuple(map(float, bmin)), max_m=tuple(map(float, bmax)))
 
-    clearance = r.number(data.get("clearance_m", 2.0), "clearance_m", nonneg=True)
-    obstacles_raw = data["obstacles"]
-    if not isinstance(obstacles_raw, list):
-        raise r.fail("obstacles", f"must be a list (got {kind_name(obstacles_raw)})")
-    obstacles = [_obstacle(r, ob, f"obstacles[{i}]") for i, ob in enumerate(obstacles_raw)]
+    clearance = r.number(data.get("clearance_m", 2.0), "clearance_m", nonneg=True, maximum=limits.extent_m)
+    obstacles_raw = r.items(data["obstacles"], "obstacles", what="obstacles", most=limits.obstacles,
+                            limit_name="obstacles")
+    budget = [limits.total_vertices]
+    obstacles = [_obstacle(r, ob, f"obstacles[{i}]", limits, budget) for i, ob in enumerate(obstacles_raw)]
     world = World(obstacles=obstacles, bounds=bounds, clearance_m=clearance)
 
-    start = r.vector(data["start"], "start", 3)
-    goal = r.vector(data["goal"], "goal", 3)
+    start = _point(r, data["start"], "start", 3, limits)
+    goal = _point(r, data["goal"], "goal", 3, limits)
     for label, p in (("start", start), ("goal", goal)):
         _check_endpoint(r, world, label, p)
     if np.linalg.norm(goal - start) < 1e-6:
         raise r.fail("goal", f"equals the start {start.tolist()}: nothing to plan")
 
-    planner = _planner(r, data.get("planner"))
-    vehicle = VehicleOptions.from_mapping(data.get("vehicle"), where=f"{source}: vehicle")
-    fence = data.get("fence")
-    if fence is not None and not isinstance(fence, Mapping):
-        raise r.fail("fence", f"must be a mapping (got {kind_name(fence)})")
-    rally = _rally(r, data.get("rally"), bounds)
+    planner = _planner(r, data.get("planner"), limits)
+    vehicle = VehicleOptions.from_mapping(data.get("vehicle"), reader=r, origin=origin)
+    if vehicle.launch is not None:
+        lx, ly = vehicle.launch
+        (x0, y0, _), (x1, y1, _) = bounds.min_m, bounds.max_m
+        if not (x0 <= lx <= x1 and y0 <= ly <= y1):
+            raise r.fail("vehicle.launch", f"({lx:.2f}, {ly:.2f}) is outside the bounds' footprint "
+                                           f"[{x0:g}, {y0:g}]..[{x1:g}, {y1:g}]")
+    fence = FenceOptions.from_mapping(data.get("fence"), reader=r)
+    rally = _rally(r, data.get("rally"), bounds, limits)
     return Scenario(name=name, source=source, origin=origin, world=world, start_m=start, goal_m=goal,
                     planner=planner, vehicle=vehicle, fence=fence, rally=rally)
 
 
-def _check_endpoint(r: _Reader, world: World, label: str, p: np.ndarray) -> None:
+def _point(r: Reader, value: Any, where: str, n: int, limits: MissionLimits) -> np.ndarray:
+    """A coordinate vector; every entry within the mission file's extent of home."""
+    v = r.vector(value, where, n)
+    for i, x in enumerate(v):
+        if abs(x) > limits.extent_m:
+            raise r.fail(f"{where}[{i}]", f"{x:g} m is farther from home than the mission file limit "
+                                          f"extent_m ({limits.extent_m:g} m)")
+    return v
+
+
+def _size(r: Reader, value: Any, where: str, limits: MissionLimits) -> float:
+    return r.number(value, where, positive=True, maximum=limits.extent_m)
+
+
+def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray) -> None:
+    """The documented rule: inside the bounds, and more than ``clearance_m`` from every obstacle."""
     if not world.bounds.contains(p[None])[0]:
         lo = [float(x) for x in world.bounds.min_m]
         hi = [float(x) for x in world.bounds.max_m]
@@ -186,7 +260,8 @@ def _check_endpoint(r: _Reader, world: World, label: str, p: np.ndarray) -> None
     if d[0] <= world.clearance_m:
         i = int(owner[0])
         what = "inside" if d[0] < 0 else f"within the clearance ({world.clearance_m} m) of"
-        raise r.fail(label, f"{p.tolist()} is {what} obstacles[{i}] ({type(world.obstacles[i]).__name__.lower()}, {d[0]:.2f} m from its surface)")
+        raise r.fail(label, f"{p.tolist()} is {what} obstacles[{i}] ({type(world.obstacles[i]).__name__.lower()}, "
+                            f"{d[0]:.2f} m from its surface; it must be more than clearance_m away)")
 
 
 _OBSTACLE_KEYS = {
@@ -198,61 +273,64 @@ _OBSTACLE_KEYS = {
 }
 
 
-def _obstacle(r: _Reader, ob: Any, where: str):
+def _obstacle(r: Reader, ob: Any, where: str, limits: MissionLimits, budget: list[int]):
     if not isinstance(ob, Mapping):
         raise r.fail(where, f"must be a mapping (got {kind_name(ob)})")
     kind = ob.get("type")
     if not isinstance(kind, str) or kind not in _OBSTACLE_KEYS:
-        raise r.fail(f"{where}.type", f"must be one of box, sphere, cylinder, prism (got {kind!r})")
+        raise r.fail(f"{where}.type", f"must be one of box, sphere, cylinder, prism (got {short_repr(kind)})")
     allowed, required = _OBSTACLE_KEYS[kind]
     r.mapping(ob, where, allowed, required)
     no_fly = r.boolean(ob.get("no_fly", False), f"{where}.no_fly")
-    if "name" in ob and not isinstance(ob["name"], str):
-        raise r.fail(f"{where}.name", f"must be text (got {ob['name']!r})")
+    if "name" in ob:
+        r.text(ob["name"], f"{where}.name")
     if kind == "box":
         if "min" in ob or "max" in ob:
             extra = {"center", "size", "yaw_deg"} & set(ob)
             if extra:
                 raise r.fail(where, f"give either min/max or center/size, not both ({sorted(extra)[0]})")
-            mn, mx = r.vector(ob.get("min"), f"{where}.min", 3), r.vector(ob.get("max"), f"{where}.max", 3)
+            mn = _point(r, ob.get("min"), f"{where}.min", 3, limits)
+            mx = _point(r, ob.get("max"), f"{where}.max", 3, limits)
             for i, axis in enumerate("xyz"):
                 if mx[i] <= mn[i]:
                     raise r.fail(f"{where}.max", f"{axis} ({mx[i]}) must be greater than min {axis} ({mn[i]})")
             return Box(min_m=tuple(mn), max_m=tuple(mx), no_fly=no_fly)
         if "center" not in ob or "size" not in ob:
             raise r.fail(where, "a box needs min and max, or center and size")
-        c = r.vector(ob["center"], f"{where}.center", 3)
+        c = _point(r, ob["center"], f"{where}.center", 3, limits)
         s = r.vector(ob["size"], f"{where}.size", 3)
         for i, v in enumerate(s):
-            if v <= 0:
-                raise r.fail(f"{where}.size[{i}]", f"must be > 0 (got {v:g})")
-        yaw = r.number(ob.get("yaw_deg", 0.0), f"{where}.yaw_deg")
+            _size(r, v, f"{where}.size[{i}]", limits)
+        yaw = r.number(ob.get("yaw_deg", 0.0), f"{where}.yaw_deg", minimum=-3600.0, maximum=3600.0)
         if yaw % 360.0 == 0.0:
             return Box(min_m=tuple(c - s / 2), max_m=tuple(c + s / 2), no_fly=no_fly)
         return YawedBox(center_m=tuple(c), size_m=tuple(s), yaw_deg=yaw, no_fly=no_fly)
     if kind == "sphere":
-        c = r.vector(ob["center"], f"{where}.center", 3)
-        return Sphere(center_m=tuple(c), radius_m=r.number(ob["radius_m"], f"{where}.radius_m", positive=True),
+        c = _point(r, ob["center"], f"{where}.center", 3, limits)
+        return Sphere(center_m=tuple(c), radius_m=_size(r, ob["radius_m"], f"{where}.radius_m", limits),
                       no_fly=no_fly)
-    z0 = r.number(ob["z_min_m"], f"{where}.z_min_m")
-    z1 = r.number(ob["z_max_m"], f"{where}.z_max_m")
+    z0 = r.number(ob["z_min_m"], f"{where}.z_min_m", minimum=-limits.extent_m, maximum=limits.extent_m)
+    z1 = r.number(ob["z_max_m"], f"{where}.z_max_m", minimum=-limits.extent_m, maximum=limits.extent_m)
     if z1 <= z0:
         raise r.fail(f"{where}.z_max_m", f"must be greater than z_min_m ({z0:g}) (got {z1:g})")
     if kind == "cylinder":
-        c = r.vector(ob["center"], f"{where}.center", 2)
-        return Cylinder(center_m=tuple(c), radius_m=r.number(ob["radius_m"], f"{where}.radius_m", positive=True),
+        c = _point(r, ob["center"], f"{where}.center", 2, limits)
+        return Cylinder(center_m=tuple(c), radius_m=_size(r, ob["radius_m"], f"{where}.radius_m", limits),
                         z_min_m=z0, z_max_m=z1, no_fly=no_fly)
-    poly_raw = ob["polygon"]
-    if not isinstance(poly_raw, list):
-        raise r.fail(f"{where}.polygon", f"must be a list of [x, y] vertices (got {kind_name(poly_raw)})")
-    poly = np.array([r.vector(v, f"{where}.polygon[{i}]", 2) for i, v in enumerate(poly_raw)]).reshape(-1, 2)
+    poly_raw = r.items(ob["polygon"], f"{where}.polygon", what="[x, y] vertices", most=limits.polygon_vertices,
+                       limit_name="polygon_vertices")
+    budget[0] -= len(poly_raw)
+    if budget[0] < 0:
+        raise r.fail(f"{where}.polygon", f"brings the prisms' vertices past the mission file limit "
+                                         f"total_vertices ({limits.total_vertices})")
+    poly = np.array([_point(r, v, f"{where}.polygon[{i}]", 2, limits) for i, v in enumerate(poly_raw)]).reshape(-1, 2)
     problem = polygon_problem(poly)
     if problem:
         raise r.fail(f"{where}.polygon", problem)
     return Prism(polygon_m=tuple(map(tuple, poly)), z_min_m=z0, z_max_m=z1, no_fly=no_fly)
 
 
-def _planner(r: _Reader, raw: Any) -> PlannerConfig:
+def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
     cfg = PlannerConfig()
     if raw is None:
         return cfg
@@ -262,9 +340,9 @@ def _planner(r: _Reader, raw: Any) -> PlannerConfig:
     for key, value in raw.items():
         where = f"planner.{key}"
         if key == "points":
-            out[key] = r.integer(value, where, minimum=2)
+            out[key] = r.integer(value, where, minimum=2, maximum=limits.planner_points)
         elif key == "max_iterations":
-            out[key] = r.integer(value, where, minimum=0)
+            out[key] = r.integer(value, where, minimum=0, maximum=limits.max_iterations)
         elif key == "safe_zone":
             v = r.number(value, where, positive=True)
             if v >= 0.5:
@@ -273,21 +351,29 @@ def _planner(r: _Reader, raw: Any) -> PlannerConfig:
         elif key == "shortcut":
             out[key] = r.boolean(value, where)
         elif key == "densify":
-            out[key] = _sub(r, value, where, DensifyConfig)
+            out[key] = _sub(r, value, where, DensifyConfig, limits)
             if out[key] is not None and not 0 < out[key].sensitivity < 1:
                 raise r.fail(f"{where}.sensitivity", f"must be between 0 and 1 (got {out[key].sensitivity})")
         elif key == "snake":
-            out[key] = _sub(r, value, where, SnakeConfig)
+            out[key] = _sub(r, value, where, SnakeConfig, limits)
             if out[key] is not None and not 0 < out[key].variation < 1:
                 raise r.fail(f"{where}.variation", f"must be between 0 and 1 (got {out[key].variation})")
         elif key == "margin_m":
-            out[key] = r.number(value, where, nonneg=True)
+            out[key] = r.number(value, where, nonneg=True, maximum=limits.extent_m)
         else:
-            out[key] = r.number(value, where, positive=True)
-    return replace(cfg, **out)
+            out[key] = r.number(value, where, positive=True, maximum=limits.extent_m)
+    cfg = replace(cfg, **out)
+    if cfg.densify is not None:
+        inserted = cfg.points * int(np.ceil(1.0 / cfg.densify.sensitivity))
+        if inserted > limits.densified_points:
+            raise r.fail("planner.densify.sensitivity",
+                         f"{cfg.densify.sensitivity:g} with planner.points {cfg.points} may densify to {inserted} "
+                         f"points; the mission file limit densified_points is {limits.densified_points} "
+                         "(points x 1/sensitivity)")
+    return cfg
 
 
-def _sub(r: _Reader, value: Any, where: str, cls):
+def _sub(r: Reader, value: Any, where: str, cls, limits: MissionLimits):
     """A stage's section: ``false`` turns it off, ``true`` or a mapping configures it."""
     if value is False or value is None:
         return None
@@ -296,23 +382,23 @@ def _sub(r: _Reader, value: Any, where: str, cls):
     keys = {f.name for f in fields(cls)}
     r.mapping(value, where, keys)
     out = {}
+    minimum = {"spacing_m": limits.snake_spacing_min_m, "final_value": limits.snake_final_value_min_m}
     for key, v in value.items():
         if isinstance(getattr(cls(), key), int) and not isinstance(getattr(cls(), key), bool):
-            out[key] = r.integer(v, f"{where}.{key}", minimum=1)
+            out[key] = r.integer(v, f"{where}.{key}", minimum=1, maximum=limits.snake_sweeps)
         else:
             out[key] = r.number(v, f"{where}.{key}", positive=key != "beta" and key != "alpha",
-                                nonneg=True)
+                                nonneg=True, minimum=minimum.get(key), maximum=limits.extent_m)
     return cls(**out)
 
 
-def _rally(r: _Reader, raw: Any, bounds: Bounds) -> tuple[tuple[float, float, float], ...]:
+def _rally(r: Reader, raw: Any, bounds: Bounds, limits: MissionLimits) -> tuple[tuple[float, float, float], ...]:
     if raw is None:
         return ()
-    if not isinstance(raw, list):
-        raise r.fail("rally", f"must be a list of [x, y, z] points (got {kind_name(raw)})")
+    raw = r.items(raw, "rally", what="[x, y, z] points", most=limits.rally_points, limit_name="rally_points")
     pts = []
     for i, p in enumerate(raw):
-        v = r.vector(p, f"rally[{i}]", 3)
+        v = _point(r, p, f"rally[{i}]", 3, limits)
         if not bounds.contains(v[None])[0]:
             raise r.fail(f"rally[{i}]", f"{v.tolist()} is outside the bounds")
         pts.append(tuple(float(x) for x in v))

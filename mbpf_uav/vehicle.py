@@ -6,12 +6,15 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-from mbpf_uav.checks import checked_number
-from mbpf_uav.errors import ScenarioError
+import numpy as np
+
+from mbpf_uav.checks import Reader
+from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 
 _DEFAULT_MAX_ITEMS = {"ardupilot": 700, "px4": 500}
-# Where each autopilot flies home by default: ArduCopter RTL_ALT 1500 cm, PX4 RTL_RETURN_ALT 60 m.
-_DEFAULT_RTL_ALT_M = {"ardupilot": 15.0, "px4": 60.0}
+# Where each autopilot flies home by default: ArduCopter RTL_ALT 1500 cm, PX4 RTL_RETURN_ALT 60 m
+# (the simulated vehicle in sitl_fixtures uses these same values).
+DEFAULT_RTL_ALT_M = {"ardupilot": 15.0, "px4": 60.0}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -27,6 +30,7 @@ class VehicleOptions:
     max_jerk_m_s3: float | None = None  # optional offboard jerk limit
     decimation_tolerance_m: float = 0.5  # how far a mission may deviate from the planned path
     rtl_alt_m: float | None = None  # the vehicle's RTL altitude above home; None: the autopilot's default
+    launch: tuple[float, float] | None = None  # ENU m where the vehicle stands before the climb; None: below the start
 
     @property
     def item_limit(self) -> int:
@@ -35,47 +39,51 @@ class VehicleOptions:
     @property
     def rtl_altitude_m(self) -> float:
         """Height above home at which ``end: rtl`` flies straight home (must match the vehicle's parameter)."""
-        return self.rtl_alt_m if self.rtl_alt_m is not None else _DEFAULT_RTL_ALT_M[self.autopilot]
+        return self.rtl_alt_m if self.rtl_alt_m is not None else DEFAULT_RTL_ALT_M[self.autopilot]
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any] | None, *, where: str) -> VehicleOptions:
-        """Validate a ``vehicle:`` mapping; errors name ``where`` and the key."""
+    def from_mapping(cls, data: Mapping[str, Any] | None, *, where: str = "vehicle", reader: Reader | None = None,
+                     origin: GeoOrigin | None = None) -> VehicleOptions:
+        """Validate a ``vehicle:`` mapping; errors name the file, ``where`` and the key.
+
+        ``origin`` (home) converts a ``launch: {lat_deg, lon_deg}`` to ENU metres.
+        """
+        r = reader or Reader("<mission>")
         if data is None:
             return cls()
-        if not isinstance(data, Mapping):
-            raise ScenarioError(f"{where}: must be a mapping (got {type(data).__name__})")
         known = {f.name for f in fields(cls)}
-        for key in data:
-            if key not in known:
-                raise ScenarioError(f"{where}.{key}: unknown key (known: {', '.join(sorted(known))})")
+        r.mapping(data, where, known)
         out: dict[str, Any] = {}
         for key, value in data.items():
-            out[key] = _check(key, value, f"{where}.{key}")
+            out[key] = _check(r, key, value, f"{where}.{key}", origin)
         return cls(**out)
 
 
-def _positive(value: Any, where: str, *, allow_zero: bool = False) -> float:
-    try:
-        return checked_number(value, positive=not allow_zero, nonneg=allow_zero)
-    except ValueError as exc:
-        raise ScenarioError(f"{where}: {exc}") from None
-
-
-def _check(key: str, value: Any, where: str) -> Any:
+def _check(r: Reader, key: str, value: Any, where: str, origin: GeoOrigin | None) -> Any:
     if key == "autopilot":
-        if value not in ("ardupilot", "px4"):
-            raise ScenarioError(f"{where}: must be 'ardupilot' or 'px4' (got {value!r})")
-        return value
+        return r.choice(value, where, ("ardupilot", "px4"))
     if key == "end":
-        if value not in ("rtl", "land", "loiter"):
-            raise ScenarioError(f"{where}: must be 'rtl', 'land' or 'loiter' (got {value!r})")
-        return value
+        return r.choice(value, where, ("rtl", "land", "loiter"))
     if key == "max_items":
-        if isinstance(value, bool) or not isinstance(value, int) or value < 3:
-            raise ScenarioError(f"{where}: must be a whole number >= 3 (got {value!r})")
-        return value
-    if key in ("takeoff_alt_m", "max_jerk_m_s3", "rtl_alt_m") and value is None:
+        return r.integer(value, where, minimum=3, maximum=65_535)
+    if key in ("takeoff_alt_m", "max_jerk_m_s3", "rtl_alt_m", "launch") and value is None:
         return None
+    if key == "launch":
+        return _launch(r, value, where, origin)
     if key == "hold_s":
-        return _positive(value, where, allow_zero=True)
-    return _positive(value, where)
+        return r.number(value, where, nonneg=True, maximum=3600.0)
+    return r.number(value, where, positive=True)
+
+
+def _launch(r: Reader, value: Any, where: str, origin: GeoOrigin | None) -> tuple[float, float]:
+    """``launch: [x, y]`` (ENU m) or ``{lat_deg, lon_deg}``: where the vehicle stands before the climb."""
+    if isinstance(value, dict):
+        r.mapping(value, where, {"lat_deg", "lon_deg"}, {"lat_deg", "lon_deg"})
+        lat = r.number(value["lat_deg"], f"{where}.lat_deg", minimum=-90.0, maximum=90.0)
+        lon = r.number(value["lon_deg"], f"{where}.lon_deg", minimum=-180.0, maximum=180.0)
+        if origin is None:
+            raise r.fail(where, "a latitude/longitude needs the mission's home")
+        e = geodetic_to_enu(origin, np.array([lat]), np.array([lon]), np.array([0.0])).reshape(-1)
+        return float(e[0]), float(e[1])
+    v = r.vector(value, where, 2)
+    return float(v[0]), float(v[1])

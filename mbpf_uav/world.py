@@ -670,6 +670,24 @@ class World:
             np.minimum.at(out, si, segment_minima(self._convex.closest, oi, a[si], b[si] - a[si]))
         return out
 
+    def segment_nearest(self, a: np.ndarray, b: np.ndarray, reach_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Distance (m) from each segment a[i]-b[i] to its nearest obstacle within ``reach_m``, and that obstacle.
+
+        Returns ``(distance (N,), obstacle (N,))``: 0 where a segment enters
+        an obstacle, ``inf`` and -1 where none lies within reach. For messages:
+        the distance is exact to ``line_search.MIN_TOL_M``.
+        """
+        a, b = _as_points(a), _as_points(b)
+        out = np.full(len(a), np.inf)
+        owner = np.full(len(a), -1, dtype=int)
+        si, oi = self._segment_pairs(a, b, reach_m)
+        if len(si):
+            d = segment_minima(self._convex.closest, oi, a[si], b[si] - a[si])
+            np.minimum.at(out, si, d)
+            win = np.flatnonzero(d == out[si])
+            owner[si[win]] = self._owner(self._convex, oi[win])
+        return out, owner
+
     def segments_free(self, a: np.ndarray, b: np.ndarray, clearance_m: float | None = None, *,
                       band_m: float = 0.0) -> np.ndarray:
         """Exact test: True where segment a[i]-b[i] stays inside the bounds and > clearance from obstacles.

@@ -361,6 +361,6 @@ def test_mission_for_scenario_uses_vehicle_fence_and_rally():
     ({"polygon": []}, r"m\.yaml: fence\.polygon: unknown key"),
 ])
 def test_bad_fence_section_names_the_file_and_key(fence, message):
-    sc = scenario_from_mapping(scenario_mapping(fence=fence), source="m.yaml")
+    # the fence is validated with the rest of the file, when it is loaded (not at export time)
     with pytest.raises(ScenarioError, match=message):
-        mission_for_scenario(sc, np.array([sc.start_m, sc.goal_m]))
+        scenario_from_mapping(scenario_mapping(fence=fence), source="m.yaml")
