@@ -11,13 +11,14 @@ the bounds, and runs from the start to the goal.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 
 import numpy as np
 
 from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
+from mbpf_uav.flight import FlightCheck, check_flight
 from mbpf_uav.path import Path, make_path
 from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points, settle
@@ -39,6 +40,7 @@ class PlanResult:
     stages: tuple[Path, ...]  # every stage's path, in order
     mbpf: MbpfReport | None  # per-point convergence of the MBPF stage
     message: str = ""
+    flight: FlightCheck | None = None  # the whole flight (climb, path, end action); set by plan_scenario
 
     @property
     def ok(self) -> bool:
@@ -118,5 +120,46 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
 
 
 def plan_scenario(scenario) -> PlanResult:
-    """Plan a loaded ``Scenario`` with its own planner configuration."""
-    return plan(scenario.world, scenario.start_m, scenario.goal_m, scenario.planner)
+    """Plan a loaded ``Scenario`` and prove its whole flight (:func:`mbpf_uav.flight.check_flight`).
+
+    With ``vehicle.launch`` away from the start, the path is planned in two
+    legs, from above the launch point (at the takeoff altitude) to the start
+    and from the start to the goal, and joined: the path then begins above
+    the launch point, so the climb is vertical and the whole path is gated.
+    The result is ``NO_SAFE_PATH`` when the path or any leg of the flight
+    fails; ``flight`` holds the verdict on the whole flight.
+    """
+    world, start, goal = scenario.world, np.asarray(scenario.start_m, float), np.asarray(scenario.goal_m, float)
+    launch = scenario.vehicle.launch
+    above = None
+    if launch is not None and np.hypot(launch[0] - start[0], launch[1] - start[1]) >= 1e-6:
+        alt = scenario.vehicle.takeoff_alt_m if scenario.vehicle.takeoff_alt_m is not None else start[2]
+        above = np.array([launch[0], launch[1], float(alt)])
+    if above is None:
+        result = plan(world, start, goal, scenario.planner)
+    else:
+        first = plan(world, above, start, scenario.planner)
+        if not first.ok:
+            why = first.message.replace("the start", "the point above the launch point", 1)
+            return replace(first, message=f"the leg from above the launch point to the start: {why}")
+        result = _joined(world, first, plan(world, start, goal, scenario.planner), above, goal)
+    if not result.ok:
+        return result
+    flight = check_flight(world, result.stages[-1].points, scenario.vehicle, launch_xy=launch)
+    if not flight.ok:
+        return replace(result, status=PlanStatus.NO_SAFE_PATH, flight=flight,
+                       message=f"the flight is not safe: {flight.reason}")
+    return replace(result, flight=flight)
+
+
+def _joined(world: World, first: PlanResult, second: PlanResult, start: np.ndarray, goal: np.ndarray) -> PlanResult:
+    """Two plans end to end (``first`` ends where ``second`` begins), stage by stage, gated as one."""
+    if not second.ok:
+        return second
+    by_name = {p.stage: p for p in first.stages}
+    stages = tuple(make_path(p.stage, np.vstack([by_name[p.stage].points, p.points[1:]]), world,
+                             by_name[p.stage].time_s + p.time_s) for p in second.stages if p.stage in by_name)
+    why = gate(world, stages[-1].points, start, goal)
+    return PlanResult(status=PlanStatus.OK if why is None else PlanStatus.NO_SAFE_PATH, stages=stages,
+                      mbpf=second.mbpf,
+                      message="" if why is None else f"the final path failed the exact safety gate: {why}")

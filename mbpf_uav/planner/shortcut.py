@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mbpf_uav.planner.clearance import BAND_M, planning_clearance
+from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.roadmap import detour_nodes, obstacles_near, shortest_detour
 from mbpf_uav.world import World
@@ -32,7 +32,7 @@ def shortcut(points: np.ndarray, world: World, config: PlannerConfig) -> np.ndar
     """Greedy line-of-sight shortcut of a chain; None when no free path joins its ends."""
     pts = np.asarray(points, dtype=float)
     start, goal = pts[0], pts[-1]
-    c = planning_clearance(world, start, goal, config.margin_m)
+    c, band = planning_limits(world, start, goal, config.margin_m)
     keep = world.points_free(pts, c)
     keep[0] = keep[-1] = True
     chain = pts[keep]
@@ -43,28 +43,28 @@ def shortcut(points: np.ndarray, world: World, config: PlannerConfig) -> np.ndar
         if i == n - 1:
             break
         later = chain[i + 1 : i + 1 + _WINDOW]  # a second, unwindowed pass joins the windows
-        free = world.segments_free(np.repeat(chain[i][None], len(later), 0), later, c, band_m=BAND_M)
+        free = world.segments_free(np.repeat(chain[i][None], len(later), 0), later, c, band_m=band)
         if np.any(free):
             i = i + 1 + int(np.flatnonzero(free)[-1])
             out.append(chain[i])
             continue
-        bridge = _bridge(world, chain, i, c)
+        bridge = _bridge(world, chain, i, c, band)
         if bridge is None:
             return None
         polyline, j = bridge
         out.extend(polyline[1:])
         i = j
     result = np.vstack(out)
-    return _greedy(result, world, c)
+    return _greedy(result, world, c, band)
 
 
-def _greedy(pts: np.ndarray, world: World, c: float) -> np.ndarray:
+def _greedy(pts: np.ndarray, world: World, c: float, band: float) -> np.ndarray:
     """Plain greedy shortcut of an already free polyline."""
     out = [pts[0]]
     i = 0
     while i < len(pts) - 1:
         later = pts[i + 1 :]
-        free = world.segments_free(np.repeat(pts[i][None], len(later), 0), later, c, band_m=BAND_M)
+        free = world.segments_free(np.repeat(pts[i][None], len(later), 0), later, c, band_m=band)
         free[0] = True  # consecutive vertices of a free polyline stay joined
         i = i + 1 + int(np.flatnonzero(free)[-1])
         out.append(pts[i])
@@ -86,7 +86,7 @@ def _targets_within(targets: np.ndarray, source: np.ndarray, radius_m: float, mo
     return near
 
 
-def _bridge(world: World, chain: np.ndarray, i: int, c: float):
+def _bridge(world: World, chain: np.ndarray, i: int, c: float, band: float):
     """Shortest detour from chain[i] to a later chain node, searching a growing region."""
     source = chain[i]
     targets = chain[i + 1 :]
@@ -106,13 +106,13 @@ def _bridge(world: World, chain: np.ndarray, i: int, c: float):
             nodes = detour_nodes(world, near, delta, z_levels)
             nodes = nodes[world.points_free(nodes, c)] if len(nodes) else nodes
             pick = _targets_within(targets, source, 1.5 * reach)
-            found = shortest_detour(world, source, targets[pick], target_cost[pick], nodes, c, band_m=BAND_M)
+            found = shortest_detour(world, source, targets[pick], target_cost[pick], nodes, c, band_m=band)
             if found is not None:
                 polyline, k = found
                 return polyline, i + 1 + int(pick[k])
         if reach >= diag:
             # Last resort before giving up: the complete (lazy) visibility graph.
-            found = shortest_detour(world, source, targets, target_cost, nodes, c, band_m=BAND_M,
+            found = shortest_detour(world, source, targets, target_cost, nodes, c, band_m=band,
                                     neighbours=len(nodes) + 1)
             if found is None:
                 return None

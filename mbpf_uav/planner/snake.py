@@ -24,7 +24,9 @@ import itertools
 
 import numpy as np
 
-from mbpf_uav.planner.clearance import BAND_M, planning_clearance
+from mbpf_uav.limits import LIMITS
+from mbpf_uav.path import polyline_length
+from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import SnakeConfig
 from mbpf_uav.world import World
 
@@ -75,18 +77,20 @@ def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: fl
     their first proximity; only the finest goes down to ``final_value``.
     """
     pts = np.asarray(points, dtype=float)
-    c = planning_clearance(world, pts[0], pts[-1], margin_m)
+    c, band = planning_limits(world, pts[0], pts[-1], margin_m)
     v = pts
+    # bounded work: the contour has at most LIMITS.snake_points points (a longer path gets a wider spacing)
+    spacing = max(config.spacing_m, polyline_length(pts) / LIMITS.snake_points)
     for scale in (4.0, 2.0, 1.0):
-        v = resample(v, config.spacing_m * scale)
+        v = resample(v, spacing * scale)
         # the coarse passes only make the big moves; the finest one goes down to final_value
         final = config.final_value if scale == 1.0 else config.proximity * scale / 4.0
         if len(v) >= 3:
-            _relax(v, world, config, c, config.proximity * scale, final)
+            _relax(v, world, config, c, band, config.proximity * scale, final)
     return v
 
 
-def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, proximity: float,
+def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, band: float, proximity: float,
            final_value: float) -> None:
     """Sweeps of the 3x3x3 search at one resolution, in place."""
     lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
@@ -111,7 +115,7 @@ def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, proximity
                 p = cand[jj, kk]
                 m = len(p)
                 both = world.segments_free(np.vstack([v[idx[jj] - 1], p]), np.vstack([p, v[idx[jj] + 1]]), c,
-                                           band_m=BAND_M)
+                                           band_m=band)
                 free = both[:m] & both[m:]
                 ok[jj[free], kk[free]] = True
             ok[:, _STAY] = True
