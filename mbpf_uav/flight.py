@@ -71,7 +71,7 @@ def flown_polyline(path, options, *, launch_xy=None) -> tuple[np.ndarray, list[s
     verts = [np.array([lx, ly, GROUND_Z_M]), np.array([lx, ly, alt])]
     labels = [f"the climb from the launch point at {launch}"]
     verts.append(pts[0])
-    labels.append(f"the leg from the takeoff position {_fmt(verts[1])} to the path's start {_fmt(pts[0])}")
+    labels.append(f"the climb from the takeoff position {_fmt(verts[1])} to the path's start {_fmt(pts[0])}")
     for k in range(1, len(pts)):
         verts.append(pts[k])
         labels.append(f"path segment {k - 1} ({_fmt(pts[k - 1])} -> {_fmt(pts[k])})")
@@ -79,12 +79,12 @@ def flown_polyline(path, options, *, launch_xy=None) -> tuple[np.ndarray, list[s
     g = f"({_num(goal[0])}, {_num(goal[1])})"
     if options.end == "land":
         verts.append(np.array([goal[0], goal[1], GROUND_Z_M]))
-        labels.append(f"the landing descent at the goal {g}")
+        labels.append(f"vehicle.end: land: the descent at the goal {g}")
     elif options.end == "rtl":
         z = max(float(goal[2]), float(options.rtl_altitude_m))
-        for v, label in (((goal[0], goal[1], z), f"the RTL climb at the goal {g} to {_num(z)} m"),
-                         ((0.0, 0.0, z), f"the RTL return home in a straight line at {_num(z)} m above home"),
-                         ((0.0, 0.0, GROUND_Z_M), "the RTL descent at home (0, 0)")):
+        for v, label in (((goal[0], goal[1], z), f"vehicle.end: rtl: the climb at the goal {g} to {_num(z)} m"),
+                         ((0.0, 0.0, z), f"vehicle.end: rtl: the return home in a straight line at {_num(z)} m above home"),
+                         ((0.0, 0.0, GROUND_Z_M), "vehicle.end: rtl: the descent at home (0, 0)")):
             verts.append(np.array(v, dtype=float))
             labels.append(label)
     out_v, out_l = [verts[0]], []
@@ -93,6 +93,23 @@ def flown_polyline(path, options, *, launch_xy=None) -> tuple[np.ndarray, list[s
             out_v.append(v)
             out_l.append(label)
     return np.vstack(out_v), out_l
+
+
+def airborne_points(path, options, *, launch_xy=None) -> np.ndarray:
+    """What an offboard flight streams: from the top of the checked climb through the path to the goal.
+
+    The vehicle's own takeoff (or a vertical climb) takes it from the ground
+    below the launch point to the first of these points; the rest are the
+    checked legs of :func:`flown_polyline` up to the goal (the end action is
+    the autopilot's).
+    """
+    pts = np.asarray(getattr(path, "points", path), dtype=float).reshape(-1, 3)
+    lx, ly = (float(pts[0, 0]), float(pts[0, 1])) if launch_xy is None else map(float, launch_xy)
+    out = [np.array([lx, ly, takeoff_altitude_m(pts, options)])]
+    for p in pts:
+        if np.linalg.norm(p - out[-1]) >= _SAME_POINT_M:
+            out.append(p)
+    return np.vstack(out)
 
 
 def check_flight(world, path, options, *, launch_xy=None) -> FlightCheck:

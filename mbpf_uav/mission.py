@@ -56,6 +56,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mbpf_uav.errors import MissionBuildError
+from mbpf_uav.flight import check_flight, takeoff_altitude_m
 from mbpf_uav.geo import GeoOrigin, deg_to_e7, enu_to_geodetic
 from mbpf_uav.geofence import FenceOptions, fence_crossings, fence_items, fence_zones, point_inside, rally_items
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
@@ -160,7 +161,7 @@ def decimate(points, world, tolerance_m: float = 0.5) -> np.ndarray:
 
 
 def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world=None,
-                      fence: FenceOptions | None = None, rally=()) -> MissionPlan:
+                      fence: FenceOptions | None = None, rally=(), launch_xy=None) -> MissionPlan:
     """Turn a planned path into a mission for ``options.autopilot``.
 
     Parameters
@@ -178,14 +179,20 @@ def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world
         Build an inclusion/exclusion fence from ``world``; None: no fence.
     rally : sequence of (x, y, z)
         Rally points, ENU metres.
+    launch_xy : (x, y), optional
+        Where the vehicle stands before the climb; default ``options.launch``, else the path's start.
 
     Raises
     ------
     MissionBuildError
-        Unsafe path, no world to decimate with, takeoff altitude not above
-        home, a fence the path would breach, or more items than ``max_items``.
+        Unsafe path, or a flight that is not safe as a whole (the climb from
+        the launch point, the end action: :func:`mbpf_uav.flight.check_flight`),
+        no world to decimate with, takeoff altitude not above home, a fence
+        the path would breach, or more items than ``max_items``.
     """
     pts = _check_points(getattr(path, "points", path))
+    if launch_xy is None:
+        launch_xy = options.launch
     if len(pts) < 2:
         raise MissionBuildError(f"a mission needs a path of at least 2 vertices (got {len(pts)})")
     if world is None:
@@ -195,7 +202,7 @@ def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world
     else:
         kept = decimate(pts, world, options.decimation_tolerance_m)
 
-    takeoff_alt = float(options.takeoff_alt_m) if options.takeoff_alt_m is not None else float(kept[0, 2])
+    takeoff_alt = takeoff_altitude_m(kept, options)
     if not takeoff_alt > 0.0:
         raise MissionBuildError(
             f"the takeoff altitude must be above home (got {takeoff_alt:g} m; set vehicle.takeoff_alt_m "
@@ -203,15 +210,13 @@ def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world
         )
     takeoff = np.array([kept[0, 0], kept[0, 1], takeoff_alt])
     first_is_takeoff = bool(np.linalg.norm(kept[0] - takeoff) < _SAME_POINT_M)
+    if world is not None:
+        # the whole flight of the mission as flown: climb, the kept waypoints, the end action
+        flight = check_flight(world, kept, options, launch_xy=launch_xy)
+        if not flight.ok:
+            raise MissionBuildError(f"refusing a mission whose flight is not safe: {flight.reason}; change "
+                                    "vehicle.takeoff_alt_m, vehicle.launch, vehicle.end or vehicle.rtl_alt_m")
     flown = kept if first_is_takeoff else np.vstack([takeoff, kept])
-    if world is not None and not first_is_takeoff and not world.segments_free(takeoff[None], kept[:1])[0]:
-        raise MissionBuildError(
-            f"the climb from the takeoff position {_fmt(takeoff)} to the path's start {_fmt(kept[0])} is "
-            f"not collision-free with the clearance {world.clearance_m:g} m; change vehicle.takeoff_alt_m"
-        )
-
-    if world is not None and options.end == "rtl":
-        _check_return_leg(world, kept[-1], options)
 
     fence_recs: tuple[MissionItemInt, ...] = ()
     if fence is not None:
@@ -248,22 +253,6 @@ def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world
     wp.setflags(write=False)
     return MissionPlan(autopilot=options.autopilot, origin=origin, waypoints_enu=wp, options=options,
                        mission=items, fence=fence_recs, rally=rally_recs)
-
-
-def _check_return_leg(world, goal: np.ndarray, options: VehicleOptions) -> None:
-    """``end: rtl`` is flown by the autopilot, not along the plan: it climbs to its RTL
-    altitude (or stays higher) and flies straight home. Refuse it when that leg is not safe."""
-    z = max(float(goal[2]), options.rtl_altitude_m)
-    legs = np.array([goal, [goal[0], goal[1], z], [0.0, 0.0, z]], dtype=float)
-    free = world.segments_free(legs[:-1], legs[1:])
-    if not np.all(free):
-        k = int(np.argmin(free))
-        raise MissionBuildError(
-            f"vehicle.end: rtl: the {options.autopilot} vehicle returns home in a straight line at "
-            f"{z:g} m above home, and the leg {_fmt(legs[k])} -> {_fmt(legs[k + 1])} is not clear of the "
-            f"obstacles by {world.clearance_m:g} m (or leaves the bounds); use end: land or end: loiter, "
-            "or set vehicle.rtl_alt_m (and the vehicle's RTL altitude parameter) high enough"
-        )
 
 
 def mission_for_scenario(scenario, path) -> MissionPlan:

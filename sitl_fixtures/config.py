@@ -25,6 +25,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from mbpf_uav.vehicle import DEFAULT_RTL_ALT_M  # one value for the planner and the simulated vehicle
+
 ARDUPILOT = "ardupilot"
 PX4 = "px4"
 
@@ -69,7 +71,7 @@ ARDUPILOT_PROFILE = FlavourProfile(
     offboard_loss_s=0.0,  # ArduPilot has no offboard mode; guided targets time out instead
     guided_velocity_timeout_s=3.0,  # GUID_TIMEOUT
     preflight_disarm_s=10.0,  # DISARM_DELAY: armed and landed this long -> disarm
-    rtl_alt_m=15.0,  # RTL_ALT 1500 cm
+    rtl_alt_m=DEFAULT_RTL_ALT_M["ardupilot"],  # RTL_ALT 1500 cm: the value the planner checks
     takeoff_default_alt_m=10.0,
 )
 
@@ -88,7 +90,7 @@ PX4_PROFILE = FlavourProfile(
     offboard_loss_s=1.0,  # COM_OF_LOSS_T
     guided_velocity_timeout_s=0.0,  # offboard loss covers it
     preflight_disarm_s=10.0,  # COM_DISARM_PRFLT
-    rtl_alt_m=30.0,  # RTL_RETURN_ALT
+    rtl_alt_m=DEFAULT_RTL_ALT_M["px4"],  # RTL_RETURN_ALT 60 m (30 m is RTL_DESCEND_ALT): the planner's value
     takeoff_default_alt_m=2.5,  # MIS_TAKEOFF_ALT
 )
 

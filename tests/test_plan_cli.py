@@ -42,8 +42,11 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 
 def _check_shape(doc: dict) -> None:
-    assert set(doc) == {"status", "stages", "path"}
+    assert set(doc) == {"status", "stages", "path", "flight"}
     assert doc["status"] in ("ok", "no_safe_path")
+    if doc["status"] == "ok":  # the whole flight was proven, and its clearance reported
+        assert doc["flight"]["ok"] is True and doc["flight"]["reason"] == ""
+        assert doc["flight"]["min_clearance_m"] is None or doc["flight"]["min_clearance_m"] > 0
     names = [s["name"] for s in doc["stages"]]
     assert names, doc
     assert all(n in STAGE_ORDER for n in names), names

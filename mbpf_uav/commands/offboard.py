@@ -87,6 +87,7 @@ def write_setpoints_csv(path: str, trajectory, rate_hz: float) -> int:
 
 
 def run(args) -> int:
+    from mbpf_uav.flight import airborne_points
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
     from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
@@ -99,8 +100,20 @@ def run(args) -> int:
     scenario = load_scenario(args.mission)
     result = plan_scenario(scenario)
     path = result.final  # raises UnsafePathError (exit 2) when the gate refused it
+    if args.end and args.end != scenario.vehicle.end:  # another end action: prove that flight too
+        from dataclasses import replace
+
+        from mbpf_uav.errors import UnsafePathError
+        from mbpf_uav.flight import check_flight
+
+        other = check_flight(scenario.world, path.points, replace(scenario.vehicle, end=args.end),
+                             launch_xy=scenario.vehicle.launch)
+        if not other.ok:
+            raise UnsafePathError(f"{scenario.source}: --end {args.end}: the flight is not safe: {other.reason}")
     limits = limits_from_vehicle(scenario.vehicle, speed_m_s=args.speed)
-    traj = trajectory_from_path(path.points, limits, world=scenario.world, yaw=_yaw(args.yaw))
+    # exactly the checked flight: from the top of the climb (takeoff altitude above the launch point) on
+    flown = airborne_points(path.points, scenario.vehicle, launch_xy=scenario.vehicle.launch)
+    traj = trajectory_from_path(flown, limits, world=scenario.world, yaw=_yaw(args.yaw))
     head = (f"{scenario.name}: {path.length_m:.1f} m, flight time {traj.duration_s:.1f} s at "
             f"<= {limits.speed_m_s:g} m/s, <= {limits.accel_m_s2:g} m/s^2; {traj.rounded_corners} rounded, "
             f"{traj.stop_corners} stop corners (deviation <= {traj.max_deviation_m:.2f} m)")  # fmt: skip

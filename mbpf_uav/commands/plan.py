@@ -28,11 +28,17 @@ def add_parser(subparsers: Any) -> None:
 def result_json(result) -> dict:
     """The ``--json`` shape: status, stages with their metrics, and the final path (ENU m)."""
     path = [[round(float(x), 4) for x in p] for p in result.stages[-1].points] if result.ok else []
-    return {
+    out = {
         "status": "ok" if result.ok else "no_safe_path",
         "stages": [s.summary() for s in result.stages],
         "path": path,
     }
+    fl = getattr(result, "flight", None)
+    out["flight"] = None  # null: the path itself failed, so no flight was checked
+    if fl is not None:  # the whole flight: climb, path and end action (null clearance: no obstacles)
+        clear = round(fl.min_clearance_m, 4) if math.isfinite(fl.min_clearance_m) else None
+        out["flight"] = {"min_clearance_m": clear, "ok": fl.ok, "reason": fl.reason}
+    return out
 
 
 def stage_table(result) -> str:
@@ -85,8 +91,12 @@ def run(args: argparse.Namespace) -> int:
                   f"(safe_zone {scenario.planner.safe_zone:g}), at most {int(rep.iterations.max(initial=0))} steps")
         if result.ok:
             final = result.final
-            print(f"status: ok - final path {final.length_m:.1f} m, {final.n_points} points, exactly clear "
-                  f"of every obstacle by {final.min_clearance_m:.2f} m (clearance {scenario.world.clearance_m} m)")
+            fl = result.flight
+            clear = fl.min_clearance_m if fl is not None else final.min_clearance_m
+            how = (f"exactly clear of every obstacle by {clear:.2f} m" if math.isfinite(clear)
+                   else "no obstacles")
+            print(f"status: ok - final path {final.length_m:.1f} m, {final.n_points} points; the whole flight "
+                  f"(climb, path, end action) {how} (clearance {scenario.world.clearance_m} m)")
         if args.plot:
             print(f"picture: {args.plot}")
     if not result.ok:
