@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from mbpf_uav.cli import main
@@ -301,7 +301,8 @@ def _dense_distance(obstacles, points: np.ndarray) -> np.ndarray:
             d = np.linalg.norm(points - np.asarray(ob["center"], float), axis=1) - ob["radius_m"]
         else:
             lo, hi = np.asarray(ob["min"], float), np.asarray(ob["max"], float)
-            lo = np.where(lo <= 0, -1e4, lo)  # a box on the ground goes on below it (as World extends it)
+            if lo[2] <= 0:  # a box on the ground goes on below it (as World extends it)
+                lo[2] = -1e4
             q = np.maximum(np.maximum(lo - points, points - hi), 0.0)
             d = np.linalg.norm(q, axis=1)
         best = np.minimum(best, d)
@@ -337,6 +338,7 @@ def test_every_ok_flight_is_clear_by_a_dense_independent_check(tmp_path_factory,
     p.write_text(yaml.safe_dump(d), encoding="utf-8")
     code, out, err = _cli(capsys, "plan", str(p), "--json")
     assert code in (0, 1, 2), err
+    event(f"exit {code}")
     if code != 0:
         return
     sc = load_scenario(p)
