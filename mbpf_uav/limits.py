@@ -14,8 +14,8 @@ from dataclasses import dataclass
 class MissionLimits:
     file_bytes: int = 1_048_576  # the mission file's size (1 MiB); read only after this is checked
     obstacles: int = 5_000  # entries of `obstacles`
-    polygon_vertices: int = 256  # vertices of one prism's polygon
-    total_vertices: int = 20_000  # polygon vertices over all prisms together
+    polygon_vertices: int = 100  # vertices of one prism's polygon (the polygon checks are quadratic)
+    total_vertices: int = 10_000  # polygon vertices over all prisms together
     rally_points: int = 100  # entries of `rally`
     extent_m: float = 5_000.0  # the bounds' size along each axis, and |coordinate| of everything in them
     planner_points: int = 10_000  # planner.points

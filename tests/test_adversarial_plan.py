@@ -200,7 +200,7 @@ def test_a_5000_vertex_prism_names_the_limit(tmp_path, capsys) -> None:
     t = np.linspace(0, 2 * np.pi, 5000, endpoint=False)
     poly = np.column_stack([30 + 5 * np.cos(t), 5 * np.sin(t)]).round(4).tolist()
     p = _mission(tmp_path, obstacles=[{"type": "prism", "polygon": poly, "z_min_m": 0, "z_max_m": 20}])
-    _one_line_error(capsys, p, "obstacles[0].polygon", "polygon_vertices is 256")
+    _one_line_error(capsys, p, "obstacles[0].polygon", "polygon_vertices is 100")
 
 
 def test_an_11_mb_file_is_refused_before_it_is_parsed(tmp_path, capsys) -> None:
