@@ -10,7 +10,10 @@ flies more than that:
 2. the **path**, vertex to vertex;
 3. the **end action**: ``land`` descends vertically at the goal to the ground;
    ``rtl`` climbs at the goal to max(goal altitude, the vehicle's RTL
-   altitude), flies straight home (0, 0) at that altitude and descends there;
+   altitude), flies straight home at that altitude and descends there. Both
+   autopilots set their home where the vehicle arms, so "home" for RTL is the
+   launch point, not the mission file's ``home`` (the origin of the
+   coordinates) when ``vehicle.launch`` puts it elsewhere;
    ``loiter`` holds at the goal (no leg).
 
 :func:`check_flight` joins these into one polyline and asks the same exact
@@ -83,8 +86,9 @@ def flown_polyline(path, options, *, launch_xy=None) -> tuple[np.ndarray, list[s
     elif options.end == "rtl":
         z = max(float(goal[2]), float(options.rtl_altitude_m))
         for v, label in (((goal[0], goal[1], z), f"vehicle.end: rtl: the climb at the goal {g} to {_num(z)} m"),
-                         ((0.0, 0.0, z), f"vehicle.end: rtl: the return home in a straight line at {_num(z)} m above home"),
-                         ((0.0, 0.0, GROUND_Z_M), "vehicle.end: rtl: the descent at home (0, 0)")):
+                         ((lx, ly, z), f"vehicle.end: rtl: the return home in a straight line at {_num(z)} m above "
+                                       f"home to the launch point {launch}"),
+                         ((lx, ly, GROUND_Z_M), f"vehicle.end: rtl: the descent at the launch point {launch}")):
             verts.append(np.array(v, dtype=float))
             labels.append(label)
     out_v, out_l = [verts[0]], []

@@ -118,6 +118,19 @@ def test_the_landing_descent_and_the_rtl_legs_are_checked() -> None:
     np.testing.assert_array_equal(low.legs[-1], [0, 0, 0])  # and the RTL touchdown last
 
 
+def test_rtl_returns_to_the_launch_point_where_the_vehicle_armed() -> None:
+    """Both autopilots set home where they arm: RTL flies back to the launch point, not the origin."""
+    wall = World(obstacles=[Box(min_m=(27, 5, 0), max_m=(33, 12, 30))],
+                 bounds=Bounds(min_m=(-10, -30, 0), max_m=(80, 30, 40)), clearance_m=2.0)
+    path = np.array([[0.0, 20.0, 10.0], [60.0, 20.0, 10.0]])  # launch at (0, 20), 8 m north of the wall
+    back = check_flight(wall, path, VehicleOptions(end="rtl", rtl_alt_m=15.0))
+    assert back.ok, back.reason  # the return to (0, 20) at 15 m runs along y = 20; (0, 0) would cross the wall
+    np.testing.assert_array_equal(back.legs[-1], [0, 20, 0])
+    low = np.array([[0.0, 0.0, 10.0], [0.0, 20.0, 10.0], [60.0, 20.0, 10.0]])  # launch at the origin
+    crossing = check_flight(wall, low, VehicleOptions(end="rtl", rtl_alt_m=15.0))
+    assert not crossing.ok and "to the launch point (0, 0)" in crossing.reason
+
+
 def test_mission_from_path_refuses_a_flight_check_flight_refuses() -> None:
     world = World(obstacles=[Sphere(center_m=(0, 0, 5), radius_m=2)],
                   bounds=Bounds(min_m=(-10, -30, 0), max_m=(80, 30, 40)), clearance_m=2.0)
@@ -342,9 +355,20 @@ def test_every_ok_flight_is_clear_by_a_dense_independent_check(tmp_path_factory,
     if code != 0:
         return
     sc = load_scenario(p)
-    path = np.asarray(json.loads(out)["path"], dtype=float)
-    legs, _ = flown_polyline(plan_scenario(sc).final.points, sc.vehicle)
-    np.testing.assert_allclose(legs[1:-1 if end != "loiter" else None][0, :2], path[0, :2])
+    path = plan_scenario(sc).final.points
+    np.testing.assert_allclose(np.asarray(json.loads(out)["path"], dtype=float), path, atol=1e-3)
+    # The flight as written down here, independently of flight.py: straight up from the ground
+    # below the start to the takeoff altitude, the path, then the end action.
+    up = takeoff if takeoff else path[0, 2]
+    legs = [[path[0, 0], path[0, 1], 0.0], [path[0, 0], path[0, 1], up], *path.tolist()]
+    gx, gy, gz = path[-1]
+    if end == "land":
+        legs.append([gx, gy, 0.0])
+    elif end == "rtl":
+        z = max(gz, rtl_alt)
+        legs += [[gx, gy, z], [path[0, 0], path[0, 1], z], [path[0, 0], path[0, 1], 0.0]]
+    legs = np.asarray(legs, dtype=float)
+    np.testing.assert_allclose(flown_polyline(path, sc.vehicle)[0][[0, -1]], legs[[0, -1]], atol=1e-9)
     samples = _dense_samples(legs)
     lo, hi = np.array([-10, -20, 0]) - 1e-9, np.array([60, 20, 40]) + 1e-9
     assert np.all((samples >= lo) & (samples <= hi))
