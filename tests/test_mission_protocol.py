@@ -311,3 +311,144 @@ def test_mavsdk_backend_honours_target_system():
             assert link.target_system == 3
         with pytest.raises(ConnectError, match=r"no heartbeat from system 7 .*heard system 3"):
             mb.connect(url(sim.port), heartbeat_timeout_s=1.5, target_system=7)
+
+
+# ---- a stale ACK never fails a download; what the vehicle holds after a failed upload ----
+
+
+def _vehicle_ack(link, code: int, mission_type: int = 0) -> bytes:
+    """A MISSION_ACK as the vehicle (its system/component ids) would send it to us."""
+    from pymavlink.dialects.v20 import common
+
+    mav = common.MAVLink(None, srcSystem=link.target_system, srcComponent=link.target_component)
+    return mav.mission_ack_encode(link.sysid, link.compid, code, mission_type).pack(mav)
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+@pytest.mark.parametrize("code", [mp.MAV_MISSION_OPERATION_CANCELLED, 4])  # and NO_SPACE
+def test_stale_ack_reaching_the_download_request_never_fails_it(autopilot, code):
+    # ArduPilot's 8 s upload timeout fires after we gave up and sends OPERATION_CANCELLED;
+    # a NO_SPACE answers a MISSION_COUNT. Injected so that it is the first thing the
+    # download's MISSION_REQUEST_LIST meets, it is stale: the download goes on.
+    import socket
+
+    with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        items = mission(30, autopilot)
+        mp.upload(link, items)
+        ours = link._conn.port.getsockname()  # noqa: SLF001  (where the vehicle's answers come to)
+        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        real_send = link.send
+        injected = []
+
+        def send(name, *fields):
+            if name == "mission_request_list" and not injected:
+                raw.sendto(_vehicle_ack(link, code), ours)  # on the wire before our request
+                injected.append(name)
+            real_send(name, *fields)
+
+        link.send = send
+        try:
+            held = mp.download(link, MissionType.MISSION)
+        finally:
+            raw.close()
+        assert injected and verify(items, held, autopilot) == []
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_a_refusal_that_answers_the_fresh_request_too_still_fails_the_download(autopilot):
+    # The filter must not swallow real refusals: a mission type the vehicle does not hold
+    # (3) is refused UNSUPPORTED in answer to every request.
+    with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        with pytest.raises(MissionRejected, match="MAV_MISSION_UNSUPPORTED to the 3 download"):
+            mp.download(link, 3)
+
+
+def _session(link, upload=mp.upload):
+    from mbpf_uav.commands.upload import Session
+
+    return Session(link=link, backend="pymavlink", upload=upload, download=mp.download, clear=mp.clear)
+
+
+def _interrupting_upload(at: int):
+    def upload(link, items, mtype, progress=None):
+        def stop(done, total):
+            if done >= at:
+                raise KeyboardInterrupt
+
+        return mp.upload(link, items, mtype, progress=stop)
+
+    return upload
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_ctrl_c_report_says_what_a_download_shows(autopilot):
+    from mbpf_uav.commands.upload import Lists, deliver
+
+    with SimVehicle(autopilot=autopilot, port=0, max_items=1000) as sim, \
+            connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        old = mission(20, autopilot)
+        roundtrip(link, old, autopilot)
+        new = mission(600, autopilot)
+        with pytest.raises(MissionCancelled) as info:
+            deliver(_session(link, _interrupting_upload(140)), Lists(mission=tuple(new), shaped_for=autopilot))
+        text = str(info.value)
+        held = mp.download(link, MissionType.MISSION)
+        if autopilot == "px4":  # atomic: the previous plan stays
+            assert verify(old, held, autopilot) == []
+            assert "still holds its previous mission (20 items) unchanged" in text, text
+        else:  # every item present (after home) is the new mission's, in order
+            body = len(held) - 1
+            assert body >= 139 and matching_prefix(new, held, autopilot) == len(held)
+            assert (f"holds {body} mission items (plus its home at seq 0): all {body} are the first {body}"
+                    f" of the new mission and the other {599 - body} of its 599 are missing") in text, text
+            assert "mix" not in text and "the rest are not" not in text
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_no_space_report_says_the_previous_mission_is_unchanged(autopilot):
+    from mbpf_uav.commands.upload import Lists, deliver
+
+    with SimVehicle(autopilot=autopilot, port=0, max_items=50) as sim, \
+            connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        old = mission(20, autopilot)
+        roundtrip(link, old, autopilot)
+        with pytest.raises(MissionRejected, match="NO_SPACE") as info:
+            deliver(_session(link), Lists(mission=tuple(mission(60, autopilot)), shaped_for=autopilot))
+        n = 19 if autopilot == "ardupilot" else 20
+        assert verify(old, mp.download(link, MissionType.MISSION), autopilot) == []
+        assert f"still holds its previous mission ({n} items" in str(info.value)
+        assert "mix" not in str(info.value) and "download" in str(info.value)
+
+
+def _items(n, autopilot, dz=0.0):
+    return [replace(it, z=it.z + dz) if it.command == Cmd.NAV_WAYPOINT and it.seq else it
+            for it in mission(n, autopilot)]
+
+
+@pytest.mark.parametrize(
+    ("held_n", "before_n", "dz_tail", "expected"),
+    [
+        (1, 20, None, "holds no mission items (plus its home at seq 0): it has no mission now"),
+        (20, 20, None, "still holds its previous mission (19 items (plus its home at seq 0)) unchanged"),
+        (30, 20, None, "the new mission complete (29 items"),
+        (12, 20, None, "holds 11 mission items (plus its home at seq 0): all 11 are the first 11 of the new"
+                       " mission and the other 18 of its 29 are missing"),
+    ],
+)
+def test_holdings_report_cases(held_n, before_n, dz_tail, expected):
+    new = _items(30, "ardupilot")
+    before = _items(before_n, "ardupilot", dz=5.0)
+    held = before if held_n == before_n else new[:held_n]
+    text = mp.holdings_report(new, held, "ardupilot", before=before)
+    assert expected in text, text
+
+
+def test_holdings_report_names_a_mix_of_new_and_old_items():
+    # ArduPilot truncates to the new count and writes items as they arrive: 5 new, then old.
+    new, old = _items(30, "ardupilot"), _items(40, "ardupilot", dz=5.0)
+    held = new[:6] + old[6:30]
+    text = mp.holdings_report(new, held, "ardupilot", before=old)
+    assert "holds 29 mission items (plus its home at seq 0): items 1-5 are the first 5 of the new mission;" \
+           " items 6-29 are the same items of the previous mission's 39, left in place" in text, text
+    unknown = mp.holdings_report(new, held, "ardupilot")
+    assert "items 6-29 are not the new mission's" in unknown, unknown

@@ -140,25 +140,32 @@ class ProgressBar:
             self._bar = None
 
 
-def describe_holdings(session: Session, mission_type: int, sent: Sequence[MissionItemInt]) -> str:
-    """Read back ``mission_type`` and say, in one sentence, what the vehicle holds."""
-    from mbpf_uav.mavlink.verify import matching_prefix, verify
+def describe_holdings(session: Session, mission_type: int, sent: Sequence[MissionItemInt],
+                      before: Sequence[MissionItemInt] | None = None) -> str:
+    """Read back ``mission_type`` and say, in one sentence, what the download shows.
+
+    ``before`` is what a download showed before the upload (None: not known).
+    """
+    from mbpf_uav.mavlink.mission_protocol import holdings_report
 
     name = TYPE_NAMES.get(mission_type, str(mission_type))
     try:
         held = session.download(session.link, mission_type)
     except (MbpfError, KeyboardInterrupt) as exc:
         return f"could not read back the {name} to tell what the vehicle holds ({exc})"
-    if not verify(sent, held, session.autopilot):
-        return f"the vehicle holds the new {name} ({len(held)} items) complete"
-    good = matching_prefix(sent, held, session.autopilot)
-    if session.autopilot == "px4" or good == 0:
-        return (f"the vehicle holds {len(held)} {name} items that are not the new {name}"
-                " (its previous one, or none)")
-    return (f"the vehicle holds {len(held)} {name} items: items 0-{good - 1} are the new {name},"
-            f" the rest are not; ArduPilot writes items as they arrive, so this is a mix"
-            " of old and new: upload again or clear before flying")
+    return holdings_report(sent, held, session.autopilot, mission_type, before=before)
 
+
+def _snapshot(session: Session, mission_type: int) -> list[MissionItemInt] | None:
+    """What the vehicle holds before an upload, to tell later whether it is unchanged (None: unknown)."""
+    try:
+        return list(session.download(session.link, mission_type))
+    except MissionCancelled:
+        name = TYPE_NAMES.get(mission_type, str(mission_type))
+        raise MissionCancelled(f"{name} upload cancelled (Ctrl-C) before any of it was sent: the"
+                               f" vehicle's {name} is as it was") from None
+    except MbpfError:
+        return None  # e.g. MAVSDK refuses to download an empty list; the report says less
 
 # ---- upload ------------------------------------------------------------------------
 
@@ -203,15 +210,20 @@ def deliver(
     """
     from mbpf_uav.mavlink.verify import verify
 
+    from mbpf_uav.mavlink.mission_protocol import check_items
+
     out = results if results is not None else []
     mission = shaped_mission(lists, session.autopilot)
     todo = [(MissionType.MISSION, mission)]
     todo += [(MissionType.FENCE, lists.fence)] if lists.fence else []
     todo += [(MissionType.RALLY, lists.rally)] if lists.rally else []
+    for mtype, items in todo:  # every list is checked before the first is sent
+        check_items(items, int(mtype))
     for mtype, items in todo:
         name = TYPE_NAMES[int(mtype)]
         res = TransferResult(mission_type=int(mtype), count=len(items))
         out.append(res)
+        before = _snapshot(session, int(mtype))
         start = time.monotonic()
         try:
             report = session.upload(session.link, items, int(mtype),
@@ -228,7 +240,7 @@ def deliver(
                 print(f"mbpf-uav: {name} upload failed; reading back what the vehicle now holds"
                       " (a vehicle still busy with the upload may take up to 12 s to answer)...",
                       file=sys.stderr, flush=True)
-            res.note = describe_holdings(session, int(mtype), items)
+            res.note = describe_holdings(session, int(mtype), items, before)
             raise type(err)(f"{err}; {res.note}") from exc
         finally:
             res.elapsed_s = time.monotonic() - start
@@ -269,6 +281,13 @@ def load_lists(args: argparse.Namespace) -> Lists:
         from mbpf_uav.formats import read_mission_file
 
         loaded = read_mission_file(Path(args.from_file))
+        body = loaded.mission[1:] if loaded.autopilot == "ardupilot" else loaded.mission
+        if not body:
+            from mbpf_uav.errors import FormatError
+
+            only = " (only its home)" if loaded.mission else ""
+            raise FormatError(f"{args.from_file}: no mission items{only}: uploading it would wipe the"
+                              " vehicle's mission; nothing was sent")
         return Lists(mission=tuple(loaded.mission), fence=tuple(loaded.fence or ()),
                      rally=tuple(loaded.rally or ()), shaped_for=str(loaded.autopilot),
                      home=getattr(loaded, "home", None))

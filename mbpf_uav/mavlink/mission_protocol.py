@@ -29,7 +29,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from mbpf_uav.errors import MissionCancelled, MissionRejected, MissionTimeout, MissionTransferError
+from mbpf_uav.errors import MissionBuildError, MissionCancelled, MissionRejected, MissionTimeout
 from mbpf_uav.items import Cmd, MissionItemInt, MissionType
 from mbpf_uav.mavlink.link import Link
 
@@ -113,12 +113,13 @@ def _msg_mission_type(msg: Any) -> int:
     return int(getattr(msg, "mission_type", 0) or 0)
 
 
-def _check_items(items: Sequence[MissionItemInt], mission_type: int) -> None:
+def check_items(items: Sequence[MissionItemInt], mission_type: int) -> None:
+    """Seqs 0..n-1 and one mission type, or MissionBuildError (exit 1): checked before anything is sent."""
     for i, item in enumerate(items):
         if item.seq != i:
-            raise MissionTransferError(f"item {i} has seq {item.seq}: seqs must run 0..n-1")
+            raise MissionBuildError(f"item {i} has seq {item.seq}: seqs must run 0..n-1")
         if int(item.mission_type) != mission_type:
-            raise MissionTransferError(
+            raise MissionBuildError(
                 f"item {i} has mission_type {int(item.mission_type)}, uploading type {mission_type}"
             )
 
@@ -180,7 +181,7 @@ def upload(
         Ctrl-C; the vehicle was told OPERATION_CANCELLED.
     """
     mtype = int(items[0].mission_type if mission_type is None and items else mission_type or 0)
-    _check_items(items, mtype)
+    check_items(items, mtype)
     try:
         return _Upload(link, tuple(items), mtype, progress, tuning).run()
     except KeyboardInterrupt:
@@ -517,19 +518,32 @@ def clear(
         raise MissionCancelled(f"{name} clear cancelled (Ctrl-C)") from None
 
 
+# MISSION_ACK codes that only ever end an upload (a count, an item): never the answer to a
+# MISSION_REQUEST_LIST or a MISSION_CLEAR_ALL. Met while asking, they are stale: the end
+# of a transfer we did not start in this exchange (ArduPilot's 8 s upload timeout sends
+# OPERATION_CANCELLED after we gave up; NO_SPACE answers a MISSION_COUNT).
+_UPLOAD_ONLY_RESULTS = frozenset({MAV_MISSION_ACCEPTED, 2, 4, 5, 6, 7, 8, 9, 10, 11, 12,
+                                  MAV_MISSION_INVALID_SEQUENCE, MAV_MISSION_OPERATION_CANCELLED})
+
+
 def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, want: str,
          busy: tuple[int, ...]) -> Any:
     """Send ``request`` (MISSION_REQUEST_LIST or MISSION_CLEAR_ALL) until the vehicle answers it.
 
-    ``want`` is ``MISSION_COUNT`` (a download's first answer; an ACK then is a
-    refusal or a stale ACK of another transfer) or ``MISSION_ACK`` (ACCEPTED is
-    the answer, any other code a refusal). The request is resent every
-    ``count_resend_s``; a refusal whose code is in ``busy`` is retried after a
-    back-off for up to ``busy_wait_s``; any other refusal raises.
+    ``want`` is ``MISSION_COUNT`` (a download's first answer) or ``MISSION_ACK``
+    (ACCEPTED is the answer). The request is resent every ``count_resend_s``.
+    An ACK whose code only ever ends an upload (``_UPLOAD_ONLY_RESULTS``, except
+    ACCEPTED when it is the answer we want) is stale and ignored. A refusal
+    whose code is in ``busy`` is retried after a back-off for up to
+    ``busy_wait_s``. Any other refusal stands only when it answers two of our
+    requests (it arrives again after a resend): a single stale one, even
+    duplicated on the way, is not the answer.
     """
     busy_until = time.monotonic() + t.busy_wait_s
+    refused_by: set[int] = set()  # codes refused in answer to an earlier send
     for _ in range(t.max_retries + 1):
         link.send(request, link.target_system, link.target_component, mtype)
+        refused_now: set[int] = set()
         deadline = time.monotonic() + t.count_resend_s
         while (remaining := deadline - time.monotonic()) > 0:
             msg = link.recv(remaining)
@@ -543,13 +557,17 @@ def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, 
             code = int(msg.type)
             if want == "MISSION_ACK" and code == MAV_MISSION_ACCEPTED:
                 return msg
-            if want == "MISSION_COUNT" and code in (MAV_MISSION_ACCEPTED, MAV_MISSION_INVALID_SEQUENCE):
-                continue  # stale: the end of an earlier transfer
+            if code in _UPLOAD_ONLY_RESULTS:
+                continue  # stale: the end of an earlier upload, not an answer to this request
             if code in busy and time.monotonic() < busy_until:
                 _drain(link, t.busy_backoff_s)
                 break  # ask again
-            hint = " (still busy after waiting; another ground station's transfer?)" if code in busy else ""
-            raise MissionRejected(f"vehicle answered {result_name(code)} to {what}{hint}")
+            if code in busy or code in refused_by:
+                hint = " (still busy after waiting; another ground station's transfer?)" if code in busy else ""
+                raise MissionRejected(f"vehicle answered {result_name(code)} to {what}{hint}")
+            refused_now.add(code)
+            break  # ask again at once: a refusal stands only if the fresh request gets it too
+        refused_by |= refused_now
     raise MissionTimeout(f"{what}: no {want} after {t.max_retries + 1} {request.upper()}")
 
 
@@ -562,3 +580,78 @@ def _drain(link: Link, seconds: float) -> list[str]:
         if msg is not None and msg.get_type() == "STATUSTEXT":
             texts.append(str(msg.text))
     return texts
+
+
+# ---- what the vehicle holds after a failed upload ------------------------------------
+
+
+def _body(items: Sequence[MissionItemInt], autopilot: str, mtype: int) -> Sequence[MissionItemInt]:
+    """The items that are the operator's: ArduPilot's mission seq 0 is its own home."""
+    return items[1:] if autopilot == "ardupilot" and mtype == MissionType.MISSION else items
+
+
+def _same_items(a: Sequence[MissionItemInt], b: Sequence[MissionItemInt], autopilot: str) -> int:
+    """How many leading items of ``a`` and ``b`` are the same item (by read-back rules)."""
+    from mbpf_uav.mavlink.verify import compare_item
+
+    n = 0
+    for x, y in zip(a, b):
+        if compare_item(x, y, autopilot):
+            break
+        n += 1
+    return n
+
+
+def _span(first: int, last: int) -> str:
+    return f"item {first}" if first == last else f"items {first}-{last}"
+
+
+def holdings_report(
+    sent: Sequence[MissionItemInt],
+    held: Sequence[MissionItemInt],
+    autopilot: str,
+    mission_type: int = MissionType.MISSION,
+    *,
+    before: Sequence[MissionItemInt] | None = None,
+) -> str:
+    """One sentence saying what a download (``held``) shows, after a failed upload of ``sent``.
+
+    Only what the download shows: how many items the vehicle holds, which of
+    them are the new list's and which its previous list's (``before``, the
+    download taken before the upload, when there is one), and what is missing.
+    ArduPilot's mission seq 0 is its home, never the operator's: it is not
+    counted and not compared. Items are numbered by their seq on the vehicle.
+    """
+    mtype = int(mission_type)
+    name = TYPE_NAMES.get(mtype, str(mtype))
+    new, got = _body(sent, autopilot, mtype), _body(held, autopilot, mtype)
+    old = None if before is None else _body(before, autopilot, mtype)
+    first_seq = 1 if len(got) != len(held) else 0  # ArduPilot: seq 0 is home
+    home = " (plus its home at seq 0)" if first_seq else ""
+    n_new, n_got = len(new), len(got)
+    if n_got == 0:
+        return f"a download shows the vehicle holds no {name} items{home}: it has no {name} now"
+    if n_got == n_new and _same_items(new, got, autopilot) == n_new:
+        return f"a download shows the vehicle holds the new {name} complete ({n_new} items{home})"
+    if old is not None and len(old) == n_got and _same_items(old, got, autopilot) == n_got:
+        return (f"a download shows the vehicle still holds its previous {name} ({n_got} items{home})"
+                " unchanged")
+    k = _same_items(new, got, autopilot)
+    head = f"a download shows the vehicle holds {n_got} {name} items{home}"
+    if k == n_got:  # every item present is the new list's, in order
+        return (f"{head}: all {n_got} are the first {n_got} of the new {name} and the other"
+                f" {n_new - n_got} of its {n_new} are missing: upload again or clear before flying")
+    parts = []
+    if k:
+        parts.append(f"{_span(first_seq, first_seq + k - 1)} are the first {k} of the new {name}")
+    rest = got[k:]
+    rest_old = 0 if old is None else _same_items(old[k:], rest, autopilot)
+    lo = first_seq + k
+    if rest_old:
+        of_old = f"of the previous {name}'s {len(old or ())}"
+        parts.append(f"{_span(lo, lo + rest_old - 1)} are the same items {of_old}, left in place")
+    if rest_old < len(rest):
+        neither = f"neither the new {name}'s nor the previous one's" if old is not None else \
+            f"not the new {name}'s"
+        parts.append(f"{_span(lo + rest_old, first_seq + n_got - 1)} are {neither}")
+    return f"{head}: " + "; ".join(parts) + ": upload again or clear before flying"
