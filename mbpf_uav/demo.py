@@ -4,8 +4,9 @@ Steps, each timed and announced on one line through ``say``:
 
 1. plan the mission file (nothing is written when the planner refuses);
 2. export ``.plan``, ``.waypoints``, ``.geojson``, ``.csv`` and a ``.png``
-   into the output directory (the demo owns it: files of a previous run are
-   replaced);
+   into the output directory, all or nothing; files of a previous demo run
+   (recorded with their SHA-256 in ``.mbpf-uav-demo.json``) are replaced, any
+   other existing file only with ``force``;
 3. start a simulated vehicle (``sitl_fixtures.SimVehicle``) on a free port
    of 127.0.0.1, home at the scenario's home, faster than real time;
 4. connect, upload the mission (and fence, rally), read everything back and
@@ -26,6 +27,7 @@ prints except through ``say``.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -57,6 +59,7 @@ class DemoOptions:
     out: str = "out"
     autopilot: str | None = None  # None: the mission file's vehicle.autopilot
     speedup: float = 10.0  # sim seconds per wall second (flight dynamics)
+    force: bool = False  # replace files in ``out`` that the demo did not write
     heartbeat_timeout_s: float = 10.0
     flight_timeout_margin_s: float = 30.0  # wall seconds on top of the expected flight
     end_timeout_s: float = 30.0  # wall seconds for the end action (RTL/LAND) to land
@@ -222,19 +225,77 @@ def _step(step: str, exit_code: int = 3):
     return _Guard()
 
 
-def export_files(scenario, result, plan, out_dir: FsPath) -> dict[str, FsPath]:
-    """Write every format and the picture into ``out_dir``, replacing a previous run's files."""
-    from mbpf_uav import formats as fmt
-    from mbpf_uav.plot import plot_plan
+DEMO_MANIFEST = ".mbpf-uav-demo.json"  # in OUT: the files the demo wrote there, with their SHA-256
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stem = scenario.name
+
+def _sha256(path: FsPath) -> str | None:
+    import hashlib
+
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _demo_owned(out_dir: FsPath) -> dict[str, str]:
+    """name -> SHA-256 of each file a previous demo run wrote into ``out_dir``."""
+    import json
+
+    from mbpf_uav.errors import FormatError
+
+    path = out_dir / DEMO_MANIFEST
+    if not os.path.lexists(path):
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        data = None
+    if not isinstance(data, dict) or path.is_symlink():
+        raise FormatError(f"{path}: not a record the demo wrote; move it away (the demo keeps its"
+                          " list of files there)")
+    return {str(k): str(v) for k, v in data.items()}
+
+
+def export_files(scenario, result, plan, out_dir: FsPath, *, force: bool = False) -> dict[str, FsPath]:
+    """Write every format and the picture into ``out_dir``, all or nothing.
+
+    A file that exists is replaced only with ``force``, or when it is one a
+    previous demo run wrote there and nobody changed since (its SHA-256 is in
+    ``out_dir/.mbpf-uav-demo.json``): a user's own ``case2.plan`` is never lost.
+    """
+    import hashlib
+    import json
+
+    from mbpf_uav.errors import FormatError
+    from mbpf_uav.files import check_target, file_stem, write_file, write_files
+    from mbpf_uav.formats.csv import csv_text
+    from mbpf_uav.formats.geojson import geojson_text
+    from mbpf_uav.formats.qgc_plan import mission_plan_text
+    from mbpf_uav.formats.wpl import waypoints_text
+    from mbpf_uav.plot import figure_bytes, plan_figure
+
+    stem = file_stem(scenario.name, f"{scenario.source}: name")
     files = {k: out_dir / f"{stem}.{k}" for k in ("plan", "waypoints", "geojson", "csv", "png")}
-    fmt.write_plan(plan, files["plan"], force=True)
-    fmt.write_waypoints(plan, files["waypoints"], force=True)
-    fmt.write_geojson(plan, files["geojson"], result.final.points, scenario.world, force=True)
-    fmt.write_csv(plan, files["csv"], force=True)
-    plot_plan(scenario, result, plan, files["png"])
+    if out_dir.exists() and not out_dir.is_dir():
+        raise FormatError(f"{out_dir}: not a directory")
+    owned = _demo_owned(out_dir)
+    for target in files.values() if out_dir.is_dir() else ():  # a new directory holds nothing yet
+        mine = owned.get(target.name) is not None and owned.get(target.name) == _sha256(target)
+        check_target(target, force=force or (mine and not target.is_symlink()))
+    contents = {
+        files["plan"]: mission_plan_text(plan).encode(),
+        files["waypoints"]: waypoints_text(plan.mission).encode(),
+        files["geojson"]: geojson_text(plan, result.final.points, scenario.world).encode(),
+        files["csv"]: csv_text(plan.mission, plan.origin).encode(),
+        files["png"]: figure_bytes(plan_figure(scenario, result, plan), files["png"]),
+    }
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FormatError(f"{out_dir}: cannot create the directory ({exc.strerror or exc})") from None
+    write_files(contents, force=True)  # every target was checked above
+    owned.update({p.name: hashlib.sha256(data).hexdigest() for p, data in contents.items()})
+    write_file(out_dir / DEMO_MANIFEST, json.dumps(owned, indent=1, sort_keys=True) + "\n", force=True)
     return files
 
 
@@ -374,7 +435,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     # 2. export
     t = time.monotonic()
     with _step("export", 1):
-        files = export_files(scenario, result, plan, FsPath(options.out))
+        files = export_files(scenario, result, plan, FsPath(options.out), force=options.force)
     clock.done("export", t, f"{len(files)} files in {options.out}/: "
                             + ", ".join(p.suffix[1:] for p in files.values()))
 

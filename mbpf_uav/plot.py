@@ -12,6 +12,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
+from mbpf_uav.files import write_file
 from mbpf_uav.world import Box, Cylinder, Prism, Sphere, YawedBox
 
 _STAGE_COLOURS = ("#9e9e9e", "#ff9800", "#2196f3", "#9c27b0", "#009688", "#795548")
@@ -51,7 +52,7 @@ def _draw_obstacle_3d(ax, ob, colour: str) -> None:
         ax.plot([x, x], [y, y], [z0, z1], color=colour, linewidth=0.8)
 
 
-def plot_plan(scenario, result, mission_plan, out_path) -> FsPath:
+def plot_plan(scenario, result, mission_plan, out_path, *, force: bool = False) -> FsPath:
     """Draw ``scenario``'s world, every stage of ``result`` and ``mission_plan``'s waypoints to ``out_path``.
 
     Parameters
@@ -62,8 +63,15 @@ def plot_plan(scenario, result, mission_plan, out_path) -> FsPath:
     mission_plan : MissionPlan or None
         Its kept waypoints are drawn as markers.
     out_path : path
-        PNG (or any format matplotlib writes from its suffix).
+        PNG (or any format matplotlib writes from its suffix); written
+        atomically, and over an existing file only with ``force``.
     """
+    out = FsPath(out_path)
+    return write_file(out, figure_bytes(plan_figure(scenario, result, mission_plan), out), force=force)
+
+
+def plan_figure(scenario, result, mission_plan):
+    """The matplotlib ``Figure`` (Agg canvas) that :func:`plot_plan` writes."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
@@ -145,6 +153,13 @@ def plot_plan(scenario, result, mission_plan, out_path) -> FsPath:
     status = "ok" if result.ok else f"FAILED: {result.status.value}"
     fig.suptitle(f"{scenario.name}: {status} (clearance {world.clearance_m:g} m)")
     fig.subplots_adjust(left=0.02, right=0.80, wspace=0.32)  # room for the 3D panel's up label
-    out = FsPath(out_path)
-    fig.savefig(out)
-    return out
+    return fig
+
+
+def figure_bytes(fig, out: FsPath) -> bytes:
+    """The picture, rendered in memory in the format of ``out``'s suffix (PNG by default)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format=out.suffix[1:].lower() or "png")
+    return buf.getvalue()

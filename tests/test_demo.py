@@ -89,8 +89,16 @@ def test_demo_end_to_end(flavour: str, tmp_path: Path, monkeypatch, capsys) -> N
         assert "WARNING" in printed.out
 
     # a second run into the same directory replaces the demo's own files (no --force needed)
-    (out / f"{stem}.plan").write_text("stale")
     files = D.export_files(*_planned(MISSION, flavour), out)
+    assert read_mission_file(files["plan"]).mission == loaded[0].mission
+    # but not a file changed since (the user's now): that needs --force
+    from mbpf_uav.errors import FormatError
+
+    (out / f"{stem}.plan").write_text("mine")
+    with pytest.raises(FormatError, match="already exists"):
+        D.export_files(*_planned(MISSION, flavour), out)
+    assert (out / f"{stem}.plan").read_text() == "mine"
+    files = D.export_files(*_planned(MISSION, flavour), out, force=True)
     assert read_mission_file(files["plan"]).mission == loaded[0].mission
 
 

@@ -38,13 +38,14 @@ def add_parser(subparsers: Any) -> None:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--mission", default="missions/case2.yaml", help="mission file (default: missions/case2.yaml)")
     p.add_argument("--out", default="out", metavar="DIR",
-                   help="output directory (default: out); the demo replaces its own files there")
+                   help="output directory (default: out); the demo replaces the files it wrote there"
+                        " before, and no other file unless --force")
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,
                    help="simulated autopilot flavour (default: the mission file's vehicle.autopilot)")
     p.add_argument("--speedup", type=_speedup, default=10.0, metavar="X",
                    help="simulated seconds per wall second (default 10)")
     p.add_argument("--force", action="store_true",
-                   help="accepted for symmetry with export: the demo always replaces its own files in OUT")
+                   help="replace existing files in OUT even if the demo did not write them")
     p.set_defaults(run=run)
 
 
@@ -54,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, flush=True)
 
-    opts = DemoOptions(mission=args.mission, out=args.out, autopilot=args.autopilot, speedup=args.speedup)
+    opts = DemoOptions(mission=args.mission, out=args.out, autopilot=args.autopilot, speedup=args.speedup,
+                       force=args.force)
     say(f"mbpf-uav demo: {args.mission} -> {args.out}/ (speedup x{args.speedup:g})")
     try:
         report = run_demo(opts, say)

@@ -51,8 +51,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.suffix.lower() not in (".plan", ".waypoints"):
         raise FormatError(f"{out}: -o must end in .plan or .waypoints")
-    if out.exists() and not args.force:
-        raise FormatError(f"{out}: exists (use --force to replace it)")
+    from mbpf_uav.files import check_target
+
+    check_target(out, force=args.force)  # before connecting: a download is never lost to a bad -o
     bar = ProgressBar(enabled=not (args.quiet or args.json))
     lists: dict[int, list] = {}
     payload: dict[str, Any] = {"command": "download", "connect": args.connect, "backend": args.backend}

@@ -1,9 +1,11 @@
 """``mbpf-uav export MISSION --format plan|waypoints|geojson|csv|all -o DIR``: plan, then write files.
 
 Nothing is written when planning fails (exit 2) or the mission cannot be
-built (exit 1). Every target is checked before the first is written, so an
-existing file without ``--force`` leaves the directory untouched; each file
-is written atomically (temporary file, then rename).
+built (exit 1). The set is written all or nothing: every target is checked
+before planning (an existing file without ``--force``, a dangling symlink, a
+directory in the way), every file is written to a temporary file first, and
+only then are they all renamed into place; on a failure (a full disk) the
+directory is as it was.
 """
 
 from __future__ import annotations
@@ -48,18 +50,23 @@ def targets(out_dir: Path, stem: str, formats: list[str]) -> dict[str, Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mbpf_uav import formats as fmt
     from mbpf_uav.errors import FormatError
+    from mbpf_uav.files import check_targets, file_stem, write_files
+    from mbpf_uav.formats.csv import csv_text
+    from mbpf_uav.formats.geojson import geojson_text
+    from mbpf_uav.formats.qgc_plan import mission_plan_text
+    from mbpf_uav.formats.wpl import waypoints_text
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.scenario import load_scenario
 
     scenario = load_scenario(args.mission)
     out_dir = Path(args.output)
-    files = targets(out_dir, args.name or scenario.name, args.formats or [])
-    if not args.force:
-        for path in files.values():
-            if path.exists():
-                raise FormatError(f"{path}: already exists (use --force to replace it)")
+    stem = file_stem(args.name, "--name") if args.name is not None else file_stem(scenario.name, f"{scenario.source}: name")
+    files = targets(out_dir, stem, args.formats or [])
+    if out_dir.exists() and not out_dir.is_dir():
+        raise FormatError(f"{out_dir}: not a directory")
+    if out_dir.is_dir():
+        check_targets(files.values(), force=args.force)
     result = _plan(scenario)
     if not result.ok:
         print(f"mbpf-uav: no safe path for {scenario.source} ({result.status.value}): {result.message}; "
@@ -67,20 +74,18 @@ def run(args: argparse.Namespace) -> int:
         return 2
     path = result.final
     plan = mission_for_scenario(scenario, path)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise FormatError(f"{out_dir}: not a directory")
+    texts = {
+        "plan": lambda: mission_plan_text(plan),
+        "waypoints": lambda: waypoints_text(plan.mission),
+        "geojson": lambda: geojson_text(plan, path.points, scenario.world),
+        "csv": lambda: csv_text(plan.mission, plan.origin),
+    }
+    contents = {target: texts[name]() for name, target in files.items()}  # every text before any file
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise FormatError(f"{out_dir}: cannot create the directory ({exc.strerror or exc})") from None
-    writers = {
-        "plan": lambda p: fmt.write_plan(plan, p, force=args.force),
-        "waypoints": lambda p: fmt.write_waypoints(plan, p, force=args.force),
-        "geojson": lambda p: fmt.write_geojson(plan, p, path.points, scenario.world, force=args.force),
-        "csv": lambda p: fmt.write_csv(plan, p, force=args.force),
-    }
-    for name, target in files.items():
-        writers[name](target)
+    write_files(contents, force=args.force)  # all or nothing
     if not args.quiet:
         n_wp = len(plan.waypoints_enu)
         print(f"{scenario.name}: {len(path.points)} path points -> {n_wp} waypoints, {len(plan.mission)} "

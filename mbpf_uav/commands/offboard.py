@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import math
 import sys
@@ -43,6 +44,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--rate", type=float, default=20.0, metavar="HZ", help="setpoint rate (default 20)")
     p.add_argument("--yaw", default="path", metavar="path|DEG", help="'path' (default) or a fixed heading in degrees")
     p.add_argument("--dry-run", metavar="CSV", default=None, help="write the timed setpoints (NED) to CSV, do not fly")
+    p.add_argument("--force", action="store_true", help="replace the --dry-run CSV if it exists")
     p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink",
                    help="pymavlink (default) or MAVSDK's offboard plugin (PX4 only)")
     p.add_argument("--setpoint", choices=("position", "velocity"), default="position",
@@ -71,19 +73,25 @@ def _yaw(text: str):
     return math.radians(deg)
 
 
-def write_setpoints_csv(path: str, trajectory, rate_hz: float) -> int:
-    """Write the trajectory sampled at ``rate_hz`` (NED, relative to home); returns the row count."""
+def setpoints_csv_text(trajectory, rate_hz: float) -> tuple[str, int]:
+    """The trajectory sampled at ``rate_hz`` as CSV text (NED, relative to home), and its row count."""
     s = trajectory.sample_arrays(rate_hz)
-    try:
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(CSV_COLUMNS)
-            for i in range(len(s.t_s)):
-                p, v, a = s.pos_ned_m[i], s.vel_ned_m_s[i], s.acc_ned_m_s2[i]
-                w.writerow([f"{s.t_s[i]:.4f}", *(f"{x:.4f}" for x in (*p, *v, *a)), f"{s.yaw_rad[i]:.5f}"])
-    except OSError as exc:
-        raise FormatError(f"{path}: cannot write ({exc})") from None
-    return len(s.t_s)
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(CSV_COLUMNS)
+    for i in range(len(s.t_s)):
+        p, v, a = s.pos_ned_m[i], s.vel_ned_m_s[i], s.acc_ned_m_s2[i]
+        w.writerow([f"{s.t_s[i]:.4f}", *(f"{x:.4f}" for x in (*p, *v, *a)), f"{s.yaw_rad[i]:.5f}"])
+    return buf.getvalue(), len(s.t_s)
+
+
+def write_setpoints_csv(path: str, trajectory, rate_hz: float, *, force: bool = False) -> int:
+    """Write the trajectory sampled at ``rate_hz`` atomically; returns the row count."""
+    from mbpf_uav.files import write_file
+
+    text, n = setpoints_csv_text(trajectory, rate_hz)
+    write_file(path, text, force=force)
+    return n
 
 
 def run(args) -> int:
@@ -96,6 +104,10 @@ def run(args) -> int:
             raise FormatError(f"{name}: must be > 0 (got {value})")
     if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
         raise FormatError(f"--speed: must be > 0 (got {args.speed})")
+    if args.dry_run:
+        from mbpf_uav.files import check_target
+
+        check_target(args.dry_run, force=args.force)  # before any planning
     scenario = load_scenario(args.mission)
     result = plan_scenario(scenario)
     path = result.final  # raises UnsafePathError (exit 2) when the gate refused it
@@ -105,7 +117,7 @@ def run(args) -> int:
             f"<= {limits.speed_m_s:g} m/s, <= {limits.accel_m_s2:g} m/s^2; {traj.rounded_corners} rounded, "
             f"{traj.stop_corners} stop corners (deviation <= {traj.max_deviation_m:.2f} m)")  # fmt: skip
     if args.dry_run:
-        n = write_setpoints_csv(args.dry_run, traj, args.rate)
+        n = write_setpoints_csv(args.dry_run, traj, args.rate, force=args.force)
         print(f"{head}\nwrote {n} setpoints at {args.rate:g} Hz to {args.dry_run}")
         return 0
     if not args.connect:

@@ -22,6 +22,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
     p.add_argument("--json", action="store_true", help="print the result as JSON (stages and final path)")
     p.add_argument("--plot", metavar="PNG", help="draw the world, every stage and the waypoints to PNG")
+    p.add_argument("--force", action="store_true", help="replace the --plot file if it exists")
     p.set_defaults(run=run)
 
 
@@ -47,17 +48,17 @@ def stage_table(result) -> str:
     return "\n".join(lines)
 
 
-def _check_plot_target(target: str) -> None:
+def _check_plot_target(target: str, *, force: bool) -> None:
     """Refuse a picture path that cannot be written, before any planning."""
     from pathlib import Path
 
     from mbpf_uav.errors import FormatError
+    from mbpf_uav.files import check_target
 
     out = Path(target)
     if out.suffix.lower() != ".png":
         raise FormatError(f"{target}: --plot writes PNG pictures; give a file name ending in .png")
-    if not out.parent.is_dir():
-        raise FormatError(f"{target}: the directory {out.parent} does not exist")
+    check_target(out, force=force)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -66,14 +67,14 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.mission)
     if args.plot:
-        _check_plot_target(args.plot)
+        _check_plot_target(args.plot, force=args.force)
     result = plan_scenario(scenario)
     if args.plot:
         from mbpf_uav.mission import mission_for_scenario
         from mbpf_uav.plot import plot_plan
 
         plan = mission_for_scenario(scenario, result.final) if result.ok else None
-        plot_plan(scenario, result, plan, args.plot)
+        plot_plan(scenario, result, plan, args.plot, force=args.force)
     if args.json:
         print(json.dumps(result_json(result)))
     else:

@@ -8,16 +8,15 @@ ArduPilot reads back (3 relative, 0 AMSL, 10 terrain); the records carry the
 ``_INT`` frames (6, 5, 11) that MISSION_ITEM_INT is sent with, and readers
 map one to the other (``FILE_FRAME`` / ``RECORD_FRAME``).
 
-Files are written atomically (temporary file in the same directory, then
-``os.replace``), and an existing file is replaced only with ``force=True``.
+Files are written through :mod:`mbpf_uav.files`: atomically (temporary file in
+the same directory, fsync, rename), and an existing file is replaced only with
+``force=True``.
 Readers raise ``FormatError`` naming the file and the line or item.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 
@@ -108,44 +107,13 @@ def is_fence_command(command: int) -> bool:
 
 
 def atomic_write_text(path, text: str, *, force: bool) -> FsPath:
-    """Write ``text`` to ``path`` through a temporary file and a rename.
+    """Write ``text`` to ``path`` atomically, never over an existing file without ``force``.
 
-    Without ``force`` an existing file is never replaced (checked atomically
-    with ``os.link`` where the file system allows it). Raises FormatError
-    naming the file.
+    See :mod:`mbpf_uav.files`; raises FormatError naming the file.
     """
-    p = FsPath(path)
-    if not force and p.exists():
-        raise FormatError(f"{p}: already exists (use --force to replace it)")
-    if not p.parent.is_dir():
-        raise FormatError(f"{p}: directory {p.parent} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise FormatError(f"{p}: cannot write ({exc.strerror or exc})") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        if force:
-            os.replace(tmp, p)
-        else:
-            try:
-                os.link(tmp, p)  # fails if p appeared meanwhile: never clobber without force
-            except FileExistsError:
-                raise FormatError(f"{p}: already exists (use --force to replace it)") from None
-            except OSError:
-                if p.exists():
-                    raise FormatError(f"{p}: already exists (use --force to replace it)") from None
-                os.replace(tmp, p)
-    except OSError as exc:
-        raise FormatError(f"{p}: cannot write ({exc.strerror or exc})") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return p
+    from mbpf_uav.files import write_file
+
+    return write_file(path, text, force=force)
 
 
 def read_text(path) -> tuple[str, str]:

@@ -128,11 +128,15 @@ def plan_text(*, mission: Sequence[MissionItemInt], fence: Sequence[MissionItemI
     return json.dumps(doc, indent=4, allow_nan=False) + "\n"
 
 
+def mission_plan_text(plan) -> str:
+    """The ``.plan`` JSON of a MissionPlan."""
+    return plan_text(mission=plan.mission, fence=plan.fence, rally=plan.rally, autopilot=plan.autopilot,
+                     home=plan.origin, cruise_speed_m_s=plan.options.cruise_speed_m_s)
+
+
 def write_plan(plan, path, *, force: bool = False):
     """Write a MissionPlan as ``.plan`` (atomically)."""
-    text = plan_text(mission=plan.mission, fence=plan.fence, rally=plan.rally, autopilot=plan.autopilot,
-                     home=plan.origin, cruise_speed_m_s=plan.options.cruise_speed_m_s)
-    return atomic_write_text(path, text, force=force)
+    return atomic_write_text(path, mission_plan_text(plan), force=force)
 
 
 def write_plan_items(path, *, mission, fence=(), rally=(), autopilot=None, home=None, force: bool = False):
