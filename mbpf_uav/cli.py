@@ -3,7 +3,9 @@
 Each subcommand lives in ``mbpf_uav/commands/<name>.py`` and exposes
 ``add_parser(subparsers)`` and ``run(args) -> int``. This module only wires
 them together and turns an ``MbpfError`` into one line on stderr and its
-exit code; a traceback reaches the user only for a real bug.
+exit code; a traceback reaches the user only for a real bug. A bad command
+line (an unknown option, a value such as ``--heartbeat-timeout nan``) is bad
+input too: one argparse-style line and exit 1.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from mbpf_uav.errors import MbpfError
 
@@ -30,8 +33,18 @@ def _available_commands() -> list:
     return modules
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse, but a bad command line is bad input: one line on stderr and exit 1.
+
+    (argparse's own exit 2 would read as "no safe path" in the exit-code table.)
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(1, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="mbpf-uav",
         description="Plan collision-free quadrotor paths (MBPF) and deliver them over MAVLink.",
     )
@@ -43,7 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a bad command line (1): an exit code, like every outcome
+        return exc.code if isinstance(exc.code, int) else 1
     try:
         return int(args.run(args))
     except MbpfError as exc:

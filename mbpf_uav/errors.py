@@ -10,7 +10,8 @@ file, the field or the peer, so the CLI can print it on one line.
      +-- MissionBuildError      a path cannot become a mission         (exit 1)
      +-- UnsafePathError        the exact safety gate refused a path   (exit 2)
      +-- LinkError              the MAVLink peer or transport failed   (exit 3)
-          +-- ConnectError          bad connection string, no heartbeat
+          +-- ConnectError          no heartbeat, transport failure
+          |    +-- EndpointError        bad connection string, unknown host, no such device (exit 1)
           +-- MissionTransferError  upload/download/clear failed
           |    +-- MissionRejected      the vehicle answered a MAV_MISSION_RESULT
           |    +-- MissionTimeout       the vehicle stopped answering
@@ -55,6 +56,15 @@ class LinkError(MbpfError):
 
 class ConnectError(LinkError):
     """Bad connection string, or no heartbeat from the endpoint in time."""
+
+
+class EndpointError(ConnectError):
+    """A connection string names no endpoint: malformed, a host that does not resolve, no such device.
+
+    Bad input (exit 1), found before anything is opened or sent.
+    """
+
+    exit_code = 1
 
 
 class MissionTransferError(LinkError):

@@ -134,9 +134,8 @@ def test_missing_mission_names_the_step(tmp_path: Path, capsys) -> None:
 
 
 def test_bad_speedup_is_refused(tmp_path: Path, capsys) -> None:
-    with pytest.raises(SystemExit) as exc:
-        cli.main(["demo", "--speedup", "0", "--out", str(tmp_path)])
-    assert exc.value.code == 2
+    # bad input (argparse's own exit 2 would read as "no safe path")
+    assert cli.main(["demo", "--speedup", "0", "--out", str(tmp_path)]) == 1
     assert "--speedup" in capsys.readouterr().err
 
 

@@ -70,8 +70,8 @@ def test_silent_vehicle_exits_3_naming_the_endpoint(capsys):
     assert f"127.0.0.1:{port}" in err and "ConnectError" in err
 
 
-def test_bad_connection_string_exits_3_with_hint(capsys):
-    assert main(["clear", "--connect", "bogus:1:2"]) == 3
+def test_bad_connection_string_exits_1_with_hint(capsys):
+    assert main(["clear", "--connect", "bogus:1:2"]) == 1  # bad input, as the README's table says
     assert "udpout:HOST:PORT" in capsys.readouterr().err
 
 

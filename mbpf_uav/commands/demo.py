@@ -8,25 +8,16 @@ and turns a failed step into one line on stderr and a non-zero exit code.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from typing import Any
+
+from mbpf_uav.argtypes import positive_float
 
 EPILOG = """exit codes:
   0  every step passed
   1  bad input (mission file, flags) or the files could not be written
   2  no safe path: nothing written
   3  the simulated vehicle, the link, the upload, a flight or the clearance check failed"""
-
-
-def _speedup(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number (got {text!r})") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be > 0 (got {text!r})")
-    return v
 
 
 def add_parser(subparsers: Any) -> None:
@@ -42,7 +33,7 @@ def add_parser(subparsers: Any) -> None:
                         " before, and no other file unless --force")
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,
                    help="simulated autopilot flavour (default: the mission file's vehicle.autopilot)")
-    p.add_argument("--speedup", type=_speedup, default=10.0, metavar="X",
+    p.add_argument("--speedup", type=positive_float, default=10.0, metavar="X",
                    help="simulated seconds per wall second (default 10)")
     p.add_argument("--force", action="store_true",
                    help="replace existing files in OUT even if the demo did not write them")

@@ -16,6 +16,7 @@ import json
 import math
 import sys
 
+from mbpf_uav.argtypes import connection_string, mavlink_id, positive_float
 from mbpf_uav.errors import FormatError
 
 EXIT_CODES_HELP = """exit codes:
@@ -39,9 +40,9 @@ def add_parser(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
-    p.add_argument("--connect", metavar="URL", help="e.g. udpout:127.0.0.1:14550 (required unless --dry-run)")
-    p.add_argument("--speed", type=float, default=None, metavar="M_S", help="cruise speed (default: vehicle.cruise_speed_m_s)")
-    p.add_argument("--rate", type=float, default=20.0, metavar="HZ", help="setpoint rate (default 20)")
+    p.add_argument("--connect", metavar="URL", type=connection_string, help="e.g. udpout:127.0.0.1:14550 (required unless --dry-run)")
+    p.add_argument("--speed", type=positive_float, default=None, metavar="M_S", help="cruise speed (default: vehicle.cruise_speed_m_s)")
+    p.add_argument("--rate", type=positive_float, default=20.0, metavar="HZ", help="setpoint rate (default 20)")
     p.add_argument("--yaw", default="path", metavar="path|DEG", help="'path' (default) or a fixed heading in degrees")
     p.add_argument("--dry-run", metavar="CSV", default=None, help="write the timed setpoints (NED) to CSV, do not fly")
     p.add_argument("--force", action="store_true", help="replace the --dry-run CSV if it exists")
@@ -49,14 +50,14 @@ def add_parser(subparsers) -> None:
                    help="pymavlink (default) or MAVSDK's offboard plugin (PX4 only)")
     p.add_argument("--setpoint", choices=("position", "velocity"), default="position",
                    help="position+velocity targets (default) or velocity targets with our own position loop")
-    p.add_argument("--link-timeout", type=float, default=3.0, metavar="S", help="lost heartbeat after S seconds (default 3)")
-    p.add_argument("--max-error", type=float, default=None, metavar="M",
+    p.add_argument("--link-timeout", type=positive_float, default=3.0, metavar="S", help="lost heartbeat after S seconds (default 3)")
+    p.add_argument("--max-error", type=positive_float, default=None, metavar="M",
                    help="abort when this far off the planned path (default: half the mission clearance)")
     p.add_argument("--on-abort", choices=("hold", "rtl"), default="hold", help="what to command on an abort")
     p.add_argument("--end", choices=("land", "rtl", "loiter"), default=None, help="end action (default: vehicle.end)")
-    p.add_argument("--time-scale", type=float, default=1.0, metavar="X",
+    p.add_argument("--time-scale", type=positive_float, default=1.0, metavar="X",
                    help="trajectory seconds per wall second: 1 for a real vehicle, the speedup of a simulator")
-    p.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
+    p.add_argument("--sysid", type=mavlink_id, default=255, help="our MAVLink system id (default 255)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(run=run)
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mbpf_uav.argtypes import connection_string, int_in, mavlink_id, positive_float
 from mbpf_uav.errors import (
     LinkError,
     MbpfError,
@@ -41,20 +42,20 @@ EXIT_CODES_HELP = """exit codes:
 def add_link_options(p: argparse.ArgumentParser) -> None:
     """--connect, ids, signing, backend, output flags (upload, download, clear)."""
     g = p.add_argument_group("link")
-    g.add_argument("--connect", required=True, metavar="URL",
+    g.add_argument("--connect", required=True, metavar="URL", type=connection_string,
                    help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:baud],"
                         " or MAVSDK's udpin://, udpout://, tcp://, serial://")
-    g.add_argument("--sysid", type=int, default=255, help="our MAVLink system id (default 255)")
-    g.add_argument("--compid", type=int, default=190, help="our component id (default 190)")
-    g.add_argument("--target-system", type=int, default=None,
+    g.add_argument("--sysid", type=mavlink_id, default=255, help="our MAVLink system id (default 255)")
+    g.add_argument("--compid", type=mavlink_id, default=190, help="our component id (default 190)")
+    g.add_argument("--target-system", type=mavlink_id, default=None,
                    help="talk to this system id (default: the first autopilot heard)")
-    g.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",
+    g.add_argument("--heartbeat-timeout", type=positive_float, default=10.0, metavar="S",
                    help="seconds to wait for the autopilot's heartbeat (default 10)")
     g.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink",
                    help="pymavlink (default; the only one with signing) or MAVSDK mission_raw")
     g.add_argument("--signing-key", metavar="FILE|HEX", default=None,
                    help="MAVLink 2 signing key: 64 hex digits, or a file of 32 bytes / 64 hex digits")
-    g.add_argument("--signing-link-id", type=int, default=0, metavar="N",
+    g.add_argument("--signing-link-id", type=int_in(0, 255), default=0, metavar="N",
                    help="signing link id 0..255 (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--quiet", action="store_true", help="no progress bar, no summary")

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import re
+import socket
 import threading
 import time
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402  (MAVLINK20 must be set first)
 
-from mbpf_uav.errors import ConnectError  # noqa: E402
+from mbpf_uav.errors import ConnectError, EndpointError  # noqa: E402
 from mbpf_uav.mavlink.signing import (  # noqa: E402
     NEW_STREAM_WINDOW_TICKS,
     TICKS_PER_S,
@@ -88,7 +89,7 @@ def parse_endpoint(url: str) -> Endpoint:
 
     Raises
     ------
-    ConnectError
+    EndpointError
         The string matches no known spelling; the message lists them.
     """
     text = url.strip()
@@ -101,7 +102,7 @@ def parse_endpoint(url: str) -> Endpoint:
         path = m.group("rest") if (m and m.group("scheme") == "serial") else text
         return _serial(path, url, hint)
     if m is None:
-        raise ConnectError(f"connection string {url!r} not understood: {hint}")
+        raise EndpointError(f"connection string {url!r} not understood: {hint}")
     scheme, mavsdk_style, rest = m.group("scheme"), bool(m.group("slashes")), m.group("rest")
     kinds: dict[str, EndpointKind] = {
         "udpin": "udpin",
@@ -111,20 +112,20 @@ def parse_endpoint(url: str) -> Endpoint:
         "tcpout": "tcp",
     }
     if scheme not in kinds:
-        raise ConnectError(f"connection string {url!r}: unknown scheme {scheme!r}: {hint}")
+        raise EndpointError(f"connection string {url!r}: unknown scheme {scheme!r}: {hint}")
     kind = kinds[scheme]
     hp = _HOST_PORT.match(rest.rstrip("/"))
     if hp is None:
-        raise ConnectError(f"connection string {url!r}: expected HOST:PORT after {scheme}:")
+        raise EndpointError(f"connection string {url!r}: expected HOST:PORT after {scheme}:")
     host = hp.group("host").strip("[]")
     port = int(hp.group("port"))
     if not 0 < port < 65536:
-        raise ConnectError(f"connection string {url!r}: port {port} out of range 1..65535")
+        raise EndpointError(f"connection string {url!r}: port {port} out of range 1..65535")
     if not host:
         if kind == "udpin":
             host = "0.0.0.0"
         else:
-            raise ConnectError(f"connection string {url!r}: {scheme} needs a host")
+            raise EndpointError(f"connection string {url!r}: {scheme} needs a host")
     del mavsdk_style  # both spellings mean the same endpoint
     return Endpoint(kind=kind, host=host, port=port)
 
@@ -132,10 +133,32 @@ def parse_endpoint(url: str) -> Endpoint:
 def _serial(path: str, url: str, hint: str) -> Endpoint:
     device, _, baud_text = path.partition(":")
     if not device.startswith("/") and not device.upper().startswith("COM"):
-        raise ConnectError(f"connection string {url!r}: serial needs a device path: {hint}")
+        raise EndpointError(f"connection string {url!r}: serial needs a device path: {hint}")
     if baud_text and not baud_text.isdigit():
-        raise ConnectError(f"connection string {url!r}: baud rate {baud_text!r} is not a number")
+        raise EndpointError(f"connection string {url!r}: baud rate {baud_text!r} is not a number")
     return Endpoint(kind="serial", host=device, baud=int(baud_text) if baud_text else DEFAULT_BAUD)
+
+
+def check_endpoint(endpoint: Endpoint) -> Endpoint:
+    """``endpoint`` if it names something that exists: a host that resolves, a serial device present.
+
+    Raises
+    ------
+    EndpointError
+        ``cannot resolve host NAME`` or ``serial device PATH does not exist``, at once
+        (not a heartbeat timeout later).
+    """
+    if endpoint.kind == "serial":
+        if not endpoint.host.upper().startswith("COM") and not os.path.exists(endpoint.host):
+            raise EndpointError(f"{endpoint}: serial device {endpoint.host} does not exist")
+        return endpoint
+    try:
+        socket.getaddrinfo(endpoint.host, endpoint.port, type=socket.SOCK_DGRAM if endpoint.kind != "tcp"
+                           else socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise EndpointError(f"{endpoint}: cannot resolve host {endpoint.host} ({reason})") from None
+    return endpoint
 
 
 def autopilot_from_heartbeat(autopilot_code: int) -> Autopilot:
@@ -401,10 +424,12 @@ def connect(
 
     Raises
     ------
+    EndpointError
+        Bad string, a host that does not resolve, a serial device that is not there (exit 1).
     ConnectError
-        Bad string, transport failure, or no heartbeat in time (names the endpoint).
+        Transport failure, or no heartbeat in time (names the endpoint).
     """
-    endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
+    endpoint = check_endpoint(url if isinstance(url, Endpoint) else parse_endpoint(url))
     for name, value, top in (("sysid", sysid, 255), ("compid", compid, 255)):
         if not 1 <= value <= top:
             raise ConnectError(f"--{name} must be 1..{top} (got {value})")

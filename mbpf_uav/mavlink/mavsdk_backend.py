@@ -27,7 +27,7 @@ from mbpf_uav.errors import (
     MissionTransferError,
 )
 from mbpf_uav.items import MissionItemInt, MissionType
-from mbpf_uav.mavlink.link import Endpoint, parse_endpoint
+from mbpf_uav.mavlink.link import Endpoint, check_endpoint, parse_endpoint
 from mbpf_uav.mavlink.mission_protocol import TYPE_NAMES, Progress, UploadReport
 
 
@@ -123,7 +123,7 @@ def connect(
     target_system: int | None = None,
 ) -> MavsdkLink:
     """Open ``url`` with MAVSDK and wait for the first autopilot (or the one ``target_system``)."""
-    endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
+    endpoint = check_endpoint(url if isinstance(url, Endpoint) else parse_endpoint(url))
     return MavsdkLink(endpoint=endpoint, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s,
                       target_system=target_system)
 
