@@ -8,25 +8,16 @@ and turns a failed step into one line on stderr and a non-zero exit code.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from typing import Any
+
+from mbpf_uav.argtypes import positive_float
 
 EPILOG = """exit codes:
   0  every step passed
   1  bad input (mission file, flags) or the files could not be written
   2  no safe path: nothing written
   3  the simulated vehicle, the link, the upload, a flight or the clearance check failed"""
-
-
-def _speedup(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number (got {text!r})") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be > 0 (got {text!r})")
-    return v
 
 
 def add_parser(subparsers: Any) -> None:
@@ -38,13 +29,14 @@ def add_parser(subparsers: Any) -> None:
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--mission", default="missions/case2.yaml", help="mission file (default: missions/case2.yaml)")
     p.add_argument("--out", default="out", metavar="DIR",
-                   help="output directory (default: out); the demo replaces its own files there")
+                   help="output directory (default: out); the demo replaces the files it wrote there"
+                        " before, and no other file unless --force")
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,
                    help="simulated autopilot flavour (default: the mission file's vehicle.autopilot)")
-    p.add_argument("--speedup", type=_speedup, default=10.0, metavar="X",
+    p.add_argument("--speedup", type=positive_float, default=10.0, metavar="X",
                    help="simulated seconds per wall second (default 10)")
     p.add_argument("--force", action="store_true",
-                   help="accepted for symmetry with export: the demo always replaces its own files in OUT")
+                   help="replace existing files in OUT even if the demo did not write them")
     p.set_defaults(run=run)
 
 
@@ -54,7 +46,8 @@ def run(args: argparse.Namespace) -> int:
     def say(line: str) -> None:
         print(line, flush=True)
 
-    opts = DemoOptions(mission=args.mission, out=args.out, autopilot=args.autopilot, speedup=args.speedup)
+    opts = DemoOptions(mission=args.mission, out=args.out, autopilot=args.autopilot, speedup=args.speedup,
+                       force=args.force)
     say(f"mbpf-uav demo: {args.mission} -> {args.out}/ (speedup x{args.speedup:g})")
     try:
         report = run_demo(opts, say)
