@@ -25,6 +25,8 @@ class Path:
         The exact segment test with the world's clearance, bounds included.
     time_s : float
         Wall time the stage took.
+    bridges : int or None
+        The shortcut stage only: how many gaps of the chain the detour search bridged.
     """
 
     stage: str
@@ -34,6 +36,7 @@ class Path:
     max_turn_deg: float
     collision_free: bool
     time_s: float
+    bridges: int | None = None  # shortcut stage: gaps of the chain the detour search bridged
 
     @property
     def n_points(self) -> int:
@@ -50,6 +53,7 @@ class Path:
             "min_clearance_m": round(clear, 3) if math.isfinite(clear) else None,
             "max_turn_deg": round(self.max_turn_deg, 2),
             "time_s": round(self.time_s, 4),
+            **({} if self.bridges is None else {"bridges": self.bridges}),
         }
 
 
@@ -72,7 +76,7 @@ def turn_angles_deg(points: np.ndarray) -> np.ndarray:
     return ang
 
 
-def make_path(stage: str, points: np.ndarray, world, time_s: float) -> Path:
+def make_path(stage: str, points: np.ndarray, world, time_s: float, *, bridges: int | None = None) -> Path:
     """Freeze ``points`` into a Path, measuring it against ``world`` (a ``World``)."""
     pts = np.array(points, dtype=float, copy=True)
     pts.setflags(write=False)
@@ -85,4 +89,5 @@ def make_path(stage: str, points: np.ndarray, world, time_s: float) -> Path:
         max_turn_deg=float(turns.max()) if len(turns) else 0.0,
         collision_free=world.path_free(pts),
         time_s=float(time_s),
+        bridges=bridges,
     )

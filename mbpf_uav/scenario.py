@@ -27,7 +27,7 @@ from mbpf_uav.errors import ScenarioError
 from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.limits import LIMITS, MissionLimits
-from mbpf_uav.planner.config import DensifyConfig, PlannerConfig, SnakeConfig
+from mbpf_uav.planner.config import MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
 from mbpf_uav.vehicle import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
 
@@ -221,6 +221,8 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
         raise r.fail("goal", f"equals the start {start.tolist()}: nothing to plan")
 
     planner = _planner(r, data.get("planner"), limits)
+    if planner.planar:
+        start, goal = _at_height(r, world, start, goal, planner.altitude_m)
     vehicle = VehicleOptions.from_mapping(data.get("vehicle"), reader=r, origin=origin)
     if vehicle.launch is not None:
         lx, ly = vehicle.launch
@@ -246,6 +248,26 @@ def _point(r: Reader, value: Any, where: str, n: int, limits: MissionLimits) -> 
 
 def _size(r: Reader, value: Any, where: str, limits: MissionLimits) -> float:
     return r.number(value, where, positive=True, maximum=limits.extent_m)
+
+
+MAX_MEND_ROUNDS = 10  # planner.mend_rounds
+MAX_TIME_LIMIT_S = 3600.0  # planner.time_limit_s
+
+
+def _at_height(r: Reader, world: World, start: np.ndarray, goal: np.ndarray, altitude_m: float):
+    """2-D mode: the start and the goal at the planning height, checked like any endpoint."""
+    z0, z1 = world.bounds.min_m[2], world.bounds.max_m[2]
+    if not z0 < altitude_m < z1:
+        raise r.fail("planner.altitude_m", f"{altitude_m:g} m is outside the bounds' heights ({z0:g} to {z1:g} m)")
+    out = []
+    for label, p in (("start", start), ("goal", goal)):
+        q = np.array([p[0], p[1], altitude_m])
+        try:
+            _check_endpoint(r, world, label, q)
+        except ScenarioError as exc:
+            raise r.fail("planner.altitude_m", f"at {altitude_m:g} m: {str(exc).split(': ', 1)[1]}") from None
+        out.append(q)
+    return out[0], out[1]
 
 
 def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray) -> None:
@@ -360,9 +382,31 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
                 raise r.fail(f"{where}.variation", f"must be between 0 and 1 (got {out[key].variation})")
         elif key == "margin_m":
             out[key] = r.number(value, where, nonneg=True, maximum=limits.extent_m)
+        elif key == "mode":
+            out[key] = r.choice(value, where, MODES)
+        elif key == "altitude_m":
+            out[key] = r.number(value, where, minimum=-limits.extent_m, maximum=limits.extent_m)
+        elif key == "post":
+            out[key] = _post(r, value, where)
+        elif key == "exits":
+            out[key] = r.boolean(value, where)
+        elif key == "mend_rounds":
+            out[key] = r.integer(value, where, minimum=0, maximum=MAX_MEND_ROUNDS)
+        elif key == "window":
+            out[key] = r.integer(value, where, minimum=1, maximum=limits.planner_points)
+        elif key == "step_overshoot":
+            out[key] = r.number(value, where, nonneg=True, maximum=1.0)
+        elif key == "time_limit_s":
+            out[key] = r.number(value, where, positive=True, maximum=MAX_TIME_LIMIT_S)
+        elif key == "detour":
+            out[key] = _detour(r, value, where, limits)
         else:
             out[key] = r.number(value, where, positive=True, maximum=limits.extent_m)
     cfg = replace(cfg, **out)
+    if cfg.planar and cfg.altitude_m is None:
+        raise r.fail("planner.altitude_m", "is required with mode: 2d (the height above home to plan at)")
+    if not cfg.planar and cfg.altitude_m is not None:
+        raise r.fail("planner.altitude_m", "is used only with mode: 2d")
     if cfg.densify is not None:
         inserted = cfg.points * int(np.ceil(1.0 / cfg.densify.sensitivity))
         if inserted > limits.densified_points:
@@ -371,6 +415,36 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
                          f"points; the mission file limit densified_points is {limits.densified_points} "
                          "(points x 1/sensitivity)")
     return cfg
+
+
+def _post(r: Reader, value: Any, where: str) -> tuple[str, ...]:
+    """``planner.post``: a list of distinct post-processing stages, in the order they run."""
+    if not isinstance(value, list):
+        raise r.fail(where, f"must be a list of stages from {', '.join(POST_STAGES)} (got {short_repr(value)})")
+    names = tuple(r.choice(v, f"{where}[{i}]", POST_STAGES) for i, v in enumerate(value))
+    if len(set(names)) != len(names):
+        raise r.fail(where, f"lists a stage twice (got {short_repr(value)})")
+    return names
+
+
+def _detour(r: Reader, value: Any, where: str, limits: MissionLimits) -> DetourConfig:
+    """``planner.detour``: the detour search's tunables (it cannot be switched off: it is the safety net)."""
+    keys = {f.name for f in fields(DetourConfig)}
+    r.mapping(value, where, keys)
+    out: dict[str, Any] = {}
+    for key, v in value.items():
+        w = f"{where}.{key}"
+        if key in ("neighbours", "targets"):
+            out[key] = r.integer(v, w, minimum=1, maximum=limits.planner_points)
+        elif key == "growth":
+            out[key] = r.number(v, w, minimum=1.1, maximum=10.0)
+        elif key == "offset_factor":
+            out[key] = r.number(v, w, minimum=1.0, maximum=10.0)
+        elif key == "offset_m":
+            out[key] = r.number(v, w, nonneg=True, maximum=limits.extent_m)
+        else:
+            out[key] = r.number(v, w, positive=True, maximum=limits.extent_m)
+    return DetourConfig(**out)
 
 
 def _sub(r: Reader, value: Any, where: str, cls, limits: MissionLimits):
@@ -387,7 +461,7 @@ def _sub(r: Reader, value: Any, where: str, cls, limits: MissionLimits):
         if isinstance(getattr(cls(), key), int) and not isinstance(getattr(cls(), key), bool):
             out[key] = r.integer(v, f"{where}.{key}", minimum=1, maximum=limits.snake_sweeps)
         else:
-            out[key] = r.number(v, f"{where}.{key}", positive=key != "beta" and key != "alpha",
+            out[key] = r.number(v, f"{where}.{key}", positive=key not in ("alpha", "beta", "gamma"),
                                 nonneg=True, minimum=minimum.get(key), maximum=limits.extent_m)
     return cls(**out)
 

@@ -1,8 +1,15 @@
-"""Every tunable of the planner, with its unit and default, in one frozen config."""
+"""Every tunable of the planner, with its unit and default, in one frozen config.
+
+Every number a stage uses is a field here (documented in missions/README.md,
+``planner:``), or a named constant with its unit in the stage's module.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+POST_STAGES = ("shortcut", "snake")  # the post-processing stages a mission may list in ``post``
+MODES = ("3d", "2d")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -14,6 +21,7 @@ class DensifyConfig:
 class SnakeConfig:
     alpha: float = 1.0  # weight of the elastic term |v[i+1] - v[i]|^2
     beta: float = 1.0  # weight of the bending term |v[i+1] - 2 v[i] + v[i-1]|^2
+    gamma: float = 50.0  # m: weight of the external energy (m of penetration into the collision zone, docs/method.md)
     proximity: float = 1.0  # m, first neighbourhood step
     variation: float = 0.5  # proximity is multiplied by this when a sweep changes nothing
     final_value: float = 0.05  # m, stop when proximity falls below this
@@ -23,13 +31,47 @@ class SnakeConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class DetourConfig:
+    """The detour search (visibility graph) that bridges gaps the chain cannot join by sight."""
+
+    offset_factor: float = 1.02  # nodes sit offset_factor * clearance + offset_m outside each obstacle
+    offset_m: float = 0.05  # m, see offset_factor
+    height_spacing_m: float = 6.0  # m, spacing of nodes up the vertical edges of boxes, prisms, cylinders
+    roof_spacing_m: float = 10.0  # m, spacing of extra nodes along the top edges and across the roof
+    neighbours: int = 24  # k of the k-nearest visibility graph
+    first_reach_m: float = 10.0  # m, smallest first search region round a gap (also >= 2 gap and 4 clearance)
+    growth: float = 2.0  # the region's reach is multiplied by this until it covers the world
+    targets: int = 64  # most later chain nodes a detour may aim for in one region
+
+
+@dataclass(frozen=True, kw_only=True)
 class PlannerConfig:
     points: int = 100  # initial points on the straight start-goal segment (start and goal included)
     safe_zone: float = 0.05  # field value below which a point is safe (docs/method.md); see field.py for metres
     steepness_per_m: float = 1.0  # sigmoid steepness k of the potential
-    margin_m: float = 0.5  # planning margin beyond the clearance: the gate never sits on the edge, and a flown track that cuts a corner by the acceptance radius still keeps the clearance
+    margin_m: float = 0.5  # preferred planning margin beyond the clearance; shrunk (to 0) when no path keeps it
     step_max_m: float = 2.0  # largest single MBPF move of one point
+    step_overshoot: float = 0.05  # an MBPF step is the distance still to go times (1 + this) ...
+    step_min_m: float = 0.05  # ... and at least this (m)
     max_iterations: int = 60  # MBPF iterations per point (converging points need ~20 at most)
+    exits: bool = True  # points inside one obstacle leave it together by the shortest side (our addition)
+    mend_rounds: int = 3  # rounds of densifying MBPF segments that still cut a corner
     densify: DensifyConfig | None = field(default_factory=DensifyConfig)  # None: plain MBPF
     shortcut: bool = True  # Visibility-Maps shortcutting
+    window: int = 48  # later chain nodes the shortcut tries from each node in its first pass
     snake: SnakeConfig | None = field(default_factory=SnakeConfig)  # None: no active contour
+    post: tuple[str, ...] = POST_STAGES  # post-processing stages in order (a subset of POST_STAGES)
+    detour: DetourConfig = field(default_factory=DetourConfig)
+    mode: str = "3d"  # "2d": plan at the constant height altitude_m above home
+    altitude_m: float | None = None  # m above home, required in 2d mode
+    time_limit_s: float = 30.0  # wall-time bound on one planning run (every margin tried included)
+
+    @property
+    def planar(self) -> bool:
+        return self.mode == "2d"
+
+    def runs(self, stage: str) -> bool:
+        """Whether post-processing ``stage`` runs: listed in ``post`` and not switched off."""
+        if stage not in self.post:
+            return False
+        return self.shortcut if stage == "shortcut" else self.snake is not None

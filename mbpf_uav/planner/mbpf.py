@@ -11,8 +11,8 @@ goal fixed (``settle``).
 
 Our reading of the step: the paper moves points by fixed normalised gradient
 steps. Because our field is a sigmoid of an exact signed distance, the
-distance still to go is known, so each step is that distance (plus 5 %, at
-least 5 cm) capped at ``step_max_m``; for a convex obstacle one step usually
+distance still to go is known, so each step is that distance (plus
+``step_overshoot``, at least ``step_min_m``) capped at ``step_max_m``; for a convex obstacle one step usually
 lands in the safe zone. Iterations are bounded, and which points settled is
 reported, not hidden.
 """
@@ -67,17 +67,24 @@ def densify(points: np.ndarray, field: Field, config: DensifyConfig) -> np.ndarr
     return np.vstack(rows)
 
 
-def settle(points: np.ndarray, field: Field, config: PlannerConfig) -> tuple[np.ndarray, MbpfReport]:
-    """Move every interior point outside the safe zone down the field until it is safe."""
+def settle(points: np.ndarray, field: Field, config: PlannerConfig,
+           movable: np.ndarray | None = None) -> tuple[np.ndarray, MbpfReport]:
+    """Move every interior point outside the safe zone down the field until it is safe.
+
+    ``movable`` (N,) bool limits the descent to some points (corner mending);
+    in 2-D mode (``config.planar``) points move only horizontally.
+    """
     pts = np.array(points, dtype=float, copy=True)
     n = len(pts)
     iters = np.zeros(n, dtype=int)
     interior = np.zeros(n, dtype=bool)
     interior[1:-1] = True
     axis = pts[-1] - pts[0]
+    if config.planar:
+        axis[2] = 0.0
     axis = axis / max(np.linalg.norm(axis), 1e-12)
-    fallback = _perpendicular(axis)
-    active = interior.copy()
+    fallback = _perpendicular(axis, planar=config.planar)
+    active = interior.copy() if movable is None else interior & movable
     for _ in range(config.max_iterations):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -88,10 +95,13 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig) -> tuple[np.
         idx, e, g = idx[~safe], e[~safe], g[~safe]
         if len(idx) == 0:
             break
+        if config.planar:
+            g[:, 2] = 0.0  # 2-D mode: the height stays
         norm = np.linalg.norm(g, axis=1)
         g[norm < 1e-9] = fallback  # a point exactly on a medial axis: leave sideways
         g /= np.maximum(np.linalg.norm(g, axis=1), 1e-12)[:, None]
-        step = np.clip(1.05 * (field.e_safe - e) + 0.05, 0.05, config.step_max_m)
+        step = np.clip((1.0 + config.step_overshoot) * (field.e_safe - e) + config.step_min_m, config.step_min_m,
+                       config.step_max_m)
         pts[idx] += step[:, None] * g
         iters[idx] += 1
     converged = np.ones(n, dtype=bool)
@@ -99,10 +109,44 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig) -> tuple[np.
     return pts, MbpfReport(converged=converged, iterations=iters)
 
 
-def _perpendicular(axis: np.ndarray) -> np.ndarray:
-    """A unit vector perpendicular to ``axis``, preferring up."""
+def _perpendicular(axis: np.ndarray, *, planar: bool = False) -> np.ndarray:
+    """A unit vector perpendicular to ``axis``, preferring up (horizontal in 2-D mode)."""
+    if planar:
+        v = np.array([-axis[1], axis[0], 0.0])
+        return v / max(np.linalg.norm(v), 1e-12)
     up = np.array([0.0, 0.0, 1.0])
     v = up - np.dot(up, axis) * axis
     if np.linalg.norm(v) < 1e-6:
         v = np.array([0.0, 1.0, 0.0]) - axis[1] * axis
     return v / np.linalg.norm(v)
+
+
+def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_clearance_m: float,
+               band_m: float = 0.0) -> tuple[np.ndarray, MbpfReport, int]:
+    """Our MBPF stage: coherent exits, the descent, then corner mending.
+
+    Runs of points in one obstacle's collision zone first move together onto
+    the face that keeps the chain shortest (``exits.leave_together``, when
+    ``config.exits``); then every point descends (``settle``); then, for up to
+    ``config.mend_rounds`` rounds, points are inserted on each segment that
+    still collides with ``mend_clearance_m`` and descend in turn. Returns the
+    chain, the per-point report and how many runs were moved.
+    """
+    from mbpf_uav.planner.exits import leave_together, mend_corners
+
+    moved = 0
+    pts = np.asarray(points, dtype=float)
+    if config.exits:
+        pts, moved = leave_together(pts, field, planar=config.planar)
+    pts, report = settle(pts, field, config)
+    conv, iters = report.converged, report.iterations
+    for _ in range(config.mend_rounds if config.exits else 0):
+        grown, new = mend_corners(pts, field.world, mend_clearance_m, band_m=band_m)
+        if not new.any():
+            break
+        old_conv, old_iters = np.zeros(len(grown), dtype=bool), np.zeros(len(grown), dtype=int)
+        old_conv[~new], old_iters[~new] = conv, iters
+        pts, rep = settle(grown, field, config, movable=new)
+        conv = np.where(new, rep.converged, old_conv)
+        iters = old_iters + rep.iterations
+    return pts, MbpfReport(converged=conv, iterations=iters), moved

@@ -20,11 +20,20 @@ from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
 from mbpf_uav.flight import FlightCheck, check_flight
 from mbpf_uav.path import Path, make_path
+from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import PlannerConfig
-from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points, settle
+from mbpf_uav.planner.deadline import Deadline, TimeLimitReached
+from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points, mbpf_chain
 from mbpf_uav.planner.shortcut import shortcut
 from mbpf_uav.planner.snake import snake
 from mbpf_uav.world import World
+
+
+MARGIN_SHRINK = 0.5  # when no path keeps the planning margin, try this fraction of it, then 0
+REASON_NO_PATH = "no_path"  # the detour search covered the world: no path exists, even with no margin
+REASON_TIME = "time_limit"  # planner.time_limit_s was reached first
+REASON_GATE = "gate_failed"  # a path was built but the exact final gate refused it
+REASON_FLIGHT = "flight_unsafe"  # the path passed, the whole flight (climb, end action) did not
 
 
 class PlanStatus(Enum):
@@ -41,6 +50,8 @@ class PlanResult:
     mbpf: MbpfReport | None  # per-point convergence of the MBPF stage
     message: str = ""
     flight: FlightCheck | None = None  # the whole flight (climb, path, end action); set by plan_scenario
+    margin_m: float | None = None  # the planning margin the post-processing kept (None: it did not run)
+    reason: str = ""  # why not OK: REASON_NO_PATH, REASON_TIME, REASON_GATE, REASON_FLIGHT, invalid_start/goal
 
     @property
     def ok(self) -> bool:
@@ -78,45 +89,91 @@ def gate(world: World, path: np.ndarray, start: np.ndarray, goal: np.ndarray) ->
     return None
 
 
+def margins_to_try(margin_m: float) -> tuple[float, ...]:
+    """The planning margins tried in turn: the preferred one, then smaller, down to 0."""
+    if margin_m <= 0.0:
+        return (0.0,)
+    return tuple(dict.fromkeys(m for m in (margin_m, margin_m * MARGIN_SHRINK, 0.0)))
+
+
 def plan(world: World, start, goal, config: PlannerConfig | None = None) -> PlanResult:
-    """Plan a collision-free path from ``start`` to ``goal`` (ENU metres) in ``world``."""
+    """Plan a collision-free path from ``start`` to ``goal`` (ENU metres) in ``world``.
+
+    In 2-D mode (``config.mode == "2d"``) the start and the goal are taken at
+    ``config.altitude_m`` (when given) and every point stays at that height.
+    The whole run is bounded by ``config.time_limit_s``.
+    """
     cfg = config or PlannerConfig()
-    start = np.asarray(start, dtype=float)
-    goal = np.asarray(goal, dtype=float)
+    deadline = Deadline(cfg.time_limit_s)
+    start = np.array(start, dtype=float)
+    goal = np.array(goal, dtype=float)
+    if cfg.planar and cfg.altitude_m is not None:
+        start[2] = goal[2] = float(cfg.altitude_m)
     for label, p, status in (("start", start, PlanStatus.INVALID_START), ("goal", goal, PlanStatus.INVALID_GOAL)):
         if not world.points_free(p[None])[0]:
-            return PlanResult(status=status, stages=(), mbpf=None, message=f"the {label} {p.tolist()} is not free")
+            return PlanResult(status=status, stages=(), mbpf=None, message=f"the {label} {p.tolist()} is not free",
+                              reason=status.value)
+    if cfg.planar and abs(start[2] - goal[2]) > 1e-9:
+        return PlanResult(status=PlanStatus.INVALID_GOAL, stages=(), mbpf=None, reason="invalid_goal",
+                          message=f"2-D mode plans at one height; the start is at {start[2]:g} m and the goal at "
+                                  f"{goal[2]:g} m")
     fld = Field(world, safe_zone=cfg.safe_zone, steepness_per_m=cfg.steepness_per_m)
     stages: list[Path] = []
-
-    t0 = time.perf_counter()
-    pts = initial_points(start, goal, cfg.points)
-    if cfg.densify is not None:
-        pts = densify(pts, fld, cfg.densify)
-        stages.append(make_path("densify", pts, world, time.perf_counter() - t0))
-
-    t0 = time.perf_counter()
-    pts, report = settle(pts, fld, cfg)
-    stages.append(make_path("mbpf", pts, world, time.perf_counter() - t0))
-
-    if cfg.shortcut:
+    report = None
+    try:
         t0 = time.perf_counter()
-        found = shortcut(pts, world, cfg)
-        if found is None:
-            return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=tuple(stages), mbpf=report,
-                              message="no collision-free path joins the start to the goal")
-        pts = found
-        stages.append(make_path("shortcut", pts, world, time.perf_counter() - t0))
+        pts = initial_points(start, goal, cfg.points)
+        if cfg.densify is not None:
+            pts = densify(pts, fld, cfg.densify)
+            stages.append(make_path("densify", pts, world, time.perf_counter() - t0))
 
-    if cfg.snake is not None:
         t0 = time.perf_counter()
-        pts = snake(pts, world, cfg.snake, margin_m=cfg.margin_m)
-        stages.append(make_path("snake", pts, world, time.perf_counter() - t0))
+        c_mend, band = planning_limits(world, start, goal, cfg.margin_m)
+        pts, report, _ = mbpf_chain(pts, fld, cfg, mend_clearance_m=c_mend, band_m=band)
+        stages.append(make_path("mbpf", pts, world, time.perf_counter() - t0))
 
-    why = gate(world, pts, start, goal)
-    status = PlanStatus.OK if why is None else PlanStatus.NO_SAFE_PATH
-    return PlanResult(status=status, stages=tuple(stages), mbpf=report,
-                      message="" if why is None else f"the final path failed the exact safety gate: {why}")
+        post: list[Path] = []
+        margin = cfg.margin_m
+        for margin in margins_to_try(cfg.margin_m):
+            post = _post_process(pts, world, cfg, margin, deadline)
+            if post is not None:
+                break
+        if post is None:
+            return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=tuple(stages), mbpf=report, margin_m=0.0,
+                              reason=REASON_NO_PATH,
+                              message="no collision-free path joins the start to the goal (the detour search "
+                                      "covered the world, with every planning margin down to 0)")
+        stages.extend(post)
+    except TimeLimitReached as exc:
+        return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=tuple(stages), mbpf=report, reason=REASON_TIME,
+                          message=f"{exc}; set planner.time_limit_s to allow more")
+
+    final = stages[-1].points
+    why = gate(world, final, start, goal)
+    if why is None:
+        return PlanResult(status=PlanStatus.OK, stages=tuple(stages), mbpf=report, margin_m=margin)
+    return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=tuple(stages), mbpf=report, margin_m=margin,
+                      reason=REASON_GATE, message=f"the final path failed the exact safety gate: {why}")
+
+
+def _post_process(pts: np.ndarray, world: World, cfg: PlannerConfig, margin_m: float,
+                  deadline: Deadline) -> list[Path] | None:
+    """The post-processing stages of ``cfg.post`` with one margin; None when the shortcut finds no path."""
+    out: list[Path] = []
+    for name in cfg.post:
+        if not cfg.runs(name):
+            continue
+        t0 = time.perf_counter()
+        if name == "shortcut":
+            found = shortcut(pts, world, cfg, margin_m=margin_m, deadline=deadline)
+            if found is None:
+                return None
+            pts = found.points
+            out.append(make_path("shortcut", pts, world, time.perf_counter() - t0, bridges=found.bridges))
+        else:
+            pts = snake(pts, world, cfg.snake, margin_m=margin_m, planar=cfg.planar, deadline=deadline)
+            out.append(make_path("snake", pts, world, time.perf_counter() - t0))
+    return out
 
 
 def plan_scenario(scenario) -> PlanResult:
@@ -147,7 +204,7 @@ def plan_scenario(scenario) -> PlanResult:
         return result
     flight = check_flight(world, result.stages[-1].points, scenario.vehicle, launch_xy=launch)
     if not flight.ok:
-        return replace(result, status=PlanStatus.NO_SAFE_PATH, flight=flight,
+        return replace(result, status=PlanStatus.NO_SAFE_PATH, flight=flight, reason=REASON_FLIGHT,
                        message=f"the flight is not safe: {flight.reason}")
     return replace(result, flight=flight)
 
@@ -157,9 +214,16 @@ def _joined(world: World, first: PlanResult, second: PlanResult, start: np.ndarr
     if not second.ok:
         return second
     by_name = {p.stage: p for p in first.stages}
+    def bridges(p: Path) -> int | None:
+        q = by_name[p.stage]
+        return None if p.bridges is None else p.bridges + (q.bridges or 0)
+
     stages = tuple(make_path(p.stage, np.vstack([by_name[p.stage].points, p.points[1:]]), world,
-                             by_name[p.stage].time_s + p.time_s) for p in second.stages if p.stage in by_name)
+                             by_name[p.stage].time_s + p.time_s, bridges=bridges(p))
+                   for p in second.stages if p.stage in by_name)
     why = gate(world, stages[-1].points, start, goal)
+    margins = [m for m in (first.margin_m, second.margin_m) if m is not None]
     return PlanResult(status=PlanStatus.OK if why is None else PlanStatus.NO_SAFE_PATH, stages=stages,
-                      mbpf=second.mbpf,
+                      mbpf=second.mbpf, margin_m=min(margins) if margins else None,
+                      reason="" if why is None else REASON_GATE,
                       message="" if why is None else f"the final path failed the exact safety gate: {why}")

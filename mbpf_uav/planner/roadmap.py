@@ -6,7 +6,9 @@ world, as the near-shortest reference of the benchmarks. Nodes sit just
 outside each obstacle inflated by the clearance: the vertical edges of boxes
 and prisms (their convex corners pushed out to the miter point), a
 circumscribed polygon around cylinders, a circumscribed cloud around spheres,
-at the heights of the endpoints, on a height grid, and just above the tops.
+at the heights of the endpoints, on a height grid, and just above the tops,
+where extra nodes along the top edges of boxes and prisms let a detour cross
+a roof (2-D mode: only at the planning height).
 Edges are decided by the exact ``World.segments_free`` lazily: a shortest path
 on the complete graph is computed with Euclidean costs; when one of its edges
 is blocked, every edge out of that edge's first node is tested in one batch
@@ -22,38 +24,81 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from mbpf_uav.planner.deadline import NEVER, Deadline
 from mbpf_uav.world import Box, Cylinder, Prism, Sphere, World, YawedBox, convex_vertices, offset_vertices
 
 
+ROOF_CLEAR_M = 0.5  # m: roof nodes only where they sit at least this far below the bounds' top
+CYLINDER_SIDES = 8  # sides of the polygon circumscribed round a cylinder (or a sphere's slice in 2-D)
+
+
 def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: np.ndarray,
-                 spacing_m: float = 6.0) -> np.ndarray:
-    """Candidate nodes around the given obstacles, ``delta_m`` outside their surface."""
+                 spacing_m: float = 6.0, *, roof_spacing_m: float | None = None,
+                 planar_z_m: float | None = None) -> np.ndarray:
+    """Candidate nodes around the given obstacles, ``delta_m`` outside their surface.
+
+    ``roof_spacing_m``: also nodes along the top edges of boxes and prisms at
+    this spacing, just above them (roofs: crossing over a wide low block).
+    ``planar_z_m``: 2-D mode, only nodes at that height, round what reaches it.
+    """
     lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
     out: list[np.ndarray] = []
     for i in obstacles:
         ob = world.solids[i]
-        if isinstance(ob, Sphere):
+        if isinstance(ob, Sphere) and planar_z_m is None:
             out.append(_sphere_nodes(np.asarray(ob.center_m), ob.radius_m + delta_m))
             continue
-        if isinstance(ob, Cylinder):
-            n = 8
-            r = (ob.radius_m + delta_m) / math.cos(math.pi / n)
+        roof = None
+        if isinstance(ob, (Cylinder, Sphere)):
+            if isinstance(ob, Sphere):
+                dz = planar_z_m - ob.center_m[2]
+                rr = (ob.radius_m + delta_m) ** 2 - dz * dz
+                if rr <= 0:
+                    continue
+                radius, z0, z1 = math.sqrt(rr), planar_z_m, planar_z_m
+            else:
+                radius, z0, z1 = ob.radius_m + delta_m, ob.z_min_m - delta_m, ob.z_max_m + delta_m
+            n = CYLINDER_SIDES
+            r = radius / math.cos(math.pi / n)
             ang = np.arange(n) * 2 * math.pi / n
-            xy = np.asarray(ob.center_m) + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-            z0, z1 = ob.z_min_m, ob.z_max_m
+            xy = np.asarray(ob.center_m[:2]) + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         else:
             assert isinstance(ob, (Box, YawedBox, Prism))
             poly = ob.footprint()
             keep = convex_vertices(poly)
             xy = offset_vertices(poly, delta_m)[keep]
             z0, z1 = ob.z_range_m
-        zs = _levels(z0 - delta_m, z1 + delta_m, z_levels, spacing_m)
+            z0, z1 = z0 - delta_m, z1 + delta_m
+            if roof_spacing_m is not None and planar_z_m is None and z1 < hi[2] - ROOF_CLEAR_M:
+                roof = _edge_points(offset_vertices(poly, delta_m), roof_spacing_m, z1)
+        if planar_z_m is not None:
+            if not z0 <= planar_z_m <= z1:
+                continue
+            zs = np.array([planar_z_m])
+        else:
+            zs = _levels(z0, z1, z_levels, spacing_m)
         out.append(np.column_stack([np.repeat(xy, len(zs), axis=0), np.tile(zs, len(xy))]))
+        if roof is not None and len(roof):
+            out.append(roof)
     if not out:
         return np.zeros((0, 3))
     nodes = np.vstack(out)
     inside = np.all((nodes > lo + 1e-6) & (nodes < hi - 1e-6), axis=1)
     return nodes[inside]
+
+
+def _edge_points(poly: np.ndarray, spacing_m: float, z_m: float) -> np.ndarray:
+    """Points strictly inside every edge of ``poly`` at about ``spacing_m``, at height ``z_m``."""
+    rows = []
+    for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+        k = int(np.ceil(np.linalg.norm(b - a) / spacing_m))
+        if k >= 2:
+            t = np.arange(1, k)[:, None] / k
+            rows.append(a + t * (b - a))
+    if not rows:
+        return np.zeros((0, 3))
+    xy = np.vstack(rows)
+    return np.column_stack([xy, np.full(len(xy), z_m)])
 
 
 def _levels(z_lo: float, z_hi: float, z_levels: np.ndarray, spacing_m: float) -> np.ndarray:
@@ -62,13 +107,17 @@ def _levels(z_lo: float, z_hi: float, z_levels: np.ndarray, spacing_m: float) ->
     return np.unique(np.concatenate([[z_lo, z_hi], grid, extra]))
 
 
-def _sphere_nodes(center: np.ndarray, r: float, n: int = 26) -> np.ndarray:
+SPHERE_NODES = 26  # points of the cloud round a sphere
+SPHERE_HULL = 0.82  # the cloud's radius is r / this, so its hull encloses the sphere
+
+
+def _sphere_nodes(center: np.ndarray, r: float, n: int = SPHERE_NODES) -> np.ndarray:
     """A Fibonacci cloud whose hull encloses the sphere of radius ``r``."""
     k = np.arange(n) + 0.5
     phi = np.arccos(1 - 2 * k / n)
     theta = math.pi * (1 + 5**0.5) * k
     dirs = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], axis=1)
-    return center + (r / 0.82) * dirs
+    return center + (r / SPHERE_HULL) * dirs
 
 
 def obstacles_near(world: World, points: np.ndarray, reach_m: float) -> list[int]:
@@ -78,7 +127,7 @@ def obstacles_near(world: World, points: np.ndarray, reach_m: float) -> list[int
 
 def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, target_cost: np.ndarray,
                     nodes: np.ndarray, clearance_m: float, *, neighbours: int = 24, band_m: float = 0.0,
-                    max_batches: int = 2000):
+                    max_batches: int = 2000, deadline: Deadline = NEVER):
     """Shortest free polyline from ``source`` to one of ``targets`` through ``nodes``.
 
     Each point is joined to its ``neighbours`` nearest points (a k-nearest
@@ -121,6 +170,7 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
     t_w = np.asarray(target_cost, dtype=float) + 1e-9
     tested = np.zeros(n, dtype=bool)
     for _ in range(max_batches):
+        deadline.check()
         ok = state[undirected] >= 0
         rows = np.concatenate([src[ok], t_idx])
         cols = np.concatenate([dst[ok], np.full(len(t_idx), sink)])

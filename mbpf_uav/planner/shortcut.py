@@ -18,44 +18,63 @@ until it covers the world; only then is there no safe path.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import PlannerConfig
+from mbpf_uav.planner.deadline import NEVER, Deadline
 from mbpf_uav.planner.roadmap import detour_nodes, obstacles_near, shortest_detour
 from mbpf_uav.world import World
 
-_WINDOW = 48  # later chain nodes tried from each node in the first pass
+FALLBACK_TARGETS = 10  # nearest later nodes a detour aims for when none lies in its region
+TARGET_REACH = 1.5  # a detour aims for later nodes within this many times the region's reach
 
 
-def shortcut(points: np.ndarray, world: World, config: PlannerConfig) -> np.ndarray | None:
-    """Greedy line-of-sight shortcut of a chain; None when no free path joins its ends."""
+@dataclass(frozen=True, kw_only=True)
+class ShortcutResult:
+    points: np.ndarray  # (K, 3) the shortcut path
+    bridges: int  # gaps of the chain the detour search bridged
+
+
+def shortcut(points: np.ndarray, world: World, config: PlannerConfig, *, margin_m: float | None = None,
+             deadline: Deadline = NEVER) -> ShortcutResult | None:
+    """Greedy line-of-sight shortcut of a chain; None when no free path joins its ends.
+
+    ``margin_m`` overrides ``config.margin_m`` (the pipeline shrinks it when no
+    path keeps it).
+    """
     pts = np.asarray(points, dtype=float)
     start, goal = pts[0], pts[-1]
-    c, band = planning_limits(world, start, goal, config.margin_m)
+    margin = config.margin_m if margin_m is None else margin_m
+    c, band = planning_limits(world, start, goal, margin)
     keep = world.points_free(pts, c)
     keep[0] = keep[-1] = True
     chain = pts[keep]
     out = [chain[0]]
     i = 0
     n = len(chain)
+    bridges = 0
     for _ in range(2 * n + 2):
         if i == n - 1:
             break
-        later = chain[i + 1 : i + 1 + _WINDOW]  # a second, unwindowed pass joins the windows
+        deadline.check()
+        later = chain[i + 1 : i + 1 + config.window]  # a second, unwindowed pass joins the windows
         free = world.segments_free(np.repeat(chain[i][None], len(later), 0), later, c, band_m=band)
         if np.any(free):
             i = i + 1 + int(np.flatnonzero(free)[-1])
             out.append(chain[i])
             continue
-        bridge = _bridge(world, chain, i, c, band)
+        bridge = _bridge(world, chain, i, c, band, config, deadline)
         if bridge is None:
             return None
+        bridges += 1
         polyline, j = bridge
         out.extend(polyline[1:])
         i = j
     result = np.vstack(out)
-    return _greedy(result, world, c, band)
+    return ShortcutResult(points=_greedy(result, world, c, band), bridges=bridges)
 
 
 def _greedy(pts: np.ndarray, world: World, c: float, band: float) -> np.ndarray:
@@ -71,52 +90,59 @@ def _greedy(pts: np.ndarray, world: World, c: float, band: float) -> np.ndarray:
     return np.vstack(out)
 
 
-def _targets_within(targets: np.ndarray, source: np.ndarray, radius_m: float, most: int = 64) -> np.ndarray:
+def _targets_within(targets: np.ndarray, source: np.ndarray, radius_m: float, most: int) -> np.ndarray:
     """Indices of the later chain nodes a detour in this region may aim for.
 
     Those within ``radius_m`` of the source (at most ``most``, spread along the
-    chain, always including the furthest along), else the ten nearest: far
-    targets only add long, mostly blocked edges to test.
+    chain, always including the furthest along), else the ``FALLBACK_TARGETS``
+    nearest: far targets only add long, mostly blocked edges to test.
     """
     near = np.flatnonzero(np.linalg.norm(targets - source, axis=1) <= radius_m)
     if len(near) == 0:
-        return np.argsort(np.linalg.norm(targets - source, axis=1))[:10]
+        return np.argsort(np.linalg.norm(targets - source, axis=1))[:FALLBACK_TARGETS]
     if len(near) > most:
         near = near[np.unique(np.linspace(0, len(near) - 1, most).round().astype(int))]
     return near
 
 
-def _bridge(world: World, chain: np.ndarray, i: int, c: float, band: float):
+def _bridge(world: World, chain: np.ndarray, i: int, c: float, band: float, config: PlannerConfig,
+            deadline: Deadline):
     """Shortest detour from chain[i] to a later chain node, searching a growing region."""
+    dc = config.detour
     source = chain[i]
     targets = chain[i + 1 :]
     remaining = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(targets, axis=0), axis=1))])
     target_cost = remaining[-1] - remaining  # chain length still to go from each target
-    delta = c * 1.02 + 0.05
+    delta = c * dc.offset_factor + dc.offset_m
     diag = float(np.linalg.norm(np.subtract(world.bounds.max_m, world.bounds.min_m)))
     gap = float(np.linalg.norm(chain[i + 1] - source))
-    reach = max(2.0 * gap, 4.0 * c, 10.0)
+    reach = max(2.0 * gap, 4.0 * c, dc.first_reach_m)
     z_levels = np.array([source[2], chain[-1][2]])
+    planar_z = float(source[2]) if config.planar else None
     seen: tuple = ()
+    nodes = np.zeros((0, 3))
     while True:
+        deadline.check()
         centre = np.vstack([source, chain[i + 1]])
         near = obstacles_near(world, centre, reach)
         if tuple(near) != seen:
             seen = tuple(near)
-            nodes = detour_nodes(world, near, delta, z_levels)
+            nodes = detour_nodes(world, near, delta, z_levels, dc.height_spacing_m,
+                                 roof_spacing_m=dc.roof_spacing_m, planar_z_m=planar_z)
             nodes = nodes[world.points_free(nodes, c)] if len(nodes) else nodes
-            pick = _targets_within(targets, source, 1.5 * reach)
-            found = shortest_detour(world, source, targets[pick], target_cost[pick], nodes, c, band_m=band)
+            pick = _targets_within(targets, source, TARGET_REACH * reach, dc.targets)
+            found = shortest_detour(world, source, targets[pick], target_cost[pick], nodes, c, band_m=band,
+                                    neighbours=dc.neighbours, deadline=deadline)
             if found is not None:
                 polyline, k = found
                 return polyline, i + 1 + int(pick[k])
         if reach >= diag:
             # Last resort before giving up: the complete (lazy) visibility graph.
+            deadline.check()
             found = shortest_detour(world, source, targets, target_cost, nodes, c, band_m=band,
-                                    neighbours=len(nodes) + 1)
+                                    neighbours=len(nodes) + 1, deadline=deadline)
             if found is None:
                 return None
             polyline, k = found
             return polyline, i + 1 + int(k)
-        reach = min(reach * 2.0, diag)
-
+        reach = min(reach * dc.growth, diag)
