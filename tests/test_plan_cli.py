@@ -42,8 +42,10 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 
 def _check_shape(doc: dict) -> None:
-    assert set(doc) == {"status", "stages", "path", "flight"}
+    assert set(doc) == {"status", "reason", "margin_m", "stages", "path", "flight"}
     assert doc["status"] in ("ok", "no_safe_path")
+    assert (doc["reason"] is None) == (doc["status"] == "ok")
+    assert doc["reason"] in (None, "no_path", "time_limit", "gate_failed", "flight_unsafe")
     if doc["status"] == "ok":  # the whole flight was proven, and its clearance reported
         assert doc["flight"]["ok"] is True and doc["flight"]["reason"] == ""
         assert doc["flight"]["min_clearance_m"] is None or doc["flight"]["min_clearance_m"] > 0
@@ -52,7 +54,7 @@ def _check_shape(doc: dict) -> None:
     assert all(n in STAGE_ORDER for n in names), names
     assert names == sorted(names, key=STAGE_ORDER.index) and len(set(names)) == len(names), names
     for s in doc["stages"]:
-        assert set(s) == STAGE_KEYS, s
+        assert set(s) == STAGE_KEYS | ({"bridges"} if s["name"] == "shortcut" else set()), s
         assert isinstance(s["points"], int) and s["points"] >= 2
         assert isinstance(s["collision_free"], bool)
         for key in ("length_m", "max_turn_deg", "time_s"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+from dataclasses import replace
 import os
 import sys
 
@@ -67,11 +68,14 @@ def test_case1_mbpf_converges_but_is_long_and_postprocessing_halves_it(planned):
 
 
 def test_case2_mbpf_collides_and_postprocessing_repairs_and_shortens(planned):
-    """Table 1, case 2: plain MBPF collides; shortcut and snake are free and >= 20 % shorter."""
+    """Table 1, case 2: the paper's plain MBPF collides; ours (coherent exits) does not; shortcut and
+    snake are free and >= 20 % shorter than our MBPF chain."""
     sc, result = planned["case2"]
     assert sc.planner.points == 255 and sc.planner.safe_zone == 0.05
+    plain = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, exits=False))
+    assert not plain.stage("mbpf").collision_free
     mbpf = result.stage("mbpf")
-    assert not mbpf.collision_free
+    assert mbpf.collision_free
     for name in ("shortcut", "snake"):
         stage = result.stage(name)
         assert stage.collision_free
@@ -99,15 +103,18 @@ def _wall_world() -> World:
 
 def test_thin_wall_across_the_line_is_passed_on_one_side():
     world = _wall_world()
+    plain = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, exits=False))
+    assert not plain.stage("mbpf").collision_free  # the paper's MBPF: points settle on both faces
+    assert plain.ok and world.path_free(plain.final.points)  # the detour search repairs it
     result = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None))
-    assert not result.stage("mbpf").collision_free  # points settle on both faces
-    assert result.ok
-    assert world.path_free(result.final.points)
+    assert result.stage("mbpf").collision_free  # ours: the run leaves the wall by one side
+    assert result.ok and world.path_free(result.final.points)
 
 
 def test_each_improvement_can_be_switched_off():
     world = _wall_world()
-    bare = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, shortcut=False, snake=None))
+    bare = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, shortcut=False, snake=None,
+                                                                 exits=False))
     assert [s.stage for s in bare.stages] == ["mbpf"]
     assert bare.status is PlanStatus.NO_SAFE_PATH  # plain MBPF collides, and the gate says so
     with pytest.raises(Exception, match="safety gate"):
@@ -164,7 +171,7 @@ def test_mbpf_points_settle_in_the_safe_zone_with_fixed_endpoints():
 def test_shortcut_output_is_free_and_no_longer_than_a_free_input():
     world, s, g = random_world(20, 3)
     pts = plan(world, s, g).stage("snake").points
-    short = shortcut(pts, world, PlannerConfig())
+    short = shortcut(pts, world, PlannerConfig()).points
     assert world.path_free(short)
     assert polyline_length(short) <= polyline_length(pts) + 1e-9
 
@@ -199,13 +206,13 @@ def _contour_energy(v: np.ndarray, alpha: float, beta: float) -> float:
 
 @pytest.mark.parametrize("n", [3, 4, 5, 9])
 def test_snake_energy_change_matches_the_whole_contour_energy(n: int) -> None:
-    from mbpf_uav.planner.snake import _OFFSETS, _energy
+    from mbpf_uav.planner.snake import _OFFSETS_3D as _OFFSETS, _energy
 
     rng = np.random.default_rng(n)
     v = rng.uniform(-5, 5, (n, 3))
     idx = np.arange(1, n - 1)
     alpha, beta, step = 0.7, 1.3, 0.4
-    got = _energy(v, idx, step, alpha, beta)
+    got = _energy(v, idx, step, alpha, beta, _OFFSETS)
     base = _contour_energy(v, alpha, beta)
     for j, i in enumerate(idx):
         for k, o in enumerate(_OFFSETS):

@@ -23,6 +23,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON (stages and final path)")
     p.add_argument("--plot", metavar="PNG", help="draw the world, every stage and the waypoints to PNG")
     p.add_argument("--force", action="store_true", help="replace the --plot file if it exists")
+    p.add_argument("--compare", action="store_true",
+                   help="plan four times and print the paper's Table 1 rows: MBPF, Visibility Maps alone, "
+                        "Snake alone, Visibility Maps then Snake")
     p.set_defaults(run=run)
 
 
@@ -31,6 +34,8 @@ def result_json(result) -> dict:
     path = [[round(float(x), 4) for x in p] for p in result.stages[-1].points] if result.ok else []
     out = {
         "status": "ok" if result.ok else "no_safe_path",
+        "reason": result.reason or None,  # null when ok; no_path | time_limit | gate_failed | flight_unsafe
+        "margin_m": None if result.margin_m is None else round(result.margin_m, 4),
         "stages": [s.summary() for s in result.stages],
         "path": path,
     }
@@ -43,11 +48,12 @@ def result_json(result) -> dict:
 
 
 def stage_table(result) -> str:
-    rows = [("stage", "length_m", "points", "free", "min_clear_m", "max_turn_deg", "time_s")]
+    rows = [("stage", "length_m", "points", "free", "min_clear_m", "max_turn_deg", "bridges", "time_s")]
     for s in result.stages:
         clear = "-" if not math.isfinite(s.min_clearance_m) else f"{s.min_clearance_m:.2f}"
         rows.append((s.stage, f"{s.length_m:.2f}", str(s.n_points), "yes" if s.collision_free else "NO",
-                     clear, f"{s.max_turn_deg:.1f}", f"{s.time_s:.3f}"))
+                     clear, f"{s.max_turn_deg:.1f}", "-" if s.bridges is None else str(s.bridges),
+                     f"{s.time_s:.3f}"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
@@ -72,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
     from mbpf_uav.scenario import load_scenario
 
     scenario = load_scenario(args.mission)
+    if args.compare:
+        return _compare(scenario, args.json)
     if args.plot:
         _check_plot_target(args.plot, force=args.force)
     result = plan_scenario(scenario)
@@ -90,6 +98,11 @@ def run(args: argparse.Namespace) -> int:
             rep = result.mbpf
             print(f"mbpf: {int(rep.converged.sum())} of {len(rep.converged)} points settled in the safe zone "
                   f"(safe_zone {scenario.planner.safe_zone:g}), at most {int(rep.iterations.max(initial=0))} steps")
+        if result.margin_m is not None:
+            asked = scenario.planner.margin_m
+            kept = (f"planning margin {result.margin_m:g} m" if result.margin_m == asked else
+                    f"planning margin {result.margin_m:g} m (no path kept the {asked:g} m asked)")
+            print(f"{kept} beyond the clearance")
         if result.ok:
             final = result.final
             fl = result.flight
@@ -101,7 +114,60 @@ def run(args: argparse.Namespace) -> int:
         if args.plot:
             print(f"picture: {args.plot}")
     if not result.ok:
-        print(f"mbpf-uav: {scenario.source}: no safe path ({result.status.value}): {result.message}",
-              file=sys.stderr)
+        print(f"mbpf-uav: {scenario.source}: no safe path ({result.reason or result.status.value}): "
+              f"{result.message}", file=sys.stderr)
         return 2
+    return 0
+
+
+COMPARE_ROWS = (("MBPF", ()), ("Visibility Maps", ("shortcut",)), ("Snake", ("snake",)),
+                ("Visibility Maps + Snake", ("shortcut", "snake")))  # the paper's Table 1 columns, as rows
+
+
+def compare_rows(scenario) -> list[dict]:
+    """Plan the mission once per row of ``COMPARE_ROWS`` (same MBPF chain, different post-processing)."""
+    import time
+    from dataclasses import replace
+
+    from mbpf_uav.planner import SnakeConfig, plan
+
+    rows = []
+    mbpf_len = None
+    for label, post in COMPARE_ROWS:
+        cfg = replace(scenario.planner, post=post, shortcut=True, snake=scenario.planner.snake or SnakeConfig())
+        t0 = time.perf_counter()
+        res = plan(scenario.world, scenario.start_m, scenario.goal_m, cfg)
+        wall = time.perf_counter() - t0
+        last = res.stages[-1] if res.stages else None
+        if mbpf_len is None and res.stages:
+            mbpf_len = res.stage("mbpf").length_m
+        length = last.length_m if last is not None and (last.stage != "mbpf" or not post) else None
+        rows.append({
+            "method": label,
+            "post": list(post),
+            "length_m": None if length is None else round(length, 3),
+            "reduction_pct": (None if length is None or not mbpf_len
+                              else round(100.0 * (mbpf_len - length) / mbpf_len, 2)),
+            "collision_free": bool(last is not None and length is not None and last.collision_free),
+            "status": "ok" if res.ok else "no_safe_path",
+            "time_s": round(wall, 4),
+        })
+    return rows
+
+
+def _compare(scenario, as_json: bool) -> int:
+    rows = compare_rows(scenario)
+    if as_json:
+        print(json.dumps({"mission": scenario.name, "rows": rows}))
+        return 0
+    print(f"{scenario.name}: {scenario.source}")
+    table = [("method", "length_m", "vs MBPF", "collision-free", "time_s")]
+    for r in rows:
+        red = "-" if r["reduction_pct"] is None or r["method"] == "MBPF" else f"{-r['reduction_pct']:+.2f} %"
+        length = "-" if r["length_m"] is None else f"{r['length_m']:.2f}"
+        table.append((r["method"], length, red, "yes" if r["collision_free"] else "NO", f"{r['time_s']:.3f}"))
+    widths = [max(len(t[i]) for t in table) for i in range(len(table[0]))]
+    lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(t, widths))) for t in table]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    print("\n".join(lines))
     return 0

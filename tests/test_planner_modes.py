@@ -1,0 +1,244 @@
+"""Issue 12: margin fallback, Snake with external energy and ``planner.post``, honest statuses,
+the 2-D mode, coherent exits of MBPF, and ``plan --compare``; each result is checked exactly."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mbpf_uav.errors import ScenarioError
+from mbpf_uav.field import Field
+from mbpf_uav.planner import PlannerConfig, PlanStatus, SnakeConfig, gate, plan, plan_scenario
+from mbpf_uav.planner.exits import leave_together
+from mbpf_uav.planner.snake import resample, snake
+from mbpf_uav.scenario import load_scenario, scenario_from_mapping
+from mbpf_uav.world import Bounds, Box, World
+
+ROOT = Path(__file__).resolve().parents[1]
+HOME = {"lat_deg": -35.363261, "lon_deg": 149.165230, "alt_amsl_m": 584.0}
+
+
+def _exactly_safe(world: World, pts: np.ndarray, start, goal) -> None:
+    assert gate(world, pts, np.asarray(start, float), np.asarray(goal, float)) is None
+    assert world.path_free(pts)
+    assert world.path_min_clearance(pts) > world.clearance_m
+
+
+def _slot_world(gap_over_diameter: float, c: float = 2.0) -> World:
+    """A wall across the whole world (ground to ceiling) with one slot of the given width / (2 c)."""
+    half = gap_over_diameter * c  # half of gap = ratio * 2c / 2
+    return World(obstacles=[Box(min_m=(20, -40, 0), max_m=(22, -half, 30)), Box(min_m=(20, half, 0), max_m=(22, 40, 30))],
+                 bounds=Bounds(min_m=(0, -40, 0), max_m=(40, 40, 30)), clearance_m=c)
+
+
+# --------------------------------------------------------------------------- item 3: the margin is a preference
+
+
+def test_slot_of_1_1_clearance_diameters_plans_and_is_exactly_safe():
+    world = _slot_world(1.1)
+    start, goal = (5.0, 3.0, 12.0), (35.0, -3.0, 14.0)
+    res = plan(world, start, goal)
+    assert res.ok, res.message
+    _exactly_safe(world, res.final.points, start, goal)
+    assert res.margin_m is not None and res.margin_m < PlannerConfig().margin_m  # it had to shrink
+    # the path really goes through the slot: it crosses x = 21 between the two wall pieces
+    pts = res.final.points
+    k = int(np.flatnonzero((pts[:-1, 0] < 21) & (pts[1:, 0] >= 21))[0])
+    t = (21 - pts[k, 0]) / (pts[k + 1, 0] - pts[k, 0])
+    assert abs(pts[k, 1] + t * (pts[k + 1, 1] - pts[k, 1])) < 2.2
+
+
+def test_wide_slot_keeps_the_preferred_margin():
+    world = _slot_world(3.0)
+    res = plan(world, (5.0, 0.0, 12.0), (35.0, 0.0, 12.0))
+    assert res.ok and res.margin_m == PlannerConfig().margin_m
+
+
+def test_slot_narrower_than_the_clearance_diameter_is_no_path_not_a_colliding_path():
+    world = _slot_world(0.95)
+    res = plan(world, (5.0, 0.0, 12.0), (35.0, 0.0, 12.0))
+    assert res.status is PlanStatus.NO_SAFE_PATH and res.reason == "no_path"
+    assert "every planning margin down to 0" in res.message
+
+
+# --------------------------------------------------------------------------- item 2: Snake, post, --compare
+
+
+def test_snake_alone_repairs_a_chain_through_a_box_by_its_external_energy():
+    world = World(obstacles=[Box(min_m=(15, -5, 0), max_m=(25, 5, 20))],
+                  bounds=Bounds(min_m=(0, -30, 0), max_m=(40, 30, 40)), clearance_m=2.0)
+    start, goal = np.array([2.0, 1.0, 10.0]), np.array([38.0, 2.0, 10.0])
+    chain = resample(np.vstack([start, goal]), 2.0)
+    assert not world.path_free(chain)
+    out = snake(chain, world, SnakeConfig())
+    _exactly_safe(world, out, start, goal)
+    # without the external energy the contour only shortens: it stays in the box
+    assert not world.path_free(snake(chain, world, SnakeConfig(gamma=0.0)))
+
+
+def test_case2_snake_alone_is_collision_free_and_shorter_than_mbpf():
+    sc = load_scenario(ROOT / "missions" / "case2.yaml")
+    res = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, post=("snake",)))
+    assert res.ok, res.message
+    assert [s.stage for s in res.stages] == ["mbpf", "snake"]
+    _exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
+    assert res.final.length_m < res.stage("mbpf").length_m
+
+
+@pytest.mark.parametrize("post,stages", [([], ["mbpf"]), (["shortcut"], ["mbpf", "shortcut"]),
+                                         (["snake"], ["mbpf", "snake"]),
+                                         (["shortcut", "snake"], ["mbpf", "shortcut", "snake"])])
+def test_post_selects_the_stages(post, stages):
+    sc = scenario_from_mapping(_mission({"post": post, "densify": False}))
+    res = plan_scenario(sc)
+    assert res.ok, res.message
+    assert [s.stage for s in res.stages] == stages
+    _exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
+
+
+@pytest.mark.parametrize("planner,key", [
+    ({"post": "shortcut"}, "planner.post"),
+    ({"post": ["shortcut", "shortcut"]}, "planner.post"),
+    ({"post": ["vm"]}, "planner.post[0]"),
+    ({"mode": "3D"}, "planner.mode"),
+    ({"mode": "2d"}, "planner.altitude_m"),
+    ({"altitude_m": 10}, "planner.altitude_m"),
+    ({"mode": "2d", "altitude_m": 70}, "planner.altitude_m"),
+    ({"mode": "2d", "altitude_m": "high"}, "planner.altitude_m"),
+    ({"time_limit_s": 0}, "planner.time_limit_s"),
+    ({"detour": {"growth": 1.0}}, "planner.detour.growth"),
+    ({"window": 0}, "planner.window"),
+], ids=lambda v: str(v))
+def test_bad_new_planner_keys_are_one_line_naming_the_key(planner, key):
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_mapping(_mission(planner), source="m.yaml")
+    msg = str(exc.value)
+    assert msg.startswith(f"m.yaml: {key}:"), msg
+    assert "\n" not in msg
+
+
+def test_compare_prints_the_four_table_1_rows(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(ROOT / "missions" / "case2.yaml"),
+                           "--compare", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout)["rows"]
+    assert [r["method"] for r in rows] == ["MBPF", "Visibility Maps", "Snake", "Visibility Maps + Snake"]
+    mbpf = rows[0]["length_m"]
+    for r in rows:
+        assert set(r) == {"method", "post", "length_m", "reduction_pct", "collision_free", "status", "time_s"}
+        assert r["reduction_pct"] == pytest.approx(100 * (mbpf - r["length_m"]) / mbpf, abs=0.02)
+    for r in rows[1:]:  # every post-processing shortens and is free, as in the paper's table
+        assert r["collision_free"] and r["length_m"] < mbpf
+    text = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(ROOT / "missions" / "case2.yaml"),
+                           "--compare"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert text.returncode == 0 and "Visibility Maps + Snake" in text.stdout and "%" in text.stdout
+
+
+# --------------------------------------------------------------------------- item 5: statuses
+
+
+def test_time_limit_is_its_own_reason():
+    sc = scenario_from_mapping(_mission({"time_limit_s": 1e-9}))
+    res = plan_scenario(sc)
+    assert res.status is PlanStatus.NO_SAFE_PATH and res.reason == "time_limit"
+    assert "planner.time_limit_s" in res.message
+
+
+def test_gate_failure_is_its_own_reason():
+    sc = scenario_from_mapping(_mission({"post": [], "exits": False, "densify": False}))
+    res = plan_scenario(sc)  # the paper's plain MBPF chain alone, through the block: the gate refuses it
+    assert not res.stage("mbpf").collision_free
+    assert res.status is PlanStatus.NO_SAFE_PATH and res.reason == "gate_failed"
+
+
+def test_json_has_reason_margin_and_bridges(tmp_path):
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps(_mission({"exits": False})), encoding="utf-8")
+    proc = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(path), "--json"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    doc = json.loads(proc.stdout)
+    assert doc["status"] == "ok" and doc["reason"] is None and doc["margin_m"] == 0.5
+    short = next(s for s in doc["stages"] if s["name"] == "shortcut")
+    assert isinstance(short["bridges"], int) and short["bridges"] >= 1  # plain MBPF cuts the block
+    assert all("bridges" not in s for s in doc["stages"] if s["name"] != "shortcut")
+
+
+# --------------------------------------------------------------------------- item 4: 2-D mode
+
+
+def test_2d_mode_plans_at_one_height_around_what_reaches_it():
+    data = _mission({"mode": "2d", "altitude_m": 12})
+    data["obstacles"].append({"type": "box", "min": [34, -25, 0], "max": [38, 25, 6]})  # low wall: flown over
+    sc = scenario_from_mapping(data)
+    assert sc.start_m[2] == 12 and sc.goal_m[2] == 12
+    res = plan_scenario(sc)
+    assert res.ok, res.message
+    for stage in res.stages:
+        np.testing.assert_array_equal(stage.points[:, 2], 12.0)
+    _exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
+    from mbpf_uav.mission import mission_for_scenario
+    from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+
+    mp = mission_for_scenario(sc, res.final)
+    np.testing.assert_allclose(mp.waypoints_enu[:, 2], 12.0)
+    assert mp.takeoff_alt_m == pytest.approx(12.0)
+    traj = trajectory_from_path(res.final.points, limits_from_vehicle(sc.vehicle), world=sc.world)
+    pos = traj.states_enu(np.linspace(0.0, traj.duration_s, 200))[0]
+    np.testing.assert_allclose(pos[:, 2], 12.0, atol=1e-9)
+
+
+def test_2d_altitude_inside_an_obstacle_at_the_start_is_refused():
+    data = _mission({"mode": "2d", "altitude_m": 3})
+    data["obstacles"].append({"type": "box", "min": [-5, -5, 0], "max": [5, 5, 5]})
+    data["start"] = [0, 0, 10]  # fine in 3-D, inside the box's clearance at 3 m
+    with pytest.raises(ScenarioError, match="planner.altitude_m: at 3 m: start"):
+        scenario_from_mapping(data, source="m.yaml")
+
+
+# --------------------------------------------------------------------------- item 1: coherent exits
+
+
+def test_points_in_a_wide_low_block_leave_together_over_the_roof():
+    block = Box(min_m=(20, -40, 0), max_m=(40, 40, 8))  # 80 m wide, 8 m tall: over is far shorter
+    world = World(obstacles=[block], bounds=Bounds(min_m=(0, -60, 0), max_m=(60, 60, 40)), clearance_m=2.0)
+    start, goal = np.array([5.0, 0.0, 6.0]), np.array([55.0, 0.0, 6.0])
+    res = plan(world, start, goal, PlannerConfig(densify=None))
+    assert res.ok
+    mbpf = res.stage("mbpf")
+    assert mbpf.collision_free  # the chain itself is free: no detour needed
+    assert res.stage("shortcut").bridges == 0
+    inside = (mbpf.points[:, 0] > 20) & (mbpf.points[:, 0] < 40)
+    assert np.all(mbpf.points[inside, 2] > 8 + 2)  # over the roof, every one of them
+    _exactly_safe(world, res.final.points, start, goal)
+    # near-shortest over the top: start -> roof edge (clearance 2) -> roof edge -> goal
+    over = 2 * np.hypot(15 - 2, 10 - 6) + 20 + 2 * 2
+    assert res.final.length_m <= 1.05 * over
+
+
+def test_leave_together_moves_a_run_through_a_thin_wall_to_one_side():
+    world = World(obstacles=[Box(min_m=(20, -30, 0), max_m=(20.5, 30, 40))],
+                  bounds=Bounds(min_m=(-5, -50, 0), max_m=(45, 50, 60)), clearance_m=2.0)
+    fld = Field(world, safe_zone=0.05)
+    chain = np.linspace([0.0, 0.0, 10.0], [40.0, 0.0, 10.0], 41)
+    out, moved = leave_together(chain, fld)
+    assert moved == 1
+    near = np.abs(chain[:, 0] - 20.25) < 5
+    side = out[near]
+    # one side: all the run's points share the face they were moved to
+    assert np.ptp(side[:, 1]) < 1e-9 and np.ptp(side[:, 2]) < 1e-9 or np.ptp(side[:, 2]) < 1e-9
+    assert np.all(fld.is_safe(out[1:-1]))
+
+
+def _mission(planner: dict) -> dict:
+    return {
+        "name": "m", "home": dict(HOME), "start": [0, 0, 10], "goal": [60, 0, 10],
+        "bounds": {"min": [-10, -30, 0], "max": [70, 30, 40]}, "clearance_m": 2.0,
+        "obstacles": [{"type": "box", "min": [20, -8, 0], "max": [30, 8, 30]}],
+        "planner": planner,
+    }
