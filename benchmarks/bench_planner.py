@@ -1,6 +1,12 @@
 """Planner benchmark: our pipeline vs OMPL RRTConnect and RRT*, against a near-shortest reference.
 
     python -m benchmarks.bench_planner [--quick] [--seeds N] [--seeds-1000 N] [--json FILE]
+                                       [--family-seeds N] [--families NAME ...]
+
+First the hard families of ``benchmarks.worlds.family_world`` (slalom, cup
+with its mouth away from the goal, narrow slot, wide low blocks, 2-D slab),
+where our MBPF (coherent exits) and the paper's plain MBPF chain, each with
+our post-processing, run beside OMPL; then the random worlds.
 
 On seeded random worlds (``benchmarks.worlds.random_world``) every method
 gets the same start, goal, world and clearance. OMPL plans in R^3 inside the
@@ -23,8 +29,8 @@ import time
 import numpy as np
 
 from benchmarks.reference import reference_length
-from benchmarks.worlds import random_world
-from mbpf_uav.planner import plan
+from benchmarks.worlds import FAMILIES, family_world, random_world
+from mbpf_uav.planner import PlannerConfig, plan
 
 COUNTS = (10, 100, 300, 1000)
 QUICK_COUNTS = (10, 100)
@@ -197,6 +203,63 @@ def _stage_medians(rows):
     return out
 
 
+# --------------------------------------------------------------------------- hard families
+
+
+FAMILY_OMPL = (("RRTConnect", 0.5), ("RRTstar", 2.0))  # OMPL beside ours on the families (planner, budget s)
+
+
+def _ours(world, start, goal, config: PlannerConfig) -> dict:
+    t0 = time.perf_counter()
+    res = plan(world, start, goal, config)
+    wall = time.perf_counter() - t0
+    ok = res.ok and world.path_free(res.final.points)
+    mbpf = res.stage("mbpf") if any(p.stage == "mbpf" for p in res.stages) else None
+    short = next((p for p in res.stages if p.stage == "shortcut"), None)
+    return {"ok": bool(ok), "length_m": res.final.length_m if ok else None, "time_s": wall,
+            "reason": res.reason, "mbpf_free": bool(mbpf is not None and mbpf.collision_free),
+            "bridges": None if short is None else short.bridges}
+
+
+def run_family_world(family: str, seed: int, ompl: bool = True) -> dict:
+    """Ours (coherent exits), the paper's plain MBPF chain + our post-processing, OMPL; one family world."""
+    world, start, goal = family_world(family, seed)
+    t0 = time.perf_counter()
+    ref = reference_length(world, start, goal)
+    row = {"family": family, "seed": seed, "ref_m": None if ref is None else ref[0],
+           "ref_s": time.perf_counter() - t0, "runs": {}}
+    row["runs"]["ours"] = _ours(world, start, goal, PlannerConfig())
+    row["runs"]["plain MBPF"] = _ours(world, start, goal, PlannerConfig(exits=False))
+    for planner, budget in (FAMILY_OMPL if ompl else ()):
+        exact, pts, wall = ompl_plan(world, start, goal, planner, budget)
+        free = exact and world.path_free(pts)
+        length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if free else None
+        row["runs"][f"{planner}@{budget:g}s"] = {"ok": bool(free), "length_m": length, "time_s": wall}
+    return row
+
+
+def family_table(rows: list[dict]) -> str:
+    """Per family and method: success, exactly safe, length / reference, detour needed, MBPF chain free, time."""
+    lines = ["| family | method | worlds | success | exactly safe | length/ref median | length/ref worst "
+             "| detour needed | MBPF chain free | time median (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for fam in dict.fromkeys(r["family"] for r in rows):
+        sub = [r for r in rows if r["family"] == fam]
+        for m in sub[0]["runs"]:
+            runs = [(r, r["runs"][m]) for r in sub]
+            ratios = [x["length_m"] / r["ref_m"] for r, x in runs if x["ok"] and r["ref_m"]]
+            ok = sum(x["ok"] for _, x in runs)
+            has_ref = sum(1 for r, _ in runs if r["ref_m"])
+            detour = [x["bridges"] for _, x in runs if x.get("bridges") is not None]
+            mfree = [x["mbpf_free"] for _, x in runs if "mbpf_free" in x]
+            lines.append(
+                f"| {fam} | {m} | {len(runs)} | {ok}/{has_ref} | {ok}/{ok} "
+                f"| {np.median(ratios) if ratios else float('nan'):.3f} | {max(ratios) if ratios else float('nan'):.3f} "
+                f"| {'-' if not detour else f'{sum(d > 0 for d in detour)}/{len(detour)}'} "
+                f"| {'-' if not mfree else f'{sum(mfree)}/{len(mfree)}'} "
+                f"| {np.median([x['time_s'] for _, x in runs]):.3f} |")
+    return "\n".join(lines)
+
+
 def _yes(flag: bool) -> str:
     return "met" if flag else "**missed**"
 
@@ -210,6 +273,9 @@ def main(argv=None) -> int:
     ap.add_argument("--counts", type=int, nargs="+", default=None)
     ap.add_argument("--budgets", type=float, nargs="+", default=list(BUDGETS_S))
     ap.add_argument("--json", default=None, help="write every run to this file")
+    ap.add_argument("--family-seeds", type=int, default=None, help="seeds per hard family (default 10, quick 3)")
+    ap.add_argument("--families", nargs="*", default=None, choices=FAMILIES,
+                    help="only these hard families, and no random worlds")
     args = ap.parse_args(argv)
     try:
         from ompl import util as ou
@@ -222,6 +288,20 @@ def main(argv=None) -> int:
     seeds = args.seeds or (3 if args.quick else 10)
     rows = []
     t_all = time.perf_counter()
+    fam_rows = []
+    fam_seeds = args.family_seeds or (3 if args.quick else 10)
+    for fam in (args.families or FAMILIES):
+        for seed in range(fam_seeds):
+            row = run_family_world(fam, seed)
+            fam_rows.append(row)
+            print(f"# {fam} seed {seed}: ours {row['runs']['ours']['time_s']:.2f} s "
+                  f"{'ok' if row['runs']['ours']['ok'] else 'FAILED'}", file=sys.stderr, flush=True)
+    print(f"## Planner on hard families ({fam_seeds} seeds each; "
+          f"OMPL {', '.join(f'{p}@{b:g}s' for p, b in FAMILY_OMPL)})\n")
+    print(family_table(fam_rows))
+    print()
+    if args.families is not None:
+        counts = ()
     for n in counts:
         k = min(seeds, args.seeds_1000) if n >= 1000 else seeds
         for seed in range(k):
@@ -230,15 +310,18 @@ def main(argv=None) -> int:
             ours = row["runs"][0]
             print(f"# {n} obstacles seed {seed}: ours {ours['time_s']:.2f} s "
                   f"{'ok' if ours['ok'] else 'FAILED'}, reference {row['ref_s']:.1f} s", file=sys.stderr, flush=True)
+    if not rows:
+        return 0 if all(r["runs"]["ours"]["ok"] for r in fam_rows) else 1
     print(f"## Planner: ours vs OMPL (counts {list(counts)}, {seeds} seeds"
           f"{f', {args.seeds_1000} at 1000' if 1000 in counts else ''}; budgets {args.budgets} s; "
           f"total {time.perf_counter() - t_all:.0f} s)\n")
     print(table(rows))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"rows": rows, "summary": {str(k): v for k, v in summarise(rows).items()}}, fh, indent=1,
-                      default=str)
+            json.dump({"rows": rows, "families": fam_rows,
+                       "summary": {str(k): v for k, v in summarise(rows).items()}}, fh, indent=1, default=str)
     ok = all(x["ok"] for r in rows for x in r["runs"] if x["method"] == "ours")
+    ok = ok and all(r["runs"]["ours"]["ok"] for r in fam_rows)
     return 0 if ok else 1
 
 

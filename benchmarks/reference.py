@@ -3,7 +3,8 @@
 Method: a visibility graph over points just outside the obstacles inflated by
 the clearance (``roadmap.detour_nodes``: box corners pushed out to the miter
 point, polygons around cylinders, clouds around spheres, on a fine height
-grid and at the start and goal heights), edges decided lazily by the exact
+grid and at the start and goal heights, and along the top edges of boxes and
+prisms so that a path may cross a roof), edges decided lazily by the exact
 ``World.segments_free`` with the world's clearance (no margin, no band), and
 Dijkstra over the k-nearest graph (``roadmap.shortest_detour`` with many
 neighbours). The graph path is then made tighter than any graph path can be:
@@ -46,6 +47,7 @@ class ReferenceConfig:
     corridor_m: float = 60.0  # first half-width of the node corridor round the start-goal line
     subdivide_m: float = 1.0  # segment length before vertex tightening
     tighten_sweeps: int = 200  # bound on tightening sweeps
+    roof_spacing_m: float = 5.0  # nodes along the top edges of boxes and prisms (paths over roofs)
 
 
 def reference_length(world: World, start, goal, config: ReferenceConfig | None = None):
@@ -96,7 +98,8 @@ def _corridor(world: World, start: np.ndarray, goal: np.ndarray, width_m: float)
 
 def _graph_path(world, start, goal, obstacles, c, cfg):
     delta = c * 1.02 + 0.05
-    nodes = detour_nodes(world, obstacles, delta, np.array([start[2], goal[2]]), spacing_m=cfg.spacing_m)
+    nodes = detour_nodes(world, obstacles, delta, np.array([start[2], goal[2]]), spacing_m=cfg.spacing_m,
+                         roof_spacing_m=cfg.roof_spacing_m)
     if len(nodes):
         nodes = nodes[world.points_free(nodes, c)]
     found = shortest_detour(world, start, goal[None], np.zeros(1), nodes, c, neighbours=cfg.neighbours)

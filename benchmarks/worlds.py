@@ -51,3 +51,81 @@ def random_world(n_obstacles: int, seed: int, *, clearance_m: float = 2.0, heigh
         obstacles.append(ob)
     world = World(obstacles=obstacles, bounds=bounds, clearance_m=clearance_m)
     return world, start, goal
+
+
+# --------------------------------------------------------------------------- hard families (issue 12)
+
+FAMILIES = ("slalom", "cup", "slot", "low_blocks", "slab")
+
+
+def family_world(family: str, seed: int, *, clearance_m: float = 2.0):
+    """``(world, start, goal)`` of one seeded world of a family where MBPF is weakest.
+
+    * ``slalom``: five tall staggered boxes across the start-goal line;
+    * ``cup``: the start inside a U-shaped building whose mouth faces away from the goal;
+    * ``slot``: a wall from the ground to the ceiling with one slot 1.05-1.5 clearance diameters wide;
+    * ``low_blocks``: one to three wide, low blocks across the line (over is shorter than around);
+    * ``slab``: bounds only 2 m taller than the clearance band, tall cylinders and boxes (in effect 2-D).
+    """
+    rng = np.random.default_rng(seed)
+    c = clearance_m
+    obstacles: list = []
+    if family == "slalom":
+        bounds = Bounds(min_m=(0.0, -40.0, 0.0), max_m=(130.0, 40.0, 40.0))
+        start, goal = np.array([5.0, 0.0, 10.0]), np.array([125.0, 0.0, 10.0])
+        for k in range(5):
+            x = 20.0 + 20.0 * k + rng.uniform(-3, 3)
+            side = 1.0 if k % 2 == 0 else -1.0
+            w = rng.uniform(4.0, 8.0)
+            reach = rng.uniform(6.0, 12.0)  # how far past the line the box reaches
+            y0, y1 = sorted((side * -reach, side * 40.0))
+            obstacles.append(Box(min_m=(x, y0, 0.0), max_m=(x + w, y1, rng.uniform(30.0, 40.0))))
+    elif family == "cup":
+        bounds = Bounds(min_m=(-40.0, -40.0, 0.0), max_m=(80.0, 40.0, 30.0))
+        start, goal = np.array([0.0, 0.0, 8.0]), np.array([70.0, rng.uniform(-10, 10), 8.0])
+        inner, t = rng.uniform(8.0, 12.0), 1.5
+        back = inner  # the closed side faces the goal (+x), the mouth faces -x
+        h = rng.uniform(15.0, 25.0)
+        poly = [(-inner - 10, -inner - t), (back + t, -inner - t), (back + t, inner + t), (-inner - 10, inner + t),
+                (-inner - 10, inner), (back, inner), (back, -inner), (-inner - 10, -inner)]
+        from mbpf_uav.world import Prism
+
+        obstacles.append(Prism(polygon_m=tuple(poly), z_min_m=0.0, z_max_m=h))
+    elif family == "slot":
+        bounds = Bounds(min_m=(0.0, -40.0, 0.0), max_m=(60.0, 40.0, 30.0))
+        ratio = rng.uniform(1.05, 1.5)
+        half = ratio * c
+        yc = rng.uniform(-10, 10)
+        start = np.array([5.0, rng.uniform(-15, 15), rng.uniform(5, 20)])
+        goal = np.array([55.0, rng.uniform(-15, 15), rng.uniform(5, 20)])
+        obstacles += [Box(min_m=(29.0, -40.0, 0.0), max_m=(31.0, yc - half, 30.0)),
+                      Box(min_m=(29.0, yc + half, 0.0), max_m=(31.0, 40.0, 30.0))]
+    elif family == "low_blocks":
+        bounds = Bounds(min_m=(0.0, -80.0, 0.0), max_m=(120.0, 80.0, 40.0))
+        start, goal = np.array([5.0, 0.0, rng.uniform(4, 8)]), np.array([115.0, rng.uniform(-5, 5), rng.uniform(4, 8)])
+        n = int(rng.integers(1, 4))
+        for k in range(n):
+            x = 20.0 + k * 30.0 + rng.uniform(0, 8)
+            obstacles.append(Box(min_m=(x, -rng.uniform(40, 70), 0.0),
+                                 max_m=(x + rng.uniform(8, 20), rng.uniform(40, 70), rng.uniform(6, 12))))
+    elif family == "slab":
+        top = 2 * c + 2.0
+        bounds = Bounds(min_m=(0.0, 0.0, 0.0), max_m=(120.0, 120.0, top))
+        start, goal = np.array([5.0, 5.0, top / 2]), np.array([115.0, 115.0, top / 2])
+        guard = 0
+        while len(obstacles) < 30 and guard < 500:
+            guard += 1
+            xy = rng.uniform(10, 110, 2)
+            if rng.uniform() < 0.5:
+                r = rng.uniform(1.5, 5.0)
+                ob = Cylinder(center_m=tuple(xy), radius_m=r, z_min_m=0.0, z_max_m=top)
+                far = min(np.hypot(*(start[:2] - xy)), np.hypot(*(goal[:2] - xy))) - r
+            else:
+                s = rng.uniform(3, 12, 2)
+                ob = Box(min_m=(xy[0] - s[0] / 2, xy[1] - s[1] / 2, 0.0), max_m=(xy[0] + s[0] / 2, xy[1] + s[1] / 2, top))
+                far = min(np.hypot(*(start[:2] - xy)), np.hypot(*(goal[:2] - xy))) - np.hypot(*s) / 2
+            if far > c + 1.0:
+                obstacles.append(ob)
+    else:
+        raise ValueError(f"unknown family {family!r} (known: {', '.join(FAMILIES)})")
+    return World(obstacles=obstacles, bounds=bounds, clearance_m=c), start, goal
