@@ -216,7 +216,7 @@ def _ours(world, start, goal, config: PlannerConfig) -> dict:
     ok = res.ok and world.path_free(res.final.points)
     mbpf = res.stage("mbpf") if any(p.stage == "mbpf" for p in res.stages) else None
     short = next((p for p in res.stages if p.stage == "shortcut"), None)
-    return {"ok": bool(ok), "length_m": res.final.length_m if ok else None, "time_s": wall,
+    return {"ok": bool(ok), "answered": bool(res.ok), "length_m": res.final.length_m if ok else None, "time_s": wall,
             "reason": res.reason, "mbpf_free": bool(mbpf is not None and mbpf.collision_free),
             "bridges": None if short is None else short.bridges}
 
@@ -234,7 +234,8 @@ def run_family_world(family: str, seed: int, ompl: bool = True) -> dict:
         exact, pts, wall = ompl_plan(world, start, goal, planner, budget)
         free = exact and world.path_free(pts)
         length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if free else None
-        row["runs"][f"{planner}@{budget:g}s"] = {"ok": bool(free), "length_m": length, "time_s": wall}
+        row["runs"][f"{planner}@{budget:g}s"] = {"ok": bool(free), "answered": bool(exact), "length_m": length,
+                                                 "time_s": wall}
     return row
 
 
@@ -248,11 +249,12 @@ def family_table(rows: list[dict]) -> str:
             runs = [(r, r["runs"][m]) for r in sub]
             ratios = [x["length_m"] / r["ref_m"] for r, x in runs if x["ok"] and r["ref_m"]]
             ok = sum(x["ok"] for _, x in runs)
+            answered = sum(x["answered"] for _, x in runs)  # paths returned as solutions; ok: those exactly free
             has_ref = sum(1 for r, _ in runs if r["ref_m"])
             detour = [x["bridges"] for _, x in runs if x.get("bridges") is not None]
             mfree = [x["mbpf_free"] for _, x in runs if "mbpf_free" in x]
             lines.append(
-                f"| {fam} | {m} | {len(runs)} | {ok}/{has_ref} | {ok}/{ok} "
+                f"| {fam} | {m} | {len(runs)} | {ok}/{has_ref} | {ok}/{answered} "
                 f"| {np.median(ratios) if ratios else float('nan'):.3f} | {max(ratios) if ratios else float('nan'):.3f} "
                 f"| {'-' if not detour else f'{sum(d > 0 for d in detour)}/{len(detour)}'} "
                 f"| {'-' if not mfree else f'{sum(mfree)}/{len(mfree)}'} "
