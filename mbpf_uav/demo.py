@@ -472,11 +472,9 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     # 6. offboard on a fresh vehicle
     t = time.monotonic()
     with _vehicle(autopilot, scenario.origin, options) as (sim, link):
-        opts = OffboardOptions(time_scale=options.speedup,
-                               max_tracking_error_m=world.clearance_m / 2 if world.clearance_m > 0 else 5.0,
-                               end=scenario.vehicle.end)
+        opts = OffboardOptions(time_scale=options.speedup, end=scenario.vehicle.end)
         with _step("offboard"):
-            rep = fly_offboard(link, traj, opts)
+            rep = fly_offboard(link, traj, opts, world=world)
         if not rep.ok:
             raise DemoFailed("offboard", f"{rep.outcome.value}: {rep.message}; {rep.action}")
         ts, enu = cut_at_goal(*track_enu(sim.track), goal, sim.sim_time_s)

@@ -131,10 +131,17 @@ class TrajectoryOptions:
     check_step_s: float = 0.02  # sampling step of the whole-curve check
     max_repairs: int = 8  # rebuilds before every corner is made a stop corner
     arc_shrink_steps: int = 3  # times an arc's cut distance is halved before it becomes a stop
+    tracking_lag_s: float = 0.5  # the vehicle's response time: a corner's speed change times this is its swing
+    margin_share: float = 0.5  # share of the clearance left at a corner that the swing may use
+    min_corner_speed_m_s: float = 0.5  # corner speeds from the clearance are never set below this
 
     def __post_init__(self) -> None:
         if self.corners not in ("auto", "round", "sharp"):
             raise ValueError(f"TrajectoryOptions.corners: 'auto', 'round' or 'sharp' (got {self.corners!r})")
+        for name in ("tracking_lag_s", "margin_share", "min_corner_speed_m_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"TrajectoryOptions.{name}: must be finite and >= 0 (got {value!r})")
 
 
 # --------------------------------------------------------------------------- the trajectory
@@ -425,7 +432,7 @@ def _check_arcs(pts, u, corners: _Corners, world, opts: TrajectoryOptions) -> _C
     return _Corners(cut_m=cut, radius_m=radius, stop=stop)
 
 
-def _node_speeds(length, corners: _Corners, limits: Limits) -> np.ndarray:
+def _node_speeds(length, corners: _Corners, limits: Limits, corner_cap: np.ndarray | None = None):
     """Speeds at the M nodes (start, corners, end) after the forward/backward passes."""
     vmax, amax = limits.speed_m_s, limits.accel_m_s2
     cap = np.full(len(length) + 1, vmax)
@@ -433,6 +440,8 @@ def _node_speeds(length, corners: _Corners, limits: Limits) -> np.ndarray:
     inner = cap[1:-1]
     rounded = corners.cut_m > 0
     inner[rounded] = np.minimum(vmax, np.sqrt(amax * corners.radius_m[rounded]))
+    if corner_cap is not None:
+        inner[:] = np.minimum(inner, corner_cap)
     inner[corners.stop] = 0.0
     free_len = length - np.concatenate([[0.0], corners.cut_m]) - np.concatenate([corners.cut_m, [0.0]])
     free_len = np.maximum(free_len, 0.0)
@@ -480,10 +489,10 @@ class _Builder:
         return pc
 
 
-def _build(pts, length, u, corners: _Corners, limits: Limits, dwell_s: float) -> _Pieces:
+def _build(pts, length, u, corners: _Corners, limits: Limits, dwell_s: float, cap=None) -> _Pieces:
     """Lines with trapezoidal speed profiles between the corner nodes."""
     vmax, amax = limits.speed_m_s, limits.accel_m_s2
-    v, free_len = _node_speeds(length, corners, limits)
+    v, free_len = _node_speeds(length, corners, limits, cap)
     cut_in = np.concatenate([[0.0], corners.cut_m])  # at the start of each leg
     b = _Builder()
     for i, ell in enumerate(free_len):
@@ -580,7 +589,8 @@ def trajectory_from_path(
     corners = _initial_corners(pts, length, u, limits, opts, round_ok)
     if world is not None and np.any(corners.cut_m > 0):
         corners = _check_arcs(pts, u, corners, world, opts)
-    traj = _make(pts, length, u, corners, limits, window, yaw_value, world)
+    cap = None if world is None else corner_speed_caps(pts, u, world, opts)
+    traj = _make(pts, length, u, corners, limits, window, yaw_value, world, cap)
     for attempt in range(opts.max_repairs + 1):
         if world is None or traj.rounded_corners == 0:
             break
@@ -592,12 +602,49 @@ def trajectory_from_path(
             bad = np.flatnonzero(cut > 0)
         cut[bad], radius[bad], stop[bad] = 0.0, 0.0, True
         corners = _Corners(cut_m=cut, radius_m=radius, stop=stop)
-        traj = _make(pts, length, u, corners, limits, window, yaw_value, world)
+        traj = _make(pts, length, u, corners, limits, window, yaw_value, world, cap)
     return traj
 
 
-def _make(pts, length, u, corners: _Corners, limits, window, yaw, world) -> Trajectory:
-    pc = _build(pts, length, u, corners, limits, window)
+def corner_speed_caps(pts: np.ndarray, u: np.ndarray, world, opts: TrajectoryOptions) -> np.ndarray:
+    """Speed cap (m/s) at each interior vertex from its turn and the clearance left there.
+
+    A vehicle that answers a change of velocity ``dv`` within about
+    ``tracking_lag_s`` swings about ``tracking_lag_s * dv`` off the curve; at a
+    corner turning by ``theta`` at speed ``v``, ``dv = 2 v sin(theta / 2)``. The
+    flown track must keep half the clearance, so the swing may use
+    ``margin_share`` of what the vertex has beyond that:
+    ``v <= margin_share * (d - clearance / 2) / (tracking_lag_s * 2 sin(theta / 2))``,
+    ``d`` the exact distance from the vertex to the nearest obstacle less the
+    corner's allowed rounding deviation. Straight-through vertices and
+    worlds without obstacles get no cap (inf).
+    """
+    theta = _turns(u)
+    n = len(theta)
+    cap = np.full(n, np.inf)
+    if n == 0 or opts.tracking_lag_s <= 0 or not len(getattr(world, "obstacles", ())):
+        return cap
+    d = np.asarray(world.signed_distance(pts[1:-1]), dtype=float) - opts.corner_deviation_m
+    left = np.maximum(d - world.clearance_m / 2.0, 0.0)
+    swing = opts.tracking_lag_s * 2.0 * np.sin(theta / 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        raw = np.where(swing > 1e-9, opts.margin_share * left / swing, np.inf)
+    return np.maximum(raw, opts.min_corner_speed_m_s)
+
+
+def climb_trajectory(from_enu: np.ndarray, to_enu: np.ndarray, limits: Limits, *,
+                     yaw: str | float = "path") -> Trajectory:
+    """The climb from where the vehicle is (on the ground or hovering) to the path's start.
+
+    One straight line from rest to rest under ``limits``; the offboard flight
+    flies exactly this, and the whole-flight check checks exactly this.
+    """
+    pts = np.vstack([np.asarray(from_enu, float), np.asarray(to_enu, float)])
+    return trajectory_from_path(pts, limits, yaw=yaw)
+
+
+def _make(pts, length, u, corners: _Corners, limits, window, yaw, world, cap=None) -> Trajectory:
+    pc = _build(pts, length, u, corners, limits, window, cap)
     rounded = corners.cut_m > 0
     theta = _turns(u)
     arc_dev = float(np.max(corners.cut_m[rounded] * np.tan(theta[rounded] / 4.0), initial=0.0))

@@ -398,15 +398,17 @@ class Autopilot:
             return self._rtl_velocity()
         if b == M.Behaviour.LAND:
             return self._land_velocity(self.hold_point)
+        if b == M.Behaviour.NO_THROTTLE:
+            return self._land_velocity(self.hold_point, self.cfg.no_rc_descent_m_s)
         return self._hold_velocity(self.hold_point)
 
     def _hold_velocity(self, point: Vec) -> Vec:
         return goto_velocity(self.pos, point, point, self.body.limits)
 
-    def _land_velocity(self, over: Vec) -> Vec:
+    def _land_velocity(self, over: Vec, speed_m_s: float | None = None) -> Vec:
         p = self.pos
         horiz = goto_velocity(p, (over[0], over[1], p[2]), (over[0], over[1], p[2]), self.body.limits)
-        return (horiz[0], horiz[1], self.cfg.land_speed_m_s)
+        return (horiz[0], horiz[1], self.cfg.land_speed_m_s if speed_m_s is None else speed_m_s)
 
     def _guided_velocity(self) -> Vec:
         if self.ap == "ardupilot" and not self.took_off:
@@ -439,7 +441,8 @@ class Autopilot:
 
     def _after_step(self) -> None:
         b = self.mode.behaviour
-        landing = b in (M.Behaviour.LAND, M.Behaviour.RTL) and (b != M.Behaviour.RTL or self._rtl_phase == "land")
+        landing = (b in (M.Behaviour.LAND, M.Behaviour.RTL, M.Behaviour.NO_THROTTLE)
+                   and (b != M.Behaviour.RTL or self._rtl_phase == "land"))
         if landing and self.took_off and not self.airborne:
             self._text("Land complete" if self.ap == "ardupilot" else "Landing detected", 6)
             self._do_disarm("Disarming motors" if self.ap == "ardupilot" else "Disarmed by landing")

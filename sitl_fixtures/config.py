@@ -115,6 +115,9 @@ class SimConfig:
     max_descent_m_s: float = 1.5  # vertical speed limit downwards (WPNAV_SPEED_DN)
     max_accel_m_s2: float = 4.0  # acceleration limit
     land_speed_m_s: float = 1.0  # descent speed in LAND
+    # ArduCopter LOITER / ALT_HOLD / POSHOLD / STABILIZE without RC: throttle low, descend at
+    # PILOT_SPEED_UP (PILOT_SPEED_DN 0 means the same): 2.5 m/s (the body's descent limit applies)
+    no_rc_descent_m_s: float = 2.5
     default_acceptance_m: float = 2.0  # waypoint radius when param2 is 0 (WPNAV_RADIUS)
     physics_dt_s: float = 0.05  # sim-time integration step (track sampled at 1/dt)
     system_id: int = 1

@@ -23,6 +23,9 @@ class Behaviour:
     """What the vehicle does in a mode."""
 
     HOLD = "hold"  # keep the position held when the mode was entered
+    # ArduCopter's pilot modes without RC input: the throttle reads low, so the copter
+    # descends where it is (LOITER, ALT_HOLD, POSHOLD) and, once down, disarms
+    NO_THROTTLE = "no_throttle"
     GUIDED = "guided"  # follow SET_POSITION_TARGET_* (ArduPilot GUIDED, PX4 OFFBOARD)
     MISSION = "mission"  # fly the stored mission
     RTL = "rtl"  # climb, fly home, land
@@ -43,18 +46,18 @@ _GUIDED_FLAGS = CUSTOM_MODE_ENABLED | STABILIZE_ENABLED | GUIDED_ENABLED
 _MANUAL_FLAGS = CUSTOM_MODE_ENABLED | STABILIZE_ENABLED | MANUAL_INPUT_ENABLED
 
 ARDUPILOT_MODES = {m.custom_mode: m for m in (
-    Mode(name="STABILIZE", custom_mode=0, base_flags=_MANUAL_FLAGS, behaviour=Behaviour.HOLD),
-    Mode(name="ALT_HOLD", custom_mode=2, base_flags=_MANUAL_FLAGS, behaviour=Behaviour.HOLD),
+    Mode(name="STABILIZE", custom_mode=0, base_flags=_MANUAL_FLAGS, behaviour=Behaviour.NO_THROTTLE),
+    Mode(name="ALT_HOLD", custom_mode=2, base_flags=_MANUAL_FLAGS, behaviour=Behaviour.NO_THROTTLE),
     # AUTO is not armable unless AUTO_OPTIONS says so (default: not).
     Mode(name="AUTO", custom_mode=3, base_flags=_GUIDED_FLAGS, behaviour=Behaviour.MISSION,
          armable=False),
     Mode(name="GUIDED", custom_mode=4, base_flags=_GUIDED_FLAGS, behaviour=Behaviour.GUIDED),
-    Mode(name="LOITER", custom_mode=5, base_flags=_GUIDED_FLAGS, behaviour=Behaviour.HOLD),
+    Mode(name="LOITER", custom_mode=5, base_flags=_GUIDED_FLAGS, behaviour=Behaviour.NO_THROTTLE),
     Mode(name="RTL", custom_mode=6, base_flags=_GUIDED_FLAGS, behaviour=Behaviour.RTL,
          armable=False),
     Mode(name="LAND", custom_mode=9, base_flags=_GUIDED_FLAGS, behaviour=Behaviour.LAND,
          armable=False),
-    Mode(name="POSHOLD", custom_mode=16, base_flags=_MANUAL_FLAGS, behaviour=Behaviour.HOLD),
+    Mode(name="POSHOLD", custom_mode=16, base_flags=_MANUAL_FLAGS, behaviour=Behaviour.NO_THROTTLE),
     Mode(name="BRAKE", custom_mode=17, base_flags=_GUIDED_FLAGS, behaviour=Behaviour.HOLD),
 )}
 

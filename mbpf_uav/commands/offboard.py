@@ -23,9 +23,13 @@ EXIT_CODES_HELP = """exit codes:
   0    the whole path was flown and the end action commanded (or --dry-run written)
   1    bad input: mission file, arguments
   2    the planned path failed the safety gate (nothing was flown)
-  3    link or command failed, or the flight was aborted (lost heartbeat, tracking error,
-       the vehicle left the mode): the vehicle was told to hold (or RTL) and where it is is printed
-  130  Ctrl-C: the vehicle was told to hold"""
+  3    link or command failed, or the flight was aborted (lost heartbeat, too close to an
+       obstacle, off the path, a step timed out): the vehicle was told to hold (or RTL) and
+       where it is is printed; when the vehicle left the mode by itself nothing is commanded
+  130  Ctrl-C: the vehicle was told to hold
+
+A hold holds: on ArduPilot it is GUIDED with a position target where the vehicle is
+(LOITER without RC throttle descends); on PX4 it is Hold (AUTO.LOITER)."""
 
 CSV_COLUMNS = ("t_s", "north_m", "east_m", "down_m", "vn_m_s", "ve_m_s", "vd_m_s",
                "an_m_s2", "ae_m_s2", "ad_m_s2", "yaw_rad")  # fmt: skip
@@ -52,7 +56,11 @@ def add_parser(subparsers) -> None:
                    help="position+velocity targets (default) or velocity targets with our own position loop")
     p.add_argument("--link-timeout", type=positive_float, default=3.0, metavar="S", help="lost heartbeat after S seconds (default 3)")
     p.add_argument("--max-error", type=positive_float, default=None, metavar="M",
-                   help="abort when this far off the planned path (default: half the mission clearance)")
+                   help="abort when this far off the planned path (default 5, a backstop: the obstacle "
+                        "bound below is what keeps the flight safe)")
+    p.add_argument("--min-distance", type=positive_float, default=None, metavar="M",
+                   help="abort when closer than this to an obstacle, by the world's exact distance "
+                        "(default: half the mission clearance)")
     p.add_argument("--on-abort", choices=("hold", "rtl"), default="hold", help="what to command on an abort")
     p.add_argument("--end", choices=("land", "rtl", "loiter"), default=None, help="end action (default: vehicle.end)")
     p.add_argument("--time-scale", type=positive_float, default=1.0, metavar="X",
@@ -141,7 +149,8 @@ def run(args) -> int:
     opts = OffboardOptions(
         rate_hz=args.rate, time_scale=args.time_scale, setpoint=args.setpoint,
         heartbeat_timeout_s=args.link_timeout,
-        max_tracking_error_m=args.max_error if args.max_error is not None else scenario.world.clearance_m / 2,
+        max_tracking_error_m=args.max_error if args.max_error is not None else 5.0,
+        min_obstacle_distance_m=args.min_distance,
         on_abort=args.on_abort, end=args.end or scenario.vehicle.end,
     )  # fmt: skip
     print(head, file=sys.stderr)
@@ -154,7 +163,8 @@ def run(args) -> int:
         from mbpf_uav.mavlink.offboard import fly_offboard
 
         with connect(args.connect, sysid=args.sysid) as link:
-            report = fly_offboard(link, traj, opts, on_event=lambda m: print(f"  {m}", file=sys.stderr))
+            report = fly_offboard(link, traj, opts, world=scenario.world,
+                                  on_event=lambda m: print(f"  {m}", file=sys.stderr))
     if args.json:
         print(json.dumps(report_dict(report), indent=2))
     else:
@@ -167,7 +177,10 @@ def run(args) -> int:
 def report_dict(report) -> dict:
     t = report.timing
     return {
-        "outcome": report.outcome.value, "message": report.message, "autopilot": report.autopilot,
+        "outcome": report.outcome.value, "phase": report.phase, "message": report.message,
+        "autopilot": report.autopilot,
+        "min_obstacle_distance_m": None if report.min_obstacle_distance_m is None
+        else round(report.min_obstacle_distance_m, 3),
         "flight_time_s": round(report.flight_time_s, 3), "wall_time_s": round(report.wall_time_s, 3),
         "trajectory_time_s": round(report.trajectory_time_s, 3),
         "max_tracking_error_m": round(report.max_tracking_error_m, 3),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,6 +72,7 @@ class PositionSample:
     vn_m_s: float
     ve_m_s: float
     vd_m_s: float
+    boot_s: float | None = None  # the vehicle's own clock (time_boot_ms), None if it sent 0
 
 
 class Telemetry:
@@ -116,6 +118,7 @@ class Telemetry:
             self.position = PositionSample(
                 received_s=now, north_m=msg.x, east_m=msg.y, down_m=msg.z,
                 vn_m_s=msg.vx, ve_m_s=msg.vy, vd_m_s=msg.vz,
+                boot_s=msg.time_boot_ms / 1000.0 if msg.time_boot_ms else None,
             )  # fmt: skip
             if self.recording:
                 self.positions.append(self.position)
@@ -202,13 +205,21 @@ def try_set_mode(tel: Telemetry, name: str, *, deadline_s: float) -> bool:
     return tel.custom_mode == want
 
 
-def arm(tel: Telemetry, *, timeout_s: float = 60.0, retry_s: float = 1.0) -> int:
-    """Arm, retrying once every ``retry_s`` until armed or ``timeout_s`` (ArduPilot needs ~25 s).
+def arm(tel: Telemetry, *, timeout_s: float = 60.0, retry_s: float = 1.0,
+        progress: Callable[[str], None] | None = None, progress_every_s: float = 5.0) -> int:
+    """Arm, retrying once every ``retry_s`` until armed or ``timeout_s``.
 
-    Returns the number of attempts. Raises CommandError naming the last refusal.
+    Only an arm attempt tells readiness: PX4 refuses for about 4 s after
+    start ("Resolve system health failures first") without showing it in
+    SYS_STATUS, and ArduCopter SITL needs 25-40 s (EKF, GPS origin). While
+    refused, ``progress`` gets one line every ``progress_every_s`` naming the
+    refusal and the time left. Returns the number of attempts. Raises
+    CommandError naming the last refusal.
     """
-    deadline = time.monotonic() + timeout_s
+    t0 = time.monotonic()
+    deadline = t0 + timeout_s
     last = "no answer"
+    next_note = t0 + progress_every_s
     for attempt in range(1, int(timeout_s / max(retry_s, 0.05)) + 2):
         start = time.monotonic()
         try:
@@ -221,10 +232,16 @@ def arm(tel: Telemetry, *, timeout_s: float = 60.0, retry_s: float = 1.0) -> int
         if result == 0 and tel.pump_until(lambda: tel.armed, 3.0):
             return attempt
         last = ACK_NAMES.get(result, "no answer") + _said(tel)
-        if time.monotonic() >= deadline:
+        now = time.monotonic()
+        if now >= deadline:
             break
+        if progress is not None and now >= next_note:
+            next_note = now + progress_every_s
+            progress(f"not armable yet after {now - t0:.0f} s ({last}); retrying for up to "
+                     f"{deadline - now:.0f} s more")
         tel.pump_until(lambda: False, max(retry_s - (time.monotonic() - start), 0.0))
-    raise CommandError(f"arm: refused for {timeout_s:g} s (last answer: {last})")
+    raise CommandError(f"arm: refused for {timeout_s:g} s, {attempt} attempts (last answer: {last}); "
+                       "the vehicle is not ready (position estimate, pre-arm checks)")
 
 
 def takeoff(tel: Telemetry, alt_m: float, *, timeout_s: float = 60.0, tolerance_m: float = 0.5) -> None:

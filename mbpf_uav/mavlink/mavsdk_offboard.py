@@ -21,7 +21,7 @@ from mbpf_uav.errors import ConnectError, OffboardError
 from mbpf_uav.mavlink.link import Endpoint, parse_endpoint
 from mbpf_uav.mavlink.mavsdk_backend import release_mavsdk
 from mbpf_uav.mavlink.offboard import OffboardOptions, OffboardReport, Outcome, StreamTiming
-from mbpf_uav.trajectory import Trajectory, trajectory_from_path
+from mbpf_uav.trajectory import Trajectory, climb_trajectory
 
 
 class MavsdkSystem:
@@ -145,8 +145,8 @@ def fly_mavsdk(url: str, trajectory: Trajectory, options: OffboardOptions | None
         say("OFFBOARD (MAVSDK)")
         sys_.action.arm()
         say("armed")
-        climb = trajectory_from_path(np.array([[here[1], here[0], -here[2]], [start[1], start[0], -start[2]]]),
-                                     trajectory.limits, yaw=first.yaw_rad)  # fmt: skip
+        climb = climb_trajectory(np.array([here[1], here[0], -here[2]]), np.array([start[1], start[0], -start[2]]),
+                                 trajectory.limits, yaw=first.yaw_rad)  # fmt: skip
         stream(sys_, climb, opts.rate_hz, time_scale=opts.time_scale)
         say("following the path")
 
@@ -171,7 +171,8 @@ def fly_mavsdk(url: str, trajectory: Trajectory, options: OffboardOptions | None
     sys_.close()
     err = np.array(errors) if errors else np.zeros(1)
     return OffboardReport(
-        outcome=outcome, message=message, autopilot="px4", flight_time_s=trajectory.duration_s,
+        outcome=outcome, message=message, autopilot="px4", phase="settle" if outcome is Outcome.COMPLETED else "path",
+        flight_time_s=trajectory.duration_s, min_obstacle_distance_m=None,
         wall_time_s=time.monotonic() - t_begin, trajectory_time_s=progress[0], timing=timing,
         max_tracking_error_m=float(err.max()), rms_tracking_error_m=float(np.sqrt(np.mean(err**2))),
         max_setpoint_error_m=float(err.max()), position_ned_m=tuple(float(x) for x in pos),

@@ -1,28 +1,49 @@
 """Fly a :class:`~mbpf_uav.trajectory.Trajectory` in PX4 OFFBOARD or ArduPilot GUIDED.
 
-``fly_offboard(link, trajectory, options)`` does the whole flight and returns
-an :class:`OffboardReport`; it raises only for what stops a flight before
-the vehicle leaves the ground (:class:`~mbpf_uav.errors.CommandError`,
-:class:`~mbpf_uav.errors.OffboardError`). Once airborne, every way out (the
-end, Ctrl-C, a lost heartbeat, a tracking error, the vehicle leaving the
-mode) is an outcome in the report, with where the vehicle was.
+``fly_offboard(link, trajectory, options, world=...)`` does the whole flight
+and returns an :class:`OffboardReport`; it raises only for what stops a
+flight while the vehicle is still on the ground
+(:class:`~mbpf_uav.errors.CommandError`, :class:`~mbpf_uav.errors.OffboardError`).
+Once airborne (more than :data:`AIRBORNE_M` above home), every way out (the
+end, Ctrl-C, a lost heartbeat, an obstacle too close, a tracking error, a
+timeout, the vehicle leaving the mode) is an outcome in the report, with the
+phase it happened in (climb, path, settle) and where the vehicle was.
 
-Sequence (docs/autopilots.md): wait for a position estimate; ArduPilot: GUIDED,
-arm (retried), NAV_TAKEOFF to the path's first altitude, then stream; PX4:
-stream a hold setpoint first, then OFFBOARD (PX4 refuses it without a
-stream), arm, climb along a vertical trajectory, then the path. At the end
-the mission's end action (LAND, RTL or LOITER). On an abort: hold (LOITER)
-or RTL, retried until the heartbeat shows it or ``hold_timeout_s`` passes.
+The flight has three parts (the protocol facts are in docs/autopilots.md). *Prepare* (per autopilot): wait for a position
+estimate; ArduPilot: GUIDED, arm (retried: only an attempt tells readiness),
+NAV_TAKEOFF to the path's first altitude; PX4: stream a hold setpoint first,
+then OFFBOARD (PX4 refuses it without a stream), arm (retried), and climb
+along :func:`~mbpf_uav.trajectory.climb_trajectory`. *Follow*: stream the
+path, then hold its last point until the vehicle is there. *Finish*: the
+end action (LAND, RTL or hold), or on an abort a hold (or RTL).
 
-Timing. A dedicated thread sends SET_POSITION_TARGET_LOCAL_NED on an
-absolute schedule ``t0 + k / rate_hz`` of the monotonic clock (no drift: a
-late tick is not carried into the next; ticks more than one period late are
-skipped and counted). ``time_scale`` is trajectory seconds per wall second:
-1.0 for a real vehicle; a simulator running ``speedup`` times faster than
-wall time flies the same trajectory consistently with ``time_scale =
-speedup`` (the stream rate, heartbeat and offboard-loss timers stay in wall
-time, as the simulator judges them). Velocities are sent in trajectory
-units (m per trajectory second), which is the simulator's sim time.
+A hold holds: ArduPilot's LOITER descends without RC throttle, so on
+ArduPilot a hold is GUIDED with a position-only target at the point to
+hold (the vehicle keeps it after the stream stops); on PX4 it is Hold
+(AUTO.LOITER), which holds position and altitude. When the vehicle left
+the mode by itself (a failsafe or the pilot), nothing is commanded.
+
+Safety bound. With a ``world``, every position report is checked with the
+world's exact distance: closer to an obstacle than
+``min_obstacle_distance_m`` (default half the clearance) aborts the flight.
+``max_tracking_error_m`` (distance from the planned curve) is a backstop.
+
+Setpoints. SET_POSITION_TARGET_LOCAL_NED, position + velocity + acceleration
+feed-forward (type_mask 0x800: yaw used, yaw rate ignored; both ArduCopter
+GUIDED and PX4 OFFBOARD accept it), or position + velocity (0x9C0), or
+velocity only with our own position loop (0x9C7); the hold that ends a
+flight on ArduPilot is position + yaw only (0x9F8).
+
+Timing. A dedicated thread sends on an absolute schedule ``t0 + k / rate_hz``
+of the monotonic clock (no drift; ticks more than one period late are
+skipped and counted). The trajectory runs on the *vehicle's* clock
+(``clock="vehicle"``: the ``time_boot_ms`` of LOCAL_POSITION_NED, extrapolated
+by ``time_scale`` between reports), so a SITL run faster than wall time, or
+one that cannot keep its speed-up, still gets the trajectory at its own
+pace; ``clock="wall"`` uses the monotonic clock times ``time_scale``. The
+same thread is the heartbeat watchdog: on its own clock, independent of any
+receive, it switches the stream to a hold at the last known position as soon
+as no heartbeat came for ``heartbeat_timeout_s``.
 
 Setpoints are relative to home; the vehicle's LOCAL_NED origin is the EKF
 origin, so the HOME_POSITION's local x/y/z is added when the vehicle
@@ -43,20 +64,27 @@ import numpy as np
 
 from mbpf_uav.errors import CommandError, OffboardError
 from mbpf_uav.mavlink import commands as C
-from mbpf_uav.trajectory import Limits, Trajectory, trajectory_from_path
+from mbpf_uav.trajectory import Limits, Trajectory, climb_trajectory
 
 FRAME_LOCAL_NED = 1
-MASK_POS_VEL_YAW = 0x1C0 | 0x800  # ignore accel and yaw rate
+# type_mask bits mean "ignore": x 1, y 2, z 4, vx 8, vy 16, vz 32, ax 64, ay 128, az 256,
+# (512: the acceleration is a force; never set), yaw 1024, yaw rate 2048.
+MASK_POS_YAW = 0x038 | 0x1C0 | 0x800  # 0x9F8: a position to hold
+MASK_POS_VEL_YAW = 0x1C0 | 0x800  # 0x9C0: ignore accel and yaw rate
 MASK_POS_VEL_ACC_YAW = 0x800  # ignore yaw rate
-MASK_VEL_YAW = 0x007 | 0x1C0 | 0x800  # ignore position, accel and yaw rate
-END_MODES = {"land": "LAND", "rtl": "RTL", "loiter": "LOITER", "hold": "LOITER"}
+MASK_VEL_YAW = 0x007 | 0x1C0 | 0x800  # 0x9C7: ignore position, accel and yaw rate
+AIRBORNE_M = 0.5  # above home by more than this: airborne (the one definition)
+END_ACTIONS = ("land", "rtl", "loiter", "hold")
+_MODE_OF_ACTION = {"land": "LAND", "rtl": "RTL"}
 
 
 class Outcome(Enum):
     COMPLETED = "completed"  # flew the whole trajectory and started the end action
     INTERRUPTED = "interrupted"  # Ctrl-C or the caller's cancel event
     LINK_LOST = "link_lost"  # no heartbeat for heartbeat_timeout_s
+    TOO_CLOSE = "too_close"  # the vehicle came closer to an obstacle than min_obstacle_distance_m
     TRACKING_ERROR = "tracking_error"  # the vehicle strayed beyond max_tracking_error_m
+    TIMED_OUT = "timed_out"  # a step (climb, path, settle) did not finish in its time
     MODE_CHANGED = "mode_changed"  # the vehicle left OFFBOARD/GUIDED by itself (failsafe, pilot)
 
 
@@ -66,16 +94,18 @@ class OffboardOptions:
 
     rate_hz: float = 20.0  # setpoint stream rate
     time_scale: float = 1.0  # trajectory seconds per wall second (a simulator's speedup)
+    clock: str = "vehicle"  # vehicle: the trajectory runs on the vehicle's time_boot_ms | wall
     setpoint: str = "position"  # position: pos+vel(+acc) targets | velocity: our own position loop
-    feed_forward_accel: bool = False  # also send the acceleration (position mode)
+    feed_forward_accel: bool = True  # also send the acceleration (position mode)
     velocity_gain_1_s: float = 1.0  # velocity mode: position error -> correction
     heartbeat_timeout_s: float = 3.0  # no heartbeat for this long: the link is lost
-    max_tracking_error_m: float = 5.0  # distance from the planned curve that aborts the flight
+    max_tracking_error_m: float = 5.0  # distance from the planned curve that aborts the flight (backstop)
+    min_obstacle_distance_m: float | None = None  # closer to an obstacle aborts; None: half the clearance
     lag_window_s: float = 5.0  # trajectory seconds behind the setpoint searched for the curve's nearest point
     on_abort: str = "hold"  # hold | rtl
-    end: str = "loiter"  # land | rtl | loiter (the mission's vehicle.end)
+    end: str = "loiter"  # land | rtl | loiter | hold (the mission's vehicle.end); loiter = hold
     ready_timeout_s: float = 60.0  # position estimate
-    arm_timeout_s: float = 60.0  # arming retries (ArduPilot SITL needs ~25 s)
+    arm_timeout_s: float = 60.0  # arming retries (ArduCopter SITL needs 25-40 s at speed-up 1)
     takeoff_timeout_s: float = 60.0
     pre_stream_s: float = 1.0  # PX4: stream this long before asking for OFFBOARD
     mode_timeout_s: float = 10.0  # PX4: keep asking for OFFBOARD this long
@@ -83,6 +113,7 @@ class OffboardOptions:
     settle_timeout_s: float = 10.0  # at the end, wait this long to reach the last setpoint
     settle_tolerance_m: float = 1.0
     hold_timeout_s: float = 15.0  # after an abort, keep asking for hold/RTL this long
+    lost_link_hold_s: float = 2.0  # after a lost heartbeat, ask for hold/RTL only this long
     climb_limits: Limits | None = None  # PX4 climb; None: the trajectory's limits
 
     def __post_init__(self) -> None:
@@ -90,10 +121,14 @@ class OffboardOptions:
             raise ValueError("rate_hz and time_scale must be > 0")
         if self.setpoint not in ("position", "velocity"):
             raise ValueError(f"setpoint must be 'position' or 'velocity' (got {self.setpoint!r})")
+        if self.clock not in ("vehicle", "wall"):
+            raise ValueError(f"clock must be 'vehicle' or 'wall' (got {self.clock!r})")
         if self.on_abort not in ("hold", "rtl"):
             raise ValueError(f"on_abort must be 'hold' or 'rtl' (got {self.on_abort!r})")
-        if self.end not in END_MODES:
-            raise ValueError(f"end must be one of {sorted(END_MODES)} (got {self.end!r})")
+        if self.end not in END_ACTIONS:
+            raise ValueError(f"end must be one of {sorted(END_ACTIONS)} (got {self.end!r})")
+        if self.min_obstacle_distance_m is not None and not self.min_obstacle_distance_m >= 0:
+            raise ValueError(f"min_obstacle_distance_m must be >= 0 (got {self.min_obstacle_distance_m!r})")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -131,6 +166,7 @@ class OffboardReport:
     outcome: Outcome
     message: str
     autopilot: str
+    phase: str  # where the flight ended: climb | path | settle (completed: settle)
     flight_time_s: float  # the trajectory's duration (trajectory seconds)
     wall_time_s: float  # from the first setpoint to the end or the abort
     trajectory_time_s: float  # how far along the trajectory the stream got
@@ -138,12 +174,14 @@ class OffboardReport:
     max_tracking_error_m: float  # distance from the planned curve (cross-track) while following the path
     rms_tracking_error_m: float
     max_setpoint_error_m: float  # |measured - current setpoint|: cross-track plus along-track lag
+    min_obstacle_distance_m: float | None  # closest the vehicle came to an obstacle while airborne (None: no world)
     position_ned_m: tuple[float, float, float] | None  # last reported, relative to home
     mode: str  # the vehicle's mode at the end
     action: str  # the end or abort action commanded, and whether the vehicle took it
     arm_attempts: int
     home_offset_ned_m: tuple[float, float, float]  # HOME_POSITION in the local frame (0 if unknown)
     track_ned_m: np.ndarray = field(repr=False)  # (M, 4): wall s since start, north, east, down (rel. home)
+    link_lost_after_s: float | None = None  # heartbeat age when the watchdog switched to a hold
 
     @property
     def ok(self) -> bool:
@@ -153,28 +191,54 @@ class OffboardReport:
         where = "unknown" if self.position_ned_m is None else (
             "N {:.1f} E {:.1f} alt {:.1f} m".format(self.position_ned_m[0], self.position_ned_m[1],
                                                     -self.position_ned_m[2]))  # fmt: skip
+        near = "" if self.min_obstacle_distance_m is None else (
+            f"closest obstacle {self.min_obstacle_distance_m:.2f} m; ")
         return (
-            f"{self.outcome.value}: {self.message}; vehicle at {where} in {self.mode}; {self.action}; "
-            f"off-path max {self.max_tracking_error_m:.2f} m rms {self.rms_tracking_error_m:.2f} m "
-            f"(setpoint lag max {self.max_setpoint_error_m:.2f} m); "
+            f"{self.outcome.value} ({self.phase}): {self.message}; vehicle at {where} in {self.mode}; "
+            f"{self.action}; {near}off-path max {self.max_tracking_error_m:.2f} m "
+            f"rms {self.rms_tracking_error_m:.2f} m (setpoint lag max {self.max_setpoint_error_m:.2f} m); "
             f"{self.timing.sent} setpoints at {self.timing.mean_rate_hz:.2f} Hz "
             f"(p99 jitter {self.timing.p99_jitter_ms:.2f} ms)"
         )
 
 
-# --------------------------------------------------------------------------- sources
+# --------------------------------------------------------------------------- clocks and sources
+
+
+class _Clock:
+    """Trajectory seconds at a monotonic wall time: the vehicle's clock, or the wall clock scaled."""
+
+    def __init__(self, tel: C.Telemetry, opts: OffboardOptions) -> None:
+        p = tel.position
+        self.tel, self.scale = tel, opts.time_scale
+        self.vehicle = opts.clock == "vehicle" and p is not None and p.boot_s is not None
+
+    def now(self, wall_s: float) -> float:
+        p = self.tel.position
+        if self.vehicle and p is not None and p.boot_s is not None:
+            return p.boot_s + (wall_s - p.received_s) * self.scale
+        return wall_s * self.scale
+
+    def of_sample(self, p: C.PositionSample) -> float:
+        """The trajectory-clock time at which the vehicle was at ``p``."""
+        if self.vehicle and p.boot_s is not None:
+            return p.boot_s
+        return p.received_s * self.scale
 
 
 class _Source:
     """What to send at a wall time: position, velocity, acceleration (NED, local frame), yaw."""
+
+    position_only = False
 
     def at(self, wall_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         raise NotImplementedError
 
 
 class _Hold(_Source):
-    def __init__(self, pos_local: np.ndarray, yaw_rad: float) -> None:
+    def __init__(self, pos_local: np.ndarray, yaw_rad: float, *, position_only: bool = False) -> None:
         self.pos, self.yaw = np.asarray(pos_local, float), float(yaw_rad)
+        self.position_only = position_only
 
     def at(self, wall_s: float):
         z = np.zeros(3)
@@ -182,18 +246,28 @@ class _Hold(_Source):
 
 
 class _Timed(_Source):
-    """A trajectory started at wall time ``t0_s``, offset into the local frame."""
+    """A trajectory started now on ``clock``, offset into the local frame."""
 
-    def __init__(self, traj: Trajectory, t0_s: float, time_scale: float, offset: np.ndarray) -> None:
-        self.traj, self.t0, self.scale, self.offset = traj, t0_s, time_scale, np.asarray(offset, float)
+    def __init__(self, traj: Trajectory, clock: _Clock, offset: np.ndarray) -> None:
+        self.traj, self.clock, self.offset = traj, clock, np.asarray(offset, float)
+        self.t0 = clock.now(time.monotonic())
         self._curve: np.ndarray | None = None
         self._curve_t = np.zeros(0)
 
+    def _tau(self, clock_s: float) -> float:
+        return min(max(clock_s - self.t0, 0.0), self.traj.duration_s)
+
     def traj_time(self, wall_s: float) -> float:
-        return min(max((wall_s - self.t0) * self.scale, 0.0), self.traj.duration_s)
+        return self._tau(self.clock.now(wall_s))
+
+    def sample_time(self, p: C.PositionSample) -> float:
+        return self._tau(self.clock.of_sample(p))
 
     def at(self, wall_s: float):
-        s = self.traj.samples_at(np.array([self.traj_time(wall_s)]))
+        return self.at_traj_full(self.traj_time(wall_s))
+
+    def at_traj_full(self, tau_s: float):
+        s = self.traj.samples_at(np.array([tau_s]))
         return s.pos_ned_m[0] + self.offset, s.vel_ned_m_s[0], s.acc_ned_m_s2[0], float(s.yaw_rad[0])
 
     def errors(self, pos_local: np.ndarray, tau_s: float, window_s: float) -> tuple[float, float]:
@@ -206,30 +280,33 @@ class _Timed(_Source):
         lo, hi = np.searchsorted(self._curve_t, [tau_s - window_s, tau_s + 0.5])
         seg = self._curve[max(lo - 1, 0): hi + 1]
         cross = float(np.min(np.linalg.norm(seg - pos_local, axis=1)))
-        lag = float(np.linalg.norm(pos_local - self.at_traj(tau_s)))
+        lag = float(np.linalg.norm(pos_local - self.at_traj_full(tau_s)[0]))
         return min(cross, lag), lag
 
-    def at_traj(self, tau_s: float) -> np.ndarray:
-        return self.traj.samples_at(np.array([tau_s])).pos_ned_m[0] + self.offset
-
     def done(self, wall_s: float) -> bool:
-        return (wall_s - self.t0) * self.scale >= self.traj.duration_s
+        return self.clock.now(wall_s) - self.t0 >= self.traj.duration_s
 
 
 # --------------------------------------------------------------------------- the stream
 
 
 class SetpointStreamer:
-    """Sends the current source's setpoint at ``rate_hz`` from its own thread.
+    """Sends the current source's setpoint at ``rate_hz`` from its own thread; also the watchdog.
 
     ``switch(source)`` changes what is sent from the next tick on. In
     velocity mode, ``feedback()`` gives the latest measured position
-    (local NED) and velocity for the correction.
+    (local NED) and velocity for the correction. With ``heartbeat_age``
+    given, every tick checks it: beyond ``heartbeat_timeout_s`` the stream
+    switches to a hold at the last measured position (or the current
+    setpoint) and :attr:`lost` is set, whatever the rest of the program is
+    doing.
     """
 
     def __init__(self, link: Any, options: OffboardOptions,
-                 feedback: Callable[[], tuple[np.ndarray, np.ndarray, float] | None] | None = None) -> None:
+                 feedback: Callable[[], tuple[np.ndarray, np.ndarray, float] | None] | None = None,
+                 heartbeat_age: Callable[[], float] | None = None) -> None:
         self.link, self.opts, self.feedback = link, options, feedback
+        self.heartbeat_age = heartbeat_age
         self._source: _Source | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -237,6 +314,9 @@ class SetpointStreamer:
         self.skipped = 0
         self.error: BaseException | None = None
         self.t_start = 0.0
+        self.lost = threading.Event()
+        self.lost_after_s: float | None = None
+        self.lost_at_s: float | None = None
 
     def start(self, source: _Source) -> None:
         self._source = source
@@ -245,7 +325,12 @@ class SetpointStreamer:
         self._thread.start()
 
     def switch(self, source: _Source) -> None:
-        self._source = source
+        if not self.lost.is_set():  # after a lost link the watchdog's hold stays
+            self._source = source
+
+    @property
+    def source(self) -> _Source | None:
+        return self._source
 
     @property
     def running(self) -> bool:
@@ -270,6 +355,7 @@ class SetpointStreamer:
                     return
                 if self._stop.is_set():
                     return
+                self._watch(due)
                 self._send(due)
                 self.send_times.append(time.monotonic())
                 k += 1
@@ -281,19 +367,41 @@ class SetpointStreamer:
         except BaseException as exc:  # noqa: BLE001 - reported by fly_offboard
             self.error = exc
 
+    def _watch(self, due_s: float) -> None:
+        if self.heartbeat_age is None or self.lost.is_set():
+            return
+        age = self.heartbeat_age()
+        if age <= self.opts.heartbeat_timeout_s:
+            return
+        src = self._source
+        fb = self.feedback() if self.feedback is not None else None
+        if fb is not None:
+            here = fb[0]
+        elif src is not None:
+            here = src.at(due_s)[0]
+        else:
+            return
+        yaw = src.at(due_s)[3] if src is not None else 0.0
+        self._source = _Hold(here, yaw, position_only=True)
+        self.lost_after_s, self.lost_at_s = age, time.monotonic()
+        self.lost.set()
+
     def _send(self, due_s: float) -> None:
         src = self._source
         if src is None:
             return
         pos, vel, acc, yaw = src.at(due_s)
-        mask = MASK_POS_VEL_ACC_YAW if self.opts.feed_forward_accel else MASK_POS_VEL_YAW
-        if self.opts.setpoint == "velocity":
+        if src.position_only:
+            mask = MASK_POS_YAW
+        elif self.opts.setpoint == "velocity":
             mask = MASK_VEL_YAW
             fb = self.feedback() if self.feedback is not None else None
             if fb is not None:
                 p_meas, v_meas, stamp = fb
                 p_now = p_meas + v_meas * (time.monotonic() - stamp) * self.opts.time_scale
                 vel = vel + self.opts.velocity_gain_1_s * (pos - p_now)
+        else:
+            mask = MASK_POS_VEL_ACC_YAW if self.opts.feed_forward_accel else MASK_POS_VEL_YAW
         ms = int((due_s - self.t_start) * 1000) & 0xFFFFFFFF
         link = self.link
         link.send(
@@ -313,44 +421,90 @@ class _Abort(Exception):
         self.outcome, self.message = outcome, message
 
 
-@dataclass
+def _ned_to_enu(x: np.ndarray) -> np.ndarray:
+    return np.array([x[1], x[0], -x[2]])
+
+
 class _Flight:
-    """Mutable bookkeeping of one flight (internal)."""
+    """One flight: prepare (per autopilot), follow, finish. Internal; see :func:`fly_offboard`."""
 
-    tel: C.Telemetry
-    opts: OffboardOptions
-    traj: Trajectory
-    offset: np.ndarray
-    cancel: threading.Event | None
-    errors: list[float] = field(default_factory=list)
-    lags: list[float] = field(default_factory=list)
-    path_source: _Timed | None = None
-    progress_s: float = 0.0
-    wanted_mode: str = ""
+    def __init__(self, link: Any, traj: Trajectory, opts: OffboardOptions, world: Any,
+                 cancel: threading.Event | None, say: Callable[[str], None]) -> None:
+        self.link, self.traj, self.opts, self.world, self.cancel, self.say = link, traj, opts, world, cancel, say
+        self.autopilot = getattr(link, "autopilot", "generic")
+        if self.autopilot not in ("ardupilot", "px4"):
+            raise OffboardError(f"offboard flight needs ArduPilot or PX4 (the vehicle is {self.autopilot})")
+        self.guided = "OFFBOARD" if self.autopilot == "px4" else "GUIDED"
+        self.tel = C.Telemetry(link)
+        self.tel.last_heartbeat_s = time.monotonic()  # connect() has just seen one
+        self.home = np.zeros(3)
+        self.errors: list[float] = []
+        self.lags: list[float] = []
+        self.min_dist = math.inf
+        self.progress_s = 0.0
+        self.phase = "climb"
+        self.wanted_mode = ""
+        self.arm_attempts = 0
+        self.t_begin = 0.0
+        self.yaw = float(traj.state_at(0.0).yaw_rad)
+        if world is None:
+            self.min_allowed = None
+        elif opts.min_obstacle_distance_m is not None:
+            self.min_allowed = float(opts.min_obstacle_distance_m)
+        else:
+            self.min_allowed = float(world.clearance_m) / 2.0
+        self.streamer = SetpointStreamer(link, opts, self._feedback, self.tel.heartbeat_age_s)
+        self.clock: _Clock | None = None
 
-    def local(self, sample: C.PositionSample) -> np.ndarray:
-        return np.array([sample.north_m, sample.east_m, sample.down_m])
+    # ---- helpers
 
-    def watch(self, source: _Source, until: Callable[[], bool], timeout_s: float, *, track: bool) -> None:
+    def local(self, p: C.PositionSample) -> np.ndarray:
+        return np.array([p.north_m, p.east_m, p.down_m])
+
+    def here(self) -> np.ndarray:
+        assert self.tel.position is not None
+        return self.local(self.tel.position)
+
+    def height_m(self) -> float:
+        p = self.tel.position
+        return -math.inf if p is None else float(self.home[2] - p.down_m)
+
+    def airborne(self) -> bool:
+        return self.tel.armed and self.height_m() > AIRBORNE_M
+
+    def _feedback(self):
+        p = self.tel.position
+        if p is None:
+            return None
+        return self.local(p), np.array([p.vn_m_s, p.ve_m_s, p.vd_m_s]), p.received_s
+
+    def watch(self, source: _Source | None, until: Callable[[], bool], timeout_s: float, *,
+              track: bool, what: str) -> None:
         """Pump telemetry until ``until()``; raise _Abort on any reason to stop."""
         tel, opts = self.tel, self.opts
         deadline = time.monotonic() + timeout_s
         last_checked: C.PositionSample | None = None
-        while not until():
-            now = time.monotonic()
-            if now > deadline:
-                raise _Abort(Outcome.MODE_CHANGED, f"timed out after {timeout_s:g} s")
+        for _ in range(10_000_000):  # bounded: the deadline ends it long before
+            if until():
+                return
+            if time.monotonic() > deadline:
+                raise _Abort(Outcome.TIMED_OUT, f"{what} did not finish within {timeout_s:.1f} s")
             if self.cancel is not None and self.cancel.is_set():
                 raise _Abort(Outcome.INTERRUPTED, "cancelled")
+            if self.streamer.lost.is_set():
+                raise _Abort(Outcome.LINK_LOST, f"no heartbeat for {self.streamer.lost_after_s:.1f} s")
             tel.pump(0.02)
             if tel.heartbeat_age_s() > opts.heartbeat_timeout_s:
                 raise _Abort(Outcome.LINK_LOST, f"no heartbeat for {tel.heartbeat_age_s():.1f} s")
-            if self.wanted_mode and tel.mode_name != self.wanted_mode:
+            if self.wanted_mode and tel.custom_mode is not None and tel.mode_name != self.wanted_mode:
                 raise _Abort(Outcome.MODE_CHANGED, f"the vehicle left {self.wanted_mode} (now {tel.mode_name})")
             pos = tel.position
-            if pos is not None and pos is not last_checked and isinstance(source, _Timed):
-                last_checked = pos
-                tau = source.traj_time(pos.received_s)
+            if pos is None or pos is last_checked:
+                continue
+            last_checked = pos
+            self._check_obstacles(pos)
+            if isinstance(source, _Timed):
+                tau = source.sample_time(pos)
                 err, lag = source.errors(self.local(pos), tau, opts.lag_window_s)
                 if track:
                     self.errors.append(err)
@@ -360,12 +514,198 @@ class _Flight:
                     raise _Abort(Outcome.TRACKING_ERROR,
                                  f"{err:.2f} m off the planned path (limit {opts.max_tracking_error_m:g} m)")
 
+    def _check_obstacles(self, pos: C.PositionSample) -> None:
+        if self.world is None or not self.airborne():
+            return
+        enu = _ned_to_enu(self.local(pos) - self.home)
+        reach = (self.min_allowed or 0.0) + 20.0
+        d = float(self.world.signed_distance(enu[None, :], reach)[0])
+        self.min_dist = min(self.min_dist, d)
+        if self.min_allowed is not None and d < self.min_allowed:
+            raise _Abort(Outcome.TOO_CLOSE, f"{d:.2f} m from an obstacle (limit {self.min_allowed:.2f} m, "
+                                            "half the clearance)" if self.opts.min_obstacle_distance_m is None
+                         else f"{d:.2f} m from an obstacle (limit {self.min_allowed:.2f} m)")
+
+    # ---- prepare
+
+    def prepare(self) -> None:
+        """Everything that may fail on the ground: raises CommandError / OffboardError."""
+        opts, tel = self.opts, self.tel
+        C.wait_ready(tel, timeout_s=opts.ready_timeout_s)
+        self.home = np.array(tel.home_ned_m) if tel.home_ned_m is not None else np.zeros(3)
+        first = self.traj.state_at(0.0)
+        self.start_local = np.array([first.north_m, first.east_m, first.down_m]) + self.home
+        off = float(np.hypot(*(self.here() - self.start_local)[:2]))
+        if off > opts.start_tolerance_m:
+            raise OffboardError(
+                f"the vehicle is {off:.1f} m from the path start (limit {opts.start_tolerance_m:g} m):"
+                " fly it there first, or plan from where it is"
+            )
+        self.clock = _Clock(tel, opts)
+        tel.recording = True
+        self.t_begin = time.monotonic()
+
+    def arm(self) -> None:
+        if self.tel.armed:
+            return
+        self.arm_attempts = C.arm(self.tel, timeout_s=self.opts.arm_timeout_s, progress=self.say)
+        self.say(f"armed after {self.arm_attempts} attempt(s)")
+
+    def take_off_ardupilot(self) -> None:
+        """GUIDED, arm, NAV_TAKEOFF to the path's first altitude (ArduPilot's own vertical climb)."""
+        tel, opts = self.tel, self.opts
+        C.set_mode(tel, "GUIDED")
+        self.say("GUIDED")
+        alt = float(self.home[2] - self.start_local[2])
+        if self.airborne():
+            return
+        self.arm()
+        result = C.command_long(tel, C.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, math.nan, math.nan, alt),
+                                what="takeoff")  # fmt: skip
+        if result != 0:
+            raise CommandError(f"takeoff: vehicle answered {C.ACK_NAMES.get(result, result)}{C._said(tel)}")  # noqa: SLF001
+        self.wanted_mode = self.guided
+        self.watch(None, lambda: self.height_m() >= alt - 0.5, opts.takeoff_timeout_s, track=False,
+                   what=f"the takeoff to {alt:.1f} m")
+        self.say(f"took off to {alt:.1f} m")
+
+    def start_stream_px4(self) -> None:
+        """Stream a hold first, then OFFBOARD, then arm (PX4 refuses OFFBOARD without a stream)."""
+        tel, opts = self.tel, self.opts
+        self.streamer.start(_Hold(self.here(), self.yaw))
+        tel.pump_until(lambda: False, opts.pre_stream_s)
+        if not C.try_set_mode(tel, "OFFBOARD", deadline_s=time.monotonic() + opts.mode_timeout_s):
+            raise CommandError(f"OFFBOARD refused for {opts.mode_timeout_s:g} s{C._said(tel)}")  # noqa: SLF001
+        self.say("OFFBOARD")
+        self.wanted_mode = self.guided
+        self.arm()
+
+    def climb(self) -> None:
+        """Fly :func:`climb_trajectory` from where the vehicle is to the path start (if not there)."""
+        here_enu = _ned_to_enu(self.here() - self.home)
+        start_enu = _ned_to_enu(self.start_local - self.home)
+        if np.linalg.norm(start_enu - here_enu) <= 0.05:
+            return
+        climb = climb_trajectory(here_enu, start_enu, self.opts.climb_limits or self.traj.limits, yaw=self.yaw)
+        src = _Timed(climb, self.clock, self.home)
+        self._stream(src)
+        self.watch(src, lambda: src.done(time.monotonic()) and self._near(self.start_local),
+                   climb.duration_s / self.opts.time_scale + self.opts.takeoff_timeout_s, track=False,
+                   what="the climb to the path start")
+        self.say(f"at the path start, {float(self.home[2] - self.start_local[2]):.1f} m up")
+
+    def _stream(self, src: _Source) -> None:
+        if self.streamer.running:
+            self.streamer.switch(src)
+        else:
+            self.streamer.start(src)
+
+    def _near(self, pos_local: np.ndarray) -> bool:
+        p = self.tel.position
+        return p is not None and float(np.linalg.norm(self.local(p) - pos_local)) <= self.opts.settle_tolerance_m
+
+    # ---- follow
+
+    def follow(self) -> None:
+        opts = self.opts
+        path = _Timed(self.traj, self.clock, self.home)
+        self.path = path
+        self._stream(path)
+        self.phase = "path"
+        self.say("following the path")
+        self.watch(path, lambda: path.done(time.monotonic()),
+                   self.traj.duration_s / opts.time_scale + 60.0, track=True, what="the path")
+        self.progress_s = self.traj.duration_s
+        self.phase = "settle"
+        end_pos, _, _, yaw = path.at_traj_full(self.traj.duration_s)
+        self.streamer.switch(_Hold(end_pos, yaw))
+        self.watch(path, lambda: self._near(end_pos), opts.settle_timeout_s, track=False,
+                   what="the stop at the path's end")
+
+    # ---- finish
+
+    def hold(self, pos_local: np.ndarray, deadline_s: float) -> str:
+        """Hold at ``pos_local``: GUIDED + position target (ArduPilot), Hold mode (PX4)."""
+        tel = self.tel
+        self.streamer.switch(_Hold(pos_local, self._yaw_now(), position_only=True))
+        if not self.streamer.running:
+            self.streamer.start(_Hold(pos_local, self._yaw_now(), position_only=True))
+        rel = pos_local - self.home
+        at = f"N {rel[0]:.1f} E {rel[1]:.1f} alt {-rel[2]:.1f} m"
+        if self.autopilot == "ardupilot":
+            ok = C.try_set_mode(tel, "GUIDED", deadline_s=deadline_s)
+            # let a few targets arrive; a position-only target stays after the stream stops
+            tel.pump_until(lambda: False, min(max(5.0 / self.opts.rate_hz, 0.3), max(deadline_s - time.monotonic(), 0)))
+            self.streamer.stop()
+            return f"GUIDED hold at {at} {'taken' if ok else 'NOT confirmed (vehicle in ' + tel.mode_name + ')'}"
+        ok = C.try_set_mode(tel, "LOITER", deadline_s=deadline_s)
+        self.streamer.stop()
+        return f"Hold (LOITER) at {at} {'taken' if ok else 'NOT confirmed (vehicle in ' + tel.mode_name + ')'}"
+
+    def _yaw_now(self) -> float:
+        src = self.streamer.source
+        return src.at(time.monotonic())[3] if src is not None else self.yaw
+
+    def act(self, what: str, deadline_s: float, at: np.ndarray) -> str:
+        """The end or abort action ``what`` (land, rtl, loiter/hold), commanded while the stream holds."""
+        if what in ("loiter", "hold"):
+            return self.hold(at, deadline_s)
+        mode = _MODE_OF_ACTION[what]
+        try:
+            ok = C.try_set_mode(self.tel, mode, deadline_s=deadline_s)
+        finally:
+            self.streamer.stop()
+        return f"{mode} {'taken' if ok else 'NOT confirmed (vehicle may still be in ' + self.tel.mode_name + ')'}"
+
+    def finish(self, outcome: Outcome, message: str) -> str:
+        opts, tel = self.opts, self.tel
+        now = time.monotonic()
+        try:
+            if outcome is Outcome.COMPLETED:
+                end_pos = self.path.at_traj_full(self.traj.duration_s)[0]
+                return self.act(opts.end, now + opts.hold_timeout_s, end_pos)
+            if outcome is Outcome.MODE_CHANGED:
+                self.streamer.stop()
+                return f"nothing commanded: the vehicle (or its pilot) chose {tel.mode_name}"
+            here = self.here() if tel.position is not None else self.start_local
+            if outcome is Outcome.LINK_LOST:
+                src = self.streamer.source
+                at = src.pos if isinstance(src, _Hold) else here
+                return self.act(opts.on_abort, now + opts.lost_link_hold_s, at) + " (link lost: best effort)"
+            return self.act(opts.on_abort, now + opts.hold_timeout_s, here)
+        except KeyboardInterrupt:
+            self.streamer.stop()
+            return "interrupted while commanding the end action"
+        finally:
+            self.streamer.stop()
+
+    def report(self, outcome: Outcome, message: str, action: str, wall_s: float) -> OffboardReport:
+        tel = self.tel
+        tel.recording = False
+        err = np.array(self.errors) if self.errors else np.zeros(1)
+        lag = np.array(self.lags) if self.lags else np.zeros(1)
+        p = tel.position
+        return OffboardReport(
+            outcome=outcome, message=message, autopilot=self.autopilot, phase=self.phase,
+            flight_time_s=self.traj.duration_s, wall_time_s=wall_s, trajectory_time_s=self.progress_s,
+            timing=self.streamer.timing(),
+            max_tracking_error_m=float(err.max()), rms_tracking_error_m=float(np.sqrt(np.mean(err**2))),
+            max_setpoint_error_m=float(lag.max()),
+            min_obstacle_distance_m=None if self.world is None else float(self.min_dist),
+            position_ned_m=None if p is None else tuple(float(x) for x in (self.local(p) - self.home)),
+            mode=tel.mode_name, action=action, arm_attempts=self.arm_attempts,
+            home_offset_ned_m=tuple(float(x) for x in self.home),
+            track_ned_m=_track(tel.positions, self.t_begin, self.home),
+            link_lost_after_s=self.streamer.lost_after_s,
+        )  # fmt: skip
+
 
 def fly_offboard(
     link: Any,
     trajectory: Trajectory,
     options: OffboardOptions | None = None,
     *,
+    world: Any = None,
     cancel: threading.Event | None = None,
     on_event: Callable[[str], None] | None = None,
 ) -> OffboardReport:
@@ -377,6 +717,9 @@ def fly_offboard(
         Connected; its ``autopilot`` is "ardupilot" or "px4".
     trajectory : Trajectory
     options : OffboardOptions
+    world : World, optional
+        The mission's world: every position report is checked against its
+        exact distance (abort below ``min_obstacle_distance_m``).
     cancel : threading.Event, optional
         Set it to stop the flight as Ctrl-C would (the vehicle then holds).
     on_event : callable, optional
@@ -390,151 +733,40 @@ def fly_offboard(
         Not ready, not armable, takeoff or mode refused (still on the ground).
     """
     opts = options or OffboardOptions()
-    say = on_event or (lambda _msg: None)
-    autopilot = getattr(link, "autopilot", "generic")
-    if autopilot not in ("ardupilot", "px4"):
-        raise OffboardError(f"offboard flight needs ArduPilot or PX4 (the vehicle is {autopilot})")
-    tel = C.Telemetry(link)
-    tel.last_heartbeat_s = time.monotonic()  # connect() has just seen one
-    C.wait_ready(tel, timeout_s=opts.ready_timeout_s)
-    home = np.array(tel.home_ned_m) if tel.home_ned_m is not None else np.zeros(3)
-    first = trajectory.state_at(0.0)
-    start_local = np.array([first.north_m, first.east_m, first.down_m]) + home
-    here = np.array([tel.position.north_m, tel.position.east_m, tel.position.down_m])
-    off = float(np.hypot(*(here - start_local)[:2]))
-    if off > opts.start_tolerance_m:
-        raise OffboardError(
-            f"the vehicle is {off:.1f} m from the path start (limit {opts.start_tolerance_m:g} m):"
-            " fly it there first, or plan from where it is"
-        )
-    fl = _Flight(tel=tel, opts=opts, traj=trajectory, offset=home, cancel=cancel)
-
-    def feedback():
-        p = tel.position
-        if p is None:
-            return None
-        return (np.array([p.north_m, p.east_m, p.down_m]), np.array([p.vn_m_s, p.ve_m_s, p.vd_m_s]),
-                p.received_s)  # fmt: skip
-
-    streamer = SetpointStreamer(link, opts, feedback)
-    tel.recording = True
-    t_begin = time.monotonic()
-    arm_attempts = 0
-    airborne = tel.armed and (home[2] - here[2]) > 1.0
-    guided = "OFFBOARD" if autopilot == "px4" else "GUIDED"
-    try:
-        if autopilot == "ardupilot":
-            C.set_mode(tel, "GUIDED")
-            say("GUIDED")
-            if not airborne:
-                arm_attempts = C.arm(tel, timeout_s=opts.arm_timeout_s)
-                say(f"armed after {arm_attempts} attempt(s)")
-                C.takeoff(tel, -first.down_m, timeout_s=opts.takeoff_timeout_s)
-                say(f"took off to {-first.down_m:.1f} m")
-            fl.wanted_mode = guided
-            path = _Timed(trajectory, time.monotonic(), opts.time_scale, home)
-            streamer.start(path)
-        else:
-            streamer.start(_Hold(here, first.yaw_rad))
-            tel.pump_until(lambda: False, opts.pre_stream_s)
-            if not C.try_set_mode(tel, "OFFBOARD", deadline_s=time.monotonic() + opts.mode_timeout_s):
-                raise CommandError(f"OFFBOARD refused for {opts.mode_timeout_s:g} s{C._said(tel)}")  # noqa: SLF001
-            say("OFFBOARD")
-            fl.wanted_mode = guided
-            if not tel.armed:
-                arm_attempts = C.arm(tel, timeout_s=opts.arm_timeout_s)
-                say(f"armed after {arm_attempts} attempt(s)")
-            here_enu = _ned_to_enu(np.array([tel.position.north_m, tel.position.east_m,
-                                             tel.position.down_m]) - home)  # fmt: skip
-            start_enu = _ned_to_enu(start_local - home)
-            if np.linalg.norm(start_enu - here_enu) > 0.05:
-                climb = trajectory_from_path(np.vstack([here_enu, start_enu]),
-                                             opts.climb_limits or trajectory.limits, yaw=first.yaw_rad)
-                src = _Timed(climb, time.monotonic(), opts.time_scale, home)
-                streamer.switch(src)
-                fl.watch(src, lambda: src.done(time.monotonic()) and _near(tel, start_local, opts.settle_tolerance_m),
-                         climb.duration_s / opts.time_scale + opts.takeoff_timeout_s, track=False)
-                say(f"climbed to {-first.down_m:.1f} m")
-            path = _Timed(trajectory, time.monotonic(), opts.time_scale, home)
-            streamer.switch(path)
-    except KeyboardInterrupt:
-        streamer.stop()
-        _hold_after(tel, opts, "hold")
-        raise
-    except _Abort as stop:
-        streamer.stop()
-        _hold_after(tel, opts, opts.on_abort)
-        raise OffboardError(f"before the path: {stop.message}; commanded {END_MODES[opts.on_abort]}"
-                            f" (vehicle in {tel.mode_name})") from None
-    except BaseException:
-        streamer.stop()
-        if tel.armed and tel.position is not None and (home[2] - tel.position.down_m) > 0.5:
-            _hold_after(tel, opts, opts.on_abort)
-        raise
-    say("following the path")
-    fl.path_source = path
+    fl = _Flight(link, trajectory, opts, world, cancel, on_event or (lambda _msg: None))
+    fl.prepare()
     outcome, message = Outcome.COMPLETED, "flew the whole path"
     try:
-        fl.watch(path, lambda: path.done(time.monotonic()),
-                 trajectory.duration_s / opts.time_scale + 60.0, track=True)
-        fl.progress_s = trajectory.duration_s
-        end_pos = path.at(time.monotonic())[0]
-        streamer.switch(_Hold(end_pos, path.at(time.monotonic())[3]))
-        fl.watch(path, lambda: _near(tel, end_pos, opts.settle_tolerance_m), opts.settle_timeout_s,
-                 track=False)  # fmt: skip
-    except _Abort as stop:
-        outcome, message = stop.outcome, stop.message
-    except KeyboardInterrupt:
-        outcome, message = Outcome.INTERRUPTED, "interrupted (Ctrl-C)"
-    if streamer.error is not None and outcome is Outcome.COMPLETED:
-        outcome, message = Outcome.LINK_LOST, f"the setpoint stream failed: {streamer.error}"
-    wall = time.monotonic() - t_begin
-    if outcome is Outcome.COMPLETED:
-        action = _finish(tel, streamer, opts.end, opts)
-    else:
-        if tel.position is not None:
-            streamer.switch(_Hold(fl.local(tel.position), path.at(time.monotonic())[3]))
-        action = _finish(tel, streamer, opts.on_abort, opts)
-    tel.recording = False
-    timing = streamer.timing()
-    err = np.array(fl.errors) if fl.errors else np.zeros(1)
-    lag = np.array(fl.lags) if fl.lags else np.zeros(1)
-    p = tel.position
-    return OffboardReport(
-        outcome=outcome, message=message, autopilot=autopilot, flight_time_s=trajectory.duration_s,
-        wall_time_s=wall, trajectory_time_s=fl.progress_s, timing=timing,
-        max_tracking_error_m=float(err.max()), rms_tracking_error_m=float(np.sqrt(np.mean(err**2))),
-        max_setpoint_error_m=float(lag.max()),
-        position_ned_m=None if p is None else tuple(float(x) for x in (fl.local(p) - home)),
-        mode=tel.mode_name, action=action, arm_attempts=arm_attempts,
-        home_offset_ned_m=tuple(float(x) for x in home),
-        track_ned_m=_track(tel.positions, t_begin, home),
-    )  # fmt: skip
-
-
-def _finish(tel: C.Telemetry, streamer: SetpointStreamer, end: str, opts: OffboardOptions) -> str:
-    """Command the end/abort mode while the stream still holds, then stop the stream."""
-    mode = END_MODES[end]
-    try:
-        ok = C.try_set_mode(tel, mode, deadline_s=time.monotonic() + opts.hold_timeout_s)
-    except KeyboardInterrupt:
-        ok = False
-    finally:
-        streamer.stop()
-    return f"{mode} {'taken' if ok else 'NOT confirmed (vehicle may still be in ' + tel.mode_name + ')'}"
-
-
-def _hold_after(tel: C.Telemetry, opts: OffboardOptions, what: str) -> None:
-    C.try_set_mode(tel, END_MODES[what], deadline_s=time.monotonic() + opts.hold_timeout_s)
-
-
-def _near(tel: C.Telemetry, pos_local: np.ndarray, tol_m: float) -> bool:
-    p = tel.position
-    return p is not None and float(np.linalg.norm(np.array([p.north_m, p.east_m, p.down_m]) - pos_local)) <= tol_m
-
-
-def _ned_to_enu(x: np.ndarray) -> np.ndarray:
-    return np.array([x[1], x[0], -x[2]])
+        try:
+            if fl.autopilot == "ardupilot":
+                fl.take_off_ardupilot()
+                fl.wanted_mode = fl.guided
+            else:
+                fl.start_stream_px4()
+            fl.climb()
+            fl.follow()
+        except (_Abort, CommandError, KeyboardInterrupt) as exc:
+            if not fl.airborne():  # still on the ground: nothing flew; say why, leave it there
+                fl.streamer.stop()
+                if isinstance(exc, _Abort):
+                    raise CommandError(f"before takeoff: {exc.message} (vehicle in {fl.tel.mode_name}, on the ground)") from None
+                raise
+            if isinstance(exc, _Abort):
+                outcome, message = exc.outcome, exc.message
+            elif isinstance(exc, KeyboardInterrupt):
+                outcome, message = Outcome.INTERRUPTED, "interrupted (Ctrl-C)"
+            else:
+                outcome, message = Outcome.TIMED_OUT, str(exc)
+    except BaseException:
+        fl.streamer.stop()
+        raise
+    if fl.streamer.error is not None and outcome is Outcome.COMPLETED:
+        outcome, message = Outcome.LINK_LOST, f"the setpoint stream failed: {fl.streamer.error}"
+    if outcome is not Outcome.COMPLETED:
+        fl.say(f"{outcome.value} ({fl.phase}): {message}")
+    wall = time.monotonic() - fl.t_begin
+    action = fl.finish(outcome, message)
+    return fl.report(outcome, message, action, wall)
 
 
 def _track(samples: list[C.PositionSample], t0: float, home: np.ndarray) -> np.ndarray:
