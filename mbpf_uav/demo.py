@@ -411,7 +411,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
-    from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+    from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
 
     clock = _Clock(say)
 
@@ -441,7 +441,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
 
     limits = limits_from_vehicle(scenario.vehicle)
     with _step("plan", 1):
-        traj = trajectory_from_path(path.points, limits, world=world, yaw="path")
+        traj = trajectory_from_path(path.points, limits, world=world, yaw="path", options=offboard_options())
     goal = np.asarray(path.points[-1], dtype=float)
     reference = np.vstack([[0.0, 0.0, 0.0], path.points])  # from the ground at home
     expected_s = max(traj.duration_s, path.length_m / scenario.vehicle.cruise_speed_m_s)

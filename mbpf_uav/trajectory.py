@@ -134,10 +134,13 @@ class TrajectoryOptions:
     tracking_lag_s: float = 0.5  # the vehicle's response time: a corner's speed change times this is its swing
     margin_share: float = 0.5  # share of the clearance left at a corner that the swing may use
     min_corner_speed_m_s: float = 0.5  # corner speeds from the clearance are never set below this
+    end_decel_share: float = 1.0  # the stop at the goal brakes at this share of a_max (offboard: 0.5)
 
     def __post_init__(self) -> None:
         if self.corners not in ("auto", "round", "sharp"):
             raise ValueError(f"TrajectoryOptions.corners: 'auto', 'round' or 'sharp' (got {self.corners!r})")
+        if not 0.0 < self.end_decel_share <= 1.0:
+            raise ValueError(f"TrajectoryOptions.end_decel_share: must be in (0, 1] (got {self.end_decel_share!r})")
         for name in ("tracking_lag_s", "margin_share", "min_corner_speed_m_s"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -432,10 +435,24 @@ def _check_arcs(pts, u, corners: _Corners, world, opts: TrajectoryOptions) -> _C
     return _Corners(cut_m=cut, radius_m=radius, stop=stop)
 
 
-def _node_speeds(length, corners: _Corners, limits: Limits, corner_cap: np.ndarray | None = None):
+def _end_decels(free_len: np.ndarray, limits: Limits, share: float) -> np.ndarray:
+    """Per-leg deceleration: ``share * a_max`` on the legs within braking distance of the goal."""
+    amax = limits.accel_m_s2
+    dec = np.full(len(free_len), amax)
+    if not 0.0 < share < 1.0 or len(free_len) == 0:
+        return dec
+    a_end = share * amax
+    brake_m = limits.speed_m_s**2 / (2.0 * a_end)
+    to_goal_from_leg_end = np.concatenate([np.cumsum(free_len[::-1])[::-1][1:], [0.0]])
+    dec[to_goal_from_leg_end < brake_m] = a_end
+    return dec
+
+
+def _node_speeds(length, corners: _Corners, limits: Limits, corner_cap: np.ndarray | None = None,
+                 end_share: float = 1.0):
     """Speeds at the M nodes (start, corners, end) after the forward/backward passes."""
     vmax, amax = limits.speed_m_s, limits.accel_m_s2
-    cap = np.full(len(length) + 1, vmax)
+    cap = np.full(len(length) + 1, float(vmax))  # float: integer limits must not truncate speeds
     cap[0] = cap[-1] = 0.0
     inner = cap[1:-1]
     rounded = corners.cut_m > 0
@@ -448,9 +465,10 @@ def _node_speeds(length, corners: _Corners, limits: Limits, corner_cap: np.ndarr
     v = cap.copy()
     for i in range(len(free_len)):  # forward: accelerate at most a_max
         v[i + 1] = min(v[i + 1], math.sqrt(v[i] ** 2 + 2.0 * amax * free_len[i]))
-    for i in range(len(free_len) - 1, -1, -1):  # backward: decelerate at most a_max
-        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * amax * free_len[i]))
-    return v, free_len
+    dec = _end_decels(free_len, limits, end_share)
+    for i in range(len(free_len) - 1, -1, -1):  # backward: decelerate at most a_max (gentler near the goal)
+        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * dec[i] * free_len[i]))
+    return v, free_len, dec
 
 
 class _Builder:
@@ -489,24 +507,27 @@ class _Builder:
         return pc
 
 
-def _build(pts, length, u, corners: _Corners, limits: Limits, dwell_s: float, cap=None) -> _Pieces:
+def _build(pts, length, u, corners: _Corners, limits: Limits, dwell_s: float, cap=None,
+           end_share: float = 1.0) -> _Pieces:
     """Lines with trapezoidal speed profiles between the corner nodes."""
     vmax, amax = limits.speed_m_s, limits.accel_m_s2
-    v, free_len = _node_speeds(length, corners, limits, cap)
+    v, free_len, decs = _node_speeds(length, corners, limits, cap, end_share)
     cut_in = np.concatenate([[0.0], corners.cut_m])  # at the start of each leg
     b = _Builder()
     for i, ell in enumerate(free_len):
         start = pts[i] + u[i] * cut_in[i]
         va, vb = v[i], v[i + 1]
         if ell > 0.0:
-            vp = min(vmax, math.sqrt(max((2.0 * amax * ell + va * va + vb * vb) / 2.0, 0.0)))
+            dec = float(decs[i])
+            peak2 = (2.0 * amax * dec * ell + dec * va * va + amax * vb * vb) / (amax + dec)
+            vp = min(vmax, math.sqrt(max(peak2, 0.0)))
             vp = max(vp, va, vb)
             s_acc = (vp * vp - va * va) / (2.0 * amax)
-            s_dec = (vp * vp - vb * vb) / (2.0 * amax)
+            s_dec = (vp * vp - vb * vb) / (2.0 * dec)
             s_cru = max(ell - s_acc - s_dec, 0.0)
             b.line(start, u[i], va, amax, (vp - va) / amax)
             b.line(start + u[i] * s_acc, u[i], vp, 0.0, s_cru / vp if vp > 0 else 0.0)
-            b.line(start + u[i] * (s_acc + s_cru), u[i], vp, -amax, (vp - vb) / amax)
+            b.line(start + u[i] * (s_acc + s_cru), u[i], vp, -dec, (vp - vb) / dec)
         j = i  # corner after leg i
         if j < len(corners.cut_m):
             if corners.cut_m[j] > 0:
@@ -590,7 +611,8 @@ def trajectory_from_path(
     if world is not None and np.any(corners.cut_m > 0):
         corners = _check_arcs(pts, u, corners, world, opts)
     cap = None if world is None else corner_speed_caps(pts, u, world, opts)
-    traj = _make(pts, length, u, corners, limits, window, yaw_value, world, cap)
+    traj = _make(pts, length, u, corners, limits, window, yaw_value, world, cap,
+                 opts.end_decel_share)
     for attempt in range(opts.max_repairs + 1):
         if world is None or traj.rounded_corners == 0:
             break
@@ -602,7 +624,7 @@ def trajectory_from_path(
             bad = np.flatnonzero(cut > 0)
         cut[bad], radius[bad], stop[bad] = 0.0, 0.0, True
         corners = _Corners(cut_m=cut, radius_m=radius, stop=stop)
-        traj = _make(pts, length, u, corners, limits, window, yaw_value, world, cap)
+        traj = _make(pts, length, u, corners, limits, window, yaw_value, world, cap, opts.end_decel_share)
     return traj
 
 
@@ -632,6 +654,12 @@ def corner_speed_caps(pts: np.ndarray, u: np.ndarray, world, opts: TrajectoryOpt
     return np.maximum(raw, opts.min_corner_speed_m_s)
 
 
+def offboard_options() -> TrajectoryOptions:
+    """The options an offboard flight uses: the stop at the goal brakes at half the acceleration,
+    so a vehicle that lags its setpoint a little still stops there without overshoot."""
+    return TrajectoryOptions(end_decel_share=0.5)
+
+
 def climb_trajectory(from_enu: np.ndarray, to_enu: np.ndarray, limits: Limits, *,
                      yaw: str | float = "path") -> Trajectory:
     """The climb from where the vehicle is (on the ground or hovering) to the path's start.
@@ -643,8 +671,9 @@ def climb_trajectory(from_enu: np.ndarray, to_enu: np.ndarray, limits: Limits, *
     return trajectory_from_path(pts, limits, yaw=yaw)
 
 
-def _make(pts, length, u, corners: _Corners, limits, window, yaw, world, cap=None) -> Trajectory:
-    pc = _build(pts, length, u, corners, limits, window, cap)
+def _make(pts, length, u, corners: _Corners, limits, window, yaw, world, cap=None,
+          end_share: float = 1.0) -> Trajectory:
+    pc = _build(pts, length, u, corners, limits, window, cap, end_share)
     rounded = corners.cut_m > 0
     theta = _turns(u)
     arc_dev = float(np.max(corners.cut_m[rounded] * np.tan(theta[rounded] / 4.0), initial=0.0))

@@ -107,7 +107,7 @@ def run(args) -> int:
     from mbpf_uav.flight import airborne_points
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
-    from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+    from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
 
     for name, value in (("--rate", args.rate), ("--time-scale", args.time_scale), ("--link-timeout", args.link_timeout)):
         if not (value > 0 and math.isfinite(value)):
@@ -134,7 +134,7 @@ def run(args) -> int:
     limits = limits_from_vehicle(scenario.vehicle, speed_m_s=args.speed)
     # exactly the checked flight: from the top of the climb (takeoff altitude above the launch point) on
     flown = airborne_points(path.points, scenario.vehicle, launch_xy=scenario.vehicle.launch)
-    traj = trajectory_from_path(flown, limits, world=scenario.world, yaw=_yaw(args.yaw))
+    traj = trajectory_from_path(flown, limits, world=scenario.world, yaw=_yaw(args.yaw), options=offboard_options())
     head = (f"{scenario.name}: {path.length_m:.1f} m, flight time {traj.duration_s:.1f} s at "
             f"<= {limits.speed_m_s:g} m/s, <= {limits.accel_m_s2:g} m/s^2; {traj.rounded_corners} rounded, "
             f"{traj.stop_corners} stop corners (deviation <= {traj.max_deviation_m:.2f} m)")  # fmt: skip

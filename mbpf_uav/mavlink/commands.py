@@ -172,7 +172,8 @@ def command_long(
     raise CommandError(f"{label}: no COMMAND_ACK from the vehicle after {attempts} tries of {timeout_s:g} s")
 
 
-def set_mode(tel: Telemetry, name: str, *, timeout_s: float = 5.0) -> None:
+def set_mode(tel: Telemetry, name: str, *, timeout_s: float = 5.0, ack_timeout_s: float = 1.5,
+             attempts: int = 3) -> None:
     """Switch to mode ``name`` and wait until the heartbeat shows it."""
     autopilot = tel.autopilot
     if autopilot == "px4":
@@ -181,7 +182,8 @@ def set_mode(tel: Telemetry, name: str, *, timeout_s: float = 5.0) -> None:
     else:
         params = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ARDUPILOT_MODES[name])
     want = custom_mode_of(autopilot, name)
-    result = command_long(tel, MAV_CMD_DO_SET_MODE, params, what=f"switch to {name}")
+    result = command_long(tel, MAV_CMD_DO_SET_MODE, params, what=f"switch to {name}",
+                          timeout_s=ack_timeout_s, attempts=attempts)
     if result != 0:
         raise CommandError(f"switch to {name}: vehicle answered {ACK_NAMES.get(result, result)}{_said(tel)}")
     request_heartbeat(tel)
@@ -197,8 +199,9 @@ def try_set_mode(tel: Telemetry, name: str, *, deadline_s: float) -> bool:
             return True
         if time.monotonic() >= deadline_s:
             return False
-        try:
-            set_mode(tel, name, timeout_s=min(2.0, max(deadline_s - time.monotonic(), 0.1)))
+        left = max(deadline_s - time.monotonic(), 0.1)
+        try:  # one send per try, every wait inside the deadline
+            set_mode(tel, name, timeout_s=min(2.0, left), ack_timeout_s=min(1.5, left), attempts=1)
             return True
         except CommandError:
             tel.pump_until(lambda: False, min(0.5, max(deadline_s - time.monotonic(), 0.0)))

@@ -581,18 +581,30 @@ class _Flight:
         self.arm()
 
     def climb(self) -> None:
-        """Fly :func:`climb_trajectory` from where the vehicle is to the path start (if not there)."""
+        """Fly :func:`climb_trajectory` from where the vehicle is to the path start, then settle there.
+
+        The path starts only once the vehicle is at its start and nearly at rest
+        (ArduPilot's NAV_TAKEOFF ends still climbing: starting the path then
+        carries the overshoot into it).
+        """
         here_enu = _ned_to_enu(self.here() - self.home)
         start_enu = _ned_to_enu(self.start_local - self.home)
-        if np.linalg.norm(start_enu - here_enu) <= 0.05:
-            return
-        climb = climb_trajectory(here_enu, start_enu, self.opts.climb_limits or self.traj.limits, yaw=self.yaw)
-        src = _Timed(climb, self.clock, self.home)
+        limit_s = self.opts.takeoff_timeout_s
+        if np.linalg.norm(start_enu - here_enu) > 0.05:
+            climb = climb_trajectory(here_enu, start_enu, self.opts.climb_limits or self.traj.limits, yaw=self.yaw)
+            src: _Source = _Timed(climb, self.clock, self.home)
+            limit_s += climb.duration_s / self.opts.time_scale
+        else:
+            src = _Hold(self.start_local, self.yaw)
         self._stream(src)
-        self.watch(src, lambda: src.done(time.monotonic()) and self._near(self.start_local),
-                   climb.duration_s / self.opts.time_scale + self.opts.takeoff_timeout_s, track=False,
-                   what="the climb to the path start")
+        done = src.done if isinstance(src, _Timed) else (lambda _now: True)
+        self.watch(src, lambda: done(time.monotonic()) and self._near(self.start_local) and self._slow(),
+                   limit_s, track=False, what="the climb to the path start")
         self.say(f"at the path start, {float(self.home[2] - self.start_local[2]):.1f} m up")
+
+    def _slow(self, speed_m_s: float = 0.3) -> bool:
+        p = self.tel.position
+        return p is not None and math.sqrt(p.vn_m_s**2 + p.ve_m_s**2 + p.vd_m_s**2) <= speed_m_s
 
     def _stream(self, src: _Source) -> None:
         if self.streamer.running:
@@ -633,9 +645,13 @@ class _Flight:
         rel = pos_local - self.home
         at = f"N {rel[0]:.1f} E {rel[1]:.1f} alt {-rel[2]:.1f} m"
         if self.autopilot == "ardupilot":
-            ok = C.try_set_mode(tel, "GUIDED", deadline_s=deadline_s)
-            # let a few targets arrive; a position-only target stays after the stream stops
-            tel.pump_until(lambda: False, min(max(5.0 / self.opts.rate_hz, 0.3), max(deadline_s - time.monotonic(), 0)))
+            C.try_set_mode(tel, "GUIDED", deadline_s=deadline_s)
+            # let a few targets arrive (a position-only target stays after the stream stops), and
+            # judge by a fresh heartbeat, not by the last one heard
+            t_fresh = time.monotonic()
+            tel.pump_until(lambda: (time.monotonic() - t_fresh >= max(5.0 / self.opts.rate_hz, 0.3)
+                                    and tel.heartbeat_age_s() <= 1.5), max(deadline_s - time.monotonic(), 0.0))
+            ok = tel.mode_name == "GUIDED" and tel.heartbeat_age_s() <= self.opts.heartbeat_timeout_s
             self.streamer.stop()
             return f"GUIDED hold at {at} {'taken' if ok else 'NOT confirmed (vehicle in ' + tel.mode_name + ')'}"
         ok = C.try_set_mode(tel, "LOITER", deadline_s=deadline_s)
@@ -671,7 +687,12 @@ class _Flight:
             if outcome is Outcome.LINK_LOST:
                 src = self.streamer.source
                 at = src.pos if isinstance(src, _Hold) else here
-                return self.act(opts.on_abort, now + opts.lost_link_hold_s, at) + " (link lost: best effort)"
+                done = self.act(opts.on_abort, now + opts.lost_link_hold_s, at)
+                age = tel.heartbeat_age_s()
+                if age > opts.heartbeat_timeout_s:  # nothing heard: whatever it says, it is unconfirmed
+                    head = done.split(" taken")[0].split(" NOT confirmed")[0]
+                    return f"{head} sent, NOT confirmed (link lost: no heartbeat for {age:.1f} s)"
+                return f"{done} (after the link came back)"
             return self.act(opts.on_abort, now + opts.hold_timeout_s, here)
         except KeyboardInterrupt:
             self.streamer.stop()
