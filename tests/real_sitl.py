@@ -33,6 +33,7 @@ from pathlib import Path
 TOOLS_ENV = "MBPF_SITL_TOOLS"
 START_TIMEOUT_S = 30.0  # from start.sh to a listening port (measured: under 2 s)
 STOP_TIMEOUT_S = 10.0
+_CHILDREN: dict[int, subprocess.Popen] = {}  # PX4 processes we started, reaped by RealSitl.stop()
 
 
 def tools_dir() -> Path | None:
@@ -75,6 +76,12 @@ class RealSitl:
 
     def stop(self) -> None:
         """Stop the SITL's process group and wait (bounded) until it is gone."""
+        try:
+            self._signal_until_gone()
+        finally:
+            _reap(self.pid)
+
+    def _signal_until_gone(self) -> None:
         for sig in (signal.SIGTERM, signal.SIGKILL):
             try:
                 os.killpg(self.pid, sig)
@@ -91,6 +98,17 @@ class RealSitl:
                 except ChildProcessError:
                     pass
                 time.sleep(0.05)
+
+
+
+def _reap(pid: int) -> None:
+    proc = _CHILDREN.pop(pid, None)
+    if proc is not None:
+        try:
+            proc.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=STOP_TIMEOUT_S)
 
 
 def _start(script: Path, run_dir: Path, args: list[str]) -> int:
@@ -184,6 +202,7 @@ def start_px4(run_dir: Path, *, home: tuple[float, float, float] | None = None,
                                 stderr=subprocess.STDOUT, start_new_session=True)
     finally:
         log.close()
+    _CHILDREN[proc.pid] = proc  # held, so it is not collected while it runs
     (run_dir / "px4.pid").write_text(f"{proc.pid}\n")
     return RealSitl(kind="px4", pid=proc.pid, run_dir=run_dir, connect="udpin:127.0.0.1:14550",
                     api_connect=f"udpin:127.0.0.1:{14540 + instance}")

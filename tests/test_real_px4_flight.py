@@ -1,0 +1,63 @@
+"""Offboard flights on the real PX4 SITL (SIH quadrotor): case 2 and a slalom to the end, and Hold.
+
+Each test starts its own PX4 (instance 3, API link udp 14543), so the session
+fixture's vehicle is left as the other tests expect it. PX4 runs in real time.
+Skipped with a reason without the SITL (``MBPF_SITL_TOOLS``).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+import real_sitl
+from mbpf_uav.mavlink.link import connect
+from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
+from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, planned
+
+pytestmark = pytest.mark.px4_sitl
+
+
+@pytest.fixture()
+def px4(request, tmp_path):
+    why = real_sitl.missing_reason("px4")
+    if why:
+        pytest.skip(why)
+    scenario, traj = planned(request.param)
+    sitl = real_sitl.start_px4(tmp_path / "px4", home=home_of(scenario), instance=INSTANCE)
+    try:
+        yield sitl, scenario, traj
+    finally:
+        sitl.stop()
+
+
+def _opts(**kw) -> OffboardOptions:
+    return OffboardOptions(rate_hz=20.0, end="hold", arm_timeout_s=30.0, ready_timeout_s=30.0, **kw)
+
+
+@pytest.mark.parametrize("px4", [CASE2, SLALOM], indirect=True, ids=["case2", "slalom"])
+def test_offboard_flight_reaches_the_goal_keeping_half_the_clearance(px4):
+    sitl, scenario, traj = px4
+    report, flown = fly(sitl.api_connect, scenario, traj, _opts())
+    assert report.outcome is Outcome.COMPLETED, report.summary()
+    assert flown >= scenario.world.clearance_m / 2, report.summary()
+    assert "Hold (LOITER)" in report.action and "taken" in report.action
+
+
+@pytest.mark.parametrize("px4", [CASE2], indirect=True, ids=["case2"])
+def test_abort_mid_flight_holds_altitude_in_hold(px4):
+    sitl, scenario, traj = px4
+    cancel = threading.Event()
+
+    def on_event(msg: str) -> None:
+        if msg == "following the path":
+            threading.Timer(5.0, cancel.set).start()
+
+    report, _ = fly(sitl.api_connect, scenario, traj, _opts(), cancel=cancel, on_event=on_event)
+    assert report.outcome is Outcome.INTERRUPTED and report.phase == "path", report.summary()
+    assert report.mode == "LOITER" and "taken" in report.action
+    with connect(sitl.api_connect) as link:
+        heights = altitude_after(link, 5.0)
+    assert len(heights) > 5
+    assert max(heights) - min(heights) < 0.5 and min(heights) > 10.0, heights
