@@ -34,9 +34,21 @@ def home_of(scenario) -> tuple[float, float, float]:
 def fly(url: str, scenario, traj, opts: OffboardOptions, *, cancel: threading.Event | None = None,
         on_event=None) -> tuple[OffboardReport, float]:
     """Fly; returns the report and the flown clearance (exact distance, airborne samples)."""
-    with connect(url) as link:
+    with open_link(url) as link:
         report = fly_offboard(link, traj, opts, world=scenario.world, cancel=cancel, on_event=on_event)
     return report, flown_clearance(report, scenario.world)
+
+
+def open_link(url: str, attempts: int = 3):
+    """connect(), retried: ArduCopter's TCP port may reset the first connection after
+    real_sitl's readiness probe (seen: "Connection reset by peer")."""
+    for attempt in range(attempts):
+        try:
+            return connect(url)
+        except ConnectionError:
+            if attempt == attempts - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 def flown_clearance(report: OffboardReport, world) -> float:

@@ -13,9 +13,8 @@ import threading
 import pytest
 
 import real_sitl
-from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
-from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, planned
+from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, open_link, planned
 
 pytestmark = pytest.mark.ardupilot_sitl
 SPEEDUP = 5.0
@@ -61,7 +60,7 @@ def test_abort_mid_flight_holds_altitude_in_guided(copter):
     report, _ = fly(sitl.connect, scenario, traj, _opts(), cancel=cancel, on_event=on_event)
     assert report.outcome is Outcome.INTERRUPTED and report.phase == "path", report.summary()
     assert report.mode == "GUIDED" and "GUIDED hold" in report.action and "taken" in report.action
-    with connect(sitl.connect) as link:
+    with open_link(sitl.connect) as link:
         heights = altitude_after(link, 4.0)  # about 20 s of vehicle time at 5x
     assert len(heights) > 5
     assert max(heights) - min(heights) < 0.5 and min(heights) > 10.0, heights

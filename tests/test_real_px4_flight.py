@@ -12,9 +12,8 @@ import threading
 import pytest
 
 import real_sitl
-from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
-from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, planned
+from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, open_link, planned
 
 pytestmark = pytest.mark.px4_sitl
 
@@ -57,7 +56,7 @@ def test_abort_mid_flight_holds_altitude_in_hold(px4):
     report, _ = fly(sitl.api_connect, scenario, traj, _opts(), cancel=cancel, on_event=on_event)
     assert report.outcome is Outcome.INTERRUPTED and report.phase == "path", report.summary()
     assert report.mode == "LOITER" and "taken" in report.action
-    with connect(sitl.api_connect) as link:
+    with open_link(sitl.api_connect) as link:
         heights = altitude_after(link, 5.0)
     assert len(heights) > 5
     assert max(heights) - min(heights) < 0.5 and min(heights) > 10.0, heights
