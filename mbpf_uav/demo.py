@@ -411,7 +411,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
-    from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+    from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
 
     clock = _Clock(say)
 
@@ -441,7 +441,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
 
     limits = limits_from_vehicle(scenario.vehicle)
     with _step("plan", 1):
-        traj = trajectory_from_path(path.points, limits, world=world, yaw="path")
+        traj = trajectory_from_path(path.points, limits, world=world, yaw="path", options=offboard_options())
     goal = np.asarray(path.points[-1], dtype=float)
     reference = np.vstack([[0.0, 0.0, 0.0], path.points])  # from the ground at home
     expected_s = max(traj.duration_s, path.length_m / scenario.vehicle.cruise_speed_m_s)
@@ -472,11 +472,9 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     # 6. offboard on a fresh vehicle
     t = time.monotonic()
     with _vehicle(autopilot, scenario.origin, options) as (sim, link):
-        opts = OffboardOptions(time_scale=options.speedup,
-                               max_tracking_error_m=world.clearance_m / 2 if world.clearance_m > 0 else 5.0,
-                               end=scenario.vehicle.end)
+        opts = OffboardOptions(time_scale=options.speedup, end=scenario.vehicle.end)
         with _step("offboard"):
-            rep = fly_offboard(link, traj, opts)
+            rep = fly_offboard(link, traj, opts, world=world)
         if not rep.ok:
             raise DemoFailed("offboard", f"{rep.outcome.value}: {rep.message}; {rep.action}")
         ts, enu = cut_at_goal(*track_enu(sim.track), goal, sim.sim_time_s)
