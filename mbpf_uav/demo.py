@@ -284,7 +284,7 @@ def export_files(scenario, result, plan, out_dir: FsPath, *, force: bool = False
         check_target(target, force=force or (mine and not target.is_symlink()))
     contents = {
         files["plan"]: mission_plan_text(plan).encode(),
-        files["waypoints"]: waypoints_text(plan.mission).encode(),
+        files["waypoints"]: waypoints_text(plan.mission, autopilot=plan.autopilot, home=plan.origin).encode(),
         files["geojson"]: geojson_text(plan, result.final.points, scenario.world).encode(),
         files["csv"]: csv_text(plan.mission, plan.origin).encode(),
         files["png"]: figure_bytes(plan_figure(scenario, result, plan), files["png"]),

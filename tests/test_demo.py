@@ -63,7 +63,7 @@ def test_demo_end_to_end(flavour: str, tmp_path: Path, monkeypatch, capsys) -> N
     for suffix in ("plan", "waypoints", "geojson", "csv", "png"):
         assert (out / f"{stem}.{suffix}").stat().st_size > 0
     loaded = [read_mission_file(out / f"{stem}.{s}") for s in ("plan", "waypoints")]
-    assert all(len(m.mission) == report.mission_items for m in loaded)
+    assert all(len(m.mission_for(flavour)) == report.mission_items for m in loaded)  # .waypoints: + home line
     geo = json.loads((out / f"{stem}.geojson").read_text())
     assert geo["type"] == "FeatureCollection" and geo["features"]
     assert len(read_csv(out / f"{stem}.csv")) >= report.mission_items - 1

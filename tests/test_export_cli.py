@@ -64,7 +64,8 @@ def test_export_all_writes_four_files_that_read_back(tmp_path, fake_planner, cap
     plan = read_plan(tmp_path / "straight.plan")
     assert plan.autopilot == "px4" and len(plan.fence) == 4 + 4 + 1 and len(plan.rally) == 2
     wpl = read_waypoints(tmp_path / "straight.waypoints")
-    assert wpl.mission == plan.mission  # the same records in both files
+    assert wpl.home == plan.home and wpl.mission[0].command == Cmd.NAV_WAYPOINT  # the home line, PX4 too
+    assert wpl.mission_for("px4") == plan.mission  # the same records in both files
     cmds = [it.command for it in plan.mission]
     assert cmds[0] == Cmd.NAV_TAKEOFF and cmds[1] == Cmd.DO_CHANGE_SPEED and cmds[-1] == Cmd.NAV_LAND
     assert cmds.count(Cmd.NAV_WAYPOINT) == 1  # the 41 collinear points decimate to start + goal

@@ -67,12 +67,14 @@ def test_geojson_shows_path_waypoints_obstacles_fence(tmp_path, plan, world, pat
 def test_csv_rows_match_the_items_and_enu(tmp_path, plan, path_points):
     rows = read_csv(write_csv(plan, tmp_path / "m.csv"))
     assert list(rows[0]) == ["seq", "command", "lat_deg", "lon_deg", "rel_alt_m", "east_m", "north_m", "up_m",
-                             "name"]
+                             "name", "speed_m_s", "frame", "param1", "param2", "param3", "param4"]
     assert [int(r["seq"]) for r in rows] == [it.seq for it in plan.mission]
     assert [int(r["command"]) for r in rows] == [it.command for it in plan.mission]
     assert rows[0]["name"] == "HOME" and float(rows[0]["rel_alt_m"]) == 0.0
     speed = rows[2]
     assert speed["name"] == "DO_CHANGE_SPEED" and speed["lat_deg"] == "" and speed["east_m"] == ""
+    assert speed["speed_m_s"] == f"{plan.mission[2].param2:.3f}" and float(speed["speed_m_s"]) > 0
+    assert all(r["speed_m_s"] == "" for r in rows if r["name"] != "DO_CHANGE_SPEED")
     wps = [r for r in rows if r["name"] == "NAV_WAYPOINT"]
     enu = np.array([[float(r["east_m"]), float(r["north_m"]), float(r["up_m"])] for r in wps])
     assert np.allclose(enu, path_points[1:], atol=0.01)

@@ -13,7 +13,7 @@ from mbpf_uav.errors import FormatError
 from mbpf_uav.formats import RECORD_FRAME, read_mission_file, read_waypoints, waypoints_text, write_waypoints
 from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.items import Frame
-from mbpf_uav.mission import mission_from_path, to_mavlink_items
+from mbpf_uav.mission import mission_from_path
 from mbpf_uav.vehicle import VehicleOptions
 from mbpf_uav.world import Bounds, Box, World
 
@@ -34,12 +34,13 @@ def plan(request):
 def test_round_trip_is_identical(plan, tmp_path):
     path = write_waypoints(plan, tmp_path / "m.waypoints")
     loaded = read_waypoints(path)
-    assert loaded.mission == plan.mission
+    # every file has the home line 0, PX4's too (Mission Planner and QGC take line 0 as home)
+    assert loaded.autopilot == "ardupilot" and loaded.home == HOME
+    assert loaded.mission_for(plan.autopilot) == plan.mission
     if plan.autopilot == "ardupilot":
-        assert loaded.autopilot == "ardupilot"
-        assert loaded.home == HOME
+        assert loaded.mission == plan.mission
     else:
-        assert loaded.autopilot is None and loaded.home is None
+        assert len(loaded.mission) == len(plan.mission) + 1
     assert read_mission_file(path) == loaded
 
 
@@ -48,8 +49,8 @@ def test_pymavlink_mavwp_loads_the_same_items(plan, tmp_path):
 
     path = write_waypoints(plan, tmp_path / "m.waypoints")
     loader = mavwp.MAVWPLoader()
-    assert loader.load(str(path)) == len(plan.mission)
-    ours = to_mavlink_items(plan)
+    ours = read_waypoints(path).mission  # with the home line
+    assert loader.load(str(path)) == len(ours) == len(plan.mission) + (plan.autopilot == "px4")
     for k, it in enumerate(ours):
         w = loader.wp(k)
         assert (w.seq, w.current, w.command, w.autocontinue) == (it.seq, it.current, it.command, it.autocontinue)
@@ -60,9 +61,12 @@ def test_pymavlink_mavwp_loads_the_same_items(plan, tmp_path):
 
 
 def test_lat_lon_have_seven_exact_decimals(plan):
-    text = waypoints_text(plan.mission)
-    assert text.startswith("QGC WPL 110\r\n")
-    for line, it in zip(text.splitlines()[1:], plan.mission, strict=True):
+    text = waypoints_text(plan.mission, autopilot=plan.autopilot, home=plan.origin)
+    assert text.startswith("QGC WPL 110\n") and "\r" not in text  # LF: MAVSDK 4.1 fails on CRLF
+    lines = text.splitlines()[1:]
+    assert lines[0].split("\t")[:4] == ["0", "0", "0", "16"]  # the home line, for PX4 too
+    body = lines[1:] if plan.autopilot == "px4" else lines
+    for line, it in zip(body, plan.mission, strict=True):
         f = line.split("\t")
         assert len(f) == 12
         assert len(f[8].split(".")[1]) == 7 and len(f[9].split(".")[1]) == 7
@@ -77,7 +81,7 @@ def test_mission_planner_file_with_its_home_line():
     assert [it.seq for it in m] == list(range(6))
     assert [it.command for it in m] == [16, 22, 178, 16, 16, 21]
     assert [it.frame for it in m] == [Frame.GLOBAL_INT] + [Frame.GLOBAL_RELATIVE_ALT_INT] * 5
-    assert [it.current for it in m] == [1, 0, 0, 0, 0, 0]  # Mission Planner marks home current
+    assert [it.current for it in m] == [0, 1, 0, 0, 0, 0]  # Mission Planner's current home: the item after
     assert (m[1].x, m[1].y, m[1].z) == (-353632617, 1491652367, 20.0)
     assert (m[2].param1, m[2].param2, m[2].param3) == (1.0, 8.0, -1.0)
     assert (m[3].param1, m[3].param2) == (3.0, 2.0)
@@ -106,10 +110,10 @@ GOOD = "0\t0\t0\t16\t0\t0\t0\t0\t-35.3\t149.1\t584\t1\n1\t1\t3\t22\t0\t0\t0\t0\t
 @pytest.mark.parametrize(("body", "header", "message"), [
     (GOOD, "QGC WPL 100", r"line 1: expected the header 'QGC WPL 110' \(got 'QGC WPL 100'\)"),
     (GOOD, "", r"line 1: expected the header"),
-    (GOOD + "2\t0\t3\t16\t0\t0\t0\t0\t-35.3\t149.1\t10\n", None, r"line 4: expected 12 tab-separated fields, got 11"),
-    (GOOD + "2 0 3 16 0 0 0 0 -35.3 149.1 10 1\n", None, r"line 4: expected 12 tab-separated fields, got 1"),
+    (GOOD + "2\t0\t3\t16\t0\t0\t0\t0\t-35.3\t149.1\t10\n", None, r"line 4: expected 12 fields separated by tabs or spaces, got 11"),
+    (GOOD + "2,0,3,16,0,0,0,0,-35.3,149.1,10,1\n", None, r"line 4: expected 12 fields separated by tabs or spaces, got 1"),
     (GOOD + "2\t0\t1\t16\t0\t0\t0\t0\t1\t2\t10\t1\n", None, r"line 4: unknown frame 1"),
-    (GOOD + "2\t0\t3\t999\t0\t0\t0\t0\t-35.3\t149.1\t10\t1\n", None, r"line 4: unsupported command 999"),
+    (GOOD + "2\t0\t3\t999\t0\t0\t0\t0\t-35.3\t149.1\t10\t1\n", None, r"line 4: unknown command 999 \(not a MAV_CMD"),
     (GOOD + "2\t0\t3\t16\t0\tnan\t0\t0\t-35.3\t149.1\t10\t1\n", None, r"line 4: param2 is NaN"),
     (GOOD + "2\t0\t3\t16\t0\t0\t0\tinf\t-35.3\t149.1\t10\t1\n", None, r"line 4: param4 is infinite"),
     (GOOD + "2\t0\t3\t16\t0\t0\t0\t0\t-95.3\t149.1\t10\t1\n", None, r"line 4: latitude -95.3 out of range"),
@@ -120,7 +124,7 @@ GOOD = "0\t0\t0\t16\t0\t0\t0\t0\t-35.3\t149.1\t584\t1\n1\t1\t3\t22\t0\t0\t0\t0\t
     (GOOD + "2\t1\t3\t16\t0\t0\t0\t0\t-35.3\t149.1\t10\t1\n", None, r"line 4: a second item marked current .*line 3"),
     (GOOD + "2\t0\t3\tsixteen\t0\t0\t0\t0\t-35.3\t149.1\t10\t1\n", None, r"line 4: command must be a whole number"),
     (GOOD + "2\t0\t3\t16\t0\t0\t0\t0\t-35.3\tx\t10\t1\n", None, r"line 4: longitude must be a number"),
-    (GOOD + "2\t0\t3\t5001\t4\t0\t0\t0\t-35.3\t149.1\t0\t1\n", None, r"line 4: command 5001 is a fence or rally"),
+    (GOOD + "2\t0\t3\t5001\t4\t0\t0\t0\t-35.3\t149.1\t0\t1\n", None, r"line 4: command 5001 \S+ is a fence or rally"),
 ])
 def test_bad_input_is_named_by_line(tmp_path, body, header, message):
     p = write(tmp_path, body, "QGC WPL 110" if header is None else header)
@@ -139,7 +143,7 @@ def test_bad_file_through_the_cli_exits_1_naming_the_line(tmp_path, capsys):
     p = write(tmp_path, GOOD + "2\t0\t3\t16\t0\t0\t0\t0\t-35.3\t149.1\t10\n")
     assert cli.main(["upload", "--from", str(p), "--connect", "udpout:127.0.0.1:9"]) == 1
     err = capsys.readouterr().err
-    assert f"FormatError: {p}: line 4: expected 12 tab-separated fields, got 11" in err
+    assert f"FormatError: {p}: line 4: expected 12 fields separated by tabs or spaces, got 11" in err
     assert len(err.strip().splitlines()) == 1
 
 

@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     plan = mission_for_scenario(scenario, path)
     texts = {
         "plan": lambda: mission_plan_text(plan),
-        "waypoints": lambda: waypoints_text(plan.mission),
+        "waypoints": lambda: waypoints_text(plan.mission, autopilot=plan.autopilot, home=plan.origin),
         "geojson": lambda: geojson_text(plan, path.points, scenario.world),
         "csv": lambda: csv_text(plan.mission, plan.origin),
     }

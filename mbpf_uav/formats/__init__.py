@@ -28,10 +28,7 @@ from mbpf_uav.items import Cmd, Frame, MissionItemInt
 FILE_FRAME = {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT,
               Frame.GLOBAL_TERRAIN_ALT_INT: Frame.GLOBAL_TERRAIN_ALT}
 RECORD_FRAME = {0: 5, 2: 2, 3: 6, 5: 5, 6: 6, 10: 11, 11: 11}
-KNOWN_COMMANDS = frozenset(int(c) for c in Cmd)
 NAN_PARAM4_OK = frozenset({Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF})  # ArduPilot's only NaN
-_POSITIONLESS = frozenset({Cmd.DO_CHANGE_SPEED, Cmd.NAV_RETURN_TO_LAUNCH})
-_FENCE_COMMANDS = frozenset(range(5001, 5005))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -49,6 +46,7 @@ class LoadedMission:
     autopilot: str | None = None  # ardupilot | px4 | None (not said by the file)
     home: GeoOrigin | None = None
     source: str = ""
+    warnings: tuple[str, ...] = ()  # what the reader ignored, one line each (shown to the user)
 
     def mission_for(self, autopilot: str) -> tuple[MissionItemInt, ...]:
         """The mission shaped for ``autopilot`` (adds or drops ArduPilot's home item)."""
@@ -70,10 +68,15 @@ def record_frame(frame: int, where: str) -> int:
     return RECORD_FRAME[frame]
 
 
-def check_command(command: int, where: str, *, allowed=KNOWN_COMMANDS) -> int:
-    if command not in allowed:
-        known = ", ".join(f"{c} {Cmd(c).name}" for c in sorted(allowed))
-        raise FormatError(f"{where}: unsupported command {command} (supported: {known})")
+def check_command(command: int, where: str) -> int:
+    """``command`` if a mission list may hold it (any MAV_CMD of the common dialect but fence/rally)."""
+    from mbpf_uav.formats import mavcmd
+
+    if not mavcmd.is_known(command):
+        raise FormatError(f"{where}: unknown command {command} (not a MAV_CMD of the MAVLink common dialect)")
+    if not mavcmd.is_mission_command(command):
+        raise FormatError(f"{where}: command {command} {mavcmd.name(command)} is a fence or rally item,"
+                          " not a mission item")
     return int(command)
 
 
@@ -99,11 +102,17 @@ def check_position(lat: float, lon: float, alt: float, where: str) -> None:
 
 
 def has_position(command: int) -> bool:
-    return command not in _POSITIONLESS
+    """Params 5-7 of ``command`` are latitude, longitude, altitude (the dialect's ``hasLocation``)."""
+    from mbpf_uav.formats import mavcmd
+
+    return mavcmd.has_location(command)
 
 
-def is_fence_command(command: int) -> bool:
-    return command in _FENCE_COMMANDS
+def command_name(command: int) -> str:
+    """The dialect's name of ``command`` without ``MAV_CMD_`` (the number when it has none)."""
+    from mbpf_uav.formats import mavcmd
+
+    return mavcmd.name(command)
 
 
 def atomic_write_text(path, text: str, *, force: bool) -> FsPath:

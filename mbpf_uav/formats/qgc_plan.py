@@ -43,7 +43,14 @@ _FIRMWARE = {"ardupilot": 3, "px4": 12}
 _AUTOPILOT = {3: "ardupilot", 12: "px4"}
 _VEHICLE_QUADROTOR = 2
 _ALTITUDE_MODE = {3: 1, 0: 2, 10: 4}  # file frame -> QGC AltitudeMode (relative, AMSL, terrain frame)
-_MISSION_COMMANDS = frozenset(int(c) for c in Cmd) - {5001, 5002, 5003, 5004, 5100}
+_RALLY_VERSIONS = (2, 3)  # QGroundControl writes 2 (3 in newer builds); same layout
+_OLD_VERSION = 1  # geofence / rally version 1: QGroundControl ignores it, and so do we (with a warning)
+
+
+def _whole(v: float) -> int | float:
+    """``5`` for 5.0: Mission Planner's Json.NET reads ``cruiseSpeed``/``hoverSpeed`` as integers."""
+    v = float(v)
+    return int(v) if v.is_integer() else v
 
 
 def _param(v: float) -> float | None:
@@ -113,10 +120,10 @@ def plan_text(*, mission: Sequence[MissionItemInt], fence: Sequence[MissionItemI
         "geoFence": _fence_json(fence),
         "groundStation": "mbpf-uav",
         "mission": {
-            "cruiseSpeed": float(speed),
+            "cruiseSpeed": _whole(speed),
             "firmwareType": _FIRMWARE.get(autopilot or "", 0),
             "globalPlanAltitudeMode": 1,
-            "hoverSpeed": float(speed),
+            "hoverSpeed": _whole(speed),
             "items": [_simple_item(it, i + 1) for i, it in enumerate(body)],
             "plannedHomePosition": planned_home,
             "vehicleType": _VEHICLE_QUADROTOR,
@@ -152,6 +159,10 @@ def write_plan_items(path, *, mission, fence=(), rally=(), autopilot=None, home=
 class _R:
     def __init__(self, source: str) -> None:
         self.source = source
+        self.warnings: list[str] = []
+
+    def warn(self, where: str, msg: str) -> None:
+        self.warnings.append(f"{self.source}: {where}: {msg}")
 
     def fail(self, where: str, msg: str) -> FormatError:
         return FormatError(f"{self.source}: {where}: {msg}")
@@ -208,25 +219,7 @@ def read_plan(path) -> LoadedMission:
 
     body: list[MissionItemInt] = []
     for i, raw in enumerate(raw_items):
-        where = f"mission.items[{i}]"
-        kind = r.get(raw, "type", where, str)
-        if kind != "SimpleItem":
-            raise r.fail(f"{where}.type", f"{kind!r} is not supported (only SimpleItem; a ComplexItem such as a "
-                                          "survey must be converted to waypoints in QGroundControl first)")
-        full = f"{source}: {where}"
-        command = check_command(r.get(raw, "command", where, int), full, allowed=_MISSION_COMMANDS)
-        frame = record_frame(r.get(raw, "frame", where, int), full)
-        params_raw = r.get(raw, "params", where, list)
-        if len(params_raw) != 7:
-            raise r.fail(f"{where}.params", f"expected 7 params, got {len(params_raw)}")
-        params = [r.number(p, f"{where}.params[{k}]", null_ok=k < 4) for k, p in enumerate(params_raw)]
-        check_params(command, params[:4], full)
-        check_position(params[4], params[5], params[6], full)
-        auto = r.get(raw, "autoContinue", where, bool, required=False, default=True)
-        body.append(MissionItemInt(seq=len(body), frame=frame, command=command, current=int(not body),
-                                   autocontinue=int(auto), param1=params[0], param2=params[1], param3=params[2],
-                                   param4=params[3], x=deg_to_e7(params[4]), y=deg_to_e7(params[5]),
-                                   z=params[6]))
+        body.append(_read_item(r, raw, f"mission.items[{i}]", seq=len(body)))
     if autopilot == "ardupilot":
         from mbpf_uav.mission import home_item
 
@@ -236,7 +229,56 @@ def read_plan(path) -> LoadedMission:
 
     fence = _read_fence(r, doc.get("geoFence"))
     rally = _read_rally(r, doc.get("rallyPoints"))
-    return LoadedMission(mission=mission, fence=fence, rally=rally, autopilot=autopilot, home=home, source=source)
+    return LoadedMission(mission=mission, fence=fence, rally=rally, autopilot=autopilot, home=home, source=source,
+                         warnings=tuple(r.warnings))
+
+
+def _item_params(r: _R, raw: dict[str, Any], where: str) -> list[Any]:
+    """The 7 params of an item in any of QGroundControl's item forms (as ``MissionItem::load``).
+
+    Form 1: ``param1``..``param4`` keys (type ``missionItem``) and ``coordinate``;
+    form 2: ``params`` of 4 and ``coordinate`` [lat, lon, alt]; form 3: ``params`` of 7.
+    """
+    if "params" in raw:
+        params = list(r.get(raw, "params", where, list))
+    else:
+        params = [r.get(raw, f"param{k}", where, (int, float)) for k in range(1, 5)]
+    if "coordinate" in raw:
+        coord = r.get(raw, "coordinate", where, list)
+        if len(coord) != 3:
+            raise r.fail(f"{where}.coordinate", f"must be [lat, lon, alt] (got {json.dumps(coord)})")
+        params = params + coord
+    if len(params) != 7:
+        raise r.fail(f"{where}.params", f"expected 7 params, got {len(params)}")
+    return params
+
+
+def _read_item(r: _R, raw: Any, where: str, *, seq: int) -> MissionItemInt:
+    kind = r.get(raw, "type", where, str)
+    if kind == "ComplexItem":
+        what = raw.get("complexItemType", "complex item")
+        raise r.fail(f"{where}.type", f"a ComplexItem ({what}) is not supported: in QGroundControl, convert it"
+                                      " to waypoints first (\"Convert to simple waypoints\"), then save the plan")
+    if kind not in ("SimpleItem", "missionItem"):
+        raise r.fail(f"{where}.type", f"{kind!r} is not supported (only SimpleItem)")
+    full = f"{r.source}: {where}"
+    command = check_command(r.get(raw, "command", where, int), full)
+    frame = record_frame(r.get(raw, "frame", where, int), full)
+    params_raw = _item_params(r, raw, where)
+    if has_position(command) and any(p is None for p in params_raw[4:]):
+        mode = raw.get("AltitudeMode")
+        why = " (AltitudeMode 3: the altitude above terrain was never calculated)" if mode == 3 else ""
+        raise r.fail(f"{where}.params", f"latitude, longitude or altitude is null{why}; set it in"
+                                        " QGroundControl and save the plan again")
+    params = [r.number(p, f"{where}.params[{k}]", null_ok=True) for k, p in enumerate(params_raw)]
+    if not has_position(command):  # plain numbers: QGC writes null for unused ones
+        params[4:] = [0.0 if math.isnan(p) else p for p in params[4:]]
+    check_params(command, params[:4], full)
+    check_position(params[4], params[5], params[6], full)
+    auto = r.get(raw, "autoContinue", where, bool, required=False, default=True)
+    return MissionItemInt(seq=seq, frame=frame, command=command, current=int(seq == 0), autocontinue=int(auto),
+                          param1=params[0], param2=params[1], param3=params[2], param4=params[3],
+                          x=deg_to_e7(params[4]), y=deg_to_e7(params[5]), z=params[6])
 
 
 def _fields(it: MissionItemInt) -> dict[str, Any]:
@@ -254,8 +296,12 @@ def _read_fence(r: _R, gf: Any) -> tuple[MissionItemInt, ...]:
         return ()
     if not isinstance(gf, dict):
         raise r.fail("geoFence", "must be an object")
-    if r.get(gf, "version", "geoFence", int) != 2:
-        raise r.fail("geoFence.version", f"expected 2 (got {gf['version']}; re-save the plan in QGroundControl 4)")
+    version = r.get(gf, "version", "geoFence", int)
+    if version == _OLD_VERSION:
+        r.warn("geoFence", "version 1 (QGroundControl 3) is ignored, as QGroundControl does: no fence is loaded")
+        return ()
+    if version != 2:
+        raise r.fail("geoFence.version", f"expected 2 (got {version})")
     items: list[MissionItemInt] = []
     for i, poly in enumerate(r.get(gf, "polygons", "geoFence", list, required=False, default=[])):
         where = f"geoFence.polygons[{i}]"
@@ -285,8 +331,12 @@ def _read_rally(r: _R, rp: Any) -> tuple[MissionItemInt, ...]:
         return ()
     if not isinstance(rp, dict):
         raise r.fail("rallyPoints", "must be an object")
-    if r.get(rp, "version", "rallyPoints", int) != 2:
-        raise r.fail("rallyPoints.version", f"expected 2 (got {rp['version']})")
+    version = r.get(rp, "version", "rallyPoints", int)
+    if version == _OLD_VERSION:
+        r.warn("rallyPoints", "version 1 is ignored, as QGroundControl does: no rally points are loaded")
+        return ()
+    if version not in _RALLY_VERSIONS:
+        raise r.fail("rallyPoints.version", f"expected 2 or 3 (got {version})")
     items = []
     for i, p in enumerate(r.get(rp, "points", "rallyPoints", list, required=False, default=[])):
         lat, lon, alt = r.latlon(p, f"rallyPoints.points[{i}]", 3)
