@@ -115,3 +115,20 @@ def test_ctrl_c_mid_upload_exits_130_and_says_what_the_vehicle_holds(tmp_path):
                 proc.kill()
         assert proc.returncode == 130, err
         assert "MissionCancelled" in err and "vehicle holds" in err
+
+
+@pytest.mark.parametrize("suffix", [".plan", ".waypoints"])
+def test_px4_download_asks_the_vehicle_for_its_home(tmp_path, capsys, suffix):
+    from mbpf_uav.formats import read_mission_file
+
+    home = (47.397742, 8.545594, 488.25)
+    with SimVehicle(autopilot="px4", port=0, home=home) as sim:
+        assert main(["upload", str(EXAMPLE), "--connect", url(sim.port), "--quiet"]) == 0
+        out = tmp_path / f"back{suffix}"
+        code, payload, err = run_json(["download", "--connect", url(sim.port), "-o", str(out), "--json"], capsys)
+        assert code == 0, err
+        assert payload["home"] == pytest.approx(list(home), abs=1e-6) and "warning" not in err
+        loaded = read_mission_file(out)
+        assert (loaded.home.lat_deg, loaded.home.lon_deg, loaded.home.alt_amsl_m) == pytest.approx(home, abs=1e-6)
+        # what the vehicle holds comes back unchanged for PX4 (the .waypoints home line is dropped again)
+        assert len(loaded.mission_for("px4")) == len(sim.stored_items(mission_type=0))

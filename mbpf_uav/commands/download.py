@@ -14,6 +14,7 @@ from mbpf_uav.commands.upload import (
     add_link_options,
     emit,
     open_session,
+    vehicle_home,
 )
 from mbpf_uav.errors import FormatError, MbpfError, MissionCancelled
 from mbpf_uav.items import MissionType
@@ -31,17 +32,30 @@ def add_parser(subparsers: Any) -> None:
     p.set_defaults(run=run)
 
 
-def _write(path: Path, autopilot: str, lists: dict[int, list], *, force: bool) -> None:
+def _placeholder_home(mission) -> Any:
+    """The first located item's position at altitude 0: what stands in for an unknown home."""
+    from mbpf_uav.formats import has_position
+    from mbpf_uav.geo import GeoOrigin
+
+    first = next((it for it in mission if has_position(it.command) and (it.x or it.y)), None)
+    return GeoOrigin(lat_deg=first.x / 1e7 if first else 0.0, lon_deg=first.y / 1e7 if first else 0.0,
+                     alt_amsl_m=0.0)
+
+
+def _write(path: Path, autopilot: str, lists: dict[int, list], *, home: Any, force: bool) -> None:
     mission, fence, rally = (tuple(lists.get(int(t), ())) for t in MissionType)
     suffix = path.suffix.lower()
+    if home is None and autopilot != "ardupilot":
+        home = _placeholder_home(mission)
     if suffix == ".plan":
         from mbpf_uav.formats.qgc_plan import write_plan_items
 
-        write_plan_items(path, mission=mission, fence=fence, rally=rally, autopilot=autopilot, force=force)
+        write_plan_items(path, mission=mission, fence=fence, rally=rally, autopilot=autopilot, home=home,
+                         force=force)
     elif suffix == ".waypoints":
         from mbpf_uav.formats.wpl import write_waypoints_items
 
-        write_waypoints_items(path, mission=mission, fence=fence, rally=rally, autopilot=autopilot,
+        write_waypoints_items(path, mission=mission, fence=fence, rally=rally, autopilot=autopilot, home=home,
                               force=force)
     else:
         raise FormatError(f"{path}: -o must end in .plan or .waypoints")
@@ -64,7 +78,15 @@ def run(args: argparse.Namespace) -> int:
                 lists[int(mtype)] = session.download(
                     session.link, int(mtype), progress=bar.callback(f"download {mtype.name.lower()}"))
                 bar.close()
-            _write(out, session.autopilot, lists, force=args.force)
+            home = None
+            if session.autopilot != "ardupilot":  # ArduPilot's mission item 0 is its home; PX4 has none
+                home = vehicle_home(session)
+                payload["home"] = None if home is None else [home.lat_deg, home.lon_deg, home.alt_amsl_m]
+                if home is None:
+                    print("mbpf-uav: warning: the vehicle did not report its home position (HOME_POSITION):"
+                          f" {out} holds the first waypoint's position at altitude 0 as its planned home",
+                          file=sys.stderr)
+            _write(out, session.autopilot, lists, home=home, force=args.force)
     except MissionCancelled as exc:
         bar.close()
         print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)

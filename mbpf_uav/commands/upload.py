@@ -168,6 +168,32 @@ def _snapshot(session: Session, mission_type: int) -> list[MissionItemInt] | Non
     except MbpfError:
         return None  # e.g. MAVSDK refuses to download an empty list; the report says less
 
+_MAV_CMD_REQUEST_MESSAGE = 512
+_MSG_HOME_POSITION = 242
+
+
+def vehicle_home(session: Session, *, timeout_s: float = 2.0) -> Any:
+    """The vehicle's own home (HOME_POSITION, asked for with MAV_CMD_REQUEST_MESSAGE), or None.
+
+    pymavlink backend only (None with MAVSDK); a vehicle that has no home yet
+    (no GPS fix) does not answer within ``timeout_s``: None.
+    """
+    if session.backend != "pymavlink":
+        return None
+    from mbpf_uav.geo import GeoOrigin
+
+    link = session.link
+    link.send("command_long", link.target_system, link.target_component, _MAV_CMD_REQUEST_MESSAGE, 0,
+              float(_MSG_HOME_POSITION), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    deadline = time.monotonic() + timeout_s
+    while (remaining := deadline - time.monotonic()) > 0:
+        msg = link.recv(min(remaining, 0.2))
+        if msg is not None and msg.get_type() == "HOME_POSITION" and (msg.latitude or msg.longitude):
+            return GeoOrigin(lat_deg=msg.latitude / 1e7, lon_deg=msg.longitude / 1e7,
+                             alt_amsl_m=msg.altitude / 1000.0)
+    return None
+
+
 # ---- upload ------------------------------------------------------------------------
 
 
@@ -282,6 +308,8 @@ def load_lists(args: argparse.Namespace) -> Lists:
         from mbpf_uav.formats import read_mission_file
 
         loaded = read_mission_file(Path(args.from_file))
+        for warning in loaded.warnings:  # what the reader ignored, e.g. a QGC 3 geofence
+            print(f"mbpf-uav: warning: {warning}", file=sys.stderr)
         body = loaded.mission[1:] if loaded.autopilot == "ardupilot" else loaded.mission
         if not body:
             from mbpf_uav.errors import FormatError
