@@ -164,13 +164,15 @@ def test_mission_planner_leniency(tmp_path):
     assert [it.command for it in loaded.mission_for("px4")] == [22, 16]
 
 
-# commands a survey/inspection mission carries; params as each file tool would write them
+# commands a survey/inspection mission carries, with values ArduCopter stores as sent (it keeps no
+# acceptance radius or yaw for NAV_WAYPOINT, a 0/1 flag in NAV_LOITER_TIME's param3, and DO_MOUNT_CONTROL's
+# param7 is the mount mode: 2 MAVLINK_TARGETING)
 PASS_THROUGH = [
-    (Cmd.NAV_WAYPOINT, 3, (2.0, 1.5, 0.0, 90.0), True),
-    (19, 3, (30.0, 0.0, 5.0, 1.0), True),  # NAV_LOITER_TIME
+    (Cmd.NAV_WAYPOINT, 3, (2.0, 0.0, 0.0, 0.0), True),
+    (19, 3, (30.0, 0.0, 1.0, 1.0), True),  # NAV_LOITER_TIME
     (93, 2, (10.0, -1.0, -1.0, -1.0), False),  # NAV_DELAY
     (201, 3, (0.0, 0.0, 0.0, 0.0), True),  # DO_SET_ROI
-    (205, 2, (-45.0, 0.0, 30.0, 0.0), False),  # DO_MOUNT_CONTROL
+    (205, 2, (-45.0, 0.0, 30.0, 0.0), False, 2.0),  # DO_MOUNT_CONTROL
     (206, 2, (25.0, 0.0, 1.0, 0.0), False),  # DO_SET_CAM_TRIGG_DIST
     (115, 2, (90.0, 20.0, 1.0, 0.0), False),  # CONDITION_YAW
     (203, 2, (0.0, 0.0, 0.0, 0.0), False),  # DO_DIGICAM_CONTROL
@@ -186,9 +188,11 @@ def _pass_through_items():
                           z=584.0),
            MissionItemInt(seq=1, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_TAKEOFF, current=1,
                           x=-353632617, y=1491652374, z=20.0)]
-    for k, (cmd, frame_file, params, located) in enumerate(PASS_THROUGH):
+    for k, (cmd, frame_file, params, located, *param7) in enumerate(PASS_THROUGH):
         frame = {3: Frame.GLOBAL_RELATIVE_ALT_INT, 2: 2}[frame_file]
         pos = dict(x=-353632617 + 1000 * k, y=1491652374 + 700 * k, z=25.0 + k) if located else {}
+        if param7:
+            pos = dict(z=param7[0])
         out.append(MissionItemInt(seq=len(out), frame=frame, command=int(cmd), param1=params[0], param2=params[1],
                                   param3=params[2], param4=params[3], **pos))
     return tuple(out)
@@ -292,3 +296,15 @@ def test_real_qgroundcontrol_arducopter_plan_names_its_uncalculated_terrain_alti
     assert (body[2].param1, body[2].param2, body[2].param3) == (1.0, 10.0, -1.0)
     assert (body[6].param1, body[6].param3) == (30.0, 50.0)
     assert loaded.home == GeoOrigin(lat_deg=-35.363261, lon_deg=149.16523, alt_amsl_m=584.0)
+
+
+def test_verify_ignores_the_frame_only_where_arducopter_keeps_none():
+    from dataclasses import replace
+
+    from mbpf_uav.mavlink.verify import compare_item
+
+    speed = MissionItemInt(seq=1, frame=2, command=Cmd.DO_CHANGE_SPEED, param1=1.0, param2=5.0, param3=-1.0)
+    assert compare_item(speed, replace(speed, frame=0), "ardupilot") == []
+    assert [m.field for m in compare_item(speed, replace(speed, frame=0), "px4")] == ["frame"]
+    wp = MissionItemInt(seq=2, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_WAYPOINT, x=1, y=2, z=10.0)
+    assert [m.field for m in compare_item(wp, replace(wp, frame=0), "ardupilot")] == ["frame"]  # AMSL != relative

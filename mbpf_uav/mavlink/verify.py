@@ -2,8 +2,9 @@
 
 A read-back is never byte-identical: ArduPilot drops the ``_INT`` suffix of
 frames (6 -> 3, 5 -> 0, 11 -> 10), reads ``autocontinue`` as 1, stores
-altitudes in centimetres and a waypoint's hold in whole seconds, and replaces
-mission item 0 with the real home. Nobody reads ``current`` back as sent.
+altitudes in centimetres and a waypoint's hold in whole seconds, reads back
+frame 0 for a command without a location (DO_*, CONDITION_*: the frame means
+nothing there), and replaces mission item 0 with the real home. Nobody reads ``current`` back as sent.
 :func:`verify` compares field by field with exactly those allowances and
 returns one :class:`Mismatch` per differing field; an empty list means the
 vehicle holds what was sent.
@@ -18,6 +19,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from mbpf_uav.formats.mavcmd import has_location
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
 
 _STRIP_INT = {
@@ -75,6 +77,8 @@ def compare_item(
     fs, fg = int(sent.frame), int(got.frame)
     if ardu:
         fs, fg = int(_STRIP_INT.get(fs, fs)), int(_STRIP_INT.get(fg, fg))  # type: ignore[call-overload]
+    if ardu and not has_location(int(sent.command)):
+        fs = fg  # ArduPilot keeps no frame for a command without a location (reads back 0)
     if fs != fg:
         bad("frame", int(sent.frame), int(got.frame))
     if not ardu and int(got.autocontinue) != int(sent.autocontinue):
