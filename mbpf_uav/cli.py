@@ -44,10 +44,13 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from mbpf_uav import __version__
+
     parser = Parser(
         prog="mbpf-uav",
         description="Plan collision-free quadrotor paths (MBPF) and deliver them over MAVLink.",
     )
+    parser.add_argument("--version", action="version", version=f"mbpf-uav {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for module in _available_commands():
         module.add_parser(sub)
@@ -64,6 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.run(args))
     except MbpfError as exc:
         print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
+        _json_error(args, f"{type(exc).__name__}: {exc}")
         return exc.exit_code
     except KeyboardInterrupt:
         print("mbpf-uav: interrupted", file=sys.stderr)
@@ -71,6 +75,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `mbpf-uav plan x.yaml --json | head`
         sys.stderr.close()
         return 141
+
+
+def _json_error(args: argparse.Namespace, error: str) -> None:
+    """With ``--json``, an error before the command printed its own object is one object too.
+
+    A command that already printed its object (``upload`` after connecting)
+    marks ``args.json_printed``; ``plan`` speaks ``status``, the others ``ok``.
+    """
+    if not getattr(args, "json", False) or getattr(args, "json_printed", False):
+        return
+    import json
+
+    payload: dict = {"command": args.command, "error": error}
+    payload.update({"status": "error"} if args.command == "plan" else {"ok": False})
+    print(json.dumps(payload, sort_keys=True))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -132,7 +132,8 @@ def test_bad_file_subprocess_exit_1_one_line(name: str, key: str) -> None:
     path = BAD / name
     proc = _run("plan", str(path), "--json")
     assert proc.returncode == 1
-    assert proc.stdout == ""
+    payload = json.loads(proc.stdout)  # --json: one object on stdout, errors included
+    assert payload["status"] == "error" and str(path) in payload["error"] and key in payload["error"]
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr

@@ -368,6 +368,7 @@ def run(args: argparse.Namespace) -> int:
                        transfers=[r.as_json() for r in results])
         if args.json:
             print(json.dumps(payload, sort_keys=True))
+            args.json_printed = True
             print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
             return 130 if isinstance(exc, MissionCancelled) else exc.exit_code
         if isinstance(exc, MissionCancelled):

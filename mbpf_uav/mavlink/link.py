@@ -41,7 +41,7 @@ from mbpf_uav.mavlink.signing import (  # noqa: E402
     signature_matches,
 )
 
-EndpointKind = Literal["udpin", "udpout", "tcp", "serial"]
+EndpointKind = Literal["udpin", "udpout", "tcp", "tcpin", "serial"]
 Autopilot = Literal["ardupilot", "px4", "generic"]
 
 MAV_TYPE_GCS = 6
@@ -94,8 +94,8 @@ def parse_endpoint(url: str) -> Endpoint:
     """
     text = url.strip()
     hint = (
-        "use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:baud],"
-        " or MAVSDK's udpin://, udpout://, tcp://, serial://"
+        "use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyX[:baud|,baud],"
+        " or MAVSDK's udpin://, udpout://, tcp://, tcpin://, serial://"
     )
     m = re.match(r"^(?P<scheme>[a-z]+):(?P<slashes>//)?(?P<rest>.*)$", text)
     if text.startswith("/") or (m and m.group("scheme") == "serial"):
@@ -110,6 +110,7 @@ def parse_endpoint(url: str) -> Endpoint:
         "udpout": "udpout",
         "tcp": "tcp",
         "tcpout": "tcp",
+        "tcpin": "tcpin",  # listen for the vehicle's TCP connection (pymavlink tcpin:, MAVSDK tcpin://)
     }
     if scheme not in kinds:
         raise EndpointError(f"connection string {url!r}: unknown scheme {scheme!r}: {hint}")
@@ -122,7 +123,7 @@ def parse_endpoint(url: str) -> Endpoint:
     if not 0 < port < 65536:
         raise EndpointError(f"connection string {url!r}: port {port} out of range 1..65535")
     if not host:
-        if kind == "udpin":
+        if kind in ("udpin", "tcpin"):
             host = "0.0.0.0"
         else:
             raise EndpointError(f"connection string {url!r}: {scheme} needs a host")
@@ -131,7 +132,8 @@ def parse_endpoint(url: str) -> Endpoint:
 
 
 def _serial(path: str, url: str, hint: str) -> Endpoint:
-    device, _, baud_text = path.partition(":")
+    # DEVICE:BAUD, or MAVProxy's DEVICE,BAUD
+    device, _, baud_text = path.rpartition(",") if "," in path else path.partition(":")
     if not device.startswith("/") and not device.upper().startswith("COM"):
         raise EndpointError(f"connection string {url!r}: serial needs a device path: {hint}")
     if baud_text and not baud_text.isdigit():
