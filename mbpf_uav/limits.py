@@ -25,6 +25,10 @@ class MissionLimits:
     snake_points: int = 20_000  # the snake resamples to at most this many points (its spacing grows)
     snake_sweeps: int = 10_000  # planner.snake.max_sweeps and sweeps_per_level
     snake_final_value_min_m: float = 1e-4  # planner.snake.final_value
+    imports: int = 16  # entries of `imports`
+    import_file_bytes: int = 268_435_456  # one imported map file (256 MiB; a city's .osm.pbf is a few MiB)
+    imported_features: int = 20_000  # features loaded (within the bounds) over all imports: a city centre
+    imported_vertices: int = 1_000_000  # footprint vertices over all imported prisms
 
 
 LIMITS = MissionLimits()

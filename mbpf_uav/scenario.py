@@ -24,7 +24,7 @@ import yaml
 
 from mbpf_uav.checks import Reader, kind_name, short_repr
 from mbpf_uav.errors import ScenarioError
-from mbpf_uav.geo import GeoOrigin
+from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.limits import LIMITS, MissionLimits
 from mbpf_uav.planner.config import MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
@@ -46,12 +46,16 @@ class Scenario:
     vehicle: VehicleOptions
     fence: FenceOptions | None = None  # the `fence:` section; None: no geofence
     rally: tuple[tuple[float, float, float], ...] = ()  # rally points, ENU metres
+    imports: tuple = ()  # one importers.ImportReport per entry of `imports:`, in order
 
 
 _TOP_KEYS = {
     "name", "home", "start", "goal", "bounds", "clearance_m", "obstacles",
-    "planner", "vehicle", "fence", "rally", "description",
+    "planner", "vehicle", "fence", "rally", "description", "imports", "bounds_margin_m", "max_alt_m",
 }  # fmt: skip
+_IMPORT_KEYS = {"file", "kind", "default_height_m", "level_height_m"}
+BOUNDS_MARGIN_M = 100.0  # default `bounds_margin_m`: the bounds around start and goal when imports give the map
+MAX_ALT_M = 120.0  # default `max_alt_m`: their ceiling (above home)
 
 
 def read_mapping(path: str | FsPath, *, limits: MissionLimits = LIMITS) -> tuple[str, Any]:
@@ -184,7 +188,11 @@ def load_scenario(path: str | FsPath) -> Scenario:
 def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: MissionLimits = LIMITS) -> Scenario:
     """Validate a parsed mission file (every section) into a ``Scenario``."""
     r = Reader(source)
-    r.mapping(data, "", _TOP_KEYS, {"home", "start", "goal", "bounds", "obstacles"})
+    r.mapping(data, "", _TOP_KEYS, {"home", "start", "goal"})
+    has_imports = "imports" in data
+    for key in ("bounds", "obstacles"):
+        if key not in data and not has_imports:
+            raise r.fail(key, "is required (or give imports: the map files to read obstacles from)")
     name = r.text(data["name"], "name") if "name" in data else FsPath(source).stem
     if "description" in data and not isinstance(data["description"], str):
         raise r.fail("description", f"must be text (got {kind_name(data['description'])})")
@@ -196,25 +204,26 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
     alt = r.number(home["alt_amsl_m"], "home.alt_amsl_m", minimum=-1000.0, maximum=10_000.0)
     origin = GeoOrigin(lat_deg=lat, lon_deg=lon, alt_amsl_m=alt)
 
-    b = r.mapping(data["bounds"], "bounds", {"min", "max"}, {"min", "max"})
-    bmin, bmax = _point(r, b["min"], "bounds.min", 3, limits), _point(r, b["max"], "bounds.max", 3, limits)
-    for i, axis in enumerate("xyz"):
-        if bmax[i] <= bmin[i]:
-            raise r.fail("bounds", f"max {axis} ({bmax[i]}) must be greater than min {axis} ({bmin[i]})")
-        if bmax[i] - bmin[i] > limits.extent_m:
-            raise r.fail("bounds", f"are {bmax[i] - bmin[i]:g} m along {axis}; the mission file limit extent_m "
-                                   f"is {limits.extent_m:g} m")
-    bounds = Bounds(min_m=tuple(map(float, bmin)), max_m=tuple(map(float, bmax)))
+    start = _endpoint(r, data["start"], "start", origin, limits)
+    goal = _endpoint(r, data["goal"], "goal", origin, limits)
+    bounds = _bounds(r, data, start, goal, limits)
 
     clearance = r.number(data.get("clearance_m", 2.0), "clearance_m", nonneg=True, maximum=limits.extent_m)
-    obstacles_raw = r.items(data["obstacles"], "obstacles", what="obstacles", most=limits.obstacles,
+    obstacles_raw = r.items(data.get("obstacles", []), "obstacles", what="obstacles", most=limits.obstacles,
                             limit_name="obstacles")
     budget = [limits.total_vertices]
     obstacles = [_obstacle(r, ob, f"obstacles[{i}]", limits, budget) for i, ob in enumerate(obstacles_raw)]
+    reports: tuple = ()
+    if has_imports:
+        specs = _import_specs(r, data["imports"], source, limits)
+        from mbpf_uav.importers import load_imports
+
+        (x0, y0, z0), (x1, y1, z1) = bounds.min_m, bounds.max_m
+        imported, reports = load_imports(specs, origin=origin, box_xy=(x0, y0, x1, y1), z_range_m=(z0, z1),
+                                         first_index=len(obstacles), limits=limits)
+        obstacles.extend(imported)
     world = World(obstacles=obstacles, bounds=bounds, clearance_m=clearance)
 
-    start = _point(r, data["start"], "start", 3, limits)
-    goal = _point(r, data["goal"], "goal", 3, limits)
     for label, p in (("start", start), ("goal", goal)):
         _check_endpoint(r, world, label, p)
     if np.linalg.norm(goal - start) < 1e-6:
@@ -231,9 +240,76 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
             raise r.fail("vehicle.launch", f"({lx:.2f}, {ly:.2f}) is outside the bounds' footprint "
                                            f"[{x0:g}, {y0:g}]..[{x1:g}, {y1:g}]")
     fence = FenceOptions.from_mapping(data.get("fence"), reader=r)
-    rally = _rally(r, data.get("rally"), bounds, limits)
+    rally = _rally(r, data.get("rally"), bounds, origin, limits)
     return Scenario(name=name, source=source, origin=origin, world=world, start_m=start, goal_m=goal,
-                    planner=planner, vehicle=vehicle, fence=fence, rally=rally)
+                    planner=planner, vehicle=vehicle, fence=fence, rally=rally, imports=reports)
+
+
+def _endpoint(r: Reader, value: Any, where: str, origin: GeoOrigin, limits: MissionLimits) -> np.ndarray:
+    """``[x, y, z]`` ENU metres, or ``{lat_deg, lon_deg, alt_m}`` (``alt_m`` above home) -> ENU metres."""
+    if not isinstance(value, Mapping):
+        return _point(r, value, where, 3, limits)
+    r.mapping(value, where, {"lat_deg", "lon_deg", "alt_m"}, {"lat_deg", "lon_deg", "alt_m"})
+    lat = r.number(value["lat_deg"], f"{where}.lat_deg", minimum=-90.0, maximum=90.0)
+    lon = r.number(value["lon_deg"], f"{where}.lon_deg", minimum=-180.0, maximum=180.0)
+    alt = r.number(value["alt_m"], f"{where}.alt_m", minimum=-limits.extent_m, maximum=limits.extent_m)
+    p = geodetic_to_enu(origin, lat, lon, alt)[0]
+    far = float(np.hypot(p[0], p[1]))
+    if not np.all(np.abs(p) <= limits.extent_m):
+        raise r.fail(where, f"({lat:g}, {lon:g}) is {far:.0f} m from home; the mission file limit extent_m is "
+                            f"{limits.extent_m:g} m")
+    return p
+
+
+def _bounds(r: Reader, data: Mapping, start: np.ndarray, goal: np.ndarray, limits: MissionLimits) -> Bounds:
+    """``bounds:`` as written, or (with imports and no bounds) the box around start and goal plus the margin."""
+    if "bounds" in data:
+        for key in ("bounds_margin_m", "max_alt_m"):
+            if key in data:
+                raise r.fail(key, "sets the bounds that imports make when bounds is absent: give one or the other")
+        b = r.mapping(data["bounds"], "bounds", {"min", "max"}, {"min", "max"})
+        bmin, bmax = _point(r, b["min"], "bounds.min", 3, limits), _point(r, b["max"], "bounds.max", 3, limits)
+    else:
+        margin = r.number(data.get("bounds_margin_m", BOUNDS_MARGIN_M), "bounds_margin_m", nonneg=True,
+                          maximum=limits.extent_m)
+        ceiling = r.number(data.get("max_alt_m", MAX_ALT_M), "max_alt_m", positive=True, maximum=limits.extent_m)
+        lo, hi = np.minimum(start, goal), np.maximum(start, goal)
+        bmin = np.array([lo[0] - margin, lo[1] - margin, 0.0])
+        bmax = np.array([hi[0] + margin, hi[1] + margin, ceiling])
+    for i, axis in enumerate("xyz"):
+        if bmax[i] <= bmin[i]:
+            raise r.fail("bounds", f"max {axis} ({bmax[i]}) must be greater than min {axis} ({bmin[i]})")
+        if bmax[i] - bmin[i] > limits.extent_m:
+            raise r.fail("bounds", f"are {bmax[i] - bmin[i]:g} m along {axis}; the mission file limit extent_m "
+                                   f"is {limits.extent_m:g} m")
+    return Bounds(min_m=tuple(map(float, bmin)), max_m=tuple(map(float, bmax)))
+
+
+def _import_specs(r: Reader, raw: Any, source: str, limits: MissionLimits) -> list:
+    """``imports:`` entries, each checked (the file exists, its format is known) before any is read."""
+    from mbpf_uav.importers import KINDS, FORMATS, ImportSpec, file_format
+
+    items = r.items(raw, "imports", what="{file, kind} entries", most=limits.imports, limit_name="imports")
+    base = FsPath(source).parent
+    specs = []
+    for i, item in enumerate(items):
+        where = f"imports[{i}]"
+        r.mapping(item, where, _IMPORT_KEYS, {"file"})
+        name = r.text(item["file"], f"{where}.file", max_chars=4096)
+        if file_format(name) is None:
+            raise r.fail(f"{where}.file", f"{short_repr(name)}: unknown format (the name must end in "
+                                          f"{', '.join(sorted(FORMATS))})")
+        path = FsPath(name) if FsPath(name).is_absolute() else base / name
+        if not path.exists():
+            raise r.fail(f"{where}.file", f"{path}: no such file")
+        kind = r.choice(item.get("kind", "buildings"), f"{where}.kind", KINDS)
+        default_h = r.number(item.get("default_height_m", 10.0), f"{where}.default_height_m", positive=True,
+                             maximum=limits.extent_m)
+        level_h = r.number(item.get("level_height_m", 3.0), f"{where}.level_height_m", positive=True,
+                           maximum=1000.0)
+        specs.append(ImportSpec(path=str(path), kind=kind, default_height_m=default_h, level_height_m=level_h,
+                                where=where))
+    return specs
 
 
 def _point(r: Reader, value: Any, where: str, n: int, limits: MissionLimits) -> np.ndarray:
@@ -466,13 +542,15 @@ def _sub(r: Reader, value: Any, where: str, cls, limits: MissionLimits):
     return cls(**out)
 
 
-def _rally(r: Reader, raw: Any, bounds: Bounds, limits: MissionLimits) -> tuple[tuple[float, float, float], ...]:
+def _rally(r: Reader, raw: Any, bounds: Bounds, origin: GeoOrigin,
+           limits: MissionLimits) -> tuple[tuple[float, float, float], ...]:
     if raw is None:
         return ()
-    raw = r.items(raw, "rally", what="[x, y, z] points", most=limits.rally_points, limit_name="rally_points")
+    raw = r.items(raw, "rally", what="[x, y, z] or {lat_deg, lon_deg, alt_m} points", most=limits.rally_points,
+                  limit_name="rally_points")
     pts = []
     for i, p in enumerate(raw):
-        v = _point(r, p, f"rally[{i}]", 3, limits)
+        v = _endpoint(r, p, f"rally[{i}]", origin, limits)
         if not bounds.contains(v[None])[0]:
             raise r.fail(f"rally[{i}]", f"{v.tolist()} is outside the bounds")
         pts.append(tuple(float(x) for x in v))
