@@ -1,4 +1,4 @@
-"""``mbpf-uav plan MISSION [--json] [--plot out.png]``: plan and report every stage.
+"""``mbpf-uav plan MISSION [--json] [--plot out.png] [--html map.html]``: plan and report every stage.
 
 Exit codes: 0 a safe path was found, 2 no safe path (``no_safe_path``), 1 bad
 input (the mission file, or the plot path).
@@ -22,15 +22,30 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
     p.add_argument("--json", action="store_true", help="print the result as JSON (stages and final path)")
     p.add_argument("--plot", metavar="PNG", help="draw the world, every stage and the waypoints to PNG")
-    p.add_argument("--force", action="store_true", help="replace the --plot file if it exists")
+    p.add_argument("--html", metavar="HTML", help="write a self-contained map page (works offline) of the plan")
+    p.add_argument("--force", action="store_true", help="replace the --plot / --html file if it exists")
     p.add_argument("--compare", action="store_true",
                    help="plan four times and print the paper's Table 1 rows: MBPF, Visibility Maps alone, "
                         "Snake alone, Visibility Maps then Snake")
     p.set_defaults(run=run)
 
 
-def result_json(result) -> dict:
-    """The ``--json`` shape: status, stages with their metrics, and the final path (ENU m)."""
+def path_geo(origin, points) -> list[list[float]]:
+    """``[[lat_deg, lon_deg, alt_m], ...]`` of ENU points (``alt_m`` above home): the ``path_geo`` of --json."""
+    import numpy as np
+
+    from mbpf_uav.geo import enu_to_geodetic
+
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(pts) == 0:
+        return []
+    lat, lon, alt = enu_to_geodetic(origin, pts)
+    return [[round(float(a), 8), round(float(b), 8), round(float(c), 4)] for a, b, c in zip(lat, lon, alt)]
+
+
+def result_json(result, scenario=None) -> dict:
+    """The ``--json`` shape: status, stages, the final path (ENU m) and, given the scenario, ``path_geo``
+    (the same points in latitude/longitude, altitude above home) and ``imports`` (what each map file brought)."""
     path = [[round(float(x), 4) for x in p] for p in result.stages[-1].points] if result.ok else []
     out = {
         "status": "ok" if result.ok else "no_safe_path",
@@ -39,6 +54,9 @@ def result_json(result) -> dict:
         "stages": [s.summary() for s in result.stages],
         "path": path,
     }
+    if scenario is not None:
+        out["path_geo"] = path_geo(scenario.origin, result.stages[-1].points) if result.ok else []
+        out["imports"] = [rep.as_json() for rep in scenario.imports]
     fl = getattr(result, "flight", None)
     out["flight"] = None  # null: the path itself failed, so no flight was checked
     if fl is not None:  # the whole flight: climb, path and end action (null clearance: no obstacles)
@@ -60,16 +78,17 @@ def stage_table(result) -> str:
     return "\n".join(lines)
 
 
-def _check_plot_target(target: str, *, force: bool) -> None:
-    """Refuse a picture path that cannot be written, before any planning."""
+def _check_plot_target(target: str, *, force: bool, option: str = "--plot", suffixes=(".png",),
+                       what: str = "PNG pictures") -> None:
+    """Refuse a picture or page path that cannot be written, before any planning."""
     from pathlib import Path
 
     from mbpf_uav.errors import FormatError
     from mbpf_uav.files import check_target
 
     out = Path(target)
-    if out.suffix.lower() != ".png":
-        raise FormatError(f"{target}: --plot writes PNG pictures; give a file name ending in .png")
+    if out.suffix.lower() not in suffixes:
+        raise FormatError(f"{target}: {option} writes {what}; give a file name ending in {' or '.join(suffixes)}")
     check_target(out, force=force)
 
 
@@ -80,19 +99,32 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.mission)
     if args.compare:
         return _compare(scenario, args.json)
+    html = getattr(args, "html", None)
     if args.plot:
         _check_plot_target(args.plot, force=args.force)
+    if html:
+        _check_plot_target(html, force=args.force, option="--html", suffixes=(".html", ".htm"), what="a map page")
     result = plan_scenario(scenario)
-    if args.plot:
+    plan = None
+    if (args.plot or html) and result.ok:
         from mbpf_uav.mission import mission_for_scenario
+
+        plan = mission_for_scenario(scenario, result.final)
+    if args.plot:
         from mbpf_uav.plot import plot_plan
 
-        plan = mission_for_scenario(scenario, result.final) if result.ok else None
         plot_plan(scenario, result, plan, args.plot, force=args.force)
+    if html:
+        from mbpf_uav.files import write_file
+        from mbpf_uav.mappage import map_page
+
+        write_file(html, map_page(scenario, result, plan), force=args.force)
     if args.json:
-        print(json.dumps(result_json(result)))
+        print(json.dumps(result_json(result, scenario)))
     else:
         print(f"{scenario.name}: {scenario.source}")
+        for rep in scenario.imports:
+            print(f"imports: {rep.summary()}")
         print(stage_table(result))
         if result.mbpf is not None:
             rep = result.mbpf
@@ -113,6 +145,8 @@ def run(args: argparse.Namespace) -> int:
                   f"(climb, path, end action) {how} (clearance {scenario.world.clearance_m} m)")
         if args.plot:
             print(f"picture: {args.plot}")
+        if html:
+            print(f"map page: {html}")
     if not result.ok:
         print(f"mbpf-uav: {scenario.source}: no safe path ({result.reason or result.status.value}): "
               f"{result.message}", file=sys.stderr)

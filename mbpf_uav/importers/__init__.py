@@ -203,9 +203,6 @@ def load_imports(specs: list[ImportSpec], *, origin: GeoOrigin, box_xy: tuple[fl
                 ext = building_extent(feat.tags, kml_top_m=feat.kml_top_m, default_height_m=spec.default_height_m,
                                       level_height_m=spec.level_height_m)
                 z0, z1, rule = ext.z_min_m, ext.z_max_m, ext.rule
-                if z1 <= z0:
-                    skipped["top not above its floor"] += 1
-                    continue
             loaded += 1
             rules[rule] += 1
             n_repaired += int(fixed or feat.closed_ring)

@@ -7,10 +7,11 @@ Top (height above home's ground, metres):
 2. ``building:levels`` x ``level_height_m``;
 3. the KML altitude of an extruded polygon (``<extrude>1</extrude>``):
    ``relativeToGround`` as written, ``absolute`` minus home's altitude;
-4. else ``default_height_m``.
+4. else ``default_height_m`` above the floor.
 
 Floor: ``min_height`` (same forms), else ``building:min_level`` x
-``level_height_m``, else the ground. A value that cannot be read (``"tall"``)
+``level_height_m``, else the ground; a floor at or above the top (tags that
+contradict each other) is ignored, so the part is solid from the ground. A value that cannot be read (``"tall"``)
 falls through to the next rule, and the rule that decided is what the
 summary counts.
 """
@@ -76,12 +77,15 @@ def building_extent(tags: Mapping[str, Any], *, kml_top_m: float | None, default
             top, rule = n * level_height_m, "levels"
     if top is None and kml_top_m is not None and kml_top_m > 0:
         top, rule = kml_top_m, "kml_altitude"
-    if top is None:
-        top = default_height_m
     floor = None
     if "min_height" in tags:
         floor = length_m(tags["min_height"])
     if floor is None and "building:min_level" in tags:
         n = _levels(tags["building:min_level"])
         floor = None if n is None else n * level_height_m
-    return Extent(z_min_m=max(0.0, floor or 0.0), z_max_m=float(top), rule=rule)
+    floor = max(0.0, floor or 0.0)
+    if top is None:
+        top = floor + default_height_m  # a part whose top is unknown: the default height above its floor
+    if top <= floor:
+        floor = 0.0  # tags that contradict each other: the safe reading, solid from the ground
+    return Extent(z_min_m=floor, z_max_m=float(top), rule=rule)
