@@ -12,6 +12,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
+from mbpf_uav import mapscene
 from mbpf_uav.files import write_file
 from mbpf_uav.world import Box, Cylinder, Prism, Sphere, YawedBox
 
@@ -50,6 +51,14 @@ def _draw_obstacle_3d(ax, ob, colour: str) -> None:
     step = max(1, len(fp) // 8) if isinstance(ob, Cylinder) else 1
     for x, y in fp[:-1:step]:
         ax.plot([x, x], [y, y], [z0, z1], color=colour, linewidth=0.8)
+
+
+def _labels(waypoints) -> dict:
+    """Waypoint numbers by place (rounded to 1 m): items at one place share a label, e.g. ``7,8``."""
+    out: dict = {}
+    for w in waypoints:
+        out.setdefault((round(w.enu_m[0]), round(w.enu_m[1])), []).append(w.number)
+    return out
 
 
 def plot_plan(scenario, result, mission_plan, out_path, *, force: bool = False) -> FsPath:
@@ -119,10 +128,28 @@ def plan_figure(scenario, result, mission_plan):
         wp = np.asarray(mission_plan.waypoints_enu, dtype=float)
         ax3.scatter(wp[:, 0], wp[:, 1], wp[:, 2], color="#e65100", s=30, depthshade=False, zorder=5)
         ax2.scatter(wp[:, 0], wp[:, 1], color="#e65100", s=30, zorder=5)
-        for i, p in enumerate(wp):
-            ax2.annotate(str(i), p[:2], xytext=(4, 4), textcoords="offset points", fontsize=7, color="#e65100")
+        for (x, y), numbers in _labels(mapscene.waypoints(mission_plan)).items():
+            ax2.annotate(",".join(map(str, numbers)), (x, y), xytext=(4, 4), textcoords="offset points", fontsize=7,
+                         color="#bf360c", fontweight="bold")
         handles.append(Line2D([], [], color="#e65100", marker="o", linestyle="", label=f"mission waypoints ({len(wp)}, "
-                              f"{len(mission_plan.mission)} items, {mission_plan.autopilot})"))
+                              f"{len(mission_plan.mission)} items, {mission_plan.autopilot}; QGC item numbers)"))
+    fence = mapscene.fence_shapes(mission_plan)
+    for f in fence:
+        colour, style = ("#1565c0", "--") if f.inclusion else ("#b71c1c", ":")
+        ring = np.vstack([f.polygon_m, f.polygon_m[:1]]) if f.polygon_m else \
+            _circle_xy(f.center_m[0], f.center_m[1], f.radius_m)
+        ax2.plot(ring[:, 0], ring[:, 1], color=colour, linestyle=style, linewidth=1.6)
+    if fence:
+        handles.append(Line2D([], [], color="#1565c0", linestyle="--", label="fence: inclusion"))
+        if any(not f.inclusion for f in fence):
+            handles.append(Line2D([], [], color="#b71c1c", linestyle=":", label="fence: exclusion"))
+    rally = mapscene.rally_points(scenario, mission_plan)
+    if len(rally):
+        ax3.scatter(rally[:, 0], rally[:, 1], rally[:, 2], marker="^", color="#6a1b9a", s=50, depthshade=False)
+        ax2.scatter(rally[:, 0], rally[:, 1], marker="^", color="#6a1b9a", s=50, zorder=6)
+        for i, p in enumerate(rally, start=1):
+            ax2.annotate(f"R{i}", p[:2], xytext=(5, -9), textcoords="offset points", fontsize=7, color="#6a1b9a")
+        handles.append(Line2D([], [], color="#6a1b9a", marker="^", linestyle="", label=f"rally points ({len(rally)})"))
 
     s, g = np.asarray(scenario.start_m, float), np.asarray(scenario.goal_m, float)
     for p, marker, colour, name in ((s, "^", "#2e7d32", "start"), (g, "*", "#c62828", "goal")):

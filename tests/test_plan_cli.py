@@ -42,7 +42,8 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 
 def _check_shape(doc: dict) -> None:
-    assert set(doc) == {"status", "reason", "margin_m", "stages", "path", "flight"}
+    assert set(doc) == {"status", "reason", "margin_m", "stages", "path", "flight", "path_geo", "imports"}
+    assert len(doc["path_geo"]) == len(doc["path"])  # the same points in latitude/longitude
     assert doc["status"] in ("ok", "no_safe_path")
     assert (doc["reason"] is None) == (doc["status"] == "ok")
     assert doc["reason"] in (None, "no_path", "time_limit", "gate_failed", "flight_unsafe")

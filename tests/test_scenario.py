@@ -132,7 +132,7 @@ CASES = [
     ("clearance_bool", lambda d: d.update(clearance_m=True), r"clearance_m: must be a number"),
     ("start_short", lambda d: d.update(start=[0, 0]), r"start: must be a list of 3 numbers"),
     ("start_text", lambda d: d.update(start=[0, "a", 10]), r"start\[1\]: must be a number"),
-    ("goal_mapping", lambda d: d.update(goal={"x": 1}), r"goal: must be a list of 3 numbers"),
+    ("goal_mapping", lambda d: d.update(goal={"x": 1}), r"goal.x: unknown key \(known: alt_m, lat_deg, lon_deg\)"),
     ("obstacles_mapping", lambda d: d.update(obstacles={"a": 1}), r"obstacles: must be a list"),
     ("obstacle_list", lambda d: d["obstacles"].append([1, 2]), r"obstacles\[5\]: must be a mapping"),
     ("obstacle_type", lambda d: d["obstacles"][1].update(type="cone"), r"obstacles\[1\]\.type: must be one of"),

@@ -1,4 +1,4 @@
-"""``mbpf-uav export MISSION --format plan|waypoints|geojson|csv|all -o DIR``: plan, then write files.
+"""``mbpf-uav export MISSION --format plan|waypoints|geojson|csv|html|all -o DIR``: plan, then write files.
 
 Nothing is written when planning fails (exit 2) or the mission cannot be
 built (exit 1). The set is written all or nothing: every target is checked
@@ -15,8 +15,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-FORMATS = ("plan", "waypoints", "geojson", "csv")
-SUFFIX = {"plan": ".plan", "waypoints": ".waypoints", "geojson": ".geojson", "csv": ".csv"}
+FORMATS = ("plan", "waypoints", "geojson", "csv")  # `all`: the ground-station files
+PAGES = ("html",)  # written only when asked for by name: the offline map page (mappage.py)
+SUFFIX = {"plan": ".plan", "waypoints": ".waypoints", "geojson": ".geojson", "csv": ".csv", "html": ".html"}
 
 
 def add_parser(subparsers: Any) -> None:
@@ -27,8 +28,9 @@ def add_parser(subparsers: Any) -> None:
         epilog="exit codes: 0 written, 1 bad input or a mission that cannot be built, "
                "2 no safe path (nothing written)")
     p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
-    p.add_argument("--format", "-f", dest="formats", action="append", choices=(*FORMATS, "all"),
-                   help="format to write (repeatable; default: all)")
+    p.add_argument("--format", "-f", dest="formats", action="append", choices=(*FORMATS, *PAGES, "all"),
+                   help="format to write (repeatable; default: all = plan, waypoints, geojson, csv; html: the "
+                        "offline map page, only when named)")
     p.add_argument("-o", "--output", dest="output", metavar="DIR", default=".",
                    help="directory to write into (created if missing; default: .)")
     p.add_argument("--name", default=None, help="file name stem (default: the scenario's name)")
@@ -46,6 +48,7 @@ def _plan(scenario):
 
 def targets(out_dir: Path, stem: str, formats: list[str]) -> dict[str, Path]:
     chosen = FORMATS if (not formats or "all" in formats) else tuple(f for f in FORMATS if f in formats)
+    chosen = (*chosen, *(f for f in PAGES if f in formats))
     return {f: out_dir / f"{stem}{SUFFIX[f]}" for f in chosen}
 
 
@@ -56,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from mbpf_uav.formats.geojson import geojson_text
     from mbpf_uav.formats.qgc_plan import mission_plan_text
     from mbpf_uav.formats.wpl import waypoints_text
+    from mbpf_uav.mappage import map_page
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.scenario import load_scenario
 
@@ -79,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         "waypoints": lambda: waypoints_text(plan.mission),
         "geojson": lambda: geojson_text(plan, path.points, scenario.world),
         "csv": lambda: csv_text(plan.mission, plan.origin),
+        "html": lambda: map_page(scenario, result, plan),
     }
     contents = {target: texts[name]() for name, target in files.items()}  # every text before any file
     try:

@@ -28,7 +28,7 @@ from mbpf_uav.world import Prism
 KINDS = ("buildings", "no_fly")
 FORMATS = {".geojson": "geojson", ".json": "geojson", ".osm.pbf": "osm", ".osm": "osm", ".kml": "kml"}
 
-__all__ = ["FORMATS", "KINDS", "ImportReport", "ImportSpec", "file_format", "load_imports"]
+__all__ = ["FORMATS", "ImportReport", "ImportSpec", "KINDS", "file_format", "load_imports"]
 
 
 @dataclass(frozen=True, kw_only=True)
