@@ -11,7 +11,8 @@ import importlib
 import sys
 import traceback
 
-BENCHMARKS = ("benchmarks.bench_planner", "benchmarks.bench_upload", "benchmarks.bench_offboard")
+BENCHMARKS = ("benchmarks.bench_planner", "benchmarks.bench_upload", "benchmarks.bench_offboard",
+              "benchmarks.bench_maps")
 
 
 def main(argv=None) -> int:
