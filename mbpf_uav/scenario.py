@@ -1,7 +1,10 @@
 """Mission file (YAML or JSON) -> typed ``Scenario``; every error names the file and the key.
 
 The schema is documented in ``missions/README.md``. Coordinates are local ENU
-metres relative to ``home`` (x east, y north, z up). Unknown keys anywhere
+metres relative to ``home`` (x east, y north, z up); ``start``, ``goal`` and
+rally points may be ``{lat_deg, lon_deg, alt_m}`` instead, and ``imports:``
+adds buildings and no-fly zones from map files (``mbpf_uav.importers``, loaded
+only then), with ``bounds`` optional. Unknown keys anywhere
 are errors, and so are wrong types, NaN or inf, negative sizes, degenerate
 polygons, a start or goal outside the bounds or inside an inflated obstacle,
 and a start equal to the goal.
