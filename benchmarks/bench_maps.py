@@ -3,7 +3,7 @@
 For each: the time to load the mission (read the file, repair, cut, build the
 world), the time to plan in 3-D, whether the path is exactly clear, and the
 process's peak memory (each case runs in a fresh interpreter, so its peak is
-its own). The 2-D mode at a fixed altitude is not on this branch yet.
+its own). Then the same world in 2-D at 20 m (``planner.mode: 2d``).
 
     python -m benchmarks.bench_maps [--quick]
 """
@@ -62,15 +62,25 @@ def _case(mission: str) -> dict:
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
 
+    from dataclasses import replace
+
     t0 = time.perf_counter()
     sc = load_scenario(mission)
     t1 = time.perf_counter()
     result = plan_scenario(sc)
     t2 = time.perf_counter()
     ok = bool(result.ok and sc.world.path_free(result.final.points))
+    # the same world in 2-D at 20 m (start and goal taken at that height)
+    flat = replace(sc, planner=replace(sc.planner, mode="2d", altitude_m=20.0))
+    t3 = time.perf_counter()
+    result2 = plan_scenario(flat)
+    t4 = time.perf_counter()
+    ok2 = bool(result2.ok and sc.world.path_free(result2.final.points))
     rep = sc.imports[0]
     return {"features": rep.loaded, "obstacles": len(sc.world.obstacles), "load_s": round(t1 - t0, 2),
             "plan_3d_s": round(t2 - t1, 2), "ok": ok, "length_m": round(result.final.length_m, 1) if ok else None,
+            "plan_2d_s": round(t4 - t3, 2), "ok_2d": ok2,
+            "length_2d_m": round(result2.final.length_m, 1) if ok2 else None,
             "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 0)}
 
 
@@ -91,8 +101,9 @@ def main(argv=None) -> int:
         print(json.dumps(_case(args.case)))
         return 0
     print("## Map imports: load and plan at city scale\n")
-    print("| map | features | obstacles | load s | plan 3-D s | exactly clear | length m | peak RSS MiB |")
-    print("| --- | ---: | ---: | ---: | ---: | --- | ---: | ---: |")
+    print("| map | features | obstacles | load s | plan 3-D s | 3-D clear, length m | plan 2-D at 20 m s | "
+          "2-D clear, length m | peak RSS MiB |")
+    print("| --- | ---: | ---: | ---: | ---: | --- | ---: | --- | ---: |")
     with tempfile.TemporaryDirectory() as tmp:
         cases = [("Helsinki (OSM)", HELSINKI),
                  ("synthetic city", synthetic_city(Path(tmp), n_side=30 if args.quick else 100))]
@@ -101,10 +112,11 @@ def main(argv=None) -> int:
             try:
                 r = _run_case(mission)
                 print(f"| {name} | {r['features']} | {r['obstacles']} | {r['load_s']} | {r['plan_3d_s']} | "
-                      f"{'yes' if r['ok'] else 'NO'} | {r['length_m']} | {r['peak_rss_mib']:.0f} |", flush=True)
-                rc |= int(not r["ok"])
+                      f"{'yes' if r['ok'] else 'NO'}, {r['length_m']} | {r['plan_2d_s']} | "
+                      f"{'yes' if r['ok_2d'] else 'NO'}, {r['length_2d_m']} | {r['peak_rss_mib']:.0f} |", flush=True)
+                rc |= int(not (r["ok"] and r["ok_2d"]))
             except Exception as exc:  # noqa: BLE001 - a failing case is a result, not a crash
-                print(f"| {name} | failed: {exc} | | | | | | |", flush=True)
+                print(f"| {name} | failed: {exc} | | | | | | | |", flush=True)
                 rc = 1
     return rc
 

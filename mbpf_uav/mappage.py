@@ -7,7 +7,7 @@ buildings and obstacles (grey; no-fly red and hatched), the fence
 the mission's waypoints labelled with the numbers QGroundControl shows, start
 and goal, a scale bar and a north arrow; the pointer's latitude/longitude is
 shown on hover. After drawing it writes what it drew (the screen position of
-every path vertex and waypoint) into ``#render-report`` and sets
+every path vertex, the bounds' corners and the waypoints) into ``#render-report`` and sets
 ``data-rendered="ok"`` on ``<html>`` (``data-errors`` holds any script error),
 which is what the browser test reads.
 """
@@ -167,6 +167,7 @@ svg.addEventListener('mousemove',function(ev){var m=toLocal(ev),g=toGeo(m[0],m[1
 function screen(x,y){var p=svg.createSVGPoint();p.x=x;p.y=-y;var q=p.matrixTransform(svg.getScreenCTM());
   return [Math.round(q.x*100)/100,Math.round(q.y*100)/100];}
 var rep={path:S.path.map(function(p){return screen(p[0],p[1]);}),
+  corners:[[b[0],b[1]],[b[2],b[1]],[b[2],b[3]],[b[0],b[3]]].map(function(p){return screen(p[0],p[1]);}),
   path_drawn:path?path.points.numberOfItems:0,
   waypoints:S.waypoints.map(function(wp){return [wp.n,screen(wp.x,wp.y)];}),
   obstacles:gObs.childNodes.length,fence:gF.childNodes.length,rally:gR.childNodes.length/2,

@@ -107,8 +107,17 @@ def test_png_labels_items_by_number_and_draws_fence_and_rally(planned) -> None:
     from mbpf_uav.plot import plan_figure
 
     ax2 = plan_figure(sc, result, plan).axes[1]
+    from mbpf_uav.mapscene import waypoints
+
     texts = {t.get_text() for t in ax2.texts}
-    assert {"1", "3", "R1", "R2"} <= texts and "7,8" in texts and "2" not in texts  # 2 is DO_CHANGE_SPEED
+    wps = waypoints(plan)
+    numbers = [w.number for w in wps]
+    assert numbers[0] == 1 and 2 not in numbers  # 1 NAV_TAKEOFF; 2 is DO_CHANGE_SPEED, which has no position
+    groups: dict = {}
+    for w in wps:
+        groups.setdefault((round(w.enu_m[0]), round(w.enu_m[1])), []).append(str(w.number))
+    assert {",".join(g) for g in groups.values()} | {"R1", "R2"} <= texts
+    assert any("," in ",".join(g) and len(g) > 1 for g in groups.values())  # the last waypoint and the loiter at the goal
     labels = {h.get_label().split(" (")[0].split(":")[0] for h in ax2.get_legend().legend_handles}
     assert {"fence", "rally points"} <= labels
 
@@ -151,12 +160,16 @@ def test_page_in_headless_chromium_draws_the_path_where_the_data_says(planned, t
     rep = json.loads(re.search(r'<pre id="render-report"[^>]*>(.*?)</pre>', dom, re.S).group(1))
     enu = result.final.points[:, :2]
     screen = np.array(rep["path"])
+    (x0, y0, _), (x1, y1, _) = sc.world.bounds.min_m, sc.world.bounds.max_m
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
     assert rep["path_drawn"] == len(enu) and rep["obstacles"] == len(sc.world.obstacles)
     assert (rep["fence"], rep["rally"]) == (1, 2)
     # the drawing is the data under one map: uniform scale, north up, east right, no distortion
-    design = np.column_stack([enu, np.ones(len(enu))])
-    fit, *_ = np.linalg.lstsq(design, screen, rcond=None)
-    assert np.abs(design @ fit - screen).max() < 0.05  # px (the report rounds to 0.01 px)
+    both = np.vstack([enu, corners])
+    design = np.column_stack([both, np.ones(len(both))])
+    drawn = np.vstack([screen, rep["corners"]])
+    fit, *_ = np.linalg.lstsq(design, drawn, rcond=None)
+    assert np.abs(design @ fit - drawn).max() < 0.05  # px (the data is rounded to 1 cm, the report to 0.01 px)
     (sx_e, sy_e), (sx_n, sy_n) = fit[0], fit[1]
     assert sx_e > 0 and sy_n < 0 and abs(sy_e) < 0.01 * sx_e and abs(sx_n) < 0.01 * sx_e  # (1 cm rounding)
     assert sx_e == pytest.approx(-sy_n, rel=1e-3)

@@ -3,8 +3,9 @@
 Plans across it south-west to north-east in 3-D and checks the final path
 exactly against the imported prisms, twice: with the world's exact test, and
 with an independent shapely test that no part of a segment within a prism's
-height range crosses its footprint. (The 2-D mode at a fixed altitude is
-another branch's work and not on this one yet.)
+height range crosses its footprint; and the same in 2-D at 20 m
+(``planner: {mode: 2d, altitude_m: 20}``), where the path must go around
+every building that reaches 20 m.
 """
 
 from __future__ import annotations
@@ -67,6 +68,24 @@ def test_plan_across_helsinki_in_3d_is_exactly_clear(helsinki) -> None:
     # it had to deal with buildings: the straight line at 20 m runs through some
     straight = np.array([helsinki.start_m, helsinki.goal_m])
     assert not fresh.path_free(straight)
+
+
+def test_plan_across_helsinki_in_2d_at_20_m_goes_around_the_tall_buildings(helsinki) -> None:
+    from mbpf_uav.scenario import read_mapping, scenario_from_mapping
+
+    source, data = read_mapping(FIXTURES / "maps" / "helsinki.yaml")
+    data["planner"] = {"mode": "2d", "altitude_m": 20}
+    flat = scenario_from_mapping(data, source=source)
+    result = plan_scenario(flat)
+    assert result.ok, result.message
+    pts = result.final.points
+    assert np.all(pts[:, 2] == 20.0)
+    world = flat.world
+    fresh = World(obstacles=world.obstacles, bounds=world.bounds, clearance_m=world.clearance_m)
+    assert fresh.path_free(pts) and fresh.path_min_clearance(pts) > world.clearance_m
+    _assert_no_segment_enters(pts, world.obstacles)
+    tall = [p for p in world.obstacles if p.z_min_m < 20 + world.clearance_m and p.z_max_m > 20 - world.clearance_m]
+    assert len(tall) > 50  # there was something to go around
 
 
 def _assert_no_segment_enters(pts: np.ndarray, prisms) -> None:
