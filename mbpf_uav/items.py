@@ -15,6 +15,7 @@ from enum import IntEnum
 class Frame(IntEnum):
     GLOBAL = 0  # AMSL, float lat/lon (what ArduPilot reads back for 5)
     LOCAL_NED = 1
+    MISSION = 2  # no position: DO_/CONDITION_ items and RTL (what PX4 requires, QGroundControl sends)
     GLOBAL_RELATIVE_ALT = 3  # what ArduPilot reads back for 6
     GLOBAL_INT = 5
     GLOBAL_RELATIVE_ALT_INT = 6

@@ -24,10 +24,18 @@ seq   command                fields
 ====  =====================  ============================================
 (0)   NAV_WAYPOINT (home)    ArduPilot only; frame 5 GLOBAL_INT, home lat/lon, z = home AMSL
 0     NAV_TAKEOFF (22)       lat/lon of the start, z = takeoff altitude above home, current = 1
-1     DO_CHANGE_SPEED (178)  p1 = 1 (ground speed), p2 = cruise m/s, p3 = -1 (throttle unchanged)
+1     DO_CHANGE_SPEED (178)  frame 2 MISSION; p1 = 1 (ground speed), p2 = cruise m/s, p3 = -1 (throttle unchanged)
 2..   NAV_WAYPOINT (16)      p1 = hold s, p2 = acceptance radius m, one per kept vertex
-last  end action             RTL (20), NAV_LAND (21) at the goal, or NAV_LOITER_UNLIM (17) at the goal
+last  end action             RTL (20, frame 2 MISSION), NAV_LAND (21) at the goal, or NAV_LOITER_UNLIM (17) at the goal
 ====  =====================  ============================================
+
+Frames. Items with a position use frame 6 (GLOBAL_RELATIVE_ALT_INT). Items
+without one (DO_CHANGE_SPEED, RTL) use frame 2 (MAV_FRAME_MISSION): PX4
+answers MAV_MISSION_UNSUPPORTED to a command without a position in any
+global frame (its mission manager takes global frames only for position
+commands), and ArduPilot accepts frame 2 for them too (it reads them back
+with frame 0 whatever was sent). This is the encoding QGroundControl uses,
+and the one both real autopilots took in our tests.
 
 The takeoff item carries the start's latitude/longitude for both autopilots:
 PX4 uses it (docs/autopilots.md), ArduCopter takes off where it stands and ignores
@@ -315,7 +323,7 @@ def _body_items(origin: GeoOrigin, options: VehicleOptions, takeoff: np.ndarray,
     out = [
         MissionItemInt(seq=0, frame=rel, command=Cmd.NAV_TAKEOFF, current=1, param4=_YAW_PARAM4_DEG,
                        x=x[0], y=y[0], z=float(alt[0])),
-        MissionItemInt(seq=1, frame=rel, command=Cmd.DO_CHANGE_SPEED, param1=_SPEED_TYPE_GROUND,
+        MissionItemInt(seq=1, frame=Frame.MISSION, command=Cmd.DO_CHANGE_SPEED, param1=_SPEED_TYPE_GROUND,
                        param2=float(options.cruise_speed_m_s), param3=_THROTTLE_UNCHANGED),
     ]
     for k in range(len(waypoints)):
@@ -324,7 +332,7 @@ def _body_items(origin: GeoOrigin, options: VehicleOptions, takeoff: np.ndarray,
                                   param4=_YAW_PARAM4_DEG, x=x[1 + k], y=y[1 + k], z=float(alt[1 + k])))
     g = len(pos) - 1
     if options.end == "rtl":
-        out.append(MissionItemInt(seq=len(out), frame=rel, command=Cmd.NAV_RETURN_TO_LAUNCH))
+        out.append(MissionItemInt(seq=len(out), frame=Frame.MISSION, command=Cmd.NAV_RETURN_TO_LAUNCH))
     elif options.end == "land":
         out.append(MissionItemInt(seq=len(out), frame=rel, command=Cmd.NAV_LAND, param4=_YAW_PARAM4_DEG,
                                   x=x[g], y=y[g], z=0.0))

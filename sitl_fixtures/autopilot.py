@@ -102,6 +102,7 @@ class Autopilot:
         self._mission_done = False
         self._rtl_phase: str | None = None
         self._rtl_alt = 0.0
+        self.rtl_alt_m = self.profile.rtl_alt_m  # the vehicle's return-altitude parameter, in metres
         self._rtl_start: Vec = (0.0, 0.0, 0.0)
         self._prev_goal: Vec | None = None  # the last reached waypoint: start of the next leg
         self._jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left (-1: for ever)
@@ -422,12 +423,12 @@ class Autopilot:
 
     def _rtl_velocity(self) -> Vec:
         p = self.pos
-        alt = max(-p[2], self.profile.rtl_alt_m)
+        alt = max(-p[2], self.rtl_alt_m)
         if self._rtl_phase == "climb":
             goal = (p[0], p[1], -alt)
-            if -p[2] >= self.profile.rtl_alt_m - 0.5 or not self.airborne:
+            if -p[2] >= self.rtl_alt_m - 0.5 or not self.airborne:
                 self._rtl_phase = "return"
-                self._rtl_alt = max(-p[2], self.profile.rtl_alt_m - 0.5)
+                self._rtl_alt = max(-p[2], self.rtl_alt_m - 0.5)
                 self._rtl_start = p
             else:
                 return goto_velocity(p, self.hold_point, goal, self.body.limits)

@@ -22,13 +22,17 @@ Two clocks
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
 
 from mbpf_uav.vehicle import DEFAULT_RTL_ALT_M  # one value for the planner and the simulated vehicle
 
 ARDUPILOT = "ardupilot"
 PX4 = "px4"
+
+# MAV_PARAM_TYPE
+PARAM_INT8, PARAM_INT32, PARAM_REAL32 = 2, 6, 9
 
 DEFAULT_HOME = (-35.363261, 149.165230, 584.0)
 TIMER_EVENTS_KEPT = 256  # the newest timer events a SimVehicle remembers for tests
@@ -43,7 +47,8 @@ class FlavourProfile:
     max_items: int  # items per mission type before MAV_MISSION_NO_SPACE
     item_retry_s: float  # protocol time without an item before re-requesting it
     transfer_timeout_s: float  # protocol time without an item before giving up
-    request_int: bool  # True: MISSION_REQUEST_INT (51); False: MISSION_REQUEST (40)
+    request_int: bool  # first request of a vehicle's life: MISSION_REQUEST_INT (51) or MISSION_REQUEST (40)
+    request_follows_items: bool  # later requests match the last item message received (PX4's _int_mode)
     home_at_seq0: bool  # mission item 0 is the home position
     atomic_upload: bool  # keep the old plan until the new one is complete
     opaque_ids: bool  # send a plan-version id in ACK / COUNT / CURRENT
@@ -52,8 +57,12 @@ class FlavourProfile:
     offboard_loss_s: float  # protocol time without a setpoint before leaving offboard
     guided_velocity_timeout_s: float  # protocol time a velocity target is held
     preflight_disarm_s: float  # protocol time armed on the ground before auto-disarm (0: never)
-    rtl_alt_m: float  # return altitude above home
+    rtl_alt_m: float  # return altitude above home (the default of rtl_alt_param)
     takeoff_default_alt_m: float  # takeoff height when NAV_TAKEOFF gives none
+    rtl_alt_param: str  # the parameter that holds the return altitude
+    rtl_alt_param_scale_m: float  # metres per unit of that parameter
+    params_bytewise: bool  # integer parameters travel as their bytes in PARAM_VALUE's float (PX4)
+    params: Mapping[str, tuple[float, int]] = field(default_factory=dict)  # name -> (default, MAV_PARAM_TYPE)
 
 
 ARDUPILOT_PROFILE = FlavourProfile(
@@ -63,6 +72,7 @@ ARDUPILOT_PROFILE = FlavourProfile(
     item_retry_s=1.0,
     transfer_timeout_s=8.0,
     request_int=False,
+    request_follows_items=False,  # always MISSION_REQUEST
     home_at_seq0=True,
     atomic_upload=False,
     opaque_ids=False,
@@ -73,6 +83,16 @@ ARDUPILOT_PROFILE = FlavourProfile(
     preflight_disarm_s=10.0,  # DISARM_DELAY: armed and landed this long -> disarm
     rtl_alt_m=DEFAULT_RTL_ALT_M["ardupilot"],  # RTL_ALT 1500 cm: the value the planner checks
     takeoff_default_alt_m=10.0,
+    rtl_alt_param="RTL_ALT",
+    rtl_alt_param_scale_m=0.01,
+    params_bytewise=False,
+    # the real ArduCopter SITL's defaults (PARAM_REQUEST_READ, copter.parm loaded)
+    params=MappingProxyType({
+        "SYSID_THISMAV": (1.0, PARAM_INT8), "RTL_ALT": (DEFAULT_RTL_ALT_M["ardupilot"] * 100.0, PARAM_INT32),
+        "FENCE_ENABLE": (0.0, PARAM_INT8), "FENCE_TYPE": (7.0, PARAM_INT8), "FENCE_ACTION": (1.0, PARAM_INT8),
+        "WPNAV_SPEED": (1000.0, PARAM_REAL32), "WPNAV_RADIUS": (200.0, PARAM_REAL32),
+        "GUID_TIMEOUT": (3.0, PARAM_REAL32),
+    }),
 )
 
 PX4_PROFILE = FlavourProfile(
@@ -81,7 +101,8 @@ PX4_PROFILE = FlavourProfile(
     max_items=500,
     item_retry_s=0.25,
     transfer_timeout_s=5.0,
-    request_int=True,
+    request_int=False,  # observed: the first upload's first request is MISSION_REQUEST, ...
+    request_follows_items=True,  # ... and MISSION_REQUEST_INT once a MISSION_ITEM_INT came
     home_at_seq0=False,
     atomic_upload=True,
     opaque_ids=True,
@@ -90,8 +111,17 @@ PX4_PROFILE = FlavourProfile(
     offboard_loss_s=1.0,  # COM_OF_LOSS_T
     guided_velocity_timeout_s=0.0,  # offboard loss covers it
     preflight_disarm_s=10.0,  # COM_DISARM_PRFLT
-    rtl_alt_m=DEFAULT_RTL_ALT_M["px4"],  # RTL_RETURN_ALT 60 m (30 m is RTL_DESCEND_ALT): the planner's value
+    rtl_alt_m=DEFAULT_RTL_ALT_M["px4"],  # RTL_RETURN_ALT: 30 m on the real PX4 SITL (rc.mc_defaults)
     takeoff_default_alt_m=2.5,  # MIS_TAKEOFF_ALT
+    rtl_alt_param="RTL_RETURN_ALT",
+    rtl_alt_param_scale_m=1.0,
+    params_bytewise=True,
+    # the real PX4 SITL's values (SIH quadrotor, PARAM_REQUEST_READ)
+    params=MappingProxyType({
+        "RTL_RETURN_ALT": (DEFAULT_RTL_ALT_M["px4"], PARAM_REAL32), "GF_ACTION": (2.0, PARAM_INT32),
+        "MIS_TAKEOFF_ALT": (2.5, PARAM_REAL32), "COM_OF_LOSS_T": (1.0, PARAM_REAL32),
+        "NAV_ACC_RAD": (2.0, PARAM_REAL32),
+    }),
 )
 
 PROFILES = {ARDUPILOT: ARDUPILOT_PROFILE, PX4: PX4_PROFILE}
@@ -123,6 +153,7 @@ class SimConfig:
     system_id: int = 1
     component_id: int = 1
     seed: int = 0
+    params: tuple[tuple[str, float], ...] = ()  # (name, value) overriding the flavour's defaults
 
     def __post_init__(self) -> None:
         if self.autopilot not in PROFILES:
@@ -135,6 +166,9 @@ class SimConfig:
             raise ValueError(f"port must be 0..65535 (got {self.port})")
         if self.max_items is not None and self.max_items < 0:
             raise ValueError("max_items must be >= 0")
+        unknown = sorted({name for name, _ in self.params} - set(self.profile.params))
+        if unknown:
+            raise ValueError(f"unknown {self.autopilot} parameter(s) {unknown} (known: {sorted(self.profile.params)})")
 
     @property
     def protocol_rate(self) -> float:

@@ -2,23 +2,36 @@
 
 ``check_item`` answers the MAV_MISSION_RESULT the real autopilot gives for
 one item; ``stored_form`` is the item as that autopilot hands it back on
-download. Both work on dicts with MISSION_ITEM_INT field names.
+download. Both work on dicts with MISSION_ITEM_INT field names. Every rule
+below was observed on the real SITLs (ArduCopter V4.7.0-dev master
+90700977c553, PX4 v1.16.0 SIH) for every item kind the planner sends.
 
 ArduPilot (AP_Mission::mavlink_int_to_mission_cmd, sanity_check_params):
-global frames only for commands that carry a location (local frames ->
-UNSUPPORTED_FRAME), NaN/Inf param1..4 -> INVALID_PARAM1..4 except the yaw
-(param4) of NAV_WAYPOINT/NAV_LAND/NAV_TAKEOFF, latitude/longitude out of
-range -> INVALID_PARAM5_X / INVALID_PARAM6_Y, unknown command ->
-UNSUPPORTED. Read-back drops the ``_INT`` suffix of the frame, sets
-autocontinue to 1, rounds altitude to cm and a waypoint's hold to whole
-seconds. PX4 (MavlinkMissionManager::parse_mavlink_mission_item): global
-frames 0/3/5/6 or MAV_FRAME_MISSION for commands without a location;
-NaN is "unset" and accepted; items are read back as sent.
+mission items take global frames or MAV_FRAME_MISSION (2); fence and rally
+items need a global frame (2 -> UNSUPPORTED_FRAME); local frames ->
+UNSUPPORTED_FRAME; NaN/Inf param1..4 -> INVALID_PARAM1..4 except the yaw
+(param4) of NAV_WAYPOINT/NAV_LAND/NAV_TAKEOFF; latitude/longitude out of
+range -> INVALID_PARAM5_X / INVALID_PARAM6_Y; unknown command -> UNSUPPORTED.
+Read-back: position items drop the ``_INT`` suffix of the frame (6 -> 3),
+their altitude is cut to the centimetre toward zero (10.4684 -> 10.46,
+-3.4567 -> -3.45); items without a position (DO_CHANGE_SPEED, RTL) read back
+with frame 0; mission items with autocontinue 1; NAV_WAYPOINT keeps its hold
+(param1, whole seconds) but not param2/param3 (Copter: 0); NAV_LAND's param4
+0 reads back 1; fence items read back with frame 0, autocontinue 0 and no
+altitude; rally points with the frame's ``_INT`` dropped, autocontinue 0 and
+the altitude cut to the whole metre toward zero (25.7 -> 25).
+
+PX4 (MavlinkMissionManager::parse_mavlink_mission_item): a global frame
+(0/3/5/6) only for commands with a position, MAV_FRAME_MISSION (2) only for
+commands without one; the other combinations -> UNSUPPORTED, any other frame
+-> UNSUPPORTED_FRAME. NaN is "unset" and accepted. Read-back: as sent, except
+NAV_WAYPOINT's param3 (0) and fence items (frame 5, autocontinue 0).
 """
 
 from __future__ import annotations
 
 import math
+import struct
 
 # MAV_MISSION_RESULT
 ACCEPTED = 0
@@ -138,7 +151,8 @@ def check_item(item: dict, *, autopilot: str) -> int:
     located = command in LOCATED
     frame = item["frame"]
     if autopilot == "ardupilot":
-        if located and frame not in GLOBAL_FRAMES_ARDUPILOT:
+        ok_frames = GLOBAL_FRAMES_ARDUPILOT | ({FRAME_MISSION} if mission_type == MISSION else set())
+        if located and frame not in ok_frames:
             return UNSUPPORTED_FRAME
         for i in range(4):
             if i == 3 and command in _YAW_MAY_BE_NAN:
@@ -153,26 +167,49 @@ def check_item(item: dict, *, autopilot: str) -> int:
             if not math.isfinite(item["z"]):
                 return INVALID_PARAM7
         return ACCEPTED
-    # PX4
-    if located:
-        if frame not in GLOBAL_FRAMES_PX4:
-            return UNSUPPORTED_FRAME
-    elif frame not in GLOBAL_FRAMES_PX4 | {FRAME_MISSION}:
-        return UNSUPPORTED_FRAME
-    return ACCEPTED
+    # PX4: position commands in global frames, the others in MAV_FRAME_MISSION only
+    if frame in GLOBAL_FRAMES_PX4:
+        return ACCEPTED if located else UNSUPPORTED
+    if frame == FRAME_MISSION:
+        return UNSUPPORTED if located else ACCEPTED
+    return UNSUPPORTED_FRAME
+
+
+def _f32(v: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", v))[0]
+
+
+def _cut(z: float, units_per_m: float) -> float:
+    """ArduPilot's integer storage: float32 ``z * units`` cut toward zero, read back as float32."""
+    if not math.isfinite(z):
+        return z
+    return _f32(math.trunc(_f32(_f32(z) * units_per_m)) / units_per_m)
 
 
 def stored_form(item: dict, *, autopilot: str) -> dict:
-    """The item as the autopilot reads it back."""
+    """The item as the autopilot reads it back (see the module docstring)."""
     out = dict(item)
     out["current"] = 0
+    mission_type, command = out["mission_type"], out["command"]
     if autopilot == "ardupilot":
-        out["frame"] = STRIP_INT.get(out["frame"], out["frame"])
-        out["autocontinue"] = 1
-        if out["command"] in LOCATED:
-            out["z"] = round(out["z"] * 100.0) / 100.0
-        if out["command"] == NAV_WAYPOINT:
-            out["param1"] = float(max(0, min(65535, round(out["param1"]))))
+        if mission_type == FENCE:
+            out.update(frame=FRAME_GLOBAL, autocontinue=0, z=0.0)
+        elif mission_type == RALLY:
+            out.update(frame=STRIP_INT.get(out["frame"], out["frame"]), autocontinue=0, z=_cut(out["z"], 1.0))
+        elif command in LOCATED:
+            frame = FRAME_GLOBAL if out["frame"] == FRAME_MISSION else STRIP_INT.get(out["frame"], out["frame"])
+            out.update(frame=frame, autocontinue=1, z=_cut(out["z"], 100.0))
+            if command == NAV_WAYPOINT:
+                out.update(param1=float(max(0, min(65535, round(out["param1"])))), param2=0.0, param3=0.0)
+            if command == NAV_LAND and out["param4"] == 0.0:
+                out["param4"] = 1.0
+        else:
+            out.update(frame=FRAME_GLOBAL, autocontinue=1)
+        return out
+    if mission_type == FENCE:
+        out.update(frame=FRAME_GLOBAL_INT, autocontinue=0)
+    elif command == NAV_WAYPOINT:
+        out["param3"] = 0.0
     return out
 
 

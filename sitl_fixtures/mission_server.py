@@ -9,7 +9,8 @@ MavlinkMissionManager where they differ:
 =====================  ==============================  ===========================
                        ArduPilot                        PX4
 =====================  ==============================  ===========================
-request message        MISSION_REQUEST (40)            MISSION_REQUEST_INT (51)
+request message        MISSION_REQUEST (40)            MISSION_REQUEST (40) until a
+                                                       MISSION_ITEM_INT came, then 51
 seq 0 (mission)        home; written item ignored      first item
 on MISSION_COUNT       truncate stored list now        keep old list until done
 item out of sequence   ACK INVALID_SEQUENCE, go on     ignored (re-requested)
@@ -88,6 +89,7 @@ class MissionServer:
             self._stores[R.MISSION] = [R.home_item(home)]
         self._opaque: dict[int, int] = {R.MISSION: 0, R.FENCE: 0, R.RALLY: 0}
         self._upload: _Upload | None = None
+        self._request_int = profile.request_int  # PX4's _int_mode: follows the items received
         self.ignored_items = 0  # items that arrived with no matching transfer
         # timer-driven events as (name, protocol time it fired, protocol time it counts from)
         self.timer_events: deque[tuple[str, float, float]] = deque(maxlen=TIMER_EVENTS_KEPT)
@@ -101,8 +103,8 @@ class MissionServer:
         for i, it in enumerate(stored):
             it["seq"] = i
             it["mission_type"] = mission_type
-        if not self._p.home_at_seq0 and mission_type == R.MISSION and stored:
-            stored[0]["current"] = 1  # PX4 marks the current item
+        if not self._p.home_at_seq0 and stored:
+            stored[0]["current"] = 1  # PX4 marks item 0 current (mission, fence and rally alike)
         return stored
 
     def opaque_id(self, mission_type: int) -> int:
@@ -140,11 +142,19 @@ class MissionServer:
     def _on_ack(self, msg: object, src: tuple[int, int]) -> None:
         """A GCS ends a download with ACCEPTED (nothing is held for it). PX4 also takes a
         non-zero ACK from the upload's partner as "cancel" and goes idle at once, keeping
-        the old plan; ArduPilot waits for its own timeout."""
+        the old plan (but UNSUPPORTED to a MISSION_REQUEST means "ask with _INT"; the real
+        PX4 then uploads to MAVSDK at once); ArduPilot waits for its own timeout."""
         up = self._upload
         if (up is not None and self._p.name == "px4" and src == up.partner
                 and getattr(msg, "type", 0) != R.ACCEPTED
                 and getattr(msg, "mission_type", 0) == up.mission_type):
+            if (self._p.request_follows_items and not self._request_int
+                    and getattr(msg, "type", 0) == R.UNSUPPORTED):
+                # A GCS that only speaks MISSION_ITEM_INT (MAVSDK) answers MISSION_REQUEST
+                # with UNSUPPORTED: PX4 switches to MISSION_REQUEST_INT and asks again.
+                self._request_int = True
+                self._request(up, up.last_request_t)
+                return
             self._upload = None
 
     def tick(self, now: float) -> None:
@@ -204,6 +214,8 @@ class MissionServer:
 
     def _on_item(self, msg: object, src: tuple[int, int], now: float) -> None:
         up = self._upload
+        if self._p.request_follows_items:
+            self._request_int = msg.get_type() == "MISSION_ITEM_INT"
         mission_type = msg.mission_type
         ardupilot = self._p.name == "ardupilot"
         if up is None or mission_type != up.mission_type:
@@ -252,7 +264,7 @@ class MissionServer:
     def _request(self, up: _Upload, now: float) -> None:
         up.last_request_t = now
         ts, tc = up.partner
-        if self._p.request_int:
+        if self._request_int:
             msg = self._mav.mission_request_int_encode(ts, tc, up.next_seq, up.mission_type)
         else:
             msg = self._mav.mission_request_encode(ts, tc, up.next_seq, up.mission_type)

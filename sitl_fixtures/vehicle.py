@@ -20,6 +20,7 @@ rather than run in a burst: ``speedup`` is an upper bound.
 from __future__ import annotations
 
 import logging
+import struct
 import threading
 import time
 from collections.abc import Callable
@@ -46,8 +47,7 @@ CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
 CMD_DO_SET_MISSION_CURRENT = 224
 MSG_ID_SET_MODE = 11
 
-PARAMS = {"SYSID_THISMAV": 1.0, "WPNAV_SPEED": 1000.0, "WPNAV_RADIUS": 200.0,
-          "GUID_TIMEOUT": 3.0, "COM_OF_LOSS_T": 1.0, "NAV_ACC_RAD": 2.0}
+_INT_PARAM_FORMATS = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}  # MAV_PARAM_TYPE -> struct
 
 
 class SimVehicle:
@@ -97,6 +97,9 @@ class SimVehicle:
             on_change=self._on_mission_change)
         self.autopilot = Autopilot(base, mission_items=lambda: self.server.items(R.MISSION),
                                    text=self._statustext, reached=self._on_reached)
+        self._params: dict[str, float] = {name: v for name, (v, _) in base.profile.params.items()}
+        for name, value in base.params:
+            self.set_param(name, value)
 
     # ---- lifecycle ----------------------------------------------------------
     def start(self) -> SimVehicle:
@@ -140,6 +143,21 @@ class SimVehicle:
     @property
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
+
+    def param(self, name: str) -> float:
+        """The value of one of the flavour's parameters (``config.FlavourProfile.params``)."""
+        with self._lock:
+            return self._params[name]
+
+    def set_param(self, name: str, value: float) -> None:
+        """Set a parameter as PARAM_SET would (the return altitude also changes the RTL flown)."""
+        with self._lock:
+            if name not in self._params:
+                raise KeyError(f"{self.config.autopilot} has no parameter {name!r}")
+            self._params[name] = float(value)
+            prof = self.config.profile
+            if name == prof.rtl_alt_param:
+                self.autopilot.rtl_alt_m = float(value) * prof.rtl_alt_param_scale_m
 
     def stored_items(self, mission_type: int = 0) -> list[dict]:
         with self._lock:
@@ -358,19 +376,40 @@ class SimVehicle:
             if ap.set_current(msg.seq):
                 self._send_mission_current()
         elif kind == "PARAM_REQUEST_LIST":
-            for i, name in enumerate(PARAMS):
-                self._param_value(name, i, src)
+            for name in self._params:
+                self._param_value(name, src)
         elif kind == "PARAM_REQUEST_READ":
-            name = msg.param_id if msg.param_index < 0 else list(PARAMS)[msg.param_index % len(PARAMS)]
-            if name in PARAMS:
-                self._param_value(name, list(PARAMS).index(name), src)
+            names = list(self._params)
+            name = msg.param_id if msg.param_index < 0 else (
+                names[msg.param_index] if msg.param_index < len(names) else "")
+            if name in self._params:  # the real ones stay silent about unknown names
+                self._param_value(name, src)
+        elif kind == "PARAM_SET":
+            if msg.param_id in self._params:
+                self.set_param(msg.param_id, self._decode_param(msg.param_id, msg.param_value))
+                self._param_value(msg.param_id, src)
         elif kind == "TIMESYNC" and msg.tc1 == 0:
             mav = self._link.codec
             self._send(mav.timesync_encode(int(time.monotonic() * 1e9), msg.ts1), to=src)
 
-    def _param_value(self, name: str, index: int, src: tuple[int, int]) -> None:
+    def _param_value(self, name: str, src: tuple[int, int]) -> None:
+        """PARAM_VALUE: integers as a float of the value (ArduPilot) or as their bytes (PX4)."""
         mav = self._link.codec
-        self._send(mav.param_value_encode(name.encode(), PARAMS[name], 9, len(PARAMS), index), to=src)
+        ptype = self.config.profile.params[name][1]
+        value = self._params[name]
+        fmt = _INT_PARAM_FORMATS.get(ptype)
+        if fmt is not None and self.config.profile.params_bytewise:
+            raw = struct.pack(fmt, int(value)).ljust(4, b"\0")
+            value = struct.unpack("<f", raw)[0]
+        names = list(self._params)
+        self._send(mav.param_value_encode(name.encode(), value, ptype, len(names), names.index(name)), to=src)
+
+    def _decode_param(self, name: str, value: float) -> float:
+        fmt = _INT_PARAM_FORMATS.get(self.config.profile.params[name][1])
+        if fmt is None or not self.config.profile.params_bytewise:
+            return float(value)
+        raw = struct.pack("<f", value)
+        return float(struct.unpack(fmt, raw[: struct.calcsize(fmt)])[0])
 
     def _command(self, command: int, params: list[float], src: tuple[int, int]) -> None:
         mav = self._link.codec

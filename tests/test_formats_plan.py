@@ -55,7 +55,8 @@ def test_layout_follows_qgroundcontrol(plan):
     assert len(m["items"]) == len(body)
     for k, (item, rec) in enumerate(zip(m["items"], body, strict=True)):
         assert item["type"] == "SimpleItem" and item["doJumpId"] == k + 1
-        assert item["command"] == rec.command and item["frame"] == 3  # QGC's relative frame
+        assert item["command"] == rec.command
+        assert item["frame"] == (2 if rec.frame == Frame.MISSION else 3)  # QGC: relative, or MISSION
         assert len(item["params"]) == 7 and item["autoContinue"] is True
     takeoff = m["items"][0]
     assert takeoff["Altitude"] == 10.0 and takeoff["AltitudeMode"] == 1 and takeoff["AMSLAltAboveTerrain"] is None

@@ -162,11 +162,14 @@ def check_mission_items(items: list[MissionItemInt], *, home: bool) -> None:
         assert all(math.isfinite(v) for v in (it.param1, it.param2, it.param3, it.param4, it.z))
         assert isinstance(it.x, int) and isinstance(it.y, int)
         assert -900_000_000 <= it.x <= 900_000_000 and -1_800_000_000 <= it.y <= 1_800_000_000
-    frames = [it.frame for it in items]
+    # Position items in frame 6; DO_CHANGE_SPEED and RTL in frame 2 (MAV_FRAME_MISSION): PX4 refuses
+    # a command without a position in a global frame (MAV_MISSION_UNSUPPORTED, seen on the real one).
+    positionless = (Cmd.DO_CHANGE_SPEED, Cmd.NAV_RETURN_TO_LAUNCH)
+    body = items[1:] if home else items
     if home:
-        assert frames[0] == Frame.GLOBAL_INT and set(frames[1:]) == {Frame.GLOBAL_RELATIVE_ALT_INT}
-    else:
-        assert set(frames) == {Frame.GLOBAL_RELATIVE_ALT_INT}
+        assert items[0].frame == Frame.GLOBAL_INT
+    assert {it.frame for it in body if it.command in positionless} == {Frame.MISSION}
+    assert {it.frame for it in body if it.command not in positionless} == {Frame.GLOBAL_RELATIVE_ALT_INT}
 
 
 def test_exact_fields_for_ardupilot(world, dense_path):

@@ -41,8 +41,7 @@ def mission(n: int, autopilot: str) -> list[MissionItemInt]:
                                    x=LAT0 + 37 * k, y=LON0 + 53 * k, z=10.0 + 0.137 * (k % 50),
                                    param1=float(k % 3), param2=1.5))
     if len(body) < n:
-        body.append(MissionItemInt(seq=0, frame=Frame.GLOBAL_RELATIVE_ALT_INT,
-                                   command=Cmd.NAV_RETURN_TO_LAUNCH))
+        body.append(MissionItemInt(seq=0, frame=Frame.MISSION, command=Cmd.NAV_RETURN_TO_LAUNCH))
     return [replace(it, seq=i, current=int(i == 0)) for i, it in enumerate(body[:n])]
 
 

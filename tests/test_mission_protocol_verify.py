@@ -20,9 +20,10 @@ def wp(seq: int, **kw) -> MissionItemInt:
 
 
 def ardupilot_readback(item: MissionItemInt) -> MissionItemInt:
+    """A waypoint as the real ArduCopter hands it back (observed on its SITL)."""
     strip = {5: 0, 6: 3, 11: 10}
     return replace(item, frame=strip.get(int(item.frame), int(item.frame)), autocontinue=1, current=0,
-                   z=round(item.z * 100) / 100,
+                   z=math.trunc(item.z * 100) / 100, param2=0.0, param3=0.0,
                    param1=float(round(item.param1)) if item.command == Cmd.NAV_WAYPOINT else item.param1)
 
 
@@ -34,7 +35,7 @@ def test_identical_lists_verify():
 
 @given(st.lists(st.tuples(st.floats(-50, 500), st.floats(0, 30), st.sampled_from([5, 6, 11])),
                 min_size=2, max_size=20))
-def test_ardupilot_rounding_is_not_a_mismatch(rows):
+def test_ardupilot_truncation_is_not_a_mismatch(rows):
     sent = [wp(i, z=z, param1=hold, frame=frame) for i, (z, hold, frame) in enumerate(rows)]
     got = [ardupilot_readback(s) for s in sent]
     got[0] = replace(got[0], x=1, y=2, z=584.0)  # home replaces seq 0
@@ -48,8 +49,10 @@ def test_home_at_seq0_is_skipped_only_on_ardupilot_missions():
     assert {m.field for m in verify(sent, got, "px4")} == {"x", "y", "z"}
     fence = [replace(s, command=Cmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION, mission_type=MissionType.FENCE,
                      frame=Frame.GLOBAL_INT) for s in sent]
-    moved = [replace(fence[0], x=fence[0].x + 100), fence[1]]
-    assert [m.seq for m in verify(fence, moved, "ardupilot")] == [0]
+    held = [replace(f, frame=Frame.GLOBAL, autocontinue=0) for f in fence]  # ArduPilot's fence read-back
+    assert verify(fence, held, "ardupilot") == []
+    moved = [replace(held[0], x=held[0].x + 100), held[1]]
+    assert [(m.seq, m.field) for m in verify(fence, moved, "ardupilot")] == [(0, "x")]
 
 
 def test_each_mismatch_names_item_and_field():
@@ -92,3 +95,88 @@ def test_autocontinue_is_compared_on_px4_only():
     got = [wp(0), wp(1, autocontinue=1)]
     assert [m.field for m in verify(sent, got, "px4")] == ["autocontinue"]
     assert verify(sent, got, "ardupilot") == []
+
+
+# --- every item kind, as each real autopilot reads it back (observed on both SITLs) ---------
+
+R6, MISSION_FRAME = Frame.GLOBAL_RELATIVE_ALT_INT, Frame.MISSION
+
+
+def _kinds() -> dict[str, MissionItemInt]:
+    return {
+        "takeoff": MissionItemInt(seq=1, frame=R6, command=Cmd.NAV_TAKEOFF, x=1, y=2, z=15.4684),
+        "speed": MissionItemInt(seq=2, frame=MISSION_FRAME, command=Cmd.DO_CHANGE_SPEED, param1=1.0,
+                                param2=5.0, param3=-1.0),
+        "waypoint": MissionItemInt(seq=3, frame=R6, command=Cmd.NAV_WAYPOINT, param2=1.0, x=3, y=4,
+                                   z=20.6992),
+        "land": MissionItemInt(seq=4, frame=R6, command=Cmd.NAV_LAND, x=5, y=6, z=0.0),
+        "rtl": MissionItemInt(seq=5, frame=MISSION_FRAME, command=Cmd.NAV_RETURN_TO_LAUNCH),
+        "loiter": MissionItemInt(seq=6, frame=R6, command=Cmd.NAV_LOITER_UNLIM, x=7, y=8, z=12.3456),
+        "fence": MissionItemInt(seq=0, frame=R6, command=Cmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION, param1=3.0,
+                                x=9, y=10, mission_type=MissionType.FENCE),
+        "circle": MissionItemInt(seq=1, frame=R6, command=Cmd.NAV_FENCE_CIRCLE_INCLUSION, param1=500.0,
+                                 x=9, y=10, mission_type=MissionType.FENCE),
+        "rally": MissionItemInt(seq=0, frame=R6, command=Cmd.NAV_RALLY_POINT, x=11, y=12, z=25.7,
+                                mission_type=MissionType.RALLY),
+    }
+
+
+# What the real vehicles returned for each kind above (fields that differ from what was sent).
+HELD = {
+    "ardupilot": {"takeoff": dict(frame=3, z=15.46), "speed": dict(frame=0),
+                  "waypoint": dict(frame=3, param2=0.0, z=20.69), "land": dict(frame=3, param4=1.0),
+                  "rtl": dict(frame=0), "loiter": dict(frame=3, z=12.34),
+                  "fence": dict(frame=0, autocontinue=0), "circle": dict(frame=0, autocontinue=0),
+                  "rally": dict(frame=3, autocontinue=0, z=25.0)},
+    "px4": {"takeoff": {}, "speed": {}, "waypoint": {}, "land": {}, "rtl": {}, "loiter": {},
+            "fence": dict(frame=5, autocontinue=0), "circle": dict(frame=5, autocontinue=0), "rally": {}},
+}
+
+
+def test_every_kind_reads_back_within_the_autopilots_allowances():
+    for autopilot, held in HELD.items():
+        for name, sent in _kinds().items():
+            got = replace(sent, **held[name])
+            assert verify([sent], [got], autopilot) == [] or sent.seq == 0, (autopilot, name)
+            assert compare(sent, got, autopilot) == [], (autopilot, name)
+
+
+def compare(sent, got, autopilot):
+    from mbpf_uav.mavlink.verify import compare_item
+
+    return compare_item(sent, got, autopilot)
+
+
+def test_allowances_belong_to_their_autopilot_only():
+    """What ArduPilot does is a real difference on PX4 (and the other way round)."""
+    for name, sent in _kinds().items():
+        ardu = HELD["ardupilot"][name]
+        if ardu and ardu != HELD["px4"][name]:
+            assert compare(sent, replace(sent, **ardu), "px4"), name
+        px4 = HELD["px4"][name]
+        if px4 and px4 != ardu:
+            assert compare(sent, replace(sent, **px4), "ardupilot"), name
+    assert compare(_kinds()["speed"], replace(_kinds()["speed"], frame=0), "generic")
+
+
+def test_real_differences_beyond_the_truncation_are_mismatches():
+    k = _kinds()
+    cut = dict(HELD["ardupilot"]["waypoint"])
+    wp_sent = k["waypoint"]  # z 20.6992: ArduPilot holds 20.69
+    cases = [
+        (dict(cut, z=20.68), "z"),  # one cm more than the cut
+        (dict(cut, z=20.70), "z"),  # rounded up, not cut
+        (dict(cut, z=-20.69), "z"),  # sign
+        (dict(cut, x=wp_sent.x + 2), "x"),  # 2.2 cm of latitude
+        (dict(cut, y=wp_sent.y - 5), "y"),
+        (dict(cut, frame=0), "frame"),  # AMSL instead of relative: 584 m off
+        (dict(cut, param1=3.0), "param1"),  # a hold that was never sent
+    ]
+    for change, field_name in cases:
+        assert [m.field for m in compare(wp_sent, replace(wp_sent, **change), "ardupilot")] == [field_name], change
+    rally = k["rally"]
+    assert [m.field for m in compare(rally, replace(rally, frame=3, autocontinue=0, z=24.0), "ardupilot")] == ["z"]
+    assert [m.field for m in compare(rally, replace(rally, z=25.0), "px4")] == ["z"]  # PX4 keeps float32
+    land = k["land"]
+    assert [m.field for m in compare(replace(land, param4=2.0), replace(land, frame=3, param4=1.0),
+                                     "ardupilot")] == ["param4"]  # only 0 -> 1 is ArduPilot's

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -56,6 +58,14 @@ def test_item_rules_per_autopilot() -> None:
         (_item(command=5001, mission_type=0), R.UNSUPPORTED, R.UNSUPPORTED),
         (_item(command=5001, mission_type=1, param1=4), R.ACCEPTED, R.ACCEPTED),
         (_item(z=math.nan), R.INVALID_PARAM7, R.ACCEPTED),
+        # observed on the real SITLs: PX4 takes commands without a position only in frame 2
+        (_item(command=178, frame=6, param1=1, param2=5, param3=-1, x=0, y=0), R.ACCEPTED, R.UNSUPPORTED),
+        (_item(command=178, frame=2, param1=1, param2=5, param3=-1, x=0, y=0), R.ACCEPTED, R.ACCEPTED),
+        (_item(command=20, frame=3, x=0, y=0), R.ACCEPTED, R.UNSUPPORTED),
+        (_item(command=20, frame=2, x=0, y=0), R.ACCEPTED, R.ACCEPTED),
+        (_item(frame=2), R.ACCEPTED, R.UNSUPPORTED),
+        (_item(command=5001, mission_type=1, param1=4, frame=2), R.UNSUPPORTED_FRAME, R.UNSUPPORTED),
+        (_item(command=5100, mission_type=2, frame=2), R.UNSUPPORTED_FRAME, R.UNSUPPORTED),
     ]
     for item, ardupilot, px4 in cases:
         assert R.check_item(item, autopilot="ardupilot") == ardupilot, item
@@ -63,7 +73,21 @@ def test_item_rules_per_autopilot() -> None:
 
 
 def test_ardupilot_read_back_form() -> None:
-    back = R.stored_form(_item(frame=5, z=10.123, param1=2.6, autocontinue=0), autopilot="ardupilot")
-    assert (back["frame"], back["z"], back["param1"], back["autocontinue"]) == (0, 10.12, 3.0, 1)
-    same = R.stored_form(_item(frame=6, z=10.123), autopilot="px4")
-    assert (same["frame"], same["z"]) == (6, 10.123)
+    """The forms the real ArduCopter and PX4 SITLs returned for the same items."""
+    back = R.stored_form(_item(frame=5, z=10.4684, param1=2.6, param2=1.0, autocontinue=0), autopilot="ardupilot")
+    assert (back["frame"], back["param1"], back["param2"], back["autocontinue"]) == (0, 3.0, 0.0, 1)
+    assert back["z"] == pytest.approx(10.46, abs=1e-6)  # cut to the cm toward zero, not rounded
+    assert R.stored_form(_item(z=-3.4567), autopilot="ardupilot")["z"] == pytest.approx(-3.45, abs=1e-6)
+    assert R.stored_form(_item(command=21, z=0.0), autopilot="ardupilot")["param4"] == 1.0
+    speed = R.stored_form(_item(command=178, frame=2, x=0, y=0), autopilot="ardupilot")
+    assert (speed["frame"], speed["autocontinue"]) == (0, 1)
+    fence = R.stored_form(_item(command=5001, mission_type=1, param1=4.0), autopilot="ardupilot")
+    assert (fence["frame"], fence["autocontinue"]) == (0, 0)
+    rally = R.stored_form(_item(command=5100, mission_type=2, z=25.7), autopilot="ardupilot")
+    assert (rally["frame"], rally["autocontinue"], rally["z"]) == (3, 0, 25.0)
+    same = R.stored_form(_item(frame=6, z=10.123, param3=0.5), autopilot="px4")
+    assert (same["frame"], same["z"], same["param3"]) == (6, 10.123, 0.0)
+    fence = R.stored_form(_item(command=5003, mission_type=1, param1=50.0), autopilot="px4")
+    assert (fence["frame"], fence["autocontinue"]) == (5, 0)
+    rally = R.stored_form(_item(command=5100, mission_type=2, z=25.7), autopilot="px4")
+    assert (rally["frame"], rally["autocontinue"], rally["z"]) == (6, 1, 25.7)

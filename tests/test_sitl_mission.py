@@ -74,10 +74,14 @@ def test_request_message_and_opaque_id(flavour: str) -> None:
         g.mav.mission_count_send(1, 1, 2, 0)
         req = g.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT"], 2.0, cond=_mine(g))
         assert req is not None and req.seq == 0
-        assert req.get_type() == ("MISSION_REQUEST" if flavour == "ardupilot" else "MISSION_REQUEST_INT")
+        # both ask with MISSION_REQUEST first (seen on the real ones); PX4 then follows the
+        # MISSION_ITEM_INT it was sent, ArduPilot keeps MISSION_REQUEST
+        assert req.get_type() == "MISSION_REQUEST"
         items = plan(2)
         g.send_item(items[0])
-        assert g.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT"], 2.0, cond=_mine(g)).seq == 1
+        req = g.recv(["MISSION_REQUEST", "MISSION_REQUEST_INT"], 2.0, cond=_mine(g))
+        assert req.seq == 1
+        assert req.get_type() == ("MISSION_REQUEST" if flavour == "ardupilot" else "MISSION_REQUEST_INT")
         g.send_item(items[1])
         ack = g.recv("MISSION_ACK", 2.0, cond=_mine(g))
         assert ack.type == ACCEPTED
@@ -338,9 +342,9 @@ def test_px4_repeated_count_at_seq0_re_requests() -> None:
     with SimVehicle("px4") as sim, Gcs(sim.port) as g:
         g.hello()
         g.mav.mission_count_send(1, 1, 2, 0)
-        assert g.recv("MISSION_REQUEST_INT", 1.0, cond=_mine(g)).seq == 0
+        assert g.recv("MISSION_REQUEST", 1.0, cond=_mine(g)).seq == 0
         g.mav.mission_count_send(1, 1, 2, 0)  # "my COUNT was lost?"
-        assert g.recv("MISSION_REQUEST_INT", 0.2, cond=_mine(g)).seq == 0
+        assert g.recv("MISSION_REQUEST", 0.2, cond=_mine(g)).seq == 0
         items = plan(2)
         g.send_item(items[0])
         assert g.recv("MISSION_REQUEST_INT", 1.0, cond=_mine(g)).seq == 1

@@ -1,13 +1,12 @@
-"""Compare what was sent with what the vehicle reads back; shape lists per autopilot.
+"""Compare what was sent with what the vehicle reads back.
 
-A read-back is never byte-identical: ArduPilot drops the ``_INT`` suffix of
-frames (6 -> 3, 5 -> 0, 11 -> 10), reads ``autocontinue`` as 1, stores
-altitudes in centimetres and a waypoint's hold in whole seconds, reads back
-frame 0 for a command without a location (DO_*, CONDITION_*: the frame means
-nothing there), and replaces mission item 0 with the real home. Nobody reads ``current`` back as sent.
+A read-back is never byte-identical: each autopilot changes some fields in
+its own documented way (frames, ``autocontinue``, params it does not keep,
+altitudes cut to its storage unit, home at seq 0). Those allowances live in
+one place, the autopilot's profile in :mod:`mbpf_uav.mavlink.autopilots`;
 :func:`verify` compares field by field with exactly those allowances and
 returns one :class:`Mismatch` per differing field; an empty list means the
-vehicle holds what was sent.
+vehicle holds what was sent. Nobody reads ``current`` back as sent.
 
 Shaping a list per flavour (ArduPilot's home item at seq 0) is
 ``mbpf_uav.mission.shape_for``'s job, the one builder of items.
@@ -19,19 +18,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mbpf_uav.formats.mavcmd import has_location
-from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+from mbpf_uav.items import Cmd, MissionItemInt, MissionType
+from mbpf_uav.mavlink.autopilots import alt_cut_ok, item_kind, profile_for
 
-_STRIP_INT = {
-    Frame.GLOBAL_INT: Frame.GLOBAL,
-    Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT,
-    Frame.GLOBAL_TERRAIN_ALT_INT: Frame.GLOBAL_TERRAIN_ALT,
-}
 _LATLON_TOL_E7 = 1  # one unit of degE7 (1.1 cm): float round-trips of lat/lon
-_ALT_TOL_M = 0.0051  # ArduPilot stores altitude in cm (half a cm plus float noise)
+_FLOAT32_ALT_TOL_M = 1e-4  # float32 of an altitude up to ~3 km (its ulp at 584 m is 6e-5 m)
+_ALT_CUT_EPS_M = 1e-4  # float noise around an altitude cut to the cm
 _PARAM_REL_TOL = 1e-6  # float32 on the wire
 _PARAM_ABS_TOL = 1e-4
-_HOLD_TOL_S = 0.5  # ArduPilot rounds NAV_WAYPOINT hold (param1) to whole seconds
 _YAW_NAN_OK = frozenset({Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF})
 
 
@@ -63,42 +57,51 @@ def _same_float(a: float, b: float, tol: float) -> bool:
 def compare_item(
     sent: MissionItemInt, got: MissionItemInt, autopilot: str
 ) -> list[Mismatch]:
-    """Field-by-field differences of one item beyond the autopilot's rounding."""
+    """Field-by-field differences of one item beyond what ``autopilot`` is known to change."""
     out: list[Mismatch] = []
     mt, seq = int(sent.mission_type), sent.seq
-    ardu = autopilot == "ardupilot"
+    prof = profile_for(autopilot)
+    rb = prof.read_back
+    kind = item_kind(sent)
+    cmd = int(sent.command)
 
     def bad(name: str, a: float | int, b: float | int) -> None:
         out.append(Mismatch(mission_type=mt, seq=seq, field=name, sent=a, received=b))
 
-    if int(got.command) != int(sent.command):
-        bad("command", int(sent.command), int(got.command))
+    if int(got.command) != cmd:
+        bad("command", cmd, int(got.command))
         return out  # the rest means something else for another command
-    fs, fg = int(sent.frame), int(got.frame)
-    if ardu:
-        fs, fg = int(_STRIP_INT.get(fs, fs)), int(_STRIP_INT.get(fg, fg))  # type: ignore[call-overload]
-    if ardu and not has_location(int(sent.command)):
-        fs = fg  # ArduPilot keeps no frame for a command without a location (reads back 0)
-    if fs != fg:
+    # Each field may read back as sent, or changed exactly as the profile says.
+    if int(got.frame) not in (int(sent.frame), rb.held_frame(kind, int(sent.frame))):
         bad("frame", int(sent.frame), int(got.frame))
-    if not ardu and int(got.autocontinue) != int(sent.autocontinue):
+    want_ac = rb.autocontinue.get(kind, int(sent.autocontinue))
+    if int(got.autocontinue) not in (int(sent.autocontinue), want_ac):
         bad("autocontinue", int(sent.autocontinue), int(got.autocontinue))
+    zeroed = rb.zeroed.get(cmd, frozenset())
     for name in ("param1", "param2", "param3", "param4"):
         a, b = float(getattr(sent, name)), float(getattr(got, name))
-        tol = _PARAM_ABS_TOL
-        if ardu and name == "param1" and int(sent.command) == Cmd.NAV_WAYPOINT:
-            tol = _HOLD_TOL_S
-        if ardu and name == "param4" and int(sent.command) in _YAW_NAN_OK and math.isnan(a):
+        want, tol = a, _PARAM_ABS_TOL
+        if name in zeroed:
+            want = 0.0
+        swap = rb.replaced.get((cmd, name))
+        if swap is not None and _same_float(a, swap[0], _PARAM_ABS_TOL):
+            want = swap[1]
+        if name == "param1" and cmd == Cmd.NAV_WAYPOINT and rb.hold_step_s > 0:
+            tol = rb.hold_step_s / 2.0
+        if prof.name == "ardupilot" and name == "param4" and cmd in _YAW_NAN_OK and math.isnan(a):
             continue  # yaw "unset": ArduPilot may store anything
-        if not _same_float(a, b, tol):
+        if not (_same_float(a, b, tol) or _same_float(want, b, tol)):
             bad(name, a, b)
     for name in ("x", "y"):
         a, b = int(getattr(sent, name)), int(getattr(got, name))
         if abs(a - b) > _LATLON_TOL_E7:
             bad(name, a, b)
-    z_tol = _ALT_TOL_M if ardu else 1e-3
-    if not _same_float(float(sent.z), float(got.z), z_tol):
-        bad("z", float(sent.z), float(got.z))
+    step = rb.alt_step_m.get(kind, 0.0)
+    za, zb = float(sent.z), float(got.z)
+    z_ok = _same_float(za, zb, _FLOAT32_ALT_TOL_M) or (
+        step > 0 and alt_cut_ok(za, zb, step, eps_m=_ALT_CUT_EPS_M + _PARAM_REL_TOL * abs(za)))
+    if not z_ok:
+        bad("z", za, zb)
     return out
 
 
@@ -113,7 +116,7 @@ def verify(
     out: list[Mismatch] = []
     if len(sent) != len(received):
         out.append(Mismatch(mission_type=mt, seq=None, field="count", sent=len(sent), received=len(received)))
-    skip_home = autopilot == "ardupilot" and mt == MissionType.MISSION
+    skip_home = profile_for(autopilot).home_at_seq0 and mt == MissionType.MISSION
     for i, (s, g) in enumerate(zip(sent, received)):
         if skip_home and i == 0:
             continue
@@ -128,7 +131,7 @@ def matching_prefix(
     mt = int(sent[0].mission_type) if sent else 0
     n = 0
     for i, (s, g) in enumerate(zip(sent, received)):
-        home = autopilot == "ardupilot" and mt == MissionType.MISSION and i == 0
+        home = profile_for(autopilot).home_at_seq0 and mt == MissionType.MISSION and i == 0
         if not home and compare_item(s, g, autopilot):
             break
         n += 1
