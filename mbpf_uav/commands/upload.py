@@ -71,6 +71,7 @@ class Session:
     upload: Callable[..., Any]
     download: Callable[..., list[MissionItemInt]]
     clear: Callable[..., None]
+    read_param: Callable[[Any, str], float]
 
     @property
     def autopilot(self) -> str:
@@ -90,12 +91,13 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
                           heartbeat_timeout_s=args.heartbeat_timeout, target_system=args.target_system)
         try:
             yield Session(link=link, backend="mavsdk", upload=mb.upload, download=mb.download,
-                          clear=mb.clear)
+                          clear=mb.clear, read_param=mb.read_param)
         finally:
             link.close()
         return
     from mbpf_uav.mavlink import mission_protocol as mp
     from mbpf_uav.mavlink.link import connect
+    from mbpf_uav.mavlink.params import read_param
     from mbpf_uav.mavlink.signing import SigningConfig, load_key
 
     signing = None
@@ -106,7 +108,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
                    heartbeat_timeout_s=args.heartbeat_timeout)
     try:
         yield Session(link=link, backend="pymavlink", upload=mp.upload, download=mp.download,
-                      clear=mp.clear)
+                      clear=mp.clear, read_param=read_param)
     finally:
         link.close()
 
@@ -221,6 +223,10 @@ class Lists:
     rally: tuple[MissionItemInt, ...] = ()
     shaped_for: str = "ardupilot"
     home: Any = None  # GeoOrigin (lat_deg, lon_deg, alt_amsl_m) or None
+    # A planned mission ending in RTL is built only once the vehicle's RTL altitude is known
+    # (commands/vehicle_checks.py): until then ``mission`` is empty and these are set.
+    scenario: Any = None
+    path: Any = None
 
 
 def deliver(
@@ -328,7 +334,14 @@ def load_lists(args: argparse.Namespace) -> Lists:
 
     scenario = load_scenario(Path(args.mission))
     result = plan_scenario(scenario)
+    if scenario.vehicle.end == "rtl":  # checked with the vehicle's own RTL altitude, once connected
+        return Lists(mission=(), shaped_for=scenario.vehicle.autopilot, home=scenario.origin,
+                     scenario=scenario, path=result.final)
     plan = mission_for_scenario(scenario, result.final)  # UnsafePathError (exit 2) when not ok
+    return lists_of(plan)
+
+
+def lists_of(plan: Any) -> Lists:
     return Lists(mission=tuple(plan.mission), fence=tuple(plan.fence), rally=tuple(plan.rally),
                  shaped_for=str(plan.autopilot), home=plan.origin)
 
@@ -358,14 +371,29 @@ def run(args: argparse.Namespace) -> int:
     bar = ProgressBar(enabled=not (args.quiet or args.json))
     results: list[TransferResult] = []
     payload: dict[str, Any] = {"command": "upload", "connect": args.connect, "backend": args.backend}
+    notes: list[str] = []
     try:
         with open_session(args) as session:
             payload["autopilot"] = session.autopilot
-            deliver(session, lists, bar=bar, results=results)
+            lists = _with_vehicle_rtl(session, lists, payload, notes)
+            try:
+                deliver(session, lists, bar=bar, results=results)
+            except MissionCancelled:
+                raise
+            except MbpfError:
+                payload["vehicle_holds"] = _holdings(session, lists, results)
+                raise
+            if lists.fence and session.autopilot == "ardupilot":
+                from mbpf_uav.commands.vehicle_checks import check_fence, fence_text
+
+                payload["fence_check"] = check_fence(session)
+                notes.append(fence_text(payload["fence_check"]))
     except MbpfError as exc:
         bar.close()
         payload.update(ok=False, error=f"{type(exc).__name__}: {exc}",
                        transfers=[r.as_json() for r in results])
+        for line in _holdings_text(payload.get("vehicle_holds")):
+            print(f"mbpf-uav: {line}", file=sys.stderr)
         if args.json:
             print(json.dumps(payload, sort_keys=True))
             args.json_printed = True
@@ -378,5 +406,65 @@ def run(args: argparse.Namespace) -> int:
     payload.update(ok=True, error=None, transfers=[r.as_json() for r in results])
     lines = [f"{TYPE_NAMES[r.mission_type]}: {r.count} items uploaded and verified"
              f" in {r.elapsed_s:.2f} s" for r in results]
-    emit(args, payload, f"{args.connect} ({payload.get('autopilot')}): " + "; ".join(lines))
+    emit(args, payload, "\n".join([f"{args.connect} ({payload.get('autopilot')}): " + "; ".join(lines),
+                                    *[n for n in notes if n]]))
+    warning = payload.get("fence_check", {}).get("warning")
+    if warning and (args.json or args.quiet):
+        print(f"mbpf-uav: {warning}", file=sys.stderr)  # never silent, whatever the output mode
     return 0
+
+
+def _with_vehicle_rtl(session: Session, lists: Lists, payload: dict[str, Any], notes: list[str]) -> Lists:
+    """Lists whose RTL return leg was checked with the vehicle's own RTL altitude (see vehicle_checks)."""
+    from mbpf_uav.commands import vehicle_checks as vc
+
+    if lists.scenario is not None:
+        plan, report = vc.check_rtl(session, lists.scenario, lists.path)
+        lists = lists_of(plan)
+    elif vc.ends_in_rtl(lists.mission):
+        value_m, param = vc.vehicle_rtl_alt_m(session)
+        report = {"rtl_alt_m": round(value_m, 3), "param": param, "file_rtl_alt_m": None,
+                  "source": "vehicle", "checked": False}
+    else:
+        return lists
+    payload["rtl"] = report
+    notes.append(vc.rtl_text(report))
+    return lists
+
+
+def _holdings(session: Session, lists: Lists, results: list[TransferResult]) -> dict[str, Any]:
+    """After a failed upload: what the vehicle holds for every mission type, and whether it is new."""
+    out: dict[str, Any] = {}
+    attempted = {r.mission_type for r in results}
+    for mtype, items in ((0, lists.mission), (1, lists.fence), (2, lists.rally)):
+        name = TYPE_NAMES[mtype]
+        if mtype in attempted and not any(r.mission_type == mtype and r.verified for r in results):
+            note = next(r.note for r in results if r.mission_type == mtype)
+            out[name] = {"state": "failed",
+                         "note": note or f"the vehicle does not hold the new {name} as sent (see the error)"}
+            continue
+        if mtype in attempted:
+            out[name] = {"state": "new", "count": len(items)}
+            continue
+        try:
+            held = session.download(session.link, mtype)
+        except MbpfError as exc:
+            out[name] = {"state": "unknown", "note": f"could not read it back ({exc})"}
+            continue
+        out[name] = {"state": "previous" if held else "none", "count": len(held),
+                     "note": (f"not replaced: the vehicle still holds its previous {name} ({len(held)} items)"
+                              if held else f"the vehicle holds no {name}")
+                     + (f" (the new {name} was not sent)" if items else "")}
+    return out
+
+
+def _holdings_text(holds: dict[str, Any] | None) -> list[str]:
+    if not holds:
+        return []
+    out = []
+    for name, h in holds.items():
+        if h["state"] == "new":
+            out.append(f"{name}: the vehicle holds the new {name} ({h['count']} items), verified")
+        elif h.get("note"):
+            out.append(f"{name}: {h['note']}")
+    return out

@@ -65,6 +65,7 @@ class MavsdkLink:
 
         mavsdk.log_subscribe(self._log)  # keep MAVSDK's console chatter off our stdout
         self.endpoint = endpoint
+        self.sysid, self.compid = int(sysid), int(compid)
         self.log: list[str] = []
         self._config = mavsdk.Configuration.create_manual(sysid, compid, True)
         self._sdk = mavsdk.Mavsdk(self._config)
@@ -253,11 +254,18 @@ def download(
 
 
 def clear(link: MavsdkLink, mission_type: int = MissionType.MISSION, *, timeout_s: float = 30.0) -> None:
-    """Clear the mission (mission_raw clears all types; fence/rally: upload an empty list)."""
+    """Clear one mission type on the vehicle.
+
+    The mission goes through mission_raw's ``clear_mission``. MAVSDK has no
+    clear for fence and rally in mission_raw, and refuses to upload an empty
+    list (NO_MISSION_AVAILABLE), so those get the protocol's own
+    MISSION_CLEAR_ALL with their mission_type through the mavlink_direct
+    plugin, resent until the vehicle's MISSION_ACK for that type arrives.
+    """
     mtype = int(mission_type)
     what = f"{TYPE_NAMES.get(mtype, mtype)} clear"
     if mtype != MissionType.MISSION:
-        upload(link, [], mtype, timeout_s=timeout_s)
+        _clear_all_direct(link, mtype, what, timeout_s)
         return
     done = threading.Event()
     out: dict[str, Any] = {}
@@ -269,3 +277,66 @@ def clear(link: MavsdkLink, mission_type: int = MissionType.MISSION, *, timeout_
     link.raw.clear_mission_async(finished)
     _wait(link, done, timeout_s, what, lambda: None)
     _raise_for(out["result"], what, link)
+
+
+_CLEAR_RESEND_S = 0.3  # MISSION_CLEAR_ALL resend period until its ACK arrives
+
+
+def _clear_all_direct(link: MavsdkLink, mtype: int, what: str, timeout_s: float) -> None:
+    import json
+
+    from mavsdk.plugins.mavlink_direct.mavlink_direct import MavlinkDirect, MavlinkMessage
+
+    direct = MavlinkDirect(link._system)  # noqa: SLF001  (the link's own system)
+    acks: list[int] = []
+    got = threading.Event()
+
+    def on_ack(msg: Any, *_: Any) -> None:
+        fields = json.loads(msg.fields_json or "{}")
+        if int(fields.get("mission_type", 0)) == mtype and int(msg.system_id) == link.target_system:
+            acks.append(int(fields.get("type", 1)))
+            got.set()
+
+    handle = direct.subscribe_message("MISSION_ACK", on_ack)
+    request = MavlinkMessage(
+        message_name="MISSION_CLEAR_ALL", system_id=link.sysid, component_id=link.compid,
+        target_system_id=link.target_system, target_component_id=1,
+        fields_json=json.dumps({"target_system": link.target_system, "target_component": 1,
+                                "mission_type": mtype}))
+    deadline = time.monotonic() + timeout_s
+    try:
+        while not got.is_set():
+            if time.monotonic() > deadline:
+                raise MissionTimeout(f"{what}: no MISSION_ACK within {timeout_s:g} s (MAVSDK mavlink_direct)")
+            direct.send_message(request)
+            got.wait(_CLEAR_RESEND_S)
+    except KeyboardInterrupt:
+        raise MissionCancelled(f"{what} cancelled (Ctrl-C)") from None
+    finally:
+        direct.unsubscribe_message(handle)
+        direct.destroy()
+    if acks[0] != 0:
+        from mbpf_uav.mavlink.mission_protocol import result_name
+
+        raise MissionRejected(f"vehicle answered {result_name(acks[0])} to the {what}")
+
+
+def read_param(link: MavsdkLink, name: str) -> float:
+    """A parameter's value through MAVSDK's param plugin (float first, then integer)."""
+    from mavsdk.plugins.param.param import Param, ParamError as MavsdkParamError
+
+    from mbpf_uav.mavlink.params import ParamError
+
+    plugin = Param(link._system)  # noqa: SLF001  (the link's own system)
+    try:
+        try:
+            return float(plugin.get_param_float(name))
+        except MavsdkParamError as exc:
+            if getattr(exc.result, "name", "") != "WRONG_TYPE":
+                raise ParamError(f"the vehicle did not tell {name} (MAVSDK {exc.result.name})") from None
+        try:
+            return float(plugin.get_param_int(name))
+        except MavsdkParamError as exc:
+            raise ParamError(f"the vehicle did not tell {name} (MAVSDK {exc.result.name})") from None
+    finally:
+        plugin.destroy()
