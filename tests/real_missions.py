@@ -1,0 +1,156 @@
+"""What the mission tests do against a vehicle, real or simulated: the same script for both.
+
+``every_kind`` is one item of every kind the planner sends (takeoff, speed,
+waypoints, land, RTL, loiter; fence polygons inclusion/exclusion and circles;
+rally points), with altitudes that show truncation; ``round_trip`` uploads
+and downloads them over a pymavlink link; ``cli`` runs the real command line
+in a subprocess; ``fly_auto`` flies the uploaded mission in AUTO / MISSION
+mode and returns the GLOBAL_POSITION_INT track in ENU metres.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mbpf_uav.geo import GeoOrigin, deg_to_e7, geodetic_to_enu
+from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+from mbpf_uav.mavlink import commands as C
+from mbpf_uav.mavlink import mission_protocol as mp
+from mbpf_uav.mavlink.link import connect
+
+ROOT = Path(__file__).resolve().parents[1]
+HOME = GeoOrigin(lat_deg=-35.363261, lon_deg=149.165230, alt_amsl_m=584.0)
+CLI_TIMEOUT_S = 120.0
+MAV_CMD_MISSION_START = 300
+MSG_GLOBAL_POSITION_INT = 33
+
+
+def _ll(dn: float, de: float) -> tuple[int, int]:
+    return deg_to_e7(HOME.lat_deg + dn * 1e-5), deg_to_e7(HOME.lon_deg + de * 1e-5)
+
+
+def every_kind(autopilot: str) -> dict[int, list[MissionItemInt]]:
+    """One item of every kind we send, per mission type, shaped for ``autopilot``."""
+    r6, m2 = Frame.GLOBAL_RELATIVE_ALT_INT, Frame.MISSION
+    body = [
+        dict(frame=r6, command=Cmd.NAV_TAKEOFF, param4=0.0, xy=_ll(0, 0), z=15.4684),
+        dict(frame=m2, command=Cmd.DO_CHANGE_SPEED, param1=1.0, param2=5.0, param3=-1.0),
+        dict(frame=r6, command=Cmd.NAV_WAYPOINT, param2=1.0, xy=_ll(1, 1), z=10.4684),
+        dict(frame=r6, command=Cmd.NAV_WAYPOINT, param1=2.0, param2=1.5, xy=_ll(2, 2), z=20.6992),
+        dict(frame=r6, command=Cmd.NAV_LOITER_UNLIM, xy=_ll(3, 3), z=12.3456),
+        dict(frame=r6, command=Cmd.NAV_LAND, xy=_ll(4, 4), z=0.0),
+        dict(frame=m2, command=Cmd.NAV_RETURN_TO_LAUNCH),
+    ]
+    fence = [dict(frame=r6, command=Cmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1=4.0, xy=_ll(a, b))
+             for a, b in ((-10, -10), (-10, 10), (10, 10), (10, -10))]
+    fence += [dict(frame=r6, command=Cmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION, param1=3.0, xy=_ll(a, b))
+              for a, b in ((1, 1), (1, 2), (2, 2))]
+    fence += [dict(frame=r6, command=Cmd.NAV_FENCE_CIRCLE_INCLUSION, param1=500.0, xy=_ll(0, 0)),
+              dict(frame=r6, command=Cmd.NAV_FENCE_CIRCLE_EXCLUSION, param1=3.25, xy=_ll(5, 5))]
+    rally = [dict(frame=r6, command=Cmd.NAV_RALLY_POINT, xy=_ll(3, -3), z=30.1234),
+             dict(frame=r6, command=Cmd.NAV_RALLY_POINT, xy=_ll(-3, 3), z=25.7)]
+
+    def make(rows, mt, first=0):
+        out = []
+        for i, d in enumerate(rows):
+            d = dict(d)
+            x, y = d.pop("xy", (0, 0))
+            out.append(MissionItemInt(seq=first + i, x=x, y=y, mission_type=mt, current=int(first + i == 0), **d))
+        return out
+
+    mission = make(body, MissionType.MISSION, first=1 if autopilot == "ardupilot" else 0)
+    if autopilot == "ardupilot":
+        x, y = _ll(0, 0)
+        mission.insert(0, MissionItemInt(seq=0, frame=Frame.GLOBAL_INT, command=Cmd.NAV_WAYPOINT, x=x, y=y,
+                                         z=HOME.alt_amsl_m, current=0))
+    return {0: mission, 1: make(fence, MissionType.FENCE), 2: make(rally, MissionType.RALLY)}
+
+
+def round_trip(url: str, *, timeout_s: float = 15.0) -> tuple[str, dict[int, list[MissionItemInt]],
+                                                              dict[int, list[MissionItemInt]]]:
+    """Upload every kind, download it again: (autopilot, sent, held) per mission type."""
+    with connect(url, sysid=245, compid=190, heartbeat_timeout_s=timeout_s) as link:
+        sent = every_kind(link.autopilot)
+        held = {}
+        for mt, items in sent.items():
+            mp.upload(link, items, mt)
+            held[mt] = mp.download(link, mt)
+        return link.autopilot, sent, held
+
+
+def comparable(items: list[MissionItemInt], autopilot: str) -> list[tuple]:
+    """The read-back as tuples, without what is the vehicle's own (``current``, ArduPilot's home)."""
+    out = []
+    for it in items:
+        if autopilot == "ardupilot" and it.mission_type == MissionType.MISSION and it.seq == 0:
+            continue
+        out.append((it.seq, int(it.frame), int(it.command), it.autocontinue, round(it.param1, 4),
+                    round(it.param2, 4), round(it.param3, 4), round(it.param4, 4), it.x, it.y,
+                    round(it.z, 4), int(it.mission_type)))
+    return out
+
+
+def cli(*args: str, timeout_s: float = CLI_TIMEOUT_S) -> tuple[int, dict | None, str]:
+    """Run ``mbpf-uav ARGS`` as a user does; (exit code, the JSON it printed or None, stderr)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.run([sys.executable, "-m", "mbpf_uav", *args], capture_output=True, text=True,
+                          timeout=timeout_s, env=env, cwd=ROOT, stdin=subprocess.DEVNULL)
+    lines = proc.stdout.strip().splitlines()
+    return proc.returncode, (json.loads(lines[-1]) if lines else None), proc.stderr
+
+
+def held_counts(url: str) -> list[int]:
+    with connect(url, sysid=245, compid=190, heartbeat_timeout_s=15) as link:
+        return [len(mp.download(link, t)) for t in MissionType]
+
+
+def set_param(url: str, name: str, value: float, param_type: int) -> None:
+    """PARAM_SET and wait (bounded) until the vehicle answers with the new value."""
+    from mbpf_uav.mavlink.params import read_param
+
+    with connect(url, sysid=245, compid=190, heartbeat_timeout_s=15) as link:
+        for _ in range(5):
+            link.send("param_set", link.target_system, link.target_component, name.encode(), float(value),
+                      param_type)
+            if abs(read_param(link, name) - value) < 1e-3:
+                return
+        raise AssertionError(f"{name} did not become {value}")
+
+
+def fly_auto(url: str, *, timeout_s: float) -> np.ndarray:
+    """Arm and fly the uploaded mission (ArduPilot AUTO + MISSION_START, PX4 MISSION) until the
+    vehicle has landed and disarmed; the GLOBAL_POSITION_INT track as ENU metres (N, 3)."""
+    track: list[tuple[float, float, float]] = []
+    with connect(url, sysid=245, compid=190, heartbeat_timeout_s=15) as link:
+        tel = C.Telemetry(link)
+        C.command_long(tel, C.MAV_CMD_SET_MESSAGE_INTERVAL, (MSG_GLOBAL_POSITION_INT, 100_000), what="stream")
+        C.request_heartbeat(tel)
+        deadline = time.monotonic() + timeout_s
+        if link.autopilot == "ardupilot":
+            C.set_mode(tel, "GUIDED")
+            C.arm(tel, timeout_s=90.0)
+            C.set_mode(tel, "AUTO")
+            assert C.command_long(tel, MAV_CMD_MISSION_START, (0, 0), what="mission start") == 0
+        else:
+            C.set_mode(tel, "MISSION")
+            C.arm(tel, timeout_s=30.0)
+        armed_seen = False
+        while time.monotonic() < deadline:
+            msg = tel.pump(0.2)
+            if msg is not None and msg.get_type() == "GLOBAL_POSITION_INT":
+                track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
+            armed_seen |= tel.armed
+            if armed_seen and not tel.armed and len(track) > 10:
+                break
+        else:
+            raise AssertionError(f"the mission did not end (landed and disarmed) within {timeout_s:g} s;"
+                                 f" mode {tel.mode_name}, said: {tel.texts[-3:]}")
+    lat, lon, alt = (np.array(c) for c in zip(*track, strict=True))
+    return geodetic_to_enu(HOME, lat, lon, alt)
