@@ -12,9 +12,11 @@ from mbpf_uav.checks import Reader
 from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 
 _DEFAULT_MAX_ITEMS = {"ardupilot": 700, "px4": 500}
-# Where each autopilot flies home by default: ArduCopter RTL_ALT 1500 cm, PX4 RTL_RETURN_ALT 60 m
-# (the simulated vehicle in sitl_fixtures uses these same values).
-DEFAULT_RTL_ALT_M = {"ardupilot": 15.0, "px4": 60.0}
+# Where each autopilot flies home by default: ArduCopter RTL_ALT 1500 cm, PX4 RTL_RETURN_ALT 30 m
+# (PX4's multicopter default, rc.mc_defaults; what the real PX4 SITL answers; the simulated vehicle
+# in sitl_fixtures uses these same values). `upload` reads the vehicle's own value instead
+# (commands/vehicle_checks.py).
+DEFAULT_RTL_ALT_M = {"ardupilot": 15.0, "px4": 30.0}
 
 
 @dataclass(frozen=True, kw_only=True)

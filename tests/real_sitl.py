@@ -27,7 +27,8 @@ import signal
 import socket
 import subprocess
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 from pathlib import Path
 
 TOOLS_ENV = "MBPF_SITL_TOOLS"
@@ -62,6 +63,7 @@ class RealSitl:
     run_dir: Path
     connect: str  # our connection string for the ground-station link
     api_connect: str | None = None  # PX4: the offboard/API link; ArduCopter: SERIAL1
+    process: Any = field(default=None, compare=False, repr=False)  # our Popen of it, reaped by stop()
 
     @property
     def log(self) -> Path:
@@ -91,6 +93,8 @@ class RealSitl:
                 os.kill(self.pid, sig)
             deadline = time.monotonic() + STOP_TIMEOUT_S
             while time.monotonic() < deadline:
+                if self.process is not None and self.process.poll() is not None:
+                    return
                 if not self.alive():
                     return
                 try:
@@ -205,4 +209,4 @@ def start_px4(run_dir: Path, *, home: tuple[float, float, float] | None = None,
     _CHILDREN[proc.pid] = proc  # held, so it is not collected while it runs
     (run_dir / "px4.pid").write_text(f"{proc.pid}\n")
     return RealSitl(kind="px4", pid=proc.pid, run_dir=run_dir, connect="udpin:127.0.0.1:14550",
-                    api_connect=f"udpin:127.0.0.1:{14540 + instance}")
+                    api_connect=f"udpin:127.0.0.1:{14540 + instance}", process=proc)

@@ -308,7 +308,9 @@ def test_rtl_end_is_refused_when_the_straight_return_home_collides():
         mission_from_path(path, HOME, VehicleOptions(end="rtl"), world=wall)
     assert mission_from_path(path, HOME, VehicleOptions(end="land"), world=wall)
     assert mission_from_path(path, HOME, VehicleOptions(end="rtl", rtl_alt_m=35.0), world=wall)
-    assert mission_from_path(path, HOME, VehicleOptions(end="rtl", autopilot="px4"), world=wall)  # 60 m
+    with pytest.raises(MissionBuildError, match=r"straight line at 30 m above home"):  # PX4 multicopter default
+        mission_from_path(path, HOME, VehicleOptions(end="rtl", autopilot="px4"), world=wall)
+    assert mission_from_path(path, HOME, VehicleOptions(end="rtl", autopilot="px4", rtl_alt_m=35.0), world=wall)
 
 
 def test_home_outside_the_inclusion_fence_is_refused():

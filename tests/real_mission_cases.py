@@ -1,0 +1,131 @@
+"""The real-autopilot mission tests, written once for both autopilots (see the two test modules)."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mbpf_uav.items import Cmd, Frame, MissionItemInt
+from mbpf_uav.mavlink.verify import verify
+from mbpf_uav.scenario import load_scenario
+from mission_files import SHIPPED, with_fence_and_rally
+from real_missions import HOME, ROOT, cli, fly_auto, held_counts, round_trip, set_param
+
+import os
+
+
+def upload_download_clear_shipped(url: str, autopilot: str, tmp: Path) -> None:
+    """Every shipped mission, as a mission for ``autopilot`` with fence and rally: upload (verified),
+    download to a .plan, clear. Missions ending in RTL need the vehicle's own RTL altitude."""
+    for src in SHIPPED:
+        mission = with_fence_and_rally(src, tmp, autopilot=autopilot)
+        code, payload, err = cli("upload", str(mission), "--connect", url, "--json")
+        if payload is not None and "rtl" in (payload.get("error") or "").lower() and code == 2:
+            # the straight return at the vehicle's default RTL altitude is unsafe: nothing sent
+            assert payload["transfers"] == [], src.name
+            continue
+        assert code == 0, (src.name, err, payload)
+        assert [t["mission_type"] for t in payload["transfers"]] == ["mission", "fence", "rally"], src.name
+        assert all(t["verified"] and t["mismatches"] == [] for t in payload["transfers"]), src.name
+        counts = [t["count"] for t in payload["transfers"]]
+        assert held_counts(url) == counts, src.name
+        plan = tmp / f"{src.stem}-{autopilot}-back.plan"
+        code, down, err = cli("download", "--connect", url, "-o", str(plan), "--json", "--force")
+        assert code == 0 and plan.exists(), (src.name, err)
+        code, cleared, err = cli("clear", "--connect", url, "--json")
+        assert code == 0 and cleared["cleared"] == ["mission", "fence", "rally"], (src.name, err)
+        left = held_counts(url)
+        # ArduPilot keeps home at seq 0 after a clear, or (seen once the run is fresh) holds nothing
+        assert left in ([0, 0, 0], [1, 0, 0]) if autopilot == "ardupilot" else left == [0, 0, 0], (src.name, left)
+
+
+def rtl_with_the_vehicles_altitude(url: str, autopilot: str, tmp: Path) -> None:
+    """city ends in RTL (file: rtl_alt_m 80). At the vehicle's default altitude the straight return
+    is unsafe: exit 2, nothing sent. With the vehicle's parameter at 80 m it uploads and says so."""
+    name, per_m, ptype, default = (("RTL_ALT", 100.0, 6, 1500.0) if autopilot == "ardupilot"
+                                   else ("RTL_RETURN_ALT", 1.0, 9, 30.0))
+    city = with_fence_and_rally(ROOT / "missions" / "city.yaml", tmp, autopilot=autopilot, end="rtl")
+    before = held_counts(url)
+    code, payload, err = cli("upload", str(city), "--connect", url, "--json")
+    assert code == 2, err
+    assert f"the vehicle's {name} is {default / per_m:g} m" in payload["error"] and payload["transfers"] == []
+    assert held_counts(url) == before
+    set_param(url, name, 80.0 * per_m, ptype)
+    try:
+        code, payload, err = cli("upload", str(city), "--connect", url, "--json")
+        assert code == 0, err
+        assert payload["rtl"]["param"] == name and payload["rtl"]["rtl_alt_m"] == 80.0
+        if autopilot == "ardupilot":  # a fresh SITL has FENCE_ENABLE 0: the fence is not enforced
+            assert payload["fence_check"]["FENCE_ENABLE"] == 0 and payload["fence_check"]["enforced"] is False
+            assert "will NOT be enforced" in err
+    finally:
+        set_param(url, name, default, ptype)
+        cli("clear", "--connect", url, "--quiet")
+
+
+def long_waypoints_file(path: Path, autopilot: str, n: int) -> Path:
+    """A .waypoints mission of ``n`` items (takeoff, waypoints on a 200 m square, land)."""
+    rows = ["QGC WPL 110", f"0\t0\t0\t16\t0\t0\t0\t0\t{HOME.lat_deg:.7f}\t{HOME.lon_deg:.7f}\t{HOME.alt_amsl_m:g}\t1"]
+    body = n - 1
+    rows.append(f"1\t1\t3\t22\t0\t0\t0\t0\t{HOME.lat_deg:.7f}\t{HOME.lon_deg:.7f}\t10\t1")
+    for k in range(2, body):
+        lat = HOME.lat_deg + (k % 40) * 2e-5
+        lon = HOME.lon_deg + (k // 40) * 2e-5
+        rows.append(f"{k}\t0\t3\t16\t0\t0\t0\t0\t{lat:.7f}\t{lon:.7f}\t{10 + k % 7}\t1")
+    rows.append(f"{body}\t0\t3\t21\t0\t0\t0\t0\t{HOME.lat_deg:.7f}\t{HOME.lon_deg:.7f}\t0\t1")
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int) -> None:
+    """SIGINT to the CLI during a long upload: exit 130 and what it says the vehicle holds (the item
+    count in its JSON) is what a download shows."""
+    wp = long_waypoints_file(tmp / "long.waypoints", autopilot, n)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "mbpf_uav", "upload", "--from", str(wp), "--connect", url,
+                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            cwd=ROOT, stdin=subprocess.DEVNULL)
+    try:
+        time.sleep(1.5)  # imports and heartbeat (~1 s); the upload of n items takes longer
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    import json
+
+    payload = json.loads(out.strip().splitlines()[-1])
+    held = held_counts(url)[0]
+    print(f"ctrl-c: exit {proc.returncode}, vehicle holds {held} mission items")
+    if proc.returncode == 0:  # the upload won the race: everything verified
+        assert held == payload["transfers"][0]["count"]
+        return
+    assert proc.returncode == 130, err
+    note = payload["transfers"][0]["note"]
+    said = [int(x) for x in re.findall(r"(\d+)\s+(?:\w+\s+)?items", note)]
+    assert said and said[0] == held, (note, held)
+
+
+def auto_flight_keeps_half_the_clearance(url: str, autopilot: str, tmp: Path, *, timeout_s: float) -> dict:
+    """case2 as an AUTO / MISSION flight: the flown GLOBAL_POSITION_INT track must keep at least half
+    of the world's clearance from every obstacle."""
+    case2 = with_fence_and_rally(ROOT / "missions" / "case2.yaml", tmp, autopilot=autopilot, end="land")
+    code, payload, err = cli("upload", str(case2), "--connect", url, "--json")
+    assert code == 0, err
+    track = fly_auto(url, timeout_s=timeout_s)
+    world = load_scenario(case2).world
+    airborne = track[track[:, 2] > 1.0]
+    assert len(airborne) > 50
+    dist = world.signed_distance(airborne)
+    goal_xy = np.array([100.0, 0.0])
+    assert np.linalg.norm(airborne[:, :2] - goal_xy, axis=1).min() < 3.0  # it got to the goal
+    assert float(dist.min()) >= world.clearance_m / 2, float(dist.min())
+    cli("clear", "--connect", url, "--quiet")
+    print(f"flight: min distance {float(dist.min()):.2f} m over {len(airborne)} samples")
+    return {"min_distance_m": float(dist.min()), "samples": len(airborne)}
