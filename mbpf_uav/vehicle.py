@@ -15,7 +15,7 @@ _DEFAULT_MAX_ITEMS = {"ardupilot": 700, "px4": 500}
 # Where each autopilot flies home by default: ArduCopter RTL_ALT 1500 cm, PX4 RTL_RETURN_ALT 30 m
 # (PX4's multicopter default, rc.mc_defaults; what the real PX4 SITL answers; the simulated vehicle
 # in sitl_fixtures uses these same values). `upload` reads the vehicle's own value instead
-# (commands/vehicle_checks.py).
+# (mavlink/vehicle_checks.py).
 DEFAULT_RTL_ALT_M = {"ardupilot": 15.0, "px4": 30.0}
 
 

@@ -71,11 +71,15 @@ class Session:
     upload: Callable[..., Any]
     download: Callable[..., list[MissionItemInt]]
     clear: Callable[..., None]
-    read_param: Callable[[Any, str], float]
+    read_param: Callable[[Any, str], float] = field(default=lambda link, name: _no_params(name))
 
     @property
     def autopilot(self) -> str:
         return str(self.link.autopilot)
+
+
+def _no_params(name: str) -> float:
+    raise LinkError(f"this link cannot read the vehicle's parameters (wanted {name})")
 
 
 @contextmanager
@@ -224,7 +228,7 @@ class Lists:
     shaped_for: str = "ardupilot"
     home: Any = None  # GeoOrigin (lat_deg, lon_deg, alt_amsl_m) or None
     # A planned mission ending in RTL is built only once the vehicle's RTL altitude is known
-    # (commands/vehicle_checks.py): until then ``mission`` is empty and these are set.
+    # (mavlink/vehicle_checks.py): until then ``mission`` is empty and these are set.
     scenario: Any = None
     path: Any = None
 
@@ -333,10 +337,17 @@ def load_lists(args: argparse.Namespace) -> Lists:
     from mbpf_uav.scenario import load_scenario
 
     scenario = load_scenario(Path(args.mission))
-    result = plan_scenario(scenario)
-    if scenario.vehicle.end == "rtl":  # checked with the vehicle's own RTL altitude, once connected
+    if scenario.vehicle.end == "rtl":
+        # The path does not depend on the end action; the RTL leg is proved once the vehicle's
+        # own RTL altitude is known (mavlink.vehicle_checks.check_rtl), so plan it as if it ended in a hold.
+        from dataclasses import replace
+
+        held = replace(scenario, vehicle=replace(scenario.vehicle, end="loiter"))
+        result = plan_scenario(held)
+        plan = mission_for_scenario(held, result.final)  # UnsafePathError (exit 2) when not ok
         return Lists(mission=(), shaped_for=scenario.vehicle.autopilot, home=scenario.origin,
                      scenario=scenario, path=result.final)
+    result = plan_scenario(scenario)
     plan = mission_for_scenario(scenario, result.final)  # UnsafePathError (exit 2) when not ok
     return lists_of(plan)
 
@@ -384,7 +395,7 @@ def run(args: argparse.Namespace) -> int:
                 payload["vehicle_holds"] = _holdings(session, lists, results)
                 raise
             if lists.fence and session.autopilot == "ardupilot":
-                from mbpf_uav.commands.vehicle_checks import check_fence, fence_text
+                from mbpf_uav.mavlink.vehicle_checks import check_fence, fence_text
 
                 payload["fence_check"] = check_fence(session)
                 notes.append(fence_text(payload["fence_check"]))
@@ -415,8 +426,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _with_vehicle_rtl(session: Session, lists: Lists, payload: dict[str, Any], notes: list[str]) -> Lists:
-    """Lists whose RTL return leg was checked with the vehicle's own RTL altitude (see vehicle_checks)."""
-    from mbpf_uav.commands import vehicle_checks as vc
+    """Lists whose RTL return leg was checked with the vehicle's own RTL altitude (see mavlink.vehicle_checks)."""
+    from mbpf_uav.mavlink import vehicle_checks as vc
 
     if lists.scenario is not None:
         plan, report = vc.check_rtl(session, lists.scenario, lists.path)

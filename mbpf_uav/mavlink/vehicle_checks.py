@@ -59,15 +59,16 @@ def check_rtl(session, scenario, path) -> tuple[Any, dict[str, Any]]:
     value_m, param = vehicle_rtl_alt_m(session)
     report = {"rtl_alt_m": round(value_m, 3), "param": param, "file_rtl_alt_m": scenario.vehicle.rtl_alt_m,
               "source": "vehicle"}
+    from mbpf_uav.flight import check_flight
+
     vehicle_opts = replace(scenario.vehicle, rtl_alt_m=value_m)
     if session.autopilot in ("ardupilot", "px4"):  # shaped (and its item limit) for the vehicle there
         vehicle_opts = replace(vehicle_opts, autopilot=session.autopilot)
-    try:
-        plan = mission_for_scenario(replace(scenario, vehicle=vehicle_opts), path)
-    except MissionBuildError as exc:
-        if "vehicle.end: rtl" not in str(exc):
-            raise
-        raise UnsafePathError(f"the vehicle's {param} is {value_m:g} m above home: {exc}; nothing was sent") from None
+    flight = check_flight(scenario.world, path, vehicle_opts, launch_xy=vehicle_opts.launch)
+    if not flight.ok:
+        raise UnsafePathError(f"the vehicle's {param} is {value_m:g} m above home: the flight is not safe:"
+                              f" {flight.reason}; nothing was sent")
+    plan = mission_for_scenario(replace(scenario, vehicle=vehicle_opts), path)
     return plan, report
 
 
