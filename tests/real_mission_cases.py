@@ -87,6 +87,7 @@ def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int) -> None:
     """SIGINT to the CLI during a long upload: exit 130 and what it says the vehicle holds (the item
     count in its JSON) is what a download shows."""
     wp = long_waypoints_file(tmp / "long.waypoints", autopilot, n)
+    before = held_counts(url)[0]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "mbpf_uav", "upload", "--from", str(wp), "--connect", url,
                              "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
@@ -100,16 +101,24 @@ def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int) -> None:
             proc.kill()
     import json
 
-    payload = json.loads(out.strip().splitlines()[-1])
+    lines = out.strip().splitlines()
     held = held_counts(url)[0]
+    if not lines:  # interrupted while connecting, before anything was sent
+        assert proc.returncode == 130 and held == before, (proc.returncode, err[-800:], before, held)
+        return
+    payload = json.loads(lines[-1])
     print(f"ctrl-c: exit {proc.returncode}, vehicle holds {held} mission items")
     if proc.returncode == 0:  # the upload won the race: everything verified
         assert held == payload["transfers"][0]["count"]
         return
-    assert proc.returncode == 130, err
+    assert proc.returncode == 130, (proc.returncode, err[-800:], out[-300:])
+    if not payload["transfers"]:  # interrupted before the mission went out: nothing changed
+        assert held == before, (payload, before, held)
+        return
     note = payload["transfers"][0]["note"]
     said = [int(x) for x in re.findall(r"(\d+)\s+(?:\w+\s+)?items", note)]
-    assert said and said[0] == held, (note, held)
+    home = 1 if autopilot == "ardupilot" and held and "plus its home" in note else 0  # seq 0 is not counted
+    assert said and said[0] == held - home, (note, held)
 
 
 def auto_flight_keeps_half_the_clearance(url: str, autopilot: str, tmp: Path, *, timeout_s: float) -> dict:

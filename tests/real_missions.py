@@ -80,9 +80,25 @@ def round_trip(url: str, *, timeout_s: float = 15.0) -> tuple[str, dict[int, lis
         sent = every_kind(link.autopilot)
         held = {}
         for mt, items in sent.items():
-            mp.upload(link, items, mt)
+            _upload_when_ready(link, items, mt, timeout_s=timeout_s)
             held[mt] = mp.download(link, mt)
         return link.autopilot, sent, held
+
+
+def _upload_when_ready(link, items, mt: int, *, timeout_s: float) -> None:
+    """Upload; a just-started ArduCopter answers NO_SPACE ("Only 0 items are supported") until its
+    mission storage is up, so retry that (bounded) until ``timeout_s``."""
+    from mbpf_uav.errors import MissionRejected
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            mp.upload(link, items, mt)
+            return
+        except MissionRejected as exc:
+            if "NO_SPACE" not in str(exc) or time.monotonic() > deadline:
+                raise
+            link.recv(0.5)  # let the vehicle's boot go on
 
 
 def comparable(items: list[MissionItemInt], autopilot: str) -> list[tuple]:
