@@ -15,7 +15,7 @@ NAV_WAYPOINT           param2, param3 -> 0 (Copter keeps   param3 -> 0
                        them only for Plane); param1 (hold)
                        in whole seconds
 NAV_LAND               param4 0 -> 1                       as sent
-DO_CHANGE_SPEED, RTL   frame 0 (sent 2 or 6)               as sent (2; 6 is refused)
+DO_CHANGE_SPEED, RTL   frame 0 (whatever was sent)         as sent (2; 6 is refused)
 fence vertex/circle    frame 0, autocontinue 0             frame 5, autocontinue 0
 rally point (6)        frame 3, autocontinue 0, z cut to   as sent
                        the whole metre toward zero
@@ -128,7 +128,7 @@ ARDUPILOT = AutopilotProfile(
         frames=_frozen({
             POSITION: {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT,
                        Frame.GLOBAL_TERRAIN_ALT_INT: Frame.GLOBAL_TERRAIN_ALT},
-            COMMAND: {Frame.MISSION: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL},
+            COMMAND: int(Frame.GLOBAL),  # whatever was sent (seen: 2 and 6); nothing of it is a position
             FENCE: int(Frame.GLOBAL),
             RALLY: {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT},
         }),
