@@ -108,7 +108,9 @@ def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int) -> None:
         return
     payload = json.loads(lines[-1])
     print(f"ctrl-c: exit {proc.returncode}, vehicle holds {held} mission items")
-    if proc.returncode == 0:  # the upload won the race: everything verified
+    # The upload won the race: everything verified. (-SIGINT: the CLI had printed its verified result
+    # and the signal came while the interpreter was exiting; the vehicle's mission is still the point.)
+    if proc.returncode == 0 or (proc.returncode == -signal.SIGINT and payload["ok"]):
         assert held == payload["transfers"][0]["count"]
         return
     assert proc.returncode == 130, (proc.returncode, err[-800:], out[-300:])

@@ -28,6 +28,8 @@ from mbpf_uav.mavlink.link import connect
 ROOT = Path(__file__).resolve().parents[1]
 HOME = GeoOrigin(lat_deg=-35.363261, lon_deg=149.165230, alt_amsl_m=584.0)
 CLI_TIMEOUT_S = 120.0
+TCP_RETRIES = 5
+TCP_RETRY_WAIT_S = 0.5
 MAV_CMD_MISSION_START = 300
 MSG_GLOBAL_POSITION_INT = 33
 
@@ -76,7 +78,7 @@ def every_kind(autopilot: str) -> dict[int, list[MissionItemInt]]:
 def round_trip(url: str, *, timeout_s: float = 15.0) -> tuple[str, dict[int, list[MissionItemInt]],
                                                               dict[int, list[MissionItemInt]]]:
     """Upload every kind, download it again: (autopilot, sent, held) per mission type."""
-    with connect(url, sysid=245, compid=190, heartbeat_timeout_s=timeout_s) as link:
+    with open_link(url) as link:
         sent = every_kind(link.autopilot)
         held = {}
         for mt, items in sent.items():
@@ -116,14 +118,35 @@ def comparable(items: list[MissionItemInt], autopilot: str) -> list[tuple]:
 def cli(*args: str, timeout_s: float = CLI_TIMEOUT_S) -> tuple[int, dict | None, str]:
     """Run ``mbpf-uav ARGS`` as a user does; (exit code, the JSON it printed or None, stderr)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.run([sys.executable, "-m", "mbpf_uav", *args], capture_output=True, text=True,
-                          timeout=timeout_s, env=env, cwd=ROOT, stdin=subprocess.DEVNULL)
+    for _ in range(TCP_RETRIES):
+        proc = subprocess.run([sys.executable, "-m", "mbpf_uav", *args], capture_output=True, text=True,
+                              timeout=timeout_s, env=env, cwd=ROOT, stdin=subprocess.DEVNULL)
+        # ArduCopter's SITL serves one TCP client at a time and listens again only a moment after the
+        # previous one left ("Connection refused" / "reset by peer" in between): that is the SITL's
+        # port, not the vehicle; ask again (bounded).
+        if not (proc.returncode == 3 and ("Connection refused" in proc.stderr or "reset by peer" in proc.stderr)):
+            break
+        time.sleep(TCP_RETRY_WAIT_S)
     lines = proc.stdout.strip().splitlines()
     return proc.returncode, (json.loads(lines[-1]) if lines else None), proc.stderr
 
 
+def open_link(url: str):
+    """connect(), retried over the ArduCopter SITL's TCP re-listen moment (see ``cli``)."""
+    from mbpf_uav.errors import ConnectError
+
+    for attempt in range(TCP_RETRIES):
+        try:
+            return connect(url, sysid=245, compid=190, heartbeat_timeout_s=15)
+        except (ConnectError, ConnectionError):
+            if attempt == TCP_RETRIES - 1:
+                raise
+            time.sleep(TCP_RETRY_WAIT_S)
+    raise AssertionError("unreachable")
+
+
 def held_counts(url: str) -> list[int]:
-    with connect(url, sysid=245, compid=190, heartbeat_timeout_s=15) as link:
+    with open_link(url) as link:
         return [len(mp.download(link, t)) for t in MissionType]
 
 
@@ -131,7 +154,7 @@ def set_param(url: str, name: str, value: float, param_type: int) -> None:
     """PARAM_SET and wait (bounded) until the vehicle answers with the new value."""
     from mbpf_uav.mavlink.params import read_param
 
-    with connect(url, sysid=245, compid=190, heartbeat_timeout_s=15) as link:
+    with open_link(url) as link:
         for _ in range(5):
             link.send("param_set", link.target_system, link.target_component, name.encode(), float(value),
                       param_type)
@@ -144,7 +167,7 @@ def fly_auto(url: str, *, timeout_s: float) -> np.ndarray:
     """Arm and fly the uploaded mission (ArduPilot AUTO + MISSION_START, PX4 MISSION) until the
     vehicle has landed and disarmed; the GLOBAL_POSITION_INT track as ENU metres (N, 3)."""
     track: list[tuple[float, float, float]] = []
-    with connect(url, sysid=245, compid=190, heartbeat_timeout_s=15) as link:
+    with open_link(url) as link:
         tel = C.Telemetry(link)
         C.command_long(tel, C.MAV_CMD_SET_MESSAGE_INTERVAL, (MSG_GLOBAL_POSITION_INT, 100_000), what="stream")
         C.request_heartbeat(tel)
