@@ -25,6 +25,7 @@ class MissionLimits:
     snake_points: int = 20_000  # the snake resamples to at most this many points (its spacing grows)
     snake_sweeps: int = 10_000  # planner.snake.max_sweeps and sweeps_per_level
     snake_final_value_min_m: float = 1e-4  # planner.snake.final_value
+    track_points: int = 1_000  # entries of one moving obstacle's `track`
 
 
 LIMITS = MissionLimits()

@@ -27,6 +27,7 @@ from mbpf_uav.errors import ScenarioError
 from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.limits import LIMITS, MissionLimits
+from mbpf_uav.motion import MovingObstacle, read_motion
 from mbpf_uav.planner.config import MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
 from mbpf_uav.vehicle import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
@@ -46,6 +47,12 @@ class Scenario:
     vehicle: VehicleOptions
     fence: FenceOptions | None = None  # the `fence:` section; None: no geofence
     rally: tuple[tuple[float, float, float], ...] = ()  # rally points, ENU metres
+    moving: tuple[MovingObstacle, ...] = ()  # obstacles with velocity_m_s or track; not in `world`
+    static_index: tuple[int, ...] = ()  # world.obstacles[i] is the file's obstacles[static_index[i]] (empty: same)
+
+    def file_index(self, i: int) -> int:
+        """The mission file's index of ``world.obstacles[i]``."""
+        return self.static_index[i] if self.static_index else i
 
 
 _TOP_KEYS = {
@@ -210,13 +217,16 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
     obstacles_raw = r.items(data["obstacles"], "obstacles", what="obstacles", most=limits.obstacles,
                             limit_name="obstacles")
     budget = [limits.total_vertices]
-    obstacles = [_obstacle(r, ob, f"obstacles[{i}]", limits, budget) for i, ob in enumerate(obstacles_raw)]
+    parsed = [_obstacle(r, ob, f"obstacles[{i}]", limits, budget, i) for i, ob in enumerate(obstacles_raw)]
+    moving = tuple(ob for ob in parsed if isinstance(ob, MovingObstacle))
+    static_index = tuple(i for i, ob in enumerate(parsed) if not isinstance(ob, MovingObstacle)) if moving else ()
+    obstacles = [ob for ob in parsed if not isinstance(ob, MovingObstacle)]
     world = World(obstacles=obstacles, bounds=bounds, clearance_m=clearance)
 
     start = _point(r, data["start"], "start", 3, limits)
     goal = _point(r, data["goal"], "goal", 3, limits)
     for label, p in (("start", start), ("goal", goal)):
-        _check_endpoint(r, world, label, p)
+        _check_endpoint(r, world, label, p, static_index)
     if np.linalg.norm(goal - start) < 1e-6:
         raise r.fail("goal", f"equals the start {start.tolist()}: nothing to plan")
 
@@ -233,7 +243,8 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
     fence = FenceOptions.from_mapping(data.get("fence"), reader=r)
     rally = _rally(r, data.get("rally"), bounds, limits)
     return Scenario(name=name, source=source, origin=origin, world=world, start_m=start, goal_m=goal,
-                    planner=planner, vehicle=vehicle, fence=fence, rally=rally)
+                    planner=planner, vehicle=vehicle, fence=fence, rally=rally, moving=moving,
+                    static_index=static_index)
 
 
 def _point(r: Reader, value: Any, where: str, n: int, limits: MissionLimits) -> np.ndarray:
@@ -270,7 +281,7 @@ def _at_height(r: Reader, world: World, start: np.ndarray, goal: np.ndarray, alt
     return out[0], out[1]
 
 
-def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray) -> None:
+def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray, static_index: tuple[int, ...] = ()) -> None:
     """The documented rule: inside the bounds, and more than ``clearance_m`` from every obstacle."""
     if not world.bounds.contains(p[None])[0]:
         lo = [float(x) for x in world.bounds.min_m]
@@ -281,6 +292,7 @@ def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray) -> None:
     d, _, owner = world.nearest(p[None], world.clearance_m + 1.0)
     if d[0] <= world.clearance_m:
         i = int(owner[0])
+        i = static_index[i] if static_index else i
         what = "inside" if d[0] < 0 else f"within the clearance ({world.clearance_m} m) of"
         raise r.fail(label, f"{p.tolist()} is {what} obstacles[{i}] ({type(world.obstacles[i]).__name__.lower()}, "
                             f"{d[0]:.2f} m from its surface; it must be more than clearance_m away)")
@@ -295,13 +307,26 @@ _OBSTACLE_KEYS = {
 }
 
 
-def _obstacle(r: Reader, ob: Any, where: str, limits: MissionLimits, budget: list[int]):
+def _obstacle(r: Reader, ob: Any, where: str, limits: MissionLimits, budget: list[int], index: int = -1):
+    """One entry of ``obstacles``: a static shape, or a MovingObstacle when it has a motion."""
+    shape = _static_obstacle(r, ob, where, limits, budget)
+    if isinstance(shape, (Sphere, Cylinder)):
+        moving = read_motion(r, ob, where, shape, index, most_track_points=limits.track_points,
+                             extent_m=limits.extent_m)
+        if moving is not None:
+            return moving
+    return shape
+
+
+def _static_obstacle(r: Reader, ob: Any, where: str, limits: MissionLimits, budget: list[int]):
     if not isinstance(ob, Mapping):
         raise r.fail(where, f"must be a mapping (got {kind_name(ob)})")
     kind = ob.get("type")
     if not isinstance(kind, str) or kind not in _OBSTACLE_KEYS:
         raise r.fail(f"{where}.type", f"must be one of box, sphere, cylinder, prism (got {short_repr(kind)})")
     allowed, required = _OBSTACLE_KEYS[kind]
+    if kind in ("sphere", "cylinder"):  # these may move (mbpf_uav/motion.py)
+        allowed = allowed | {"velocity_m_s", "track"}
     r.mapping(ob, where, allowed, required)
     no_fly = r.boolean(ob.get("no_fly", False), f"{where}.no_fly")
     if "name" in ob:

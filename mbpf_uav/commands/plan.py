@@ -44,7 +44,30 @@ def result_json(result) -> dict:
     if fl is not None:  # the whole flight: climb, path and end action (null clearance: no obstacles)
         clear = round(fl.min_clearance_m, 4) if math.isfinite(fl.min_clearance_m) else None
         out["flight"] = {"min_clearance_m": clear, "ok": fl.ok, "reason": fl.reason}
+    st = getattr(result, "spacetime", None)
+    if st is not None:  # moving obstacles: the timed flight that keeps clear of them
+        out["spacetime"] = spacetime_json(st)
+        out["trajectory"] = trajectory_json(result.trajectory)
     return out
+
+
+TRAJECTORY_RATE_HZ = 10.0  # plan --json's "trajectory" samples
+
+
+def trajectory_json(trajectory, rate_hz: float = TRAJECTORY_RATE_HZ) -> list[list[float]]:
+    """``[[t_s, x, y, z], ...]`` (ENU m) every ``1 / rate_hz`` s from leaving the start to arriving."""
+    s = trajectory.sample_arrays(rate_hz)
+    enu = s.pos_ned_m[:, [1, 0, 2]] * [1.0, 1.0, -1.0]
+    return [[round(float(t), 3), *(round(float(x), 4) for x in p)] for t, p in zip(s.t_s, enu, strict=True)]
+
+
+def spacetime_json(st) -> dict:
+    clear = round(st.min_clearance_m, 4) if math.isfinite(st.min_clearance_m) else None
+    return {"min_clearance_m": clear, "flight_time_s": round(st.flight_time_s, 3),
+            "ignoring_moving_time_s": round(st.ignoring_time_s, 3), "extra_time_s": round(st.extra_time_s, 3),
+            "holds": [{"t_s": round(t, 3), "wait_s": round(w, 3), "at": [round(x, 3) for x in p]}
+                      for t, w, p in st.holds],
+            "detour": st.detours, "check_bound_m": st.sag_m}
 
 
 def stage_table(result) -> str:
@@ -58,6 +81,15 @@ def stage_table(result) -> str:
     lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def spacetime_line(st, n_moving: int) -> str:
+    """One line on the timed flight against the moving obstacles."""
+    clear = f"{st.min_clearance_m:.2f} m" if math.isfinite(st.min_clearance_m) else "-"
+    holds = ", ".join(f"{w:.1f} s at t = {t:.1f} s" for t, w, _ in st.holds) or "none"
+    return (f"space-time: {n_moving} moving obstacle(s) kept clear by at least {clear} at every instant "
+            f"(proved; {st.sag_m * 1000:.1f} mm bound between samples); flight {st.flight_time_s:.1f} s, "
+            f"{st.extra_time_s:+.1f} s against ignoring them; hovers: {holds}; detour: {'yes' if st.detours else 'no'}")
 
 
 def _check_plot_target(target: str, *, force: bool) -> None:
@@ -111,6 +143,8 @@ def run(args: argparse.Namespace) -> int:
                    else "no obstacles")
             print(f"status: ok - final path {final.length_m:.1f} m, {final.n_points} points; the whole flight "
                   f"(climb, path, end action) {how} (clearance {scenario.world.clearance_m} m)")
+            if result.spacetime is not None:
+                print(spacetime_line(result.spacetime, len(scenario.moving)))
         if args.plot:
             print(f"picture: {args.plot}")
     if not result.ok:

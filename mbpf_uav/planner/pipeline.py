@@ -52,6 +52,8 @@ class PlanResult:
     flight: FlightCheck | None = None  # the whole flight (climb, path, end action); set by plan_scenario
     margin_m: float | None = None  # the planning margin the post-processing kept (None: it did not run)
     reason: str = ""  # why not OK: REASON_NO_PATH, REASON_TIME, REASON_GATE, REASON_FLIGHT, invalid_start/goal
+    trajectory: object | None = None  # with moving obstacles: the timed flight (timed.HeldTrajectory)
+    spacetime: object | None = None  # with moving obstacles: spacetime.SpaceTimeReport
 
     @property
     def ok(self) -> bool:
@@ -185,7 +187,14 @@ def plan_scenario(scenario) -> PlanResult:
     the launch point, so the climb is vertical and the whole path is gated.
     The result is ``NO_SAFE_PATH`` when the path or any leg of the flight
     fails; ``flight`` holds the verdict on the whole flight.
+
+    With moving obstacles (``scenario.moving``) the static plan is then timed
+    and mended against them (``planner/spacetime.py``).
     """
+    if getattr(scenario, "moving", ()):  # safe in space and time (planner/spacetime.py)
+        from mbpf_uav.planner.spacetime import plan_in_time
+
+        return plan_in_time(scenario)
     world, start, goal = scenario.world, np.asarray(scenario.start_m, float), np.asarray(scenario.goal_m, float)
     launch = scenario.vehicle.launch
     above = None
