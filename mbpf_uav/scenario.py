@@ -292,9 +292,10 @@ def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray, static_i
     d, _, owner = world.nearest(p[None], world.clearance_m + 1.0)
     if d[0] <= world.clearance_m:
         i = int(owner[0])
-        i = static_index[i] if static_index else i
         what = "inside" if d[0] < 0 else f"within the clearance ({world.clearance_m} m) of"
-        raise r.fail(label, f"{p.tolist()} is {what} obstacles[{i}] ({type(world.obstacles[i]).__name__.lower()}, "
+        kind = type(world.obstacles[i]).__name__.lower()
+        i = static_index[i] if static_index else i
+        raise r.fail(label, f"{p.tolist()} is {what} obstacles[{i}] ({kind}, "
                             f"{d[0]:.2f} m from its surface; it must be more than clearance_m away)")
 
 

@@ -119,6 +119,14 @@ def run(args) -> int:
 
         check_target(args.dry_run, force=args.force)  # before any planning
     scenario = load_scenario(args.mission)
+    if scenario.moving and (args.speed is not None or args.end):
+        # the timing decides what is safe from moving obstacles: plan with the speed and end action flown
+        from dataclasses import replace
+
+        vehicle = scenario.vehicle
+        if args.speed is not None:
+            vehicle = replace(vehicle, cruise_speed_m_s=args.speed)
+        scenario = replace(scenario, vehicle=replace(vehicle, end=args.end or vehicle.end))
     result = plan_scenario(scenario)
     path = result.final  # raises UnsafePathError (exit 2) when the gate refused it
     if args.end and args.end != scenario.vehicle.end:  # another end action: prove that flight too
@@ -134,10 +142,18 @@ def run(args) -> int:
     limits = limits_from_vehicle(scenario.vehicle, speed_m_s=args.speed)
     # exactly the checked flight: from the top of the climb (takeoff altitude above the launch point) on
     flown = airborne_points(path.points, scenario.vehicle, launch_xy=scenario.vehicle.launch)
-    traj = trajectory_from_path(flown, limits, world=scenario.world, yaw=_yaw(args.yaw), options=offboard_options())
+    if result.trajectory is not None:  # moving obstacles: the timed flight that keeps clear of them
+        traj = result.trajectory.with_yaw(_yaw(args.yaw))
+    else:
+        traj = trajectory_from_path(flown, limits, world=scenario.world, yaw=_yaw(args.yaw),
+                                    options=offboard_options())
     head = (f"{scenario.name}: {path.length_m:.1f} m, flight time {traj.duration_s:.1f} s at "
             f"<= {limits.speed_m_s:g} m/s, <= {limits.accel_m_s2:g} m/s^2; {traj.rounded_corners} rounded, "
             f"{traj.stop_corners} stop corners (deviation <= {traj.max_deviation_m:.2f} m)")  # fmt: skip
+    if result.spacetime is not None:
+        st = result.spacetime
+        head += (f"; {len(scenario.moving)} moving obstacle(s) kept clear by >= {st.min_clearance_m:.2f} m, "
+                 f"{len(st.holds)} hover(s), {st.extra_time_s:+.1f} s against ignoring them")
     if args.dry_run:
         n = write_setpoints_csv(args.dry_run, traj, args.rate, force=args.force)
         print(f"{head}\nwrote {n} setpoints at {args.rate:g} Hz to {args.dry_run}")

@@ -327,6 +327,17 @@ def load_lists(args: argparse.Namespace) -> Lists:
     from mbpf_uav.scenario import load_scenario
 
     scenario = load_scenario(Path(args.mission))
+    if scenario.moving:
+        if not getattr(args, "ignore_moving", False):
+            from mbpf_uav.errors import ScenarioError
+
+            raise ScenarioError(
+                f"{args.mission}: obstacles[{scenario.moving[0].index}] moves, and a mission has no timing: the "
+                f"vehicle would fly it whenever it gets there; fly it with `mbpf-uav offboard` (timed), or give "
+                f"--ignore-moving to upload the path planned round the static obstacles only; nothing was sent")
+        from dataclasses import replace
+
+        scenario = replace(scenario, moving=())  # planned as if the movers were not there
     result = plan_scenario(scenario)
     plan = mission_for_scenario(scenario, result.final)  # UnsafePathError (exit 2) when not ok
     return Lists(mission=tuple(plan.mission), fence=tuple(plan.fence), rally=tuple(plan.rally),
@@ -342,6 +353,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("mission", nargs="?", metavar="MISSION", help="scenario file to plan")
     p.add_argument("--from", dest="from_file", metavar="FILE",
                    help="upload an exported .plan or .waypoints instead of planning")
+    p.add_argument("--ignore-moving", action="store_true",
+                   help="with moving obstacles in MISSION: upload the path planned round the static ones only "
+                        "(a mission has no timing, so it cannot keep clear of obstacles that move)")
     add_link_options(p)
     p.set_defaults(run=run)
 

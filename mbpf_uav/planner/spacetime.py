@@ -49,7 +49,7 @@ from mbpf_uav.motion import (
 from mbpf_uav.path import make_path
 from mbpf_uav.planner.deadline import Deadline
 from mbpf_uav.timed import HeldTrajectory
-from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
 from mbpf_uav.world import Cylinder, Sphere, World
 
 REASON_MOVING = "moving_obstacle"  # no hold or detour kept the clearance from a moving obstacle
@@ -98,7 +98,7 @@ class _Legs:
         if key not in self._cache:
             inner = self.flown[(self.s > s0 + 1e-6) & (self.s < s1 - 1e-6)]
             pts = np.vstack([self.point(s0), inner, self.point(s1)])
-            self._cache[key] = trajectory_from_path(pts, self.limits, world=self.world)
+            self._cache[key] = trajectory_from_path(pts, self.limits, world=self.world, options=offboard_options())
         return self._cache[key]
 
     def held(self, holds) -> HeldTrajectory:
@@ -337,6 +337,7 @@ def _refusal(scenario, best: _Candidate | None, limits) -> str:
     where = "[" + ", ".join(f"{x:.1f}" for x in conflict.point_m) + "]"
     if conflict.t_s >= best.traj.duration_s - 1e-9:
         what = f"comes within {max(conflict.distance_m, 0):.2f} m of the goal {where} after the vehicle arrives"
+        what += ": the goal is in its way"
     elif conflict.t_s == 0.0 and conflict.distance_m <= c and np.linalg.norm(
             np.asarray(conflict.point_m) - best.flown[0]) > 1e-6:
         what = f"is within {max(conflict.distance_m, 0):.2f} m of the climb at t = 0"
@@ -344,8 +345,7 @@ def _refusal(scenario, best: _Candidate | None, limits) -> str:
         what = f"comes within {max(conflict.distance_m, 0):.2f} m of the vehicle at t = {conflict.t_s:.1f} s near {where}"
     faster = ""
     if m.max_speed_m_s > limits.speed_m_s:
-        faster = (f"; it moves at {m.max_speed_m_s:.1f} m/s, faster than the vehicle's {limits.speed_m_s:g} m/s, "
-                  "and the goal is in its way")
+        faster = f"; it moves at {m.max_speed_m_s:.1f} m/s, faster than the vehicle's {limits.speed_m_s:g} m/s"
     return (f"no flight keeps the clearance ({c:g} m) from the moving obstacles: {m.label} {what}{faster} "
             f"(no hover of up to {MAX_HOLD_S:g} s and no detour within {MAX_ROUNDS} mending rounds avoids it)")
 
