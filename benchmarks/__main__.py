@@ -1,6 +1,6 @@
 """``python -m benchmarks [--quick]``: every benchmark in turn, each printing its own table.
 
-The planner benchmark runs first, then ``bench_upload`` and ``bench_offboard``
+The planner benchmark runs first, then ``bench_upload``, ``bench_offboard`` and ``bench_moving``
 when those modules exist. Each is imported lazily; one that fails prints its
 error and the runner goes on, exiting non-zero at the end.
 """
@@ -11,7 +11,8 @@ import importlib
 import sys
 import traceback
 
-BENCHMARKS = ("benchmarks.bench_planner", "benchmarks.bench_upload", "benchmarks.bench_offboard")
+BENCHMARKS = ("benchmarks.bench_planner", "benchmarks.bench_upload", "benchmarks.bench_offboard",
+              "benchmarks.bench_moving")
 
 
 def main(argv=None) -> int:
