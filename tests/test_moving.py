@@ -242,3 +242,13 @@ def test_segment_segment_distance_against_sampling():
         sampled = np.linalg.norm(a[:, None] - b[None], axis=2).min()
         exact = segment_segment_distance(p1, q1, p2, q2)
         assert exact <= sampled + 1e-9 and sampled - exact < 0.05
+
+
+def test_bench_moving_encounter_is_a_real_one_and_the_table_runs():
+    from benchmarks import bench_moving
+
+    row = bench_moving.run_one(2, "crossing", 2, 0)
+    assert row["ignoring_lost"] is True  # the intruders do meet the static plan flown at once
+    assert row["ok"] and row["kept"] and row["gap_m"] > 2.0 and row["extra_s"] >= 0
+    text = bench_moving.table([row])
+    assert "| crossing | 1 | 1 | 1 | 1 (100 %) |" in text
