@@ -29,6 +29,7 @@ class MissionLimits:
     import_file_bytes: int = 268_435_456  # one imported map file (256 MiB; a city's .osm.pbf is a few MiB)
     imported_features: int = 20_000  # features loaded (within the bounds) over all imports: a city centre
     imported_vertices: int = 1_000_000  # footprint vertices over all imported prisms
+    track_points: int = 1_000  # entries of one moving obstacle's `track`
 
 
 LIMITS = MissionLimits()

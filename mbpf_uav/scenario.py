@@ -30,6 +30,7 @@ from mbpf_uav.errors import ScenarioError
 from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.limits import LIMITS, MissionLimits
+from mbpf_uav.motion import MovingObstacle, read_motion
 from mbpf_uav.planner.config import MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
 from mbpf_uav.vehicle import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
@@ -50,6 +51,12 @@ class Scenario:
     fence: FenceOptions | None = None  # the `fence:` section; None: no geofence
     rally: tuple[tuple[float, float, float], ...] = ()  # rally points, ENU metres
     imports: tuple = ()  # one importers.ImportReport per entry of `imports:`, in order
+    moving: tuple[MovingObstacle, ...] = ()  # obstacles with velocity_m_s or track; not in `world`
+    static_index: tuple[int, ...] = ()  # world.obstacles[i] is the file's obstacles[static_index[i]] (empty: same)
+
+    def file_index(self, i: int) -> int:
+        """The mission file's index of ``world.obstacles[i]``."""
+        return self.static_index[i] if self.static_index else i
 
 
 _TOP_KEYS = {
@@ -215,7 +222,10 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
     obstacles_raw = r.items(data.get("obstacles", []), "obstacles", what="obstacles", most=limits.obstacles,
                             limit_name="obstacles")
     budget = [limits.total_vertices]
-    obstacles = [_obstacle(r, ob, f"obstacles[{i}]", limits, budget) for i, ob in enumerate(obstacles_raw)]
+    parsed = [_obstacle(r, ob, f"obstacles[{i}]", limits, budget, i) for i, ob in enumerate(obstacles_raw)]
+    moving = tuple(ob for ob in parsed if isinstance(ob, MovingObstacle))
+    static_index = tuple(i for i, ob in enumerate(parsed) if not isinstance(ob, MovingObstacle)) if moving else ()
+    obstacles = [ob for ob in parsed if not isinstance(ob, MovingObstacle)]
     reports: tuple = ()
     if has_imports:
         specs = _import_specs(r, data["imports"], source, limits)
@@ -223,12 +233,14 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
 
         (x0, y0, z0), (x1, y1, z1) = bounds.min_m, bounds.max_m
         imported, reports = load_imports(specs, origin=origin, box_xy=(x0, y0, x1, y1), z_range_m=(z0, z1),
-                                         first_index=len(obstacles), limits=limits)
+                                         first_index=len(parsed), limits=limits)
         obstacles.extend(imported)
+        if static_index:  # imported obstacles are numbered after the file's own
+            static_index += tuple(range(len(parsed), len(parsed) + len(imported)))
     world = World(obstacles=obstacles, bounds=bounds, clearance_m=clearance)
 
     for label, p in (("start", start), ("goal", goal)):
-        _check_endpoint(r, world, label, p)
+        _check_endpoint(r, world, label, p, static_index)
     if np.linalg.norm(goal - start) < 1e-6:
         raise r.fail("goal", f"equals the start {start.tolist()}: nothing to plan")
 
@@ -245,7 +257,8 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
     fence = FenceOptions.from_mapping(data.get("fence"), reader=r)
     rally = _rally(r, data.get("rally"), bounds, origin, limits)
     return Scenario(name=name, source=source, origin=origin, world=world, start_m=start, goal_m=goal,
-                    planner=planner, vehicle=vehicle, fence=fence, rally=rally, imports=reports)
+                    planner=planner, vehicle=vehicle, fence=fence, rally=rally, imports=reports,
+                    moving=moving, static_index=static_index)
 
 
 def _endpoint(r: Reader, value: Any, where: str, origin: GeoOrigin, limits: MissionLimits) -> np.ndarray:
@@ -349,7 +362,7 @@ def _at_height(r: Reader, world: World, start: np.ndarray, goal: np.ndarray, alt
     return out[0], out[1]
 
 
-def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray) -> None:
+def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray, static_index: tuple[int, ...] = ()) -> None:
     """The documented rule: inside the bounds, and more than ``clearance_m`` from every obstacle."""
     if not world.bounds.contains(p[None])[0]:
         lo = [float(x) for x in world.bounds.min_m]
@@ -361,7 +374,9 @@ def _check_endpoint(r: Reader, world: World, label: str, p: np.ndarray) -> None:
     if d[0] <= world.clearance_m:
         i = int(owner[0])
         what = "inside" if d[0] < 0 else f"within the clearance ({world.clearance_m} m) of"
-        raise r.fail(label, f"{p.tolist()} is {what} obstacles[{i}] ({type(world.obstacles[i]).__name__.lower()}, "
+        kind = type(world.obstacles[i]).__name__.lower()
+        i = static_index[i] if static_index else i
+        raise r.fail(label, f"{p.tolist()} is {what} obstacles[{i}] ({kind}, "
                             f"{d[0]:.2f} m from its surface; it must be more than clearance_m away)")
 
 
@@ -374,13 +389,26 @@ _OBSTACLE_KEYS = {
 }
 
 
-def _obstacle(r: Reader, ob: Any, where: str, limits: MissionLimits, budget: list[int]):
+def _obstacle(r: Reader, ob: Any, where: str, limits: MissionLimits, budget: list[int], index: int = -1):
+    """One entry of ``obstacles``: a static shape, or a MovingObstacle when it has a motion."""
+    shape = _static_obstacle(r, ob, where, limits, budget)
+    if isinstance(shape, (Sphere, Cylinder)):
+        moving = read_motion(r, ob, where, shape, index, most_track_points=limits.track_points,
+                             extent_m=limits.extent_m)
+        if moving is not None:
+            return moving
+    return shape
+
+
+def _static_obstacle(r: Reader, ob: Any, where: str, limits: MissionLimits, budget: list[int]):
     if not isinstance(ob, Mapping):
         raise r.fail(where, f"must be a mapping (got {kind_name(ob)})")
     kind = ob.get("type")
     if not isinstance(kind, str) or kind not in _OBSTACLE_KEYS:
         raise r.fail(f"{where}.type", f"must be one of box, sphere, cylinder, prism (got {short_repr(kind)})")
     allowed, required = _OBSTACLE_KEYS[kind]
+    if kind in ("sphere", "cylinder"):  # these may move (mbpf_uav/motion.py)
+        allowed = allowed | {"velocity_m_s", "track"}
     r.mapping(ob, where, allowed, required)
     no_fly = r.boolean(ob.get("no_fly", False), f"{where}.no_fly")
     if "name" in ob:
