@@ -231,7 +231,7 @@ def test_too_many_obstacles_names_the_limit(tmp_path, capsys) -> None:
 
 def test_a_goal_9000_km_away_names_the_limit(tmp_path, capsys) -> None:
     p = _mission(tmp_path, goal=[9_000_000, 0, 15], bounds={"min": [-10, -30, 0], "max": [9_000_010, 30, 40]})
-    _one_line_error(capsys, p, "bounds.max[0]", "extent_m")
+    _one_line_error(capsys, p, "goal[0]", "extent_m")
 
 
 @pytest.mark.parametrize(("planner", "expected"), [
