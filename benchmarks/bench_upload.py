@@ -205,7 +205,7 @@ def run_mavproxy(port: int, items: list[MissionItemInt], budget_s: float, sim: o
     with tempfile.TemporaryDirectory(prefix="bench-mavproxy-") as tmp:
         work = Path(tmp)
         src, back = work / "up.waypoints", work / "back.waypoints"
-        src.write_text(waypoints_text(items))
+        src.write_text(waypoints_text(items, autopilot="ardupilot"))
         con = _Console(port, work)
         try:
             if con.wait_for(lambda s: "online system" in s or "Detected vehicle" in s, 20.0) is None:

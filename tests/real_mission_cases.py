@@ -118,7 +118,8 @@ def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int) -> None:
         assert held == before, (payload, before, held)
         return
     note = payload["transfers"][0]["note"]
-    said = [int(x) for x in re.findall(r"(\d+)\s+(?:\w+\s+)?items", note)]
+    said = [0] if "holds no mission items" in note else [
+        int(x) for x in re.findall(r"(\d+)\s+(?:\w+\s+)?items", note)]
     home = 1 if autopilot == "ardupilot" and held and "plus its home" in note else 0  # seq 0 is not counted
     assert said and said[0] == held - home, (note, held)
 

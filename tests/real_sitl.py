@@ -34,6 +34,7 @@ from pathlib import Path
 TOOLS_ENV = "MBPF_SITL_TOOLS"
 START_TIMEOUT_S = 30.0  # from start.sh to a listening port (measured: under 2 s)
 STOP_TIMEOUT_S = 10.0
+PX4_SPEEDUP = 3.0  # PX4 SIH's clock x wall clock in the tests (measured: 2.95x at 3 on 2 cores)
 _CHILDREN: dict[int, subprocess.Popen] = {}  # PX4 processes we started, reaped by RealSitl.stop()
 
 
@@ -183,9 +184,14 @@ def _px4_command_links(tools: Path, into: Path) -> Path:
 
 
 def start_px4(run_dir: Path, *, home: tuple[float, float, float] | None = None,
-              instance: int = 0) -> RealSitl:
+              instance: int = 0, speedup: float = PX4_SPEEDUP) -> RealSitl:
     """Start PX4 with its built-in SIH quadrotor. A new ``run_dir`` is a fresh vehicle;
     PX4 keeps parameters and the stored mission in it between starts.
+
+    ``speedup`` runs PX4's clock (its SIH simulation, controllers and every
+    timer, the mission protocol's included) that many times faster than the
+    wall clock (``PX4_SIM_SPEED_FACTOR``; the log says "Simulation with 3.0x
+    speedup").
 
     Runs what the SITL's ``start.sh`` runs (the same environment and
     arguments), with the command links of :func:`_px4_command_links` first on
@@ -196,6 +202,7 @@ def start_px4(run_dir: Path, *, home: tuple[float, float, float] | None = None,
     bin_dir = _px4_command_links(tools, run_dir / "bin")
     env = dict(os.environ, PX4_SYS_AUTOSTART="10040", PX4_SIMULATOR="sihsim", PX4_SIM_MODEL="sihsim_quadx",
                PATH=f"{bin_dir}:{os.environ.get('PATH', '')}")
+    env["PX4_SIM_SPEED_FACTOR"] = f"{speedup:g}"
     if home is not None:
         env.update(PX4_HOME_LAT=f"{home[0]:.7f}", PX4_HOME_LON=f"{home[1]:.7f}", PX4_HOME_ALT=f"{home[2]:g}")
     log = open(run_dir / "px4.log", "wb")  # noqa: SIM115 - handed to the child, closed below

@@ -354,6 +354,37 @@ def test_stale_ack_reaching_the_download_request_never_fails_it(autopilot, code)
 
 
 @pytest.mark.parametrize("autopilot", FLAVOURS)
+def test_a_stale_accepted_never_makes_a_clear_look_done(autopilot):
+    # A late ACCEPTED of the transfer before (PX4 answers a resent last item with its final ACK
+    # again) is met by the clear; the clear itself is lost on the way. Taking that ACK as the
+    # answer would report an empty vehicle that still holds the mission (seen on the real PX4).
+    import socket
+
+    with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
+        items = mission(12, autopilot)
+        mp.upload(link, items)
+        ours = link._conn.port.getsockname()  # noqa: SLF001  (where the vehicle's answers come to)
+        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        real_send = link.send
+        dropped = []
+
+        def send(name, *fields):
+            if name == "mission_clear_all" and not dropped:
+                raw.sendto(_vehicle_ack(link, mp.MAV_MISSION_ACCEPTED), ours)  # the stale ACK arrives...
+                dropped.append(name)  # ...and this clear never reaches the vehicle
+                return
+            real_send(name, *fields)
+
+        link.send = send
+        try:
+            mp.clear(link, MissionType.MISSION)
+        finally:
+            raw.close()
+        keeps = 1 if autopilot == "ardupilot" else 0  # ArduPilot's home at seq 0
+        assert dropped and len(sim.stored_items(mission_type=0)) <= keeps
+
+
+@pytest.mark.parametrize("autopilot", FLAVOURS)
 def test_a_refusal_that_answers_the_fresh_request_too_still_fails_the_download(autopilot):
     # The filter must not swallow real refusals: a mission type the vehicle does not hold
     # (3) is refused UNSUPPORTED in answer to every request.

@@ -1,7 +1,9 @@
 """Offboard flights on the real PX4 SITL (SIH quadrotor): case 2 and a slalom to the end, and Hold.
 
 Each test starts its own PX4 (instance 3, API link udp 14543), so the session
-fixture's vehicle is left as the other tests expect it. PX4 runs in real time.
+fixture's vehicle is left as the other tests expect it. PX4 runs in real time here
+(speedup 1): at 3x our 20 Hz stream is under 7 Hz of the vehicle's time, and PX4 then
+tracked 5 m behind on case 2.
 Skipped with a reason without the SITL (``MBPF_SITL_TOOLS``).
 """
 
@@ -24,7 +26,7 @@ def px4(request, tmp_path):
     if why:
         pytest.skip(why)
     scenario, traj = planned(request.param)
-    sitl = real_sitl.start_px4(tmp_path / "px4", home=home_of(scenario), instance=INSTANCE)
+    sitl = real_sitl.start_px4(tmp_path / "px4", home=home_of(scenario), instance=INSTANCE, speedup=1.0)
     try:
         yield sitl, scenario, traj
     finally:

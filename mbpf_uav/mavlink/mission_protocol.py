@@ -509,13 +509,37 @@ def _fetch_items(
 def clear(
     link: Link, mission_type: int = MissionType.MISSION, *, tuning: TransferTuning = TransferTuning()
 ) -> None:
-    """Clear ``mission_type`` on the vehicle (MISSION_CLEAR_ALL, resent until acknowledged)."""
+    """Clear ``mission_type`` on the vehicle (MISSION_CLEAR_ALL, resent until acknowledged), then
+    ask the vehicle how many items it holds, so a clear is never reported done on a stale ACK.
+
+    An ACCEPTED of the same mission type can arrive late from the transfer before (PX4 answers
+    a resent last item with its final ACK again): taken as the clear's answer, the vehicle would
+    be said to be empty while it still holds the list (seen on the real PX4). So the clear counts
+    only when a MISSION_REQUEST_LIST then answers no items (ArduPilot's mission: its home at seq
+    0 alone); otherwise it is sent again, ``_CLEAR_ATTEMPTS`` times in all.
+    """
     mtype = int(mission_type)
     name = TYPE_NAMES.get(mtype, str(mtype))
+    keeps = 1 if link.autopilot == "ardupilot" and mtype == MissionType.MISSION else 0  # its home
+    held = None
     try:
-        _ask(link, mtype, "mission_clear_all", tuning, what=f"clearing the {name}", want="MISSION_ACK", busy=())
+        for _ in range(_CLEAR_ATTEMPTS):
+            _ask(link, mtype, "mission_clear_all", tuning, what=f"clearing the {name}", want="MISSION_ACK",
+                 busy=())
+            count = _ask(link, mtype, "mission_request_list", tuning, what=f"counting the {name} after the clear",
+                         want="MISSION_COUNT", busy=(MAV_MISSION_DENIED, MAV_MISSION_ERROR))
+            held = int(count.count)
+            if held > 0:  # end the download we opened; we only wanted the count
+                link.send("mission_ack", link.target_system, link.target_component, MAV_MISSION_ACCEPTED, mtype)
+            if held <= keeps:
+                return
     except KeyboardInterrupt:
         raise MissionCancelled(f"{name} clear cancelled (Ctrl-C)") from None
+    raise MissionRejected(f"the vehicle acknowledged clearing the {name} {_CLEAR_ATTEMPTS} times but still "
+                          f"holds {held} items")
+
+
+_CLEAR_ATTEMPTS = 3  # MISSION_CLEAR_ALL sent (each resent until acknowledged) until a count shows it took
 
 
 # MISSION_ACK codes that only ever end an upload (a count, an item): never the answer to a
