@@ -33,6 +33,7 @@ from mbpf_uav.limits import LIMITS, MissionLimits
 from mbpf_uav.motion import MovingObstacle, read_motion
 from mbpf_uav.planner.config import MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
 from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.traffic import TrafficOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
 
 
@@ -53,6 +54,7 @@ class Scenario:
     imports: tuple = ()  # one importers.ImportReport per entry of `imports:`, in order
     moving: tuple[MovingObstacle, ...] = ()  # obstacles with velocity_m_s or track; not in `world`
     static_index: tuple[int, ...] = ()  # world.obstacles[i] is the file's obstacles[static_index[i]] (empty: same)
+    traffic: TrafficOptions = TrafficOptions()  # the `traffic:` section: how offboard treats ADS-B aircraft
 
     def file_index(self, i: int) -> int:
         """The mission file's index of ``world.obstacles[i]``."""
@@ -62,6 +64,7 @@ class Scenario:
 _TOP_KEYS = {
     "name", "home", "start", "goal", "bounds", "clearance_m", "obstacles",
     "planner", "vehicle", "fence", "rally", "description", "imports", "bounds_margin_m", "max_alt_m",
+    "traffic",
 }  # fmt: skip
 _IMPORT_KEYS = {"file", "kind", "default_height_m", "level_height_m"}
 BOUNDS_MARGIN_M = 100.0  # default `bounds_margin_m`: the bounds around start and goal when imports give the map
@@ -256,9 +259,10 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
                                            f"[{x0:g}, {y0:g}]..[{x1:g}, {y1:g}]")
     fence = FenceOptions.from_mapping(data.get("fence"), reader=r)
     rally = _rally(r, data.get("rally"), bounds, origin, limits)
+    traffic = TrafficOptions.from_mapping(data.get("traffic"), reader=r, extent_m=limits.extent_m)
     return Scenario(name=name, source=source, origin=origin, world=world, start_m=start, goal_m=goal,
                     planner=planner, vehicle=vehicle, fence=fence, rally=rally, imports=reports,
-                    moving=moving, static_index=static_index)
+                    moving=moving, static_index=static_index, traffic=traffic)
 
 
 def _endpoint(r: Reader, value: Any, where: str, origin: GeoOrigin, limits: MissionLimits) -> np.ndarray:
