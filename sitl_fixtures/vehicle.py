@@ -32,6 +32,7 @@ from sitl_fixtures.autopilot import ACCEPTED, UNSUPPORTED, Autopilot
 from sitl_fixtures.config import SimConfig
 from sitl_fixtures.link import UdpLink
 from sitl_fixtures.mission_server import MissionServer
+from sitl_fixtures.traffic import TrafficScript
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +69,7 @@ class SimVehicle:
         max_accel_m_s2: float = 4.0,
         seed: int = 0,
         config: SimConfig | None = None,
+        traffic: TrafficScript | None = None,
     ) -> None:
         base = config or SimConfig()
         if config is None:
@@ -77,6 +79,7 @@ class SimVehicle:
                            signing_key=None if signing_key is None else bytes(signing_key),
                            max_speed_m_s=max_speed_m_s, max_accel_m_s2=max_accel_m_s2, seed=seed)
         self.config: SimConfig = base
+        self.traffic = traffic  # scripted intruders reported as ADSB_VEHICLE (sitl_fixtures/traffic.py)
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -282,7 +285,12 @@ class SimVehicle:
                 self.autopilot.step(dt, self._sim_t, self._proto_now())
                 if len(self._track) < MAX_TRACK:
                     self._track.append((self._sim_t, *self.autopilot.pos))
+                    if self.traffic is not None:
+                        self.traffic.step(self._sim_t, self.autopilot.airborne)
                 steps += 1
+            if self.traffic is not None:
+                for msg in self.traffic.due(self._sim_t, self._link.codec):
+                    self._send(msg)
             proto = self._proto_now()
             self.server.tick(proto)
             self._stream(proto)

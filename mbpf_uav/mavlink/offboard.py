@@ -182,6 +182,8 @@ class OffboardReport:
     home_offset_ned_m: tuple[float, float, float]  # HOME_POSITION in the local frame (0 if unknown)
     track_ned_m: np.ndarray = field(repr=False)  # (M, 4): wall s since start, north, east, down (rel. home)
     link_lost_after_s: float | None = None  # heartbeat age when the watchdog switched to a hold
+    replans: tuple = ()  # mavlink.traffic.ReplanEvent per replan against ADS-B traffic
+    traffic_events: tuple = ()  # (trajectory s, "new track ..." / "track ... expired")
 
     @property
     def ok(self) -> bool:
@@ -429,8 +431,11 @@ class _Flight:
     """One flight: prepare (per autopilot), follow, finish. Internal; see :func:`fly_offboard`."""
 
     def __init__(self, link: Any, traj: Trajectory, opts: OffboardOptions, world: Any,
-                 cancel: threading.Event | None, say: Callable[[str], None]) -> None:
+                 cancel: threading.Event | None, say: Callable[[str], None], traffic: Any = None) -> None:
         self.link, self.traj, self.opts, self.world, self.cancel, self.say = link, traj, opts, world, cancel, say
+        self.traffic = traffic  # mavlink.traffic.TrafficGuard: may switch self.path while it is flown
+        self.path: _Timed | None = None
+        self.deadline_extra_s = 0.0  # wall seconds a replan added to the flight
         self.autopilot = getattr(link, "autopilot", "generic")
         if self.autopilot not in ("ardupilot", "px4"):
             raise OffboardError(f"offboard flight needs ArduPilot or PX4 (the vehicle is {self.autopilot})")
@@ -487,13 +492,15 @@ class _Flight:
         for _ in range(10_000_000):  # bounded: the deadline ends it long before
             if until():
                 return
-            if time.monotonic() > deadline:
+            if time.monotonic() > deadline + self.deadline_extra_s:
                 raise _Abort(Outcome.TIMED_OUT, f"{what} did not finish within {timeout_s:.1f} s")
             if self.cancel is not None and self.cancel.is_set():
                 raise _Abort(Outcome.INTERRUPTED, "cancelled")
             if self.streamer.lost.is_set():
                 raise _Abort(Outcome.LINK_LOST, f"no heartbeat for {self.streamer.lost_after_s:.1f} s")
-            tel.pump(0.02)
+            msg = tel.pump(0.02)
+            if self.traffic is not None:
+                source = self.traffic.step(self, msg, source)
             if tel.heartbeat_age_s() > opts.heartbeat_timeout_s:
                 raise _Abort(Outcome.LINK_LOST, f"no heartbeat for {tel.heartbeat_age_s():.1f} s")
             if self.wanted_mode and tel.custom_mode is not None and tel.mode_name != self.wanted_mode:
@@ -625,11 +632,12 @@ class _Flight:
         self._stream(path)
         self.phase = "path"
         self.say("following the path")
-        self.watch(path, lambda: path.done(time.monotonic()),
+        self.watch(path, lambda: self.path.done(time.monotonic()),
                    self.traj.duration_s / opts.time_scale + 60.0, track=True, what="the path")
         self.progress_s = self.traj.duration_s
         self.phase = "settle"
-        end_pos, _, _, yaw = path.at_traj_full(self.traj.duration_s)
+        path = self.path  # a replan may have switched it
+        end_pos, _, _, yaw = path.at_traj_full(path.traj.duration_s)
         self.streamer.switch(_Hold(end_pos, yaw))
         self.watch(path, lambda: self._near(end_pos), opts.settle_timeout_s, track=False,
                    what="the stop at the path's end")
@@ -678,7 +686,7 @@ class _Flight:
         now = time.monotonic()
         try:
             if outcome is Outcome.COMPLETED:
-                end_pos = self.path.at_traj_full(self.traj.duration_s)[0]
+                end_pos = self.path.at_traj_full(self.path.traj.duration_s)[0]
                 return self.act(opts.end, now + opts.hold_timeout_s, end_pos)
             if outcome is Outcome.MODE_CHANGED:
                 self.streamer.stop()
@@ -718,6 +726,8 @@ class _Flight:
             home_offset_ned_m=tuple(float(x) for x in self.home),
             track_ned_m=_track(tel.positions, self.t_begin, self.home),
             link_lost_after_s=self.streamer.lost_after_s,
+            replans=() if self.traffic is None else tuple(self.traffic.replans),
+            traffic_events=() if self.traffic is None else tuple(self.traffic.events),
         )  # fmt: skip
 
 
@@ -729,6 +739,7 @@ def fly_offboard(
     world: Any = None,
     cancel: threading.Event | None = None,
     on_event: Callable[[str], None] | None = None,
+    traffic: Any = None,
 ) -> OffboardReport:
     """Take off, fly ``trajectory`` (NED relative to home) and finish with the end action.
 
@@ -745,6 +756,9 @@ def fly_offboard(
         Set it to stop the flight as Ctrl-C would (the vehicle then holds).
     on_event : callable, optional
         Receives one line per step ("armed", "OFFBOARD", ...), for the CLI.
+    traffic : mavlink.traffic.TrafficGuard, optional
+        Listens for ADSB_VEHICLE on the link and re-times the path in flight
+        to keep clear of other aircraft (see that module).
 
     Raises
     ------
@@ -754,7 +768,7 @@ def fly_offboard(
         Not ready, not armable, takeoff or mode refused (still on the ground).
     """
     opts = options or OffboardOptions()
-    fl = _Flight(link, trajectory, opts, world, cancel, on_event or (lambda _msg: None))
+    fl = _Flight(link, trajectory, opts, world, cancel, on_event or (lambda _msg: None), traffic)
     fl.prepare()
     outcome, message = Outcome.COMPLETED, "flew the whole path"
     try:
