@@ -16,8 +16,8 @@ The geometry never changes: every candidate flies the curve that was planned
 and proven clear of the static world (and of the mission's own moving
 obstacles, which are checked again with the new timing). Of the candidates
 that keep more than the clearance from every predicted aircraft over the
-horizon (``motion.clearance_along``: an exact check between samples, minus
-the stated bound), the earliest arrival wins; when none does, the vehicle
+horizon and over the whole rest of the flight (``fast_clear``: a proved
+lower bound between samples), the earliest arrival wins; when none does, the vehicle
 brakes and holds for the horizon (and is re-planned before it would go on).
 
 The profile is computed in closed form on an arc-length grid (forward and
@@ -161,6 +161,9 @@ def _ahead(traj, tau0_s: float) -> _Ahead:
     # the ceiling: the current trajectory's own speed there; where it stops (a stop corner) a grid
     # point of its own with speed zero, so the new timing stops there too
     stops = np.unique(s[u < 1e-3])
+    if len(stops):  # one stop per place (a hover's end and the next start are one stop), none at the start
+        stops = stops[np.concatenate([[True], np.diff(stops) > ARC_STEP_M])]
+        stops = stops[stops > ARC_STEP_M]
     grid = np.unique(np.concatenate([np.arange(0.0, s[-1], ARC_STEP_M), stops, [s[-1]]]))
     cap = np.interp(grid, s, u)
     cap[np.isin(grid, stops)] = 0.0
@@ -170,7 +173,7 @@ def _ahead(traj, tau0_s: float) -> _Ahead:
 
 def _go_profile(ah: _Ahead, s_from: float, accel: float):
     """From rest at ``s_from`` to rest at the end: times, arcs, speeds, accelerations (closed form)."""
-    sel = ah.cap_s > s_from + 1e-9
+    sel = ah.cap_s > s_from + ARC_STEP_M / 2.0  # at rest here already: no stop just ahead
     s = np.concatenate([[s_from], ah.cap_s[sel]])
     lim = np.concatenate([[0.0], ah.cap[sel]])
     lim[-1] = 0.0
@@ -182,7 +185,8 @@ def _go_profile(ah: _Ahead, s_from: float, accel: float):
     v = np.sqrt(np.maximum(np.minimum(np.minimum(back, fwd), lim**2), 0.0))
     v[0] = 0.0
     ds = np.diff(s)
-    dt = 2.0 * ds / np.maximum(v[:-1] + v[1:], 1e-9)
+    both = v[:-1] + v[1:]
+    dt = np.where(both > 1e-6, 2.0 * ds / np.maximum(both, 1e-6), np.sqrt(4.0 * ds / accel))  # from rest and back
     t = np.concatenate([[0.0], np.cumsum(dt)])
     acc = np.zeros(len(s))
     acc[:-1] = np.where(dt > 0, np.diff(v) / np.maximum(dt, 1e-12), 0.0)
@@ -266,6 +270,7 @@ class Decision:
     safe: bool
     delay_s: float
     wait_s: float
+    go_s: float  # when it sets off again after the hover (its own time); inf: nothing to brake into
     candidates: int  # checked
     elapsed_s: float  # wall time spent
 
@@ -294,12 +299,18 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
         cand = built[d] if w == 0.0 else build(traj, tau0_s, switch_s, d, w, accel_m_s2=accel, ahead=ah,
                                                cache=cache)
         checked += 1
-        if fast_clear(movers, cand.positions_enu, horizon_s, clearance_m=clearance_m, accel_m_s2=sag_accel):
-            return Decision(traj=cand, safe=True, delay_s=d, wait_s=w, candidates=checked,
+        # checked over the whole flight to the goal (and the horizon): a wait that only moves the
+        # conflict past the horizon is no way on
+        t_go = cache[round(switch_s + d, 9)][1] + w
+        window = max(horizon_s, cand.duration_s)
+        if fast_clear(movers, cand.positions_enu, window, clearance_m=clearance_m, accel_m_s2=sag_accel):
+            return Decision(traj=cand, safe=True, delay_s=d, wait_s=w, go_s=t_go, candidates=checked,
                             elapsed_s=time.perf_counter() - t_start)
-    hold = build(traj, tau0_s, switch_s, 0.0, hold_s if hold_s is not None else horizon_s, accel_m_s2=accel,
-                 ahead=ah, cache=cache)
-    return Decision(traj=hold, safe=False, delay_s=0.0, wait_s=hold_s or horizon_s, candidates=checked,
+    wait = hold_s if hold_s is not None else horizon_s
+    hold = build(traj, tau0_s, switch_s, 0.0, wait, accel_m_s2=accel, ahead=ah, cache=cache)
+    pieces = cache.get(round(switch_s, 9))
+    go = math.inf if pieces is None else pieces[1] + wait
+    return Decision(traj=hold, safe=False, delay_s=0.0, wait_s=wait, go_s=go, candidates=checked,
                     elapsed_s=time.perf_counter() - t_start)
 
 

@@ -163,3 +163,22 @@ def test_a_track_whose_messages_stop_expires_after_the_timeout(planned):
     silent_for = expired[0][0] - heard_t - (last_heard - min(t for t, k in script.sent if k == 0xABC003))
     assert scenario.traffic.timeout_s < silent_for <= scenario.traffic.timeout_s + 0.2 * SPEEDUP + 1.0
     assert not tg.picture.tracks
+
+
+def test_an_aircraft_parked_on_the_path_makes_it_brake_and_hold_then_go_on_when_it_leaves(planned):
+    scenario, traj = planned
+    # hovers on the path at x = 100 until traffic time 25 s, then leaves sideways at 6 m/s
+    parked = MovingObstacle(kind=CYLINDER, radius_m=1.0, half_height_m=0.5, start_m=np.array([100.0, 0.0, 10.0]),
+                            track_t_s=np.array([0.0, 25.0, 35.0]),
+                            track_m=np.array([[100.0, 0.0, 10.0], [100.0, 0.0, 10.0], [100.0, 60.0, 10.0]]))
+    script = TrafficScript(intruders=(Intruder(icao=0xABC004, obstacle=parked, rate_hz=4.0),),
+                           origin=tuple(HOME.values()))
+    report, track, events, _ = _fly(scenario, traj, script)
+    assert report.outcome is Outcome.COMPLETED, report.summary()
+    actions = [ev.action for ev in report.replans]
+    assert "hold" in actions and actions[-1] in ("go on", "retimed"), report.replans
+    assert any("no safe trajectory: braking to hold" in e for e in events), events
+    assert min(_separation(scenario, track, script).values()) > scenario.world.clearance_m
+    hold_t = next(ev.t_s for ev in report.replans if ev.action == "hold")
+    go_t = report.replans[-1].t_s
+    assert go_t > hold_t

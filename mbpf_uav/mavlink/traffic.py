@@ -78,6 +78,7 @@ class TrafficGuard:
         self.stale = 0  # decisions that took longer than the switch margin (dropped, retried)
         self._last_eval = -math.inf
         self._path_t0: float | None = None
+        self._go_at_s = math.inf  # clock time the current hold would set off again
         self._events_said = 0
 
     # ---- called by the flight
@@ -119,9 +120,9 @@ class TrafficGuard:
             dec = replan(path.traj, tau0, margin, movers, clearance_m=self.clearance_m, horizon_s=opts.horizon_s,
                          rest_only=True)
             if not dec.safe:
-                if path.traj.duration_s - tau0 > opts.horizon_s / 2:
+                if t_clock < self._go_at_s - opts.horizon_s / 2:
                     return path  # keep holding
-                cause = "still no safe way on"
+                cause = "still no safe way on"  # the hold would end soon: hold again
             else:
                 cause = "the way is clear"
         else:
@@ -147,6 +148,7 @@ class TrafficGuard:
         flight.deadline_extra_s += max(dec.traj.duration_s - (path.traj.duration_s - tau0), 0.0) / scale
         action = "go on" if self.holding and dec.safe else ("retimed" if dec.safe else "hold")
         self.holding = not dec.safe
+        self._go_at_s = new.t0 + dec.go_s
         ev = ReplanEvent(t_s=t_clock - self._path_t0, cause=cause, action=action,
                          length_m=dec.traj.length_m, duration_s=dec.traj.duration_s,
                          latency_ms=(time.perf_counter() - t_start) * 1e3)
