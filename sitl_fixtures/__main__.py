@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="sim seconds after start before arming is allowed")
     p.add_argument("--signing-key-hex", default=None,
                    help="64 hex digits: accept only messages signed with this key")
+    p.add_argument("--traffic", metavar="MISSION", default=None,
+                   help="fly the mission file's moving obstacles as other aircraft, reported as ADSB_VEHICLE "
+                        "at 2 Hz (their t = 0: when the vehicle first leaves the ground)")
 
 
 def serve(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
@@ -31,6 +34,23 @@ def serve(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     key = bytes.fromhex(args.signing_key_hex) if args.signing_key_hex else None
     kwargs = {} if args.home is None else {"home": tuple(args.home)}
     stop = stop or threading.Event()
+    traffic_file = getattr(args, "traffic", None)
+    if traffic_file:
+        from mbpf_uav.errors import MbpfError
+        from mbpf_uav.scenario import load_scenario
+        from sitl_fixtures.traffic import TrafficScript, intruders_from_scenario
+
+        try:
+            scn = load_scenario(traffic_file)
+        except MbpfError as exc:
+            print(f"sitl_fixtures: --traffic: {exc}", file=sys.stderr)
+            return 1
+        if not scn.moving:
+            print(f"sitl_fixtures: --traffic: {traffic_file} has no moving obstacles to fly", file=sys.stderr)
+            return 1
+        o = scn.origin
+        kwargs["traffic"] = TrafficScript(intruders=intruders_from_scenario(scn),
+                                          origin=(o.lat_deg, o.lon_deg, o.alt_amsl_m))
     sim = SimVehicle(args.autopilot, args.port, speedup=args.speedup, arm_delay_s=args.arm_delay_s,
                      signing_key=key, **kwargs)
     try:

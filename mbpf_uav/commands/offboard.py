@@ -66,6 +66,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--time-scale", type=positive_float, default=1.0, metavar="X",
                    help="trajectory seconds per wall second: 1 for a real vehicle, the speedup of a simulator")
     p.add_argument("--sysid", type=mavlink_id, default=255, help="our MAVLink system id (default 255)")
+    p.add_argument("--ignore-traffic", action="store_true",
+                   help="do not listen for ADSB_VEHICLE (by default other aircraft are avoided in flight "
+                        "as the mission's traffic: section says)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(run=run)
 
@@ -173,14 +176,21 @@ def run(args) -> int:
     if args.backend == "mavsdk":
         from mbpf_uav.mavlink.mavsdk_offboard import fly_mavsdk
 
+        if not args.ignore_traffic:
+            print("  ADS-B traffic is not listened for with --backend mavsdk", file=sys.stderr)
+
         report = fly_mavsdk(args.connect, traj, opts, on_event=lambda m: print(f"  {m}", file=sys.stderr))
     else:
         from mbpf_uav.mavlink.link import connect
         from mbpf_uav.mavlink.offboard import fly_offboard
+        from mbpf_uav.mavlink.traffic import TrafficGuard
 
+        guard = None if args.ignore_traffic else TrafficGuard(
+            scenario.traffic, scenario.origin, scenario.world.clearance_m,
+            movers=scenario.moving if result.trajectory is not None else ())
         with connect(args.connect, sysid=args.sysid) as link:
             report = fly_offboard(link, traj, opts, world=scenario.world,
-                                  on_event=lambda m: print(f"  {m}", file=sys.stderr))
+                                  on_event=lambda m: print(f"  {m}", file=sys.stderr), traffic=guard)
     if args.json:
         print(json.dumps(report_dict(report), indent=2))
     else:
@@ -203,6 +213,10 @@ def report_dict(report) -> dict:
         "rms_tracking_error_m": round(report.rms_tracking_error_m, 3),
         "max_setpoint_error_m": round(report.max_setpoint_error_m, 3),
         "position_ned_m": report.position_ned_m, "mode": report.mode, "action": report.action,
+        "replans": [{"t_s": round(ev.t_s, 3), "cause": ev.cause, "action": ev.action,
+                     "length_m": round(ev.length_m, 3), "duration_s": round(ev.duration_s, 3),
+                     "latency_ms": round(ev.latency_ms, 2)} for ev in getattr(report, "replans", ())],
+        "traffic_events": [[round(t, 3), text] for t, text in getattr(report, "traffic_events", ())],
         "stream": {"rate_hz": t.target_rate_hz, "sent": t.sent, "mean_rate_hz": round(t.mean_rate_hz, 3),
                    "rate_error_pct": round(t.rate_error_pct, 3), "p99_jitter_ms": round(t.p99_jitter_ms, 3),
                    "skipped_ticks": t.skipped_ticks},

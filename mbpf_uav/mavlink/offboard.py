@@ -201,6 +201,7 @@ class OffboardReport:
             f"rms {self.rms_tracking_error_m:.2f} m (setpoint lag max {self.max_setpoint_error_m:.2f} m); "
             f"{self.timing.sent} setpoints at {self.timing.mean_rate_hz:.2f} Hz "
             f"(p99 jitter {self.timing.p99_jitter_ms:.2f} ms)"
+            + (f"; {len(self.replans)} replan(s) for traffic" if self.replans else "")
         )
 
 
