@@ -11,7 +11,14 @@ planner's own. The extra flight time is against the static plan flown at
 once (ignoring the intruders); "ignoring: loses separation" says how many of
 the encounters were real ones.
 
-    python -m benchmarks.bench_moving [--quick] [--n N] [--seed S]
+Replanning in flight (``--replan``, also part of the full run): the
+latency of one decision of the offboard TrafficGuard (the check of the flown
+trajectory against the predictions, and the retiming when it conflicts) with
+300 static obstacles and 5 intruders reported as ADS-B traffic (the default
+``traffic:`` cylinders, 30 m x +-15 m), at 5 moments along each of 20 seeded
+encounters.
+
+    python -m benchmarks.bench_moving [--quick] [--n N] [--seed S] [--replan]
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -116,6 +124,53 @@ def run_one(seed: int, kind: str, n_intruders: int, n_static: int) -> dict:
     return row
 
 
+def replan_latency(cases: int, seed: int) -> dict:
+    """Latency (ms) of the TrafficGuard's decision: the conflict check, and the retiming when it conflicts."""
+    from mbpf_uav.flight import airborne_points
+    from mbpf_uav.planner import plan_scenario
+    from mbpf_uav.replan import conflict, replan
+    from mbpf_uav.traffic import TrafficOptions
+    from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
+
+    opts = TrafficOptions()
+    check_ms, replan_ms, safe, held = [], [], 0, 0
+    for i in range(cases):
+        mission = encounter(seed + i, KINDS[i % 3], 5, 300)
+        scn = scenario_from_mapping(mission, source=mission["name"])
+        static = plan_scenario(replace(scn, moving=(), static_index=()))
+        if not static.ok:
+            continue
+        traj = trajectory_from_path(airborne_points(static.final.points, scn.vehicle),
+                                    limits_from_vehicle(scn.vehicle), world=scn.world, options=offboard_options())
+        for tau0 in np.linspace(3.0, 0.6 * traj.duration_s, 5):
+            movers = [replace(m, kind="cylinder", radius_m=opts.radius_m, half_height_m=opts.half_height_m,
+                              start_m=m.positions_at([tau0])[0]) for m in scn.moving]
+            t0 = time.perf_counter()
+            chk = conflict(traj, tau0, movers, clearance_m=scn.world.clearance_m, horizon_s=opts.horizon_s,
+                           accel_m_s2=4.0)
+            check_ms.append((time.perf_counter() - t0) * 1e3)
+            if chk.ok:
+                continue
+            t0 = time.perf_counter()
+            dec = replan(traj, tau0, 1.5, movers, clearance_m=scn.world.clearance_m, horizon_s=opts.horizon_s)
+            replan_ms.append((time.perf_counter() - t0) * 1e3 + check_ms[-1])
+            safe += dec.safe
+            held += not dec.safe
+    return {"check_ms": np.array(check_ms), "replan_ms": np.array(replan_ms), "safe": safe, "held": held}
+
+
+def replan_table(r: dict) -> str:
+    c, p = r["check_ms"], r["replan_ms"]
+    out = ["| decision | count | p50 ms | p99 ms | max ms |", "| --- | ---: | ---: | ---: | ---: |",
+           f"| check only (no conflict ahead) | {len(c)} | {np.percentile(c, 50):.1f} | {np.percentile(c, 99):.1f} |"
+           f" {c.max():.1f} |"]
+    if len(p):
+        out.append(f"| check + replan | {len(p)} | {np.percentile(p, 50):.1f} | {np.percentile(p, 99):.1f} |"
+                   f" {p.max():.1f} |")
+    out.append(f"\nreplans: {r['safe']} found a clear retiming, {r['held']} braked to hold (no clear timing)")
+    return "\n".join(out)
+
+
 def table(rows: list[dict]) -> str:
     out = ["| set | encounters | ignoring: loses separation | planned | kept separation (dense check) |"
            " extra flight time mean / max s | plan time p50 / p99 s |",
@@ -143,7 +198,13 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="15 encounters instead of 100")
     ap.add_argument("--n", type=int, default=None, help="number of encounters (default 100)")
     ap.add_argument("--seed", type=int, default=1, help="first seed")
+    ap.add_argument("--replan", action="store_true", help="only the in-flight replanning latency")
     args = ap.parse_args(argv)
+    cases = 6 if args.quick else 20
+    if args.replan:
+        print("## Replanning in flight: 300 static obstacles, 5 ADS-B intruders\n")
+        print(replan_table(replan_latency(cases, args.seed)))
+        return 0
     n = args.n or (15 if args.quick else 100)
     rows = []
     for i in range(n):
@@ -157,6 +218,8 @@ def main(argv=None) -> int:
     if fails:
         print("\nnot kept: " + "; ".join(f"{r['kind']} x{r['intruders']} static {r['static']}: "
                                           f"{r['reason'] or 'dense check'}" for r in fails))
+    print("\n## Replanning in flight: 300 static obstacles, 5 ADS-B intruders\n")
+    print(replan_table(replan_latency(cases, args.seed)))
     return 0
 
 

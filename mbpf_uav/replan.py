@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mbpf_uav.motion import MovingObstacle, SpaceTimeCheck, clearance_along
+from mbpf_uav.motion import Conflict, MovingObstacle, SpaceTimeCheck
 from mbpf_uav.trajectory import Limits, SampledTrajectory, Setpoint, _enu_to_ned
 
 SAMPLE_S = 0.02  # the current trajectory is resampled this finely into the new one's curve
@@ -253,13 +253,24 @@ def _brake_and_go(ah: _Ahead, t_brake: float, accel: float):
 
 def conflict(traj, tau0_s: float, movers: list[MovingObstacle], *, clearance_m: float, horizon_s: float,
              accel_m_s2: float) -> SpaceTimeCheck:
-    """``traj`` from ``tau0_s`` (t = 0 there) over the horizon, hovering at its end, against ``movers``."""
+    """``traj`` from ``tau0_s`` (t = 0 there) over the horizon, hovering at its end, against ``movers``.
 
-    def at(t):
-        return traj.states_enu(np.minimum(tau0_s + t, traj.duration_s))[0]
-
-    return clearance_along(movers, at, horizon_s, clearance_m=clearance_m, accel_m_s2=accel_m_s2,
-                           step_s=CHECK_STEP_S)
+    The same proved lower bound as the candidates are judged by (``fast_clear``).
+    """
+    if not movers:
+        return SpaceTimeCheck(ok=True, min_clearance_m=math.inf, conflict=None, sag_m=0.0)
+    h = CHECK_STEP_S
+    t = np.arange(int(math.ceil(horizon_s / h)) + 1) * h
+    p = traj.states_enu(np.minimum(tau0_s + t, traj.duration_s))[0]
+    first, dist = _first_bad(movers, np.stack([m.positions_at(t) for m in movers]), p, h,
+                             clearance_m=clearance_m, accel_m_s2=accel_m_s2)
+    sag = accel_m_s2 * h * h / 8.0
+    if first < 0:
+        return SpaceTimeCheck(ok=True, min_clearance_m=float(dist.min()), conflict=None, sag_m=sag)
+    j = int(np.argmin(dist[:, first]))
+    c = Conflict(t_s=float(t[first]), obstacle=j, point_m=tuple(map(float, p[first])),
+                 distance_m=float(dist[j, first]))
+    return SpaceTimeCheck(ok=False, min_clearance_m=float(dist.min()), conflict=c, sag_m=sag)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -294,17 +305,42 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
         if cand is not None:
             built[d] = cand
     order = sorted(((built[d].duration_s + w, d, w) for d in built for w in WAITS_S))
+    # every candidate on one time grid: a wait w (a multiple of the step) is the w = 0 candidate
+    # shifted by w/h samples after its rest, so each delay's positions are computed once
+    h = CHECK_STEP_S
+    longest = max([horizon_s] + [c.duration_s + WAITS_S[-1] for c in built.values()])
+    grid = np.arange(int(math.ceil(longest / h)) + 1) * h
+    mover_pos = np.stack([m.positions_at(grid) for m in movers]) if movers else np.zeros((0, len(grid), 3))
+    base = {d: (c.positions_enu(grid), cache[round(switch_s + d, 9)][1]) for d, c in built.items()}
     checked = 0
+    doomed: set[float] = set()
     for _, d, w in order:
-        cand = built[d] if w == 0.0 else build(traj, tau0_s, switch_s, d, w, accel_m_s2=accel, ahead=ah,
-                                               cache=cache)
-        checked += 1
+        p0, t_rest = base[d]
         # checked over the whole flight to the goal (and the horizon): a wait that only moves the
         # conflict past the horizon is no way on
-        t_go = cache[round(switch_s + d, 9)][1] + w
-        window = max(horizon_s, cand.duration_s)
-        if fast_clear(movers, cand.positions_enu, window, clearance_m=clearance_m, accel_m_s2=sag_accel):
-            return Decision(traj=cand, safe=True, delay_s=d, wait_s=w, go_s=t_go, candidates=checked,
+        n = int(math.ceil(max(horizon_s, built[d].duration_s + w) / h)) + 1
+        shift = int(round(w / h))
+        idx = np.arange(n)
+        src = np.where(grid[:n] < t_rest, idx, np.where(grid[:n] < t_rest + w - 1e-9, -1, idx - shift))
+        pos = p0[np.maximum(src, 0)]
+        if shift:
+            pos[src < 0] = built[d].positions_enu([t_rest])[0]
+        checked += 1
+        if d in doomed:
+            continue
+        # most candidates fail soon: check a short prefix first, then the horizon, then the rest
+        stages = sorted({min(n, 40), min(n, int(horizon_s / h) + 1), n})
+        first = -1
+        for k in stages:
+            first = _first_bad(movers, mover_pos, pos[:k], h, clearance_m=clearance_m, accel_m_s2=sag_accel)[0]
+            if first >= 0:
+                break
+        if first >= 0 and grid[first + 1] <= t_rest:
+            doomed.add(d)  # too close before it comes to rest: no wait after that helps
+        if first < 0:
+            cand = built[d] if w == 0.0 else build(traj, tau0_s, switch_s, d, w, accel_m_s2=accel, ahead=ah,
+                                                   cache=cache)
+            return Decision(traj=cand, safe=True, delay_s=d, wait_s=w, go_s=t_rest + w, candidates=checked,
                             elapsed_s=time.perf_counter() - t_start)
     wait = hold_s if hold_s is not None else horizon_s
     hold = build(traj, tau0_s, switch_s, 0.0, wait, accel_m_s2=accel, ahead=ah, cache=cache)
@@ -330,21 +366,38 @@ def fast_clear(movers: list[MovingObstacle], positions, horizon_s: float, *, cle
         return True
     n = max(int(math.ceil(horizon_s / step_s)), 1)
     t = np.linspace(0.0, horizon_s, n + 1)
-    p = positions(t)
-    sag = accel_m_s2 * (horizon_s / n) ** 2 / 8.0
-    for m in movers:
-        rel = p - m.positions_at(t)
-        a, b = rel[:-1], rel[1:]
-        if m.kind == "sphere":
-            d = _seg_origin(a, b) - m.radius_m
-        else:
-            horiz = _seg_origin(a[:, :2], b[:, :2]) - m.radius_m
-            za, zb = a[:, 2], b[:, 2]
-            vert = np.where(za * zb <= 0, 0.0, np.minimum(np.abs(za), np.abs(zb))) - m.half_height_m
-            d = np.maximum(horiz, vert)
-        if float(d.min()) - sag <= clearance_m:
-            return False
-    return True
+    return _clear_on_grid(movers, np.stack([m.positions_at(t) for m in movers]), positions(t), horizon_s / n,
+                          clearance_m=clearance_m, accel_m_s2=accel_m_s2)
+
+
+def _first_bad(movers, mover_pos, p: np.ndarray, h: float, *, clearance_m: float, accel_m_s2: float):
+    """``fast_clear`` on samples ``h`` apart: vehicle positions ``p`` (n, 3), the movers' ``mover_pos`` (M, >= n, 3)."""
+    sag = accel_m_s2 * h * h / 8.0
+    n = len(p)
+    if not movers:
+        return -1, np.full((0, max(n - 1, 0)), np.inf)
+    mp = mover_pos[:, :n]  # (M, n, 3)
+    cyl = np.array([m.kind != "sphere" for m in movers])
+    radius = np.array([m.radius_m for m in movers])[:, None]
+    half = np.array([m.half_height_m for m in movers])[:, None]
+    rel = p[None] - mp
+    flat = rel.copy()
+    flat[cyl, :, 2] = 0.0  # a cylinder's horizontal distance from its axis; a sphere's is 3-D
+    a, b = flat[:, :-1], flat[:, 1:]
+    d = b - a
+    dd = np.einsum("mij,mij->mi", d, d)
+    u = np.clip(-np.einsum("mij,mij->mi", a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    c = a + u[..., None] * d
+    horiz = np.sqrt(np.einsum("mij,mij->mi", c, c)) - radius
+    za, zb = rel[:, :-1, 2], rel[:, 1:, 2]
+    vert = np.where(za * zb <= 0, 0.0, np.minimum(np.abs(za), np.abs(zb))) - half
+    dist = np.where(cyl[:, None], np.maximum(horiz, vert), horiz) - sag
+    bad = np.flatnonzero((dist <= clearance_m).any(axis=0))
+    return (int(bad[0]) if len(bad) else -1), dist
+
+
+def _clear_on_grid(movers, mover_pos, p: np.ndarray, h: float, *, clearance_m: float, accel_m_s2: float) -> bool:
+    return _first_bad(movers, mover_pos, p, h, clearance_m=clearance_m, accel_m_s2=accel_m_s2)[0] < 0
 
 
 def _seg_origin(a: np.ndarray, b: np.ndarray) -> np.ndarray:
