@@ -162,7 +162,7 @@ def replan_latency(cases: int, seed: int) -> dict:
 def replan_table(r: dict) -> str:
     c, p = r["check_ms"], r["replan_ms"]
     out = ["| decision | count | p50 ms | p99 ms | max ms |", "| --- | ---: | ---: | ---: | ---: |",
-           f"| check only (no conflict ahead) | {len(c)} | {np.percentile(c, 50):.1f} | {np.percentile(c, 99):.1f} |"
+           f"| check (every look) | {len(c)} | {np.percentile(c, 50):.1f} | {np.percentile(c, 99):.1f} |"
            f" {c.max():.1f} |"]
     if len(p):
         out.append(f"| check + replan | {len(p)} | {np.percentile(p, 50):.1f} | {np.percentile(p, 99):.1f} |"
