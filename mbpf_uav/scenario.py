@@ -18,7 +18,7 @@ import os
 import re
 import stat
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -32,8 +32,8 @@ from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.limits import LIMITS, MissionLimits
 from mbpf_uav.motion import MovingObstacle, read_motion
 from mbpf_uav.planner.config import MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
-from mbpf_uav.vehicle import VehicleOptions
 from mbpf_uav.traffic import TrafficOptions
+from mbpf_uav.vehicle import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
 
 
@@ -54,7 +54,7 @@ class Scenario:
     imports: tuple = ()  # one importers.ImportReport per entry of `imports:`, in order
     moving: tuple[MovingObstacle, ...] = ()  # obstacles with velocity_m_s or track; not in `world`
     static_index: tuple[int, ...] = ()  # world.obstacles[i] is the file's obstacles[static_index[i]] (empty: same)
-    traffic: TrafficOptions = TrafficOptions()  # the `traffic:` section: how offboard treats ADS-B aircraft
+    traffic: TrafficOptions = field(default_factory=TrafficOptions)  # `traffic:`: how offboard treats ADS-B aircraft
 
     def file_index(self, i: int) -> int:
         """The mission file's index of ``world.obstacles[i]``."""

@@ -17,6 +17,7 @@ import time
 import numpy as np
 import pytest
 
+from mbpf_uav.flight import airborne_points
 from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome, fly_offboard
 from mbpf_uav.mavlink.traffic import TrafficGuard
@@ -24,7 +25,6 @@ from mbpf_uav.motion import CYLINDER, MovingObstacle
 from mbpf_uav.planner import plan_scenario
 from mbpf_uav.scenario import scenario_from_mapping
 from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
-from mbpf_uav.flight import airborne_points
 from sitl_fixtures import SimVehicle
 from sitl_fixtures.traffic import Intruder, TrafficScript
 
@@ -111,7 +111,7 @@ def test_two_intruders_one_appearing_mid_flight_are_kept_clear_by_replanning(pla
     script = TrafficScript(intruders=(crossing(0xABC001, 60.0, 19.0, 3.0, 1.0),
                                       crossing(0xABC002, 110.0, 29.0, 3.0, -1.0, appear_s=14.0)),
                            origin=tuple(HOME.values()))
-    report, track, events, tg = _fly(scenario, traj, script)
+    report, track, events, _ = _fly(scenario, traj, script)
     assert report.outcome is Outcome.COMPLETED, report.summary()
     sep = _separation(scenario, track, script)
     assert min(sep.values()) > scenario.world.clearance_m, (sep, [e for e in events if "traffic" in e])
@@ -149,7 +149,7 @@ def test_a_track_whose_messages_stop_expires_after_the_timeout(planned):
                          velocity_m_s=np.array([1.0, 0.0, 0.0]))
     script = TrafficScript(intruders=(Intruder(icao=0xABC003, obstacle=far, silent_after_s=5.0),),
                            origin=tuple(HOME.values()))
-    report, _, events, tg = _fly(scenario, traj, script)
+    report, _, _, tg = _fly(scenario, traj, script)
     assert report.outcome is Outcome.COMPLETED, report.summary()
     assert not report.replans
     texts = [text for _, text in report.traffic_events]
@@ -157,7 +157,7 @@ def test_a_track_whose_messages_stop_expires_after_the_timeout(planned):
     expired = [(t, text) for t, text in report.traffic_events if "ABC003 expired" in text]
     assert expired, texts
     last_heard = max(t for t, k in script.sent if k == 0xABC003)
-    heard_t = [t for t, text in report.traffic_events if text.startswith("new track ABC003")][0]
+    heard_t = next(t for t, text in report.traffic_events if text.startswith("new track ABC003"))
     # expiry is judged on the trajectory clock (the vehicle's sim time): after timeout_s of silence,
     # noticed within the guard's 0.2 s wall look interval (2 s of sim time at this speed-up) plus a report
     silent_for = expired[0][0] - heard_t - (last_heard - min(t for t, k in script.sent if k == 0xABC003))
