@@ -68,18 +68,19 @@ def test_case1_mbpf_converges_but_is_long_and_postprocessing_halves_it(planned):
 
 
 def test_case2_mbpf_collides_and_postprocessing_repairs_and_shortens(planned):
-    """Table 1, case 2: the paper's plain MBPF collides; ours (coherent exits) does not; shortcut and
-    snake are free and >= 20 % shorter than our MBPF chain."""
+    """Table 1, case 2: the paper's plain MBPF collides; ours (coherent exits) does not and is shorter;
+    shortcut and snake are free and >= 15 % shorter than our MBPF chain."""
     sc, result = planned["case2"]
     assert sc.planner.points == 255 and sc.planner.safe_zone == 0.05
     plain = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, exits=False))
     assert not plain.stage("mbpf").collision_free
     mbpf = result.stage("mbpf")
     assert mbpf.collision_free
+    assert mbpf.length_m < plain.stage("mbpf").length_m
     for name in ("shortcut", "snake"):
         stage = result.stage(name)
         assert stage.collision_free
-        assert stage.length_m <= 0.8 * mbpf.length_m, (name, stage.length_m, mbpf.length_m)
+        assert stage.length_m <= 0.85 * mbpf.length_m, (name, stage.length_m, mbpf.length_m)
 
 
 def test_stage_names_follow_the_pipeline(planned):

@@ -242,3 +242,23 @@ def _mission(planner: dict) -> dict:
         "obstacles": [{"type": "box", "min": [20, -8, 0], "max": [30, 8, 30]}],
         "planner": planner,
     }
+
+
+def test_three_box_slalom_goes_over_the_row_within_3_percent_of_the_reference():
+    """Staggered boxes, each reaching one wall: each run alone picks its own side (a weave 1.28x the
+    reference); runs that choose together climb over the whole row."""
+    from benchmarks.reference import reference_length
+
+    top = 20.0
+    world = World(obstacles=[Box(min_m=(20, -8, 0), max_m=(26, 40, top)), Box(min_m=(40, -40, 0), max_m=(46, 8, top)),
+                             Box(min_m=(60, -8, 0), max_m=(66, 40, top))],
+                  bounds=Bounds(min_m=(0, -40, 0), max_m=(86, 40, 40)), clearance_m=2.0)
+    start, goal = np.array([5.0, 0.0, 10.0]), np.array([81.0, 0.0, 10.0])
+    ref_m, _ = reference_length(world, start, goal)
+    res = plan(world, start, goal)
+    assert res.ok, res.message
+    _exactly_safe(world, res.final.points, start, goal)
+    assert res.stage("mbpf").collision_free and res.stage("shortcut").bridges == 0
+    assert res.final.length_m <= 1.03 * ref_m, (res.final.length_m, ref_m)
+    over = (res.final.points[:, 0] > 20) & (res.final.points[:, 0] < 66)
+    assert np.all(res.final.points[over, 2] > top + 2)  # over the roofs, not round the sides

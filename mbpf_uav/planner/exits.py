@@ -22,6 +22,7 @@ from mbpf_uav.path import polyline_length
 from mbpf_uav.world import Box, Cylinder, Prism, Sphere, World, YawedBox
 
 EXIT_PAD_M = 0.05  # m beyond the safe distance where a run is placed on its face
+CLUSTER_GAP_SAFE = 4.0  # runs closer than this many safe distances along the chain form one cluster
 MEND_POINTS = 3  # points inserted on a segment that still cuts a corner, per round
 
 
@@ -49,13 +50,18 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1))
 
 
-def leave_together(points: np.ndarray, field: Field, *, planar: bool = False,
-                   bounds_margin_m: float = 0.5) -> tuple[np.ndarray, int]:
-    """Move every run of chain points in an obstacle's collision zone onto one face; ``(points, runs moved)``."""
+def _run_faces(pts: np.ndarray, field: Field, *, planar: bool, bounds_margin_m: float):
+    """Every run of chain points in a collision zone and the faces it may move to.
+
+    Returns a list, one entry per run: ``(i0, i1, faces)`` where ``faces`` maps
+    ``(axis, side)`` (side -1 low, +1 high) to ``(key, moved run)``, ``key``
+    being (colliding segments, length) of entry point -> run -> exit point.
+    A face beyond the bounds is pulled back to them when that still leaves
+    more than the clearance (plus ``EXIT_PAD_M``) to the obstacles' box: a roof
+    just under the ceiling is still a way over (the descent then stops at the
+    bounds, see ``mbpf.settle``).
+    """
     world: World = field.world
-    pts = np.array(points, dtype=float, copy=True)
-    if len(pts) < 3 or not world.obstacles:
-        return pts, 0
     reach = field.safe_distance_m + 1.0
     d, _, owner = world.nearest(pts, reach)
     zone = (d - world.clearance_m <= field.e_safe) & (owner >= 0)
@@ -63,29 +69,171 @@ def leave_together(points: np.ndarray, field: Field, *, planar: bool = False,
     lo_b = np.asarray(world.bounds.min_m, float) + bounds_margin_m
     hi_b = np.asarray(world.bounds.max_m, float) - bounds_margin_m
     grow = field.safe_distance_m + EXIT_PAD_M
+    least = world.clearance_m + EXIT_PAD_M
     axes = (0, 1) if planar else (0, 1, 2)
-    moved = 0
+    out = []
     for i0, i1 in _runs(zone):
         boxes = [solid_box(world.solids[o]) for o in np.unique(owner[i0 : i1 + 1])]
-        lo = np.min([b[0] for b in boxes], axis=0) - grow
-        hi = np.max([b[1] for b in boxes], axis=0) + grow
+        raw_lo = np.min([b[0] for b in boxes], axis=0)
+        raw_hi = np.max([b[1] for b in boxes], axis=0)
         run = pts[i0 : i1 + 1]
-        best = None
+        faces = {}
         for axis in axes:
-            for face in (lo[axis], hi[axis]):
-                if not lo_b[axis] <= face <= hi_b[axis]:
-                    continue
+            for side in (-1, 1):
+                if side < 0:
+                    face = max(raw_lo[axis] - grow, lo_b[axis])
+                    if raw_lo[axis] - face < least:
+                        continue
+                else:
+                    face = min(raw_hi[axis] + grow, hi_b[axis])
+                    if face - raw_hi[axis] < least:
+                        continue
                 q = run.copy()
                 q[:, axis] = face
                 chain = np.vstack([pts[i0 - 1 : i0], q, pts[i1 + 1 : i1 + 2]])
                 hits = int(np.count_nonzero(~world.segments_free(chain[:-1], chain[1:])))
-                key = (hits, polyline_length(chain))
-                if best is None or key < best[0]:
-                    best = (key, q)
-        if best is not None:
-            pts[i0 : i1 + 1] = best[1]
-            moved += 1
+                faces[(axis, side)] = ((hits, polyline_length(chain)), q)
+        out.append((i0, i1, faces))
+    return out
+
+
+def leave_together(points: np.ndarray, field: Field, *, planar: bool = False,
+                   bounds_margin_m: float = 0.5) -> tuple[np.ndarray, int]:
+    """Move every run of chain points in an obstacle's collision zone onto one face; ``(points, runs moved)``.
+
+    Each run takes its own best face: the fewest colliding segments, then the
+    shortest (see ``exit_candidates`` for the choices made across runs).
+    """
+    pts, moved, _ = exit_candidates(points, field, planar=planar, bounds_margin_m=bounds_margin_m)[0]
     return pts, moved
+
+
+def _preferences(planar: bool) -> list[tuple[tuple[int, int], ...]]:
+    """Orders of face preference tried across all runs: ``(axis, side)`` first, then the next...
+
+    Over the top; under; and each horizontal side, alone and with over the top
+    where that side is barred (a row of blocks, each reaching one wall).
+    """
+    up, down = (2, 1), (2, -1)
+    sides = [(axis, side) for axis in (0, 1) for side in (-1, 1)]
+    if planar:
+        return [(f,) for f in sides]
+    return [(up,), (down,)] + [order for f in sides for order in ((f,), (f, up))]
+
+
+def exit_candidates(points: np.ndarray, field: Field, *, planar: bool = False,
+                    bounds_margin_m: float = 0.5) -> list[tuple[np.ndarray, int]]:
+    """The chain with its runs moved out, in every consistent way: ``[(points, runs moved), ...]``.
+
+    The first entry lets each run pick its own best face (``leave_together``).
+    Then, where runs are neighbours (closer than ``CLUSTER_GAP_SAFE`` safe
+    distances along the chain), for each order of face preference
+    (``_preferences``) one chain in which every such run leaves by the first
+    face of the order it can (with no more colliding segments than its own
+    best), the others keeping their own best: a run that picks its side alone
+    passes a row of staggered blocks by alternate sides, while one climb over
+    the row, or one consistent side, is shorter. Each such chain comes three
+    ways: as is, with the gaps between runs blended (``_blend_gaps``), and
+    with one envelope per cluster (``_envelope``). Duplicates are left out;
+    the caller judges the candidates after the descent.
+    """
+    pts = np.array(points, dtype=float, copy=True)
+    if len(pts) < 3 or not field.world.obstacles:
+        return [(pts, 0, "own")]
+    runs = _run_faces(pts, field, planar=planar, bounds_margin_m=bounds_margin_m)
+    own = {}
+    for k, (_, _, faces) in enumerate(runs):
+        if faces:
+            own[k] = min(faces, key=lambda f: faces[f][0])
+    choices, orders = [own], []
+    # only runs with a neighbour closer than the cluster gap along the chain choose together
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    gap_m = CLUSTER_GAP_SAFE * field.safe_distance_m
+    close = [arc[b[0]] - arc[a[1]] <= gap_m for a, b in zip(runs[:-1], runs[1:])]
+    together = {k for k in own if (k > 0 and close[k - 1]) or (k < len(runs) - 1 and close[k])}
+    if together:
+        for order in _preferences(planar):
+            pick = {k: (own[k] if k not in together else
+                        next((f for f in order if f in faces and faces[f][0][0] <= faces[own[k]][0][0]), own[k]))
+                    for k, (_, _, faces) in enumerate(runs) if k in own}
+            if pick not in choices:
+                choices.append(pick)
+                orders.append(order)
+    out = []
+    for n, pick in enumerate(choices):
+        q = pts.copy()
+        for k, face in pick.items():
+            i0, i1, faces = runs[k]
+            q[i0 : i1 + 1] = faces[face][1]
+        label = "own" if n == 0 else "prefer " + " then ".join(_face_name(f) for f in orders[n - 1])
+        out.append((q, len(pick), label))
+        if len(pick) >= 2:
+            spans = [runs[k][:2] for k in sorted(pick)]
+            out.append((_blend_gaps(pts, q, spans), len(pick), label + ", gaps blended"))
+            env = _envelope(pts, q, [(runs[k][0], runs[k][1], pick[k]) for k in sorted(pick)],
+                            CLUSTER_GAP_SAFE * field.safe_distance_m)
+            if env is not None:
+                out.append((env, len(pick), label + ", cluster envelope"))
+    return out
+
+
+def _envelope(pts: np.ndarray, moved: np.ndarray, spans: list[tuple[int, int, tuple[int, int]]],
+              gap_m: float) -> np.ndarray | None:
+    """One offset for a whole cluster of runs: every face its runs use, applied to all its points.
+
+    Runs whose gap along the chain is under ``gap_m`` form a cluster; from its
+    first point to its last (gaps included) each coordinate a run's face sets
+    takes the outermost such face of the cluster (a row passed over some roofs
+    and beside other blocks: one line above the highest roof, beside the
+    furthest side). None where no cluster has two runs, or one cluster's
+    runs leave one axis by both sides.
+    """
+    q = moved.copy()
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    clusters, cur = [], [spans[0]]
+    for span in spans[1:]:
+        if arc[span[0]] - arc[cur[-1][1]] <= gap_m:
+            cur.append(span)
+        else:
+            clusters.append(cur)
+            cur = [span]
+    clusters.append(cur)
+    changed = False
+    for cl in clusters:
+        if len(cl) < 2:
+            continue
+        faces = {f for _, _, f in cl}
+        if any((axis, -side) in faces for axis, side in faces):
+            return None
+        a, b = cl[0][0], cl[-1][1]
+        for axis, side in faces:
+            vals = [moved[i0, axis] for i0, _, f in cl if f == (axis, side)]
+            q[a : b + 1, axis] = max(vals) if side > 0 else min(vals)
+        changed = True
+    return q if changed else None
+
+
+def _face_name(face: tuple[int, int]) -> str:
+    return ("-" if face[1] < 0 else "+") + "xyz"[face[0]]
+
+
+def _blend_gaps(pts: np.ndarray, moved: np.ndarray, spans: list[tuple[int, int]]) -> np.ndarray:
+    """``moved`` with the free points between two moved runs shifted too, blending the runs' shifts.
+
+    Between run ``(a0, a1)`` and the next ``(b0, b1)``, point ``j`` moves by
+    ``(1 - t) shift[a1] + t shift[b0]``, ``t`` its arc-length fraction of the
+    gap: the chain then stays up on a row's roofs (or out on its side) from
+    one block to the next instead of dipping back to the straight line.
+    """
+    q = moved.copy()
+    shift = moved - pts
+    for (_, a1), (b0, _) in zip(spans[:-1], spans[1:]):
+        if b0 - a1 < 2:
+            continue
+        seg = np.linalg.norm(np.diff(pts[a1 : b0 + 1], axis=0), axis=1)
+        t = np.cumsum(seg)[:-1] / max(seg.sum(), 1e-12)
+        q[a1 + 1 : b0] = pts[a1 + 1 : b0] + (1 - t)[:, None] * shift[a1] + t[:, None] * shift[b0]
+    return q
 
 
 def mend_corners(points: np.ndarray, world: World, clearance_m: float, *, band_m: float = 0.0):
@@ -107,3 +255,27 @@ def mend_corners(points: np.ndarray, world: World, clearance_m: float, *, band_m
         rows.append(pts[k + 1 : k + 2])
         new.append(np.zeros(1, dtype=bool))
     return np.vstack(rows), np.concatenate(new)
+
+
+def sight_length(points: np.ndarray, world: World, clearance_m: float, *, band_m: float = 0.0,
+                 window: int = 48) -> tuple[int, float]:
+    """How good a chain is for the shortcut: ``(segments still colliding, line-of-sight length m)``.
+
+    The colliding segments are counted with ``clearance_m``; the length is that
+    of a greedy line-of-sight pass over the chain's points that are free (from
+    each kept point, the furthest of the next ``window`` it sees; where it sees
+    none, the next point, as the shortcut would bridge there).
+    """
+    pts = np.asarray(points, dtype=float)
+    free = world.segments_free(pts[:-1], pts[1:], clearance_m, band_m=band_m)
+    keep = world.points_free(pts, clearance_m)
+    keep[0] = keep[-1] = True
+    chain = pts[keep]
+    i, n, total = 0, len(chain), 0.0
+    while i < n - 1:
+        later = chain[i + 1 : i + 1 + window]
+        seen = world.segments_free(np.repeat(chain[i][None], len(later), 0), later, clearance_m, band_m=band_m)
+        j = i + 1 + (int(np.flatnonzero(seen)[-1]) if np.any(seen) else 0)
+        total += float(np.linalg.norm(chain[j] - chain[i]))
+        i = j
+    return int(np.count_nonzero(~free)), total

@@ -24,7 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from mbpf_uav.field import Field
+from mbpf_uav.path import polyline_length
 from mbpf_uav.planner.config import DensifyConfig, PlannerConfig
+
+ALTERNATIVES = 3  # consistent exit choices (beyond each run's own) that descend and are judged
+BOUNDS_PAD_M = 0.05  # m: the descent keeps points this far inside the bounds
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -85,6 +89,8 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
     axis = axis / max(np.linalg.norm(axis), 1e-12)
     fallback = _perpendicular(axis, planar=config.planar)
     active = interior.copy() if movable is None else interior & movable
+    lo = np.asarray(field.world.bounds.min_m, float) + BOUNDS_PAD_M
+    hi = np.asarray(field.world.bounds.max_m, float) - BOUNDS_PAD_M
     for _ in range(config.max_iterations):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -102,7 +108,8 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
         g /= np.maximum(np.linalg.norm(g, axis=1), 1e-12)[:, None]
         step = np.clip((1.0 + config.step_overshoot) * (field.e_safe - e) + config.step_min_m, config.step_min_m,
                        config.step_max_m)
-        pts[idx] += step[:, None] * g
+        # the bounds stop the descent (a point pushed up against the ceiling stays inside, unsettled)
+        pts[idx] = np.clip(pts[idx] + step[:, None] * g, lo, hi)
         iters[idx] += 1
     converged = np.ones(n, dtype=bool)
     converged[1:-1] = field.is_safe(pts[1:-1]) if n > 2 else converged[1:-1]
@@ -126,21 +133,58 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
     """Our MBPF stage: coherent exits, the descent, then corner mending.
 
     Runs of points in one obstacle's collision zone first move together onto
-    the face that keeps the chain shortest (``exits.leave_together``, when
-    ``config.exits``); then every point descends (``settle``); then, for up to
+    one face (``exits.exit_candidates``, when ``config.exits``): each run its
+    own shortest face, and, where neighbouring runs form clusters, chains in
+    which they choose together (over the top of a whole row, or past it on
+    one side). The first chain descends (``settle``) and is mended: for up to
     ``config.mend_rounds`` rounds, points are inserted on each segment that
-    still collides with ``mend_clearance_m`` and descend in turn. Returns the
-    chain, the per-point report and how many runs were moved.
+    still collides with ``mend_clearance_m`` and descend in turn. Of the
+    others, the ``ALTERNATIVES`` shortest before the descent descend too;
+    those that then collide no more than the first are mended. The chain kept
+    is the one with the fewest segments still colliding, then the shortest
+    line of sight through it (``exits.sight_length``). Returns the chain, the
+    per-point report and how many runs were moved.
     """
-    from mbpf_uav.planner.exits import leave_together, mend_corners
+    from mbpf_uav.planner.exits import exit_candidates, sight_length
 
-    moved = 0
     pts = np.asarray(points, dtype=float)
-    if config.exits:
-        pts, moved = leave_together(pts, field, planar=config.planar)
+    if not config.exits:
+        out, report = settle(pts, field, config)
+        return out, report, 0
+    cands = exit_candidates(pts, field, planar=config.planar)
+    world = field.world
+    out, report, own_hits = _settle_and_mend(cands[0][0], field, config, mend_clearance_m, band_m)
+    if len(cands) == 1:
+        return out, report, cands[0][1]
+    best = (sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window), out, report, cands[0][1])
+    rest = sorted(cands[1:], key=lambda c: polyline_length(c[0]))[:ALTERNATIVES]
+    for cand, moved, label in rest:
+        found = _settle_and_mend(cand, field, config, mend_clearance_m, band_m, most_hits=own_hits)
+        if found is None:
+            continue
+        out, report, _ = found
+        key = sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window)
+        if key < best[0]:
+            best = (key, out, report, moved)
+    return best[1], best[2], best[3]
+
+
+def _settle_and_mend(pts: np.ndarray, field: Field, config: PlannerConfig, mend_clearance_m: float,
+                     band_m: float, most_hits: int | None = None):
+    """The descent, then up to ``config.mend_rounds`` rounds of corner mending.
+
+    Returns ``(points, report, segments colliding after the descent)``, or None
+    when ``most_hits`` is given and more segments than that collide after the
+    descent (not worth mending).
+    """
+    from mbpf_uav.planner.exits import mend_corners
+
     pts, report = settle(pts, field, config)
+    hits = int(np.count_nonzero(~field.world.segments_free(pts[:-1], pts[1:], mend_clearance_m, band_m=band_m)))
+    if most_hits is not None and hits > most_hits:
+        return None
     conv, iters = report.converged, report.iterations
-    for _ in range(config.mend_rounds if config.exits else 0):
+    for _ in range(config.mend_rounds):
         grown, new = mend_corners(pts, field.world, mend_clearance_m, band_m=band_m)
         if not new.any():
             break
@@ -149,4 +193,4 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
         pts, rep = settle(grown, field, config, movable=new)
         conv = np.where(new, rep.converged, old_conv)
         iters = old_iters + rep.iterations
-    return pts, MbpfReport(converged=conv, iterations=iters), moved
+    return pts, MbpfReport(converged=conv, iterations=iters), hits
