@@ -275,7 +275,7 @@ def main(argv=None) -> int:
     ap.add_argument("--counts", type=int, nargs="+", default=None)
     ap.add_argument("--budgets", type=float, nargs="+", default=list(BUDGETS_S))
     ap.add_argument("--json", default=None, help="write every run to this file")
-    ap.add_argument("--family-seeds", type=int, default=None, help="seeds per hard family (default 10, quick 3)")
+    ap.add_argument("--family-seeds", type=int, default=None, help="seeds per hard family (default 10, quick 3; 0: none)")
     ap.add_argument("--families", nargs="*", default=None, choices=FAMILIES,
                     help="only these hard families, and no random worlds")
     args = ap.parse_args(argv)
@@ -291,17 +291,19 @@ def main(argv=None) -> int:
     rows = []
     t_all = time.perf_counter()
     fam_rows = []
-    fam_seeds = args.family_seeds or (3 if args.quick else 10)
+    fam_seeds = args.family_seeds if args.family_seeds is not None else (3 if args.quick else 10)
     for fam in (args.families or FAMILIES):
         for seed in range(fam_seeds):
             row = run_family_world(fam, seed)
             fam_rows.append(row)
             print(f"# {fam} seed {seed}: ours {row['runs']['ours']['time_s']:.2f} s "
                   f"{'ok' if row['runs']['ours']['ok'] else 'FAILED'}", file=sys.stderr, flush=True)
-    print(f"## Planner on hard families ({fam_seeds} seeds each; "
-          f"OMPL {', '.join(f'{p}@{b:g}s' for p, b in FAMILY_OMPL)})\n")
-    print(family_table(fam_rows))
-    print()
+    if fam_rows:
+        print(f"## Planner on hard families ({fam_seeds} seeds each; "
+              f"OMPL {', '.join(f'{p}@{b:g}s' for p, b in FAMILY_OMPL)}; "
+              f"{time.perf_counter() - t_all:.0f} s)\n")
+        print(family_table(fam_rows))
+        print(flush=True)
     if args.families is not None:
         counts = ()
     for n in counts:
