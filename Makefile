@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# make demo VEHICLE=sitl | px4-sitl: the real ArduCopter / PX4 SITL from MBPF_SITL_TOOLS
+VEHICLE ?= sim
 
 .PHONY: test demo bench clean venv browser
 
@@ -25,7 +27,7 @@ test: $(STAMP) browser
 	$(PY) -m pytest -q -p no:cacheprovider
 
 demo: $(STAMP)
-	$(PY) -m mbpf_uav demo --out out
+	$(PY) -m mbpf_uav demo --out out --vehicle $(VEHICLE)
 
 bench: $(STAMP)
 	$(PY) -m benchmarks

@@ -1,4 +1,10 @@
-"""The ``make demo`` run: plan, export, fly on the built-in simulator in AUTO and in offboard, report.
+"""The ``make demo`` run: plan, export, fly in AUTO and in offboard, report.
+
+The vehicle (``DemoOptions.vehicle``) is the built-in simulator (``sim``),
+or a real autopilot SITL started from ``MBPF_SITL_TOOLS``
+(:mod:`sitl_fixtures.real`): ArduCopter (``sitl``) or PX4 (``px4-sitl``); for
+those the mission is planned for that autopilot whatever the mission file
+says, and the tracks judged are the vehicle's own position reports.
 
 Steps, each timed and announced on one line through ``say``:
 
@@ -8,14 +14,17 @@ Steps, each timed and announced on one line through ``say``:
    (recorded with their SHA-256 in ``.mbpf-uav-demo.json``) are replaced, any
    other existing file only with ``force``;
 3. start a simulated vehicle (``sitl_fixtures.SimVehicle``) on a free port
-   of 127.0.0.1, home at the scenario's home, faster than real time;
+   of 127.0.0.1, home at the scenario's home, faster than real time (or the
+   real SITL, on its instance's ports; stopped again on the way out, also
+   on failure and Ctrl-C);
 4. connect, upload the mission (and fence, rally), read everything back and
    verify it field by field;
 5. arm and fly the mission in AUTO (ArduPilot) / MISSION (PX4) until the
    goal's MISSION_ITEM_REACHED, then let the end action (RTL/LAND) finish;
-6. on a second, fresh simulated vehicle, fly the same path in GUIDED /
+6. on a second, fresh vehicle, fly the same path in GUIDED /
    OFFBOARD (``fly_offboard``);
-7. judge both flown tracks (the simulator's ground truth, from the ground
+7. judge both flown tracks (the simulator's ground truth or the real
+   vehicle's position reports, from the ground
    to the goal; the end action's return flight is the autopilot's own and
    is not judged): the exact smallest clearance, the largest distance from
    the planned path, and ``World.path_free`` with half the clearance.
@@ -28,6 +37,7 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -41,6 +51,13 @@ from mbpf_uav.errors import MbpfError
 
 MAV_CMD_MISSION_START = 300
 WALL_BUDGET_S = 120.0  # the issue's "under 2 minutes on 2 cores"
+VEHICLES = ("sim", "sitl", "px4-sitl")  # the built-in simulator, real ArduCopter SITL, real PX4 SITL
+AUTOPILOT_OF_VEHICLE = {"sitl": "ardupilot", "px4-sitl": "px4"}
+SITL_KIND = {"sitl": "arducopter", "px4-sitl": "px4"}  # sitl_fixtures.real's names
+DEFAULT_SPEEDUP = {"sim": 10.0, "sitl": 5.0, "px4-sitl": 1.0}  # ArduCopter: 5 is comfortable on 2 cores
+REAL_ARM_TIMEOUT_S = 90.0  # wall; ArduCopter SITL is armable after 25-40 s of its own clock
+REAL_READY_TIMEOUT_S = 60.0
+REAL_HEARTBEAT_TIMEOUT_S = 30.0  # PX4 needs a few seconds from start to its first heartbeat
 
 
 class DemoFailed(MbpfError):
@@ -57,8 +74,10 @@ class DemoFailed(MbpfError):
 class DemoOptions:
     mission: str = "missions/case2.yaml"
     out: str = "out"
-    autopilot: str | None = None  # None: the mission file's vehicle.autopilot
-    speedup: float = 10.0  # sim seconds per wall second (flight dynamics)
+    vehicle: str = "sim"  # sim (built-in) | sitl (real ArduCopter) | px4-sitl (real PX4), from MBPF_SITL_TOOLS
+    autopilot: str | None = None  # None: the mission file's vehicle.autopilot (sitl/px4-sitl: theirs)
+    speedup: float = 10.0  # vehicle seconds per wall second (the real PX4 runs in real time: 1)
+    sitl_instance: int = 0  # real SITL instance (its ports; see sitl_fixtures.real)
     force: bool = False  # replace files in ``out`` that the demo did not write
     heartbeat_timeout_s: float = 10.0
     flight_timeout_margin_s: float = 30.0  # wall seconds on top of the expected flight
@@ -69,6 +88,19 @@ class DemoOptions:
             raise ValueError(f"speedup must be > 0 (got {self.speedup})")
         if self.autopilot not in (None, "ardupilot", "px4"):
             raise ValueError(f"autopilot must be 'ardupilot' or 'px4' (got {self.autopilot!r})")
+        if self.vehicle not in VEHICLES:
+            raise ValueError(f"vehicle must be one of {', '.join(VEHICLES)} (got {self.vehicle!r})")
+        wanted = AUTOPILOT_OF_VEHICLE.get(self.vehicle)
+        if wanted and self.autopilot not in (None, wanted):
+            raise ValueError(f"--vehicle {self.vehicle} is {wanted}: --autopilot {self.autopilot} does not fit")
+        if self.vehicle == "px4-sitl" and self.speedup != 1.0:
+            raise ValueError(f"speedup: the real PX4 SITL runs in real time (got {self.speedup:g}; leave it out)")
+        if not 0 <= self.sitl_instance <= 99:
+            raise ValueError(f"sitl_instance must be 0..99 (got {self.sitl_instance})")
+
+    @property
+    def real(self) -> bool:
+        return self.vehicle != "sim"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -91,6 +123,8 @@ class FlightResult:
 class DemoReport:
     scenario: str
     autopilot: str
+    vehicle: str  # what flew: "SimVehicle x10", "real ArduCopter SITL x5", ...
+    tracks: str  # where the judged tracks come from
     clearance_m: float
     path_length_m: float
     path_points: int
@@ -112,18 +146,19 @@ class DemoReport:
         half = self.clearance_m / 2
         rows = [
             ("scenario", f"{self.scenario} ({self.autopilot})"),
+            ("vehicle", self.vehicle),
             ("path length", f"{self.path_length_m:.1f} m ({self.path_points} points)"),
             ("mission items", f"{self.mission_items} uploaded {self.items_uploaded}, verified {self.items_verified}"),
             ("upload + verify", f"{self.upload_s * 1e3:.0f} ms (mission: upload, read back, compare)"),
         ]
         for f in (self.auto, self.offboard):
             rows += [
-                (f"{f.mode} flight", f"{f.flight_time_s:.1f} s sim, {f.wall_s:.1f} s wall; end: {f.end}"),
+                (f"{f.mode} flight", f"{f.flight_time_s:.1f} s vehicle time, {f.wall_s:.1f} s wall; end: {f.end}"),
                 (f"{f.mode} max tracking error", f"{f.max_tracking_error_m:.2f} m"),
                 (f"{f.mode} min clearance", f"{f.min_clearance_m:.2f} m "
                  f"({'PASS' if f.free else 'FAIL'}: >= {half:g} m, {f.samples} track points)"),
             ]
-        rows.append(("tracks judged", "simulator ground truth, from the ground at home to the goal"))
+        rows.append(("tracks judged", self.tracks))
         for f in (self.auto, self.offboard):
             if f.end_min_clearance_m is not None and f.end_min_clearance_m <= half:
                 rows.append(("WARNING", f"after the goal, the {f.mode} end action ({f.end.split(',')[0]}) flew "
@@ -151,6 +186,18 @@ def cut_at_goal(t_s: np.ndarray, enu: np.ndarray, goal: np.ndarray, until_s: flo
         return t, p
     k = int(np.argmin(np.linalg.norm(p - goal, axis=1)))
     return t[: k + 1], p[: k + 1]
+
+
+def from_liftoff(t_s: np.ndarray, enu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The track from its first point above home's height on.
+
+    A real vehicle on its pad reports a few millimetres around home's height,
+    sometimes below the world's floor; those reports are the pad, not a flight.
+    """
+    above = np.flatnonzero(enu[:, 2] > 0.0)
+    if len(above) == 0:
+        return t_s[:0], enu[:0]
+    return t_s[above[0]:], enu[above[0]:]
 
 
 def dedupe(points: np.ndarray) -> np.ndarray:
@@ -306,22 +353,128 @@ def _sim(autopilot: str, origin, speedup: float):
                       home=(origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)).start()
 
 
-@contextmanager
-def _vehicle(autopilot: str, origin, options):
-    """A fresh simulated vehicle and a link to it; both are closed on the way out."""
+class _SimHandle:
+    """The built-in simulated vehicle: its clock and its ground-truth track."""
+
+    real = False
+    tracks = "simulator ground truth, from the ground at home to the goal"
+
+    def __init__(self, sim, autopilot: str, speedup: float) -> None:
+        self.sim = sim
+        self.url = f"udpout:127.0.0.1:{sim.port}"
+        self.label = f"{autopilot} SimVehicle x{speedup:g} on 127.0.0.1:{sim.port}"
+
+    def now_s(self, _tel) -> float:
+        return self.sim.sim_time_s
+
+    def track_ned(self, _tel) -> Any:
+        return self.sim.track
+
+    def stop(self) -> None:
+        self.sim.stop()
+
+
+class _RealHandle:
+    """A real SITL we started: its own clock (time_boot_ms) and its position reports as the track."""
+
+    real = True
+    tracks = ("the vehicle's own position reports (LOCAL_POSITION_NED, relative to HOME_POSITION), "
+              "from liftoff at home to the goal")
+
+    def __init__(self, sitl) -> None:
+        self.sitl = sitl
+        self.url = sitl.connect if sitl.kind == "arducopter" else sitl.api_connect
+        name = "ArduCopter" if sitl.kind == "arducopter" else "PX4"
+        pace = f"x{sitl.speedup:g}" if sitl.kind == "arducopter" else "real time"
+        self.label = f"real {name} SITL instance {sitl.instance} ({pace}) on {self.url}"
+
+    def now_s(self, tel) -> float:
+        p = tel.position
+        if p is not None and p.boot_s is not None:
+            return p.boot_s
+        return time.monotonic() * self.sitl.speedup
+
+    def track_ned(self, tel) -> np.ndarray:
+        """``(t_s, north, east, down)`` relative to home, on the vehicle's clock."""
+        home = np.array(tel.home_ned_m) if tel.home_ned_m is not None else np.zeros(3)
+        rows = [(s.boot_s if s.boot_s is not None else s.received_s * self.sitl.speedup,
+                 s.north_m - home[0], s.east_m - home[1], s.down_m - home[2]) for s in tel.positions]
+        return np.array(rows, dtype=float).reshape(-1, 4)
+
+    def stop(self) -> None:
+        self.sitl.stop()
+
+
+def _start_real(vehicle: str, origin, options, run_dir: FsPath):
+    """Start the real SITL ``vehicle`` names; DemoFailed (exit 1) when it is not there."""
+    from sitl_fixtures import real
+
+    kind = SITL_KIND[vehicle]
+    why = real.missing_reason(kind)
+    if why:
+        raise DemoFailed("sitl", f"{why} (--vehicle {vehicle} needs the real SITL)", exit_code=1)
+    home = (origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)
+    try:
+        if kind == "arducopter":
+            sitl = real.start_arducopter(run_dir, home=home, speedup=options.speedup, instance=options.sitl_instance)
+        else:
+            sitl = real.start_px4(run_dir, home=home, instance=options.sitl_instance)
+    except (real.SitlError, OSError, subprocess.SubprocessError) as exc:
+        raise DemoFailed("sitl", f"{kind} instance {options.sitl_instance}: {exc}") from None
+    return _RealHandle(sitl)
+
+
+def _connect(handle, options):
+    """Connect to the vehicle; ArduCopter's TCP port may reset the first connection right after
+    start (seen: "Connection reset by peer"), so a real SITL gets three tries."""
+    from mbpf_uav.errors import ConnectError
     from mbpf_uav.mavlink.link import connect
 
-    with _step("sim"):
-        sim = _sim(autopilot, origin, options.speedup)
+    timeout_s = REAL_HEARTBEAT_TIMEOUT_S if handle.real else options.heartbeat_timeout_s
+    tries = 3 if handle.real else 1
+    for attempt in range(tries):
+        try:
+            return connect(handle.url, heartbeat_timeout_s=timeout_s)
+        except (ConnectError, ConnectionError) as exc:
+            if attempt == tries - 1:
+                raise DemoFailed("connect", f"{handle.url}: {exc}") from None
+    raise AssertionError("unreachable")
+
+
+@contextmanager
+def _vehicle(autopilot: str, origin, options, say: Callable[[str], None] = lambda _line: None):
+    """A fresh vehicle (simulated, or a real SITL we start) and a link to it.
+
+    Both are closed on the way out, also on failure and Ctrl-C: a real SITL is
+    stopped and its run directory (log, parameters) removed; when a step
+    failed, the directory is kept and named.
+    """
+    import shutil
+    import tempfile
+
+    run_dir = None
+    if options.real:
+        run_dir = FsPath(tempfile.mkdtemp(prefix=f"mbpf-uav-demo-{options.vehicle}-"))
+        handle = _start_real(options.vehicle, origin, options, run_dir)
+    else:
+        with _step("sim"):
+            handle = _SimHandle(_sim(autopilot, origin, options.speedup), autopilot, options.speedup)
+    ok = False
     try:
         with _step("connect"):
-            link = connect(f"udpout:127.0.0.1:{sim.port}", heartbeat_timeout_s=options.heartbeat_timeout_s)
+            link = _connect(handle, options)
         try:
-            yield sim, link
+            yield handle, link
+            ok = True
         finally:
             link.close()
     finally:
-        sim.stop()
+        handle.stop()
+        if run_dir is not None:
+            if ok or not any(run_dir.iterdir()):
+                shutil.rmtree(run_dir, ignore_errors=True)
+            else:
+                say(f"the SITL's log and files are kept in {run_dir}")
 
 
 def _upload_verify(link, plan) -> tuple[int, int, float, list[str]]:
@@ -349,8 +502,13 @@ def _upload_verify(link, plan) -> tuple[int, int, float, list[str]]:
     return uploaded, verified, mission_s, notes
 
 
-def _fly_auto(link, sim, plan, timeout_s: float, end_timeout_s: float) -> tuple[float, str]:
-    """Arm, start the mission, wait for the goal; returns (sim time at the goal, end text)."""
+def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
+              ready_timeout_s: float = 30.0, arm_timeout_s: float = 30.0):
+    """Arm, start the mission, wait for the goal.
+
+    Returns (the vehicle's clock at the goal, end text, the Telemetry that
+    recorded every position report of the flight).
+    """
     from mbpf_uav.items import Cmd
     from mbpf_uav.mavlink import commands as C
 
@@ -359,11 +517,13 @@ def _fly_auto(link, sim, plan, timeout_s: float, end_timeout_s: float) -> tuple[
     last = items[-1]
     tel = C.Telemetry(link)
     tel.last_heartbeat_s = time.monotonic()
-    C.wait_ready(tel, timeout_s=30.0)
+    C.wait_ready(tel, timeout_s=ready_timeout_s)
+    tel.recording = True
     reached: list[int] = []
     if link.autopilot == "ardupilot":
         C.set_mode(tel, "GUIDED")
-        C.arm(tel, timeout_s=30.0)
+        C.arm(tel, timeout_s=arm_timeout_s)
+        C.request_streams(tel)  # ArduCopter sets home where it armed: ask HOME_POSITION again
         result = C.command_long(tel, MAV_CMD_MISSION_START, (0, 0), what="mission start")
         if result != 0:
             raise DemoFailed("auto", f"mission start refused ({C.ACK_NAMES.get(result, result)}){C._said(tel)}")  # noqa: SLF001
@@ -372,7 +532,8 @@ def _fly_auto(link, sim, plan, timeout_s: float, end_timeout_s: float) -> tuple[
         if not tel.pump_until(lambda: tel.mode_name == want, 5.0):
             raise DemoFailed("auto", f"mission started, but the vehicle is in {tel.mode_name}")
     else:
-        C.arm(tel, timeout_s=30.0)
+        C.arm(tel, timeout_s=arm_timeout_s)
+        C.request_streams(tel)
         C.set_mode(tel, "MISSION")
         want = "MISSION"
     deadline = time.monotonic() + timeout_s
@@ -385,7 +546,7 @@ def _fly_auto(link, sim, plan, timeout_s: float, end_timeout_s: float) -> tuple[
         # the goal's REACHED, or (should that one datagram be lost) MISSION_CURRENT past the goal
         if (kind == "MISSION_ITEM_REACHED" and int(msg.seq) == goal_seq) or (
                 kind == "MISSION_CURRENT" and int(msg.seq) > goal_seq):
-            t_goal = sim.sim_time_s
+            t_goal = vehicle.now_s(tel)
             break
         if tel.heartbeat_age_s() > 3.0:
             raise DemoFailed("auto", f"no heartbeat for {tel.heartbeat_age_s():.1f} s")
@@ -402,7 +563,7 @@ def _fly_auto(link, sim, plan, timeout_s: float, end_timeout_s: float) -> tuple[
             end = f"{what}, landed and disarmed {time.monotonic() - t:.1f} s later"
         else:
             raise DemoFailed("auto", f"{what} did not land within {end_timeout_s:g} s (mode {tel.mode_name})")
-    return t_goal, end
+    return t_goal, end, tel
 
 
 def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: None) -> DemoReport:
@@ -414,13 +575,20 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
 
     clock = _Clock(say)
+    if options.real:  # before anything is written
+        from sitl_fixtures.real import missing_reason
+
+        why = missing_reason(SITL_KIND[options.vehicle])
+        if why:
+            raise DemoFailed("sitl", f"{why} (--vehicle {options.vehicle} needs the real SITL)", exit_code=1)
 
     # 1. plan
     t = time.monotonic()
     with _step("plan", 1):
         scenario = load_scenario(options.mission)
-        if options.autopilot and options.autopilot != scenario.vehicle.autopilot:
-            scenario = replace(scenario, vehicle=replace(scenario.vehicle, autopilot=options.autopilot))
+        wanted = options.autopilot or AUTOPILOT_OF_VEHICLE.get(options.vehicle)  # a real SITL is what it is
+        if wanted and wanted != scenario.vehicle.autopilot:
+            scenario = replace(scenario, vehicle=replace(scenario.vehicle, autopilot=wanted))
         result = plan_scenario(scenario)
         if not result.ok:
             raise DemoFailed("plan", f"no safe path for {scenario.source} ({result.status.value}): "
@@ -446,10 +614,15 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     reference = np.vstack([[0.0, 0.0, 0.0], path.points])  # from the ground at home
     expected_s = max(traj.duration_s, path.length_m / scenario.vehicle.cruise_speed_m_s)
     flight_timeout_s = 3.0 * expected_s / options.speedup + options.flight_timeout_margin_s
-    # 3-5. simulated vehicle, upload + verify, AUTO
+    real = options.real
+    start_step = "sitl" if real else "sim"
+    ready_s, arm_s = (REAL_READY_TIMEOUT_S, REAL_ARM_TIMEOUT_S) if real else (30.0, 30.0)
+    # a real ArduCopter lands at 0.5 m/s on its own clock
+    end_timeout_s = options.end_timeout_s + (120.0 / options.speedup if real else 0.0)
+    # 3-5. a fresh vehicle, upload + verify, AUTO
     t = time.monotonic()
-    with _vehicle(autopilot, scenario.origin, options) as (sim, link):
-        clock.done("sim", t, f"{autopilot} SimVehicle x{options.speedup:g} on 127.0.0.1:{sim.port}, connected")
+    with _vehicle(autopilot, scenario.origin, options, say) as (veh, link):
+        clock.done(start_step, t, f"{veh.label}, connected")
         if link.autopilot != autopilot:
             raise DemoFailed("connect", f"the vehicle is {link.autopilot}, the mission is for {autopilot}")
         t = time.monotonic()
@@ -459,34 +632,52 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
         clock.done("upload", t, f"{uploaded} items uploaded, {verified} read back and verified{extra}")
         t = time.monotonic()
         with _step("auto"):
-            t_goal, end = _fly_auto(link, sim, plan, flight_timeout_s, options.end_timeout_s)
-        t_all, enu_all = track_enu(sim.track)
+            t_goal, end, tel = _fly_auto(link, veh, plan, flight_timeout_s, end_timeout_s,
+                                         ready_timeout_s=ready_s, arm_timeout_s=arm_s)
+        t_all, enu_all = track_enu(veh.track_ned(tel))
+        if real:
+            t_all, enu_all = from_liftoff(t_all, enu_all)
         ts, enu = cut_at_goal(t_all, enu_all, goal, t_goal)
         after = dedupe(enu_all[len(ts) - 1:])
         end_clear = float(world.path_min_clearance(after)) if len(after) >= 2 else None
         mode = "AUTO" if autopilot == "ardupilot" else "MISSION"
         auto = replace(judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=end),
                        end_min_clearance_m=end_clear)
-        clock.done("auto", t, f"{mode}: goal after {auto.flight_time_s:.1f} s sim; {end}")
+        clock.done("auto", t, f"{mode}: goal after {auto.flight_time_s:.1f} s vehicle time; {end}")
 
     # 6. offboard on a fresh vehicle
     t = time.monotonic()
-    with _vehicle(autopilot, scenario.origin, options) as (sim, link):
-        opts = OffboardOptions(time_scale=options.speedup, end=scenario.vehicle.end)
+    with _vehicle(autopilot, scenario.origin, options, say) as (veh, link):
+        if real:
+            clock.done(start_step, t, f"{veh.label}, connected")
+            t = time.monotonic()
+            opts = OffboardOptions(time_scale=options.speedup, end=scenario.vehicle.end,
+                                   ready_timeout_s=ready_s, arm_timeout_s=arm_s)
+        else:
+            opts = OffboardOptions(time_scale=options.speedup, end=scenario.vehicle.end)
         with _step("offboard"):
             rep = fly_offboard(link, traj, opts, world=world)
         if not rep.ok:
             raise DemoFailed("offboard", f"{rep.outcome.value}: {rep.message}; {rep.action}")
-        ts, enu = cut_at_goal(*track_enu(sim.track), goal, sim.sim_time_s)
+        if real:  # the report's track: wall seconds since the start, on the vehicle's pace
+            track = np.array(rep.track_ned_m, dtype=float).reshape(-1, 4) * [options.speedup, 1, 1, 1]
+            ts, enu = cut_at_goal(*from_liftoff(*track_enu(track)), goal, math.inf)
+        else:
+            ts, enu = cut_at_goal(*track_enu(veh.track_ned(None)), goal, veh.now_s(None))
         mode = "GUIDED" if autopilot == "ardupilot" else "OFFBOARD"
         off = judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=rep.action)
         clock.done("offboard", t, f"{mode}: {traj.duration_s:.1f} s trajectory, goal after "
-                                  f"{off.flight_time_s:.1f} s sim; {rep.action}")
+                                  f"{off.flight_time_s:.1f} s vehicle time; off-path max "
+                                  f"{rep.max_tracking_error_m:.2f} m, setpoint lag max "
+                                  f"{rep.max_setpoint_error_m:.2f} m; {rep.action}")
+        vehicle_label = veh.label.split(" on ")[0]
+        tracks = veh.tracks
 
     # 7. judge
     t = time.monotonic()
     report = DemoReport(
-        scenario=scenario.name, autopilot=autopilot, clearance_m=world.clearance_m,
+        scenario=scenario.name, autopilot=autopilot, vehicle=vehicle_label, tracks=tracks,
+        clearance_m=world.clearance_m,
         path_length_m=float(path.length_m), path_points=len(path.points), mission_items=len(plan.mission),
         items_uploaded=uploaded, items_verified=verified, upload_s=upload_s, files=files,
         auto=auto, offboard=off, step_s=clock.steps, total_s=time.monotonic() - clock.t0,

@@ -1,0 +1,273 @@
+"""Start and stop the real ArduCopter and PX4 SITLs (for ``mbpf-uav demo --vehicle`` and the tests).
+
+The real autopilots are the reference for everything the product relies on:
+the simulated vehicle in this package is ours and may be wrong, they are not.
+They are not part of this repository. A directory holding
+``arducopter-sitl/start.sh`` and ``px4-sitl/`` (a SITL build of each
+autopilot, listening on 127.0.0.1 only, with ``bin/px4`` and ``etc/``) is
+named by the environment variable ``MBPF_SITL_TOOLS``. Without it,
+:func:`missing_reason` says why nothing can be started.
+
+ArduCopter's ``start.sh`` prints the PID and writes it to ``RUN_DIR/sitl.pid``;
+PX4 is started here as its ``start.sh`` would (``RUN_DIR/px4.pid``). Both run
+in their own process group, which :meth:`RealSitl.stop` ends and waits for.
+
+Ports:
+
+* ArduCopter: MAVLink 2 over TCP on ``127.0.0.1:5760 + 10 * instance``
+  (SERIAL0) and ``5762 + 10 * instance`` (SERIAL1).
+* PX4: UDP; the ground-station link listens on ``18570 + instance`` and
+  sends to ``127.0.0.1:14550``; the API/offboard link listens on
+  ``14580 + instance`` and sends to ``14540 + instance``.
+
+Before starting, the ports of the instance are checked to be free: a SITL
+already running there would otherwise answer in the new one's place.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+TOOLS_ENV = "MBPF_SITL_TOOLS"
+KINDS = ("arducopter", "px4")
+START_TIMEOUT_S = 30.0  # from start.sh to a listening port (measured: under 2 s)
+STOP_TIMEOUT_S = 10.0
+_CHILDREN: dict[int, subprocess.Popen] = {}  # PX4 processes we started, reaped by RealSitl.stop()
+
+
+class SitlError(RuntimeError):
+    """A real SITL could not be started (missing, its ports taken, it exited)."""
+
+
+def tools_dir() -> Path | None:
+    """The SITL tools directory named by ``MBPF_SITL_TOOLS``, or None."""
+    value = os.environ.get(TOOLS_ENV, "").strip()
+    return Path(value) if value else None
+
+
+def _needed(kind: str, top: Path) -> list[Path]:
+    if kind == "arducopter":
+        return [top / "arducopter-sitl" / "start.sh", top / "arducopter-sitl" / "arducopter"]
+    return [top / "px4-sitl" / "bin" / "px4", top / "px4-sitl" / "etc"]
+
+
+def missing_reason(kind: str) -> str | None:
+    """None when the ``kind`` SITL (``arducopter`` or ``px4``) can be started, else why not."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS} (got {kind!r})")
+    top = tools_dir()
+    if top is None:
+        return f"no real {kind} SITL: set {TOOLS_ENV} to a directory with {kind}-sitl/"
+    for need in _needed(kind, top):
+        if not need.exists():
+            return f"no real {kind} SITL: {need} does not exist ({TOOLS_ENV}={top})"
+    return None
+
+
+def ports_of(kind: str, instance: int) -> dict[str, tuple[str, int]]:
+    """The loopback ports instance ``instance`` of ``kind`` binds (or we bind to hear it): name -> (proto, port)."""
+    if kind == "arducopter":
+        return {"SERIAL0": ("tcp", 5760 + 10 * instance), "SERIAL1": ("tcp", 5762 + 10 * instance)}
+    return {"ground-station link": ("udp", 18570 + instance), "API link": ("udp", 14580 + instance),
+            "API link (ours)": ("udp", 14540 + instance)}
+
+
+def busy_port(kind: str, instance: int) -> str | None:
+    """None when every port of the instance is free on 127.0.0.1, else which one is taken."""
+    for name, (proto, port) in ports_of(kind, instance).items():
+        kind_ = socket.SOCK_STREAM if proto == "tcp" else socket.SOCK_DGRAM
+        with socket.socket(socket.AF_INET, kind_) as s:
+            if proto == "tcp":
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a TIME_WAIT leftover is free
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                return f"{proto} 127.0.0.1:{port} ({name} of {kind} instance {instance}) is in use"
+    return None
+
+
+@dataclass(frozen=True, kw_only=True)
+class RealSitl:
+    """One running real SITL."""
+
+    kind: str  # "arducopter" or "px4"
+    pid: int
+    run_dir: Path
+    connect: str  # our connection string for the ground-station link
+    api_connect: str | None = None  # PX4: the offboard/API link; ArduCopter: SERIAL1
+    instance: int = 0
+    speedup: float = 1.0  # the vehicle's clock per wall second (PX4: real time)
+    process: Any = field(default=None, compare=False, repr=False)  # our Popen of it, reaped by stop()
+
+    @property
+    def log(self) -> Path:
+        return self.run_dir / ("sitl.log" if self.kind == "arducopter" else "px4.log")
+
+    def alive(self) -> bool:
+        try:
+            os.kill(self.pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    def stop(self) -> None:
+        """Stop the SITL's process group and wait (bounded) until it is gone."""
+        try:
+            self._signal_until_gone()
+        finally:
+            _reap(self.pid)
+
+    def _signal_until_gone(self) -> None:
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            try:
+                os.killpg(self.pid, sig)
+            except ProcessLookupError:
+                return
+            except PermissionError:
+                os.kill(self.pid, sig)
+            deadline = time.monotonic() + STOP_TIMEOUT_S
+            while time.monotonic() < deadline:  # bounded; polls the pid every 50 ms
+                if self.process is not None and self.process.poll() is not None:
+                    return
+                if not self.alive():
+                    return
+                try:
+                    os.waitpid(self.pid, os.WNOHANG)
+                except ChildProcessError:
+                    pass
+                time.sleep(0.05)
+
+
+def _reap(pid: int) -> None:
+    proc = _CHILDREN.pop(pid, None)
+    if proc is not None:
+        try:
+            proc.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=STOP_TIMEOUT_S)
+
+
+def _check(kind: str, instance: int) -> Path:
+    why = missing_reason(kind)
+    if why:
+        raise SitlError(why)
+    busy = busy_port(kind, instance)
+    if busy:
+        raise SitlError(f"cannot start {kind} instance {instance}: {busy} (another SITL running there?)")
+    top = tools_dir()
+    assert top is not None  # missing_reason checked it
+    return top
+
+
+def _start(script: Path, run_dir: Path, args: list[str]) -> int:
+    run_dir.mkdir(parents=True, exist_ok=True)
+    proc = subprocess.run(["bash", str(script), str(run_dir), *args], capture_output=True, text=True,
+                          timeout=START_TIMEOUT_S, stdin=subprocess.DEVNULL)
+    if proc.returncode != 0:
+        raise SitlError(f"{script} failed ({proc.returncode}): {proc.stderr.strip()}")
+    return int(proc.stdout.strip().splitlines()[-1])
+
+
+def _wait_tcp(port: int, sitl: RealSitl) -> None:
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while time.monotonic() < deadline:  # bounded by the deadline
+        if not sitl.alive():
+            raise SitlError(f"{sitl.kind} SITL exited; see {sitl.log}")
+        with socket.socket() as s:
+            s.settimeout(0.5)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    sitl.stop()
+    raise SitlError(f"{sitl.kind} SITL did not listen on 127.0.0.1:{port} within {START_TIMEOUT_S:g} s")
+
+
+def start_arducopter(run_dir: Path, *, home: tuple[float, float, float] | None = None,
+                     speedup: float = 1.0, instance: int = 0) -> RealSitl:
+    """Start ArduCopter (a fresh vehicle: stored parameters and missions wiped).
+
+    ``home`` is (lat_deg, lon_deg, alt_amsl_m); ``speedup`` runs its clock
+    faster (on 2 cores, up to about 5 is comfortable). Raises
+    :class:`SitlError` when it is missing, its ports are taken or it does not
+    come up.
+    """
+    top = _check("arducopter", instance)
+    script = top / "arducopter-sitl" / "start.sh"
+    args = ["--speedup", f"{speedup:g}", "--instance", str(instance)]
+    if home is not None:
+        args += ["--home", f"{home[0]:.7f},{home[1]:.7f},{home[2]:g},0"]
+    pid = _start(script, run_dir, args)
+    port = 5760 + 10 * instance
+    sitl = RealSitl(kind="arducopter", pid=pid, run_dir=run_dir, connect=f"tcp:127.0.0.1:{port}",
+                    api_connect=f"tcp:127.0.0.1:{port + 2}", instance=instance, speedup=speedup)
+    _wait_tcp(port, sitl)
+    return sitl
+
+
+def _px4_command_links(tools: Path, into: Path) -> Path:
+    """A bin directory whose ``px4-*`` commands run the real ``px4`` binary.
+
+    PX4's start-up scripts call its modules as ``px4-param``, ``px4-commander``
+    and so on: links to the one ``px4`` binary, which acts as a client of the
+    running daemon when started under such a name. A copy of the SITL that has
+    lost its symbolic links (a copy through a file system or archive that
+    flattens them) holds those names as small text files naming ``px4``, and
+    the start-up fails with "Permission denied". This directory restores them
+    as real links, so the SITL runs from a read-only copy too.
+    """
+    src = tools / "px4-sitl" / "bin"
+    into.mkdir(parents=True, exist_ok=True)
+    binary = src / "px4"
+    for entry in src.iterdir():
+        link = into / entry.name
+        if link.is_symlink() or link.exists():
+            continue
+        if entry.name.startswith("px4-") and not entry.name.endswith(".sh") and entry.stat().st_size < 64:
+            link.symlink_to(binary)  # a flattened command link
+        else:
+            link.symlink_to(entry.resolve())
+    return into
+
+
+def start_px4(run_dir: Path, *, home: tuple[float, float, float] | None = None,
+              instance: int = 0, speedup: float = 1.0) -> RealSitl:
+    """Start PX4 with its built-in SIH quadrotor. A new ``run_dir`` is a fresh vehicle;
+    PX4 keeps parameters and the stored mission in it between starts.
+
+    ``speedup`` runs PX4's clock (its SIH simulation, controllers and every
+    timer, the mission protocol's included) that many times faster than the
+    wall clock (``PX4_SIM_SPEED_FACTOR``; the log says "Simulation with 3.0x
+    speedup"; measured 2.95x at 3 on 2 cores).
+
+    Runs what the SITL's ``start.sh`` runs (the same environment and
+    arguments), with the command links of :func:`_px4_command_links` first on
+    ``PATH``. Raises :class:`SitlError` when it is missing or its ports are taken.
+    """
+    tools = _check("px4", instance)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    bin_dir = _px4_command_links(tools, run_dir / "bin")
+    env = dict(os.environ, PX4_SYS_AUTOSTART="10040", PX4_SIMULATOR="sihsim", PX4_SIM_MODEL="sihsim_quadx",
+               PATH=f"{bin_dir}:{os.environ.get('PATH', '')}")
+    env["PX4_SIM_SPEED_FACTOR"] = f"{speedup:g}"
+    if home is not None:
+        env.update(PX4_HOME_LAT=f"{home[0]:.7f}", PX4_HOME_LON=f"{home[1]:.7f}", PX4_HOME_ALT=f"{home[2]:g}")
+    log = open(run_dir / "px4.log", "wb")  # noqa: SIM115 - handed to the child, closed below
+    try:
+        proc = subprocess.Popen([str(tools / "px4-sitl" / "bin" / "px4"), "-i", str(instance),
+                                 "-d", str(tools / "px4-sitl" / "etc"), "-w", str(run_dir)],
+                                cwd=run_dir, env=env, stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    finally:
+        log.close()
+    _CHILDREN[proc.pid] = proc  # held, so it is not collected while it runs
+    (run_dir / "px4.pid").write_text(f"{proc.pid}\n")
+    return RealSitl(kind="px4", pid=proc.pid, run_dir=run_dir, connect="udpin:127.0.0.1:14550",
+                    api_connect=f"udpin:127.0.0.1:{14540 + instance}", instance=instance, speedup=speedup, process=proc)
