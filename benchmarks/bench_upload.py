@@ -372,6 +372,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--clients", default=",".join(CLIENTS), help="which clients (default all)")
     ap.add_argument("--budget", type=float, default=None, help="seconds per run before it counts as"
                     " failed, every cell (default: default_budget_s, per cell)")
+    ap.add_argument("--real", choices=("auto", "only", "no"), default="auto",
+                    help="also time mbpf-uav on the real PX4 / ArduCopter SITL (auto: when"
+                         " MBPF_SITL_TOOLS is set; only: nothing else)")
+    ap.add_argument("--real-runs", type=int, default=None, help="runs per real-SITL cell (default 5, --quick 2)")
+    ap.add_argument("--real-sizes", default="100", help="mission sizes on the real SITLs (default 100)")
+    ap.add_argument("--real-losses", default="0,0.1", help="loss each way on the real SITLs (default 0,0.1)")
+    ap.add_argument("--sitl-instance", type=int, default=7, help="real SITL instance (its ports; default 7)")
     ap.add_argument("--jobs", type=int, default=8, help="lossy runs at once, each in its own process"
                     " (default 8: they mostly wait on the vehicle's timers; lossless runs always one at a time)")
     args = ap.parse_args(list(argv) if argv is not None else None)
@@ -383,6 +390,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     tasks = [(c, n, loss, i, budgets[n, loss]) for n in sizes for loss in losses for c in clients
              for i in range(runs)]
     t0 = time.monotonic()
+    if args.real != "no" and (args.real == "only" or os.environ.get("MBPF_SITL_TOOLS")):
+        print_real([int(s) for s in args.real_sizes.split(",")], [float(x) for x in args.real_losses.split(",")],
+                   args.real_runs or (2 if args.quick else 5), args.sitl_instance)
+        if args.real == "only":
+            return 0
+        print()
     results = _run_all(tasks, args.jobs)
     print(f"Upload + read back + verify, simulated ArduPilot (1 s re-request, 8 s cancel), loss each"
           f" way; median of successful runs (successes/runs), {runs} seeded runs per cell;"
@@ -422,3 +435,159 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+# ------------------------------------------------------------------------------ the real autopilots
+
+
+def px4_mission(n: int) -> list[MissionItemInt]:
+    """n items PX4 takes: takeoff, then waypoints (frame 6), no home item."""
+    items = [MissionItemInt(seq=0, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_TAKEOFF,
+                            x=LAT0, y=LON0, z=10.0, current=1)]
+    for k in range(1, n):
+        items.append(MissionItemInt(seq=k, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_WAYPOINT,
+                                    x=LAT0 + 41 * k, y=LON0 + 29 * k, z=10.0 + 0.25 * (k % 40)))
+    return items
+
+
+def _free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, instance: int,
+                  budget_s: float) -> dict[tuple[int, float], list[Run]]:
+    """mbpf-uav against the real PX4 SITL, through the fault proxy on its UDP API link.
+
+    PX4 sends its API link to 127.0.0.1:14540+instance: the proxy listens
+    there and forwards to our ``udpin`` port, and our answers go back through
+    it to PX4's own socket (14580+instance), so every datagram each way
+    crosses the proxy. One PX4 for every run (a fresh run directory, stopped
+    at the end); each run replaces the whole mission, so the vehicle's stored
+    mission does not carry over.
+    """
+    from sitl_fixtures import FaultProxy
+    from sitl_fixtures.real import start_px4
+
+    from mbpf_uav.errors import MbpfError
+    from mbpf_uav.mavlink import mission_protocol as mp
+    from mbpf_uav.mavlink.link import connect
+    from mbpf_uav.mavlink.verify import verify
+
+    out: dict[tuple[int, float], list[Run]] = {}
+    with tempfile.TemporaryDirectory(prefix="bench-px4-") as tmp:
+        sitl = start_px4(Path(tmp), instance=instance)
+        try:
+            for loss in losses:
+                for n in sizes:
+                    items = px4_mission(n)
+                    cell = out.setdefault((n, loss), [])
+                    for i in range(runs):
+                        ours = _free_udp_port()
+                        with FaultProxy(target_port=ours, loss=loss, seed=2000 + i,
+                                        listen_port=14540 + instance) as _proxy, \
+                                connect(f"udpin:127.0.0.1:{ours}", sysid=250, heartbeat_timeout_s=30) as link:
+                            t0 = time.monotonic()
+                            stage = "upload"
+                            try:
+                                mp.upload(link, items)
+                                stage = "download"
+                                held = mp.download(link, 0)
+                            except MbpfError as exc:
+                                cell.append(Run(ok=False, elapsed_s=time.monotonic() - t0,
+                                                why=f"{stage}: {_why(exc)}"))
+                                continue
+                            dt = time.monotonic() - t0
+                            bad = verify(items, held, link.autopilot)
+                            cell.append(Run(ok=not bad and dt <= budget_s, elapsed_s=dt,
+                                            why="mismatch: " + str(bad[0]) if bad else ""))
+                        print(f"[real PX4] {n} items {loss:.0%} run {i}: {cell[-1].elapsed_s:.2f} s "
+                              f"{'ok' if cell[-1].ok else 'FAILED ' + cell[-1].why}", file=sys.stderr, flush=True)
+        finally:
+            sitl.stop()
+    return out
+
+
+def real_arducopter_runs(sizes: Sequence[int], runs: int, instance: int,
+                         budget_s: float) -> dict[tuple[int, float], list[Run]]:
+    """mbpf-uav against the real ArduCopter SITL, lossless only: its links are TCP
+    (``start.sh``: SERIAL0/1 ``tcp:``) and the fault proxy carries UDP only."""
+    from sitl_fixtures.real import start_arducopter
+
+    from mbpf_uav.errors import MbpfError
+    from mbpf_uav.mavlink import mission_protocol as mp
+    from mbpf_uav.mavlink.link import connect
+    from mbpf_uav.mavlink.verify import verify
+
+    out: dict[tuple[int, float], list[Run]] = {}
+    with tempfile.TemporaryDirectory(prefix="bench-arducopter-") as tmp:
+        sitl = start_arducopter(Path(tmp), instance=instance)
+        try:
+            link = None
+            for _ in range(3):  # its TCP port may reset the first connection after start
+                try:
+                    link = connect(sitl.connect, sysid=250, heartbeat_timeout_s=30)
+                    break
+                except (MbpfError, ConnectionError):
+                    time.sleep(0.5)
+            if link is None:
+                raise RuntimeError(f"no heartbeat from {sitl.connect}")
+            with link:
+                for n in sizes:
+                    items = mission(n)
+                    cell = out.setdefault((n, 0.0), [])
+                    for i in range(runs):
+                        t0 = time.monotonic()
+                        stage = "upload"
+                        try:
+                            mp.upload(link, items)
+                            stage = "download"
+                            held = mp.download(link, 0)
+                        except MbpfError as exc:
+                            cell.append(Run(ok=False, elapsed_s=time.monotonic() - t0,
+                                            why=f"{stage}: {_why(exc)}"))
+                            continue
+                        dt = time.monotonic() - t0
+                        bad = verify(items, held, link.autopilot)
+                        cell.append(Run(ok=not bad and dt <= budget_s, elapsed_s=dt,
+                                        why="mismatch: " + str(bad[0]) if bad else ""))
+                        print(f"[real ArduCopter] {n} items run {i}: {dt:.2f} s "
+                              f"{'ok' if cell[-1].ok else 'FAILED ' + cell[-1].why}", file=sys.stderr, flush=True)
+        finally:
+            sitl.stop()
+    return out
+
+
+def print_real(sizes: Sequence[int], losses: Sequence[float], runs: int, instance: int) -> None:
+    """The real-autopilot table, when MBPF_SITL_TOOLS names the SITLs (else one line saying so)."""
+    from sitl_fixtures.real import missing_reason
+
+    print("\n## Upload + read back + verify on the real autopilots (mbpf-uav)\n")
+    rows: list[str] = []
+    for kind in ("px4", "arducopter"):
+        why = missing_reason(kind)
+        if why:
+            print(f"- {kind}: skipped ({why})")
+            continue
+        budget = max(default_budget_s(max(sizes), max(losses)), 60.0)
+        cells = (real_px4_runs(sizes, losses, runs, instance, budget) if kind == "px4"
+                 else real_arducopter_runs(sizes, runs, instance, budget))
+        name = "PX4 v1.16.0 SITL (UDP API link)" if kind == "px4" else "ArduCopter V4.7.0-dev SITL (TCP)"
+        for n in sizes:
+            texts = []
+            for loss in losses:
+                rs = cells.get((n, loss))
+                if rs is None:
+                    texts.append("n/a (TCP: the proxy is UDP only)")
+                    continue
+                text, _ = summarise(rs)
+                whys = Counter(r.why for r in rs if not r.ok)
+                texts.append(text + (f" [{', '.join(f'{w} x{k}' for w, k in whys.items())}]" if whys else ""))
+            rows.append(f"| {name} | {n} | " + " | ".join(texts) + " |")
+    if rows:
+        print("| vehicle | items | " + " | ".join(f"{x:.0%} loss" for x in losses) + " |")
+        print("|---|---|" + "---|" * len(losses))
+        print("\n".join(rows))
