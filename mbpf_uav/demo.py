@@ -57,6 +57,7 @@ SITL_KIND = {"sitl": "arducopter", "px4-sitl": "px4"}  # sitl_fixtures.real's na
 DEFAULT_SPEEDUP = {"sim": 10.0, "sitl": 5.0, "px4-sitl": 1.0}  # ArduCopter: 5 is comfortable on 2 cores
 REAL_ARM_TIMEOUT_S = 90.0  # wall; ArduCopter SITL is armable after 25-40 s of its own clock
 REAL_READY_TIMEOUT_S = 60.0
+REAL_LINK_CHECK_S = 3.0  # wall; a real SITL heartbeats at 1 Hz of its clock
 REAL_HEARTBEAT_TIMEOUT_S = 30.0  # PX4 needs a few seconds from start to its first heartbeat
 
 
@@ -425,20 +426,41 @@ def _start_real(vehicle: str, origin, options, run_dir: FsPath):
 
 
 def _connect(handle, options):
-    """Connect to the vehicle; ArduCopter's TCP port may reset the first connection right after
-    start (seen: "Connection reset by peer"), so a real SITL gets three tries."""
+    """Connect to the vehicle.
+
+    A real ArduCopter's TCP port may reset the connection that follows its
+    start-up probe (seen: "Connection reset by peer", sometimes only after the
+    first heartbeat), so on a real SITL the link must also carry a second,
+    fresh heartbeat within :data:`REAL_LINK_CHECK_S`; otherwise it is opened
+    again (three tries).
+    """
     from mbpf_uav.errors import ConnectError
+    from mbpf_uav.mavlink import commands as C
     from mbpf_uav.mavlink.link import connect
 
     timeout_s = REAL_HEARTBEAT_TIMEOUT_S if handle.real else options.heartbeat_timeout_s
     tries = 3 if handle.real else 1
-    for attempt in range(tries):
+    why = ""
+    for _attempt in range(tries):
         try:
-            return connect(handle.url, heartbeat_timeout_s=timeout_s)
+            link = connect(handle.url, heartbeat_timeout_s=timeout_s)
         except (ConnectError, ConnectionError) as exc:
-            if attempt == tries - 1:
-                raise DemoFailed("connect", f"{handle.url}: {exc}") from None
-    raise AssertionError("unreachable")
+            why = str(exc)
+            continue
+        if not handle.real:
+            return link
+        tel = C.Telemetry(link)
+        t0 = time.monotonic()
+        try:
+            if tel.pump_until(lambda: tel.last_heartbeat_s is not None and tel.last_heartbeat_s > t0,
+                              REAL_LINK_CHECK_S):
+                return link
+        except (ConnectionError, OSError) as exc:
+            why = f"the link dropped: {exc}"
+        else:
+            why = f"no heartbeat for {REAL_LINK_CHECK_S:g} s after connecting"
+        link.close()
+    raise DemoFailed("connect", f"{handle.url}: {why}")
 
 
 @contextmanager
