@@ -57,6 +57,7 @@ SITL_KIND = {"sitl": "arducopter", "px4-sitl": "px4"}  # sitl_fixtures.real's na
 DEFAULT_SPEEDUP = {"sim": 10.0, "sitl": 5.0, "px4-sitl": 1.0}  # ArduCopter: 5 is comfortable on 2 cores
 REAL_ARM_TIMEOUT_S = 90.0  # wall; ArduCopter SITL is armable after 25-40 s of its own clock
 REAL_READY_TIMEOUT_S = 60.0
+REAL_CONNECT_TRIES, REAL_CONNECT_PAUSE_S = 5, 0.5  # ArduCopter's TCP port re-listens after a probe
 REAL_LINK_CHECK_S = 3.0  # wall; a real SITL heartbeats at 1 Hz of its clock
 REAL_HEARTBEAT_TIMEOUT_S = 30.0  # PX4 needs a few seconds from start to its first heartbeat
 
@@ -189,16 +190,19 @@ def cut_at_goal(t_s: np.ndarray, enu: np.ndarray, goal: np.ndarray, until_s: flo
     return t[: k + 1], p[: k + 1]
 
 
-def from_liftoff(t_s: np.ndarray, enu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The track from its first point above home's height on.
+def from_liftoff(t_s: np.ndarray, enu: np.ndarray, airborne_m: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The track from liftoff on: after its last report at or below home's height before it
+    first climbs past ``airborne_m``.
 
     A real vehicle on its pad reports a few millimetres around home's height,
     sometimes below the world's floor; those reports are the pad, not a flight.
     """
-    above = np.flatnonzero(enu[:, 2] > 0.0)
-    if len(above) == 0:
+    up = np.flatnonzero(enu[:, 2] > airborne_m)
+    if len(up) == 0:
         return t_s[:0], enu[:0]
-    return t_s[above[0]:], enu[above[0]:]
+    low = np.flatnonzero(enu[: up[0], 2] <= 0.0)
+    k = int(low[-1]) + 1 if len(low) else 0
+    return t_s[k:], enu[k:]
 
 
 def dedupe(points: np.ndarray) -> np.ndarray:
@@ -432,16 +436,18 @@ def _connect(handle, options):
     start-up probe (seen: "Connection reset by peer", sometimes only after the
     first heartbeat), so on a real SITL the link must also carry a second,
     fresh heartbeat within :data:`REAL_LINK_CHECK_S`; otherwise it is opened
-    again (three tries).
+    again (:data:`REAL_CONNECT_TRIES` tries, :data:`REAL_CONNECT_PAUSE_S` apart).
     """
     from mbpf_uav.errors import ConnectError
     from mbpf_uav.mavlink import commands as C
     from mbpf_uav.mavlink.link import connect
 
     timeout_s = REAL_HEARTBEAT_TIMEOUT_S if handle.real else options.heartbeat_timeout_s
-    tries = 3 if handle.real else 1
+    tries = REAL_CONNECT_TRIES if handle.real else 1
     why = ""
-    for _attempt in range(tries):
+    for attempt in range(tries):
+        if attempt:
+            time.sleep(REAL_CONNECT_PAUSE_S)  # bounded: tries x pause
         try:
             link = connect(handle.url, heartbeat_timeout_s=timeout_s)
         except (ConnectError, ConnectionError) as exc:
@@ -712,6 +718,9 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
         raise DemoFailed("upload", f"{uploaded} items uploaded but {verified} read back", report=report)
     for f in (auto, off):
         if not f.free:
+            out = f.track_enu_m[~world.bounds.contains(f.track_enu_m)]
+            where = (f"leaves the bounds at E {out[0][0]:.2f} N {out[0][1]:.2f} up {out[0][2]:.2f} m"
+                     if len(out) else "is not free")
             raise DemoFailed("check", f"the {f.mode} track comes within {f.min_clearance_m:.2f} m of an obstacle "
-                                      f"(needs > {world.clearance_m / 2:g} m) or leaves the bounds", report=report)
+                                      f"(needs > {world.clearance_m / 2:g} m); it {where}", report=report)
     return report

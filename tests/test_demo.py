@@ -177,3 +177,14 @@ def test_failed_flight_names_the_step_and_stops_the_vehicle(tmp_path: Path, monk
                                    "arm: refused for 30 s (last answer: FAILED)")
     assert "upload " in printed.out and "offboard " not in printed.out
     assert len(sims) == 1 and not sims[0].running
+
+
+def test_from_liftoff_drops_the_pad_reports_only() -> None:
+    # a real vehicle on its pad reports +-mm around home; the judged track starts where it lifts off
+    z = np.array([0.003, -0.007, 0.002, -0.001, 0.01, 0.3, 1.0, 5.0, 8.0, 0.4])
+    enu = np.column_stack([np.zeros_like(z), np.zeros_like(z), z])
+    t, p = D.from_liftoff(np.arange(len(z), dtype=float), enu)
+    assert t.tolist() == [4.0, 5.0, 6.0, 7.0, 8.0, 9.0]  # after the last report at or below 0
+    assert (p[:, 2] > 0).all()
+    assert len(D.from_liftoff(t[:0], enu[:0])[0]) == 0
+    assert len(D.from_liftoff(np.arange(3.0), enu[:3])[0]) == 0  # never airborne: nothing to judge
