@@ -433,9 +433,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
-
 
 # ------------------------------------------------------------------------------ the real autopilots
 
@@ -536,6 +533,7 @@ def real_arducopter_runs(sizes: Sequence[int], runs: int, instance: int,
             if link is None:
                 raise RuntimeError(f"no heartbeat from {sitl.connect}")
             with link:
+                _wait_until_it_takes_a_mission(link)
                 for n in sizes:
                     items = mission(n)
                     cell = out.setdefault((n, 0.0), [])
@@ -559,6 +557,23 @@ def real_arducopter_runs(sizes: Sequence[int], runs: int, instance: int,
         finally:
             sitl.stop()
     return out
+
+
+def _wait_until_it_takes_a_mission(link, timeout_s: float = 30.0) -> None:
+    """A just-started ArduCopter answers NO_SPACE for a few seconds (its storage is not ready):
+    upload a 3-item mission, untimed, until it is taken (bounded by ``timeout_s``)."""
+    from mbpf_uav.errors import MissionRejected
+    from mbpf_uav.mavlink import mission_protocol as mp
+
+    deadline = time.monotonic() + timeout_s
+    while True:  # bounded by the deadline
+        try:
+            mp.upload(link, mission(3))
+            return
+        except MissionRejected:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)
 
 
 def print_real(sizes: Sequence[int], losses: Sequence[float], runs: int, instance: int) -> None:
@@ -591,3 +606,7 @@ def print_real(sizes: Sequence[int], losses: Sequence[float], runs: int, instanc
         print("| vehicle | items | " + " | ".join(f"{x:.0%} loss" for x in losses) + " |")
         print("|---|---|" + "---|" * len(losses))
         print("\n".join(rows))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
