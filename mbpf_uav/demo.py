@@ -560,9 +560,12 @@ def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
         if not tel.pump_until(lambda: tel.mode_name == want, 5.0):
             raise DemoFailed("auto", f"mission started, but the vehicle is in {tel.mode_name}")
     else:
+        # MISSION first, then arm, as a ground station's "start mission" does: armed first and
+        # then switched, the real PX4 has climbed to the takeoff height and said "No valid
+        # mission available, loitering" (seen once in three runs)
+        C.set_mode(tel, "MISSION")
         C.arm(tel, timeout_s=arm_timeout_s)
         C.request_streams(tel)
-        C.set_mode(tel, "MISSION")
         want = "MISSION"
     deadline = time.monotonic() + timeout_s
     t_goal: float | None = None

@@ -95,10 +95,11 @@ def test_demo_on_the_real_px4(tmp_path: Path, monkeypatch, capsys) -> None:
         pytest.skip(why)
     rc, reports, handles, mission = _run(tmp_path, monkeypatch, "px4-sitl")
     _check(rc, reports, handles, mission, capsys, "px4")
-    assert (tmp_path / "out" / "short.plan").read_text().count('"autopilot"') >= 0  # written for PX4 below
     from mbpf_uav.formats import read_mission_file
 
-    assert read_mission_file(tmp_path / "out" / "short.plan").mission_for("px4")
+    # the file says ardupilot; the demo planned, exported and flew a PX4 mission (no home item)
+    exported = read_mission_file(tmp_path / "out" / "short.plan")
+    assert exported.autopilot == "px4" and len(exported.mission) == reports[0].mission_items
 
 
 @pytest.mark.parametrize("vehicle", ["sitl", "px4-sitl"])
