@@ -78,7 +78,7 @@ class DemoOptions:
     out: str = "out"
     vehicle: str = "sim"  # sim (built-in) | sitl (real ArduCopter) | px4-sitl (real PX4), from MBPF_SITL_TOOLS
     autopilot: str | None = None  # None: the mission file's vehicle.autopilot (sitl/px4-sitl: theirs)
-    speedup: float = 10.0  # vehicle seconds per wall second (the real PX4 runs in real time: 1)
+    speedup: float = 10.0  # vehicle seconds per wall second (real PX4: PX4_SIM_SPEED_FACTOR)
     sitl_instance: int = 0  # real SITL instance (its ports; see sitl_fixtures.real)
     force: bool = False  # replace files in ``out`` that the demo did not write
     heartbeat_timeout_s: float = 10.0
@@ -95,8 +95,6 @@ class DemoOptions:
         wanted = AUTOPILOT_OF_VEHICLE.get(self.vehicle)
         if wanted and self.autopilot not in (None, wanted):
             raise ValueError(f"--vehicle {self.vehicle} is {wanted}: --autopilot {self.autopilot} does not fit")
-        if self.vehicle == "px4-sitl" and self.speedup != 1.0:
-            raise ValueError(f"speedup: the real PX4 SITL runs in real time (got {self.speedup:g}; leave it out)")
         if not 0 <= self.sitl_instance <= 99:
             raise ValueError(f"sitl_instance must be 0..99 (got {self.sitl_instance})")
 
@@ -390,7 +388,7 @@ class _RealHandle:
         self.sitl = sitl
         self.url = sitl.connect if sitl.kind == "arducopter" else sitl.api_connect
         name = "ArduCopter" if sitl.kind == "arducopter" else "PX4"
-        pace = f"x{sitl.speedup:g}" if sitl.kind == "arducopter" else "real time"
+        pace = f"x{sitl.speedup:g}" if sitl.speedup != 1.0 else "real time"
         self.label = f"real {name} SITL instance {sitl.instance} ({pace}) on {self.url}"
 
     def now_s(self, tel) -> float:
@@ -423,7 +421,7 @@ def _start_real(vehicle: str, origin, options, run_dir: FsPath):
         if kind == "arducopter":
             sitl = real.start_arducopter(run_dir, home=home, speedup=options.speedup, instance=options.sitl_instance)
         else:
-            sitl = real.start_px4(run_dir, home=home, instance=options.sitl_instance)
+            sitl = real.start_px4(run_dir, home=home, instance=options.sitl_instance, speedup=options.speedup)
     except (real.SitlError, OSError, subprocess.SubprocessError) as exc:
         raise DemoFailed("sitl", f"{kind} instance {options.sitl_instance}: {exc}") from None
     return _RealHandle(sitl)

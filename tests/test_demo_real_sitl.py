@@ -1,8 +1,8 @@
 """``mbpf-uav demo --vehicle sitl`` / ``--vehicle px4-sitl`` end to end on the real autopilots.
 
 Each test runs the CLI as a user would, on instance 7 (not the session
-fixtures' 0 nor the offboard tests' 3), with a short mission so the real PX4
-(real time) stays within its budget, and checks what the demo reports against
+fixtures' 0 nor the offboard tests' 3), with a short mission and PX4 at speed-up 3
+so each stays within about a minute, and checks what the demo reports against
 the world: both flights reach the goal keeping half the clearance, the upload
 verified every item, and the SITL it started is gone afterwards. Skipped with a
 reason without ``MBPF_SITL_TOOLS``. The refusals without the SITL run always.
@@ -88,12 +88,11 @@ def test_demo_on_the_real_arducopter(tmp_path: Path, monkeypatch, capsys) -> Non
 
 
 @pytest.mark.px4_sitl
-@pytest.mark.timeout(150)
 def test_demo_on_the_real_px4(tmp_path: Path, monkeypatch, capsys) -> None:
     why = real_sitl.missing_reason("px4")
     if why:
         pytest.skip(why)
-    rc, reports, handles, mission = _run(tmp_path, monkeypatch, "px4-sitl")
+    rc, reports, handles, mission = _run(tmp_path, monkeypatch, "px4-sitl", "--speedup", "3")
     _check(rc, reports, handles, mission, capsys, "px4")
     from mbpf_uav.formats import read_mission_file
 
@@ -121,8 +120,6 @@ def test_bad_combinations_are_refused(tmp_path: Path, capsys) -> None:
     out = str(tmp_path / "out")
     assert cli.main(["demo", "--vehicle", "px4-sitl", "--autopilot", "ardupilot", "--out", out]) == 1
     assert "--autopilot ardupilot" in capsys.readouterr().err
-    assert cli.main(["demo", "--vehicle", "px4-sitl", "--speedup", "5", "--out", out]) == 1
-    assert "real time" in capsys.readouterr().err
     assert cli.main(["demo", "--vehicle", "gazebo", "--out", out]) == 1
     assert not Path(out).exists()
 

@@ -44,8 +44,8 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,
                    help="simulated autopilot flavour (default: the mission file's vehicle.autopilot)")
     p.add_argument("--speedup", type=positive_float, default=None, metavar="X",
-                   help="vehicle seconds per wall second (default: sim 10, sitl 5; the real PX4 runs in "
-                        "real time)")
+                   help="vehicle seconds per wall second (default: sim 10, sitl 5, px4-sitl 1; the real "
+                        "SITLs need the CPU for it: on 2 cores about 5 for ArduCopter, 3 for PX4)")
     p.add_argument("--sitl-instance", type=int, default=0, metavar="I",
                    help="instance of the real SITL (its ports: ArduCopter tcp 5760+10*I, PX4 udp "
                         "14540+I / 14580+I / 18570+I; default 0)")
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"mbpf-uav demo: {exc}", file=sys.stderr)
         return 1
-    pace = "real time" if args.vehicle == "px4-sitl" else f"speedup x{speedup:g}"
+    pace = "real time" if speedup == 1.0 else f"speedup x{speedup:g}"
     say(f"mbpf-uav demo: {args.mission} -> {args.out}/ ({args.vehicle}, {pace})")
     try:
         report = run_demo(opts, say)
