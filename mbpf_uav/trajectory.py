@@ -56,11 +56,13 @@ class Limits:
     speed_m_s: float  # cruise speed, never exceeded
     accel_m_s2: float  # bound on |acceleration| (3D norm)
     jerk_m_s3: float | None = None  # bound on |jerk|; None: unlimited
+    climb_m_s: float | None = None  # bound on the upward speed; None: only speed_m_s
+    descent_m_s: float | None = None  # bound on the downward speed; None: only speed_m_s
 
     def __post_init__(self) -> None:
-        for name in ("speed_m_s", "accel_m_s2", "jerk_m_s3"):
+        for name in ("speed_m_s", "accel_m_s2", "jerk_m_s3", "climb_m_s", "descent_m_s"):
             value = getattr(self, name)
-            if value is None and name == "jerk_m_s3":
+            if value is None and name in ("jerk_m_s3", "climb_m_s", "descent_m_s"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"Limits.{name}: must be a number (got {value!r})")
@@ -74,7 +76,26 @@ def limits_from_vehicle(vehicle, *, speed_m_s: float | None = None) -> Limits:
         speed_m_s=float(speed_m_s if speed_m_s is not None else vehicle.cruise_speed_m_s),
         accel_m_s2=float(vehicle.max_accel_m_s2),
         jerk_m_s3=None if vehicle.max_jerk_m_s3 is None else float(vehicle.max_jerk_m_s3),
+        climb_m_s=float(vehicle.max_climb_m_s),
+        descent_m_s=float(vehicle.max_descent_m_s),
     )
+
+
+def leg_speed_caps(u: np.ndarray, limits: Limits) -> np.ndarray:
+    """The fastest each leg (unit direction ``u``, ENU) may be flown: the cruise speed, and no
+    faster than the climb or descent bound allows along its vertical component.
+
+    Autopilots limit vertical speed well below the horizontal one (PX4 MPC_Z_VEL_MAX_UP 3 m/s,
+    MPC_Z_VEL_MAX_DN 1.5 m/s; ArduCopter WPNAV_SPEED_UP 2.5 m/s, WPNAV_SPEED_DN 1.5 m/s): a
+    setpoint that descends faster runs away from the vehicle (seen on the real PX4: 5 m behind on
+    case 2's last descent at 5 m/s).
+    """
+    cap = np.full(len(u), float(limits.speed_m_s))
+    uz = u[:, 2] if len(u) else np.zeros(0)
+    for bound, sel in ((limits.climb_m_s, uz > 1e-9), (limits.descent_m_s, uz < -1e-9)):
+        if bound is not None:
+            cap[sel] = np.minimum(cap[sel], float(bound) / np.abs(uz[sel]))
+    return cap
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -448,15 +469,17 @@ def _end_decels(free_len: np.ndarray, limits: Limits, share: float) -> np.ndarra
     return dec
 
 
-def _node_speeds(length, corners: _Corners, limits: Limits, corner_cap: np.ndarray | None = None,
+def _node_speeds(length, u, corners: _Corners, limits: Limits, corner_cap: np.ndarray | None = None,
                  end_share: float = 1.0):
     """Speeds at the M nodes (start, corners, end) after the forward/backward passes."""
     vmax, amax = limits.speed_m_s, limits.accel_m_s2
+    legs = leg_speed_caps(u, limits)
     cap = np.full(len(length) + 1, float(vmax))  # float: integer limits must not truncate speeds
     cap[0] = cap[-1] = 0.0
     inner = cap[1:-1]
     rounded = corners.cut_m > 0
     inner[rounded] = np.minimum(vmax, np.sqrt(amax * corners.radius_m[rounded]))
+    inner[:] = np.minimum(inner, np.minimum(legs[:-1], legs[1:]))  # a node is no faster than its legs
     if corner_cap is not None:
         inner[:] = np.minimum(inner, corner_cap)
     inner[corners.stop] = 0.0
@@ -510,8 +533,9 @@ class _Builder:
 def _build(pts, length, u, corners: _Corners, limits: Limits, dwell_s: float, cap=None,
            end_share: float = 1.0) -> _Pieces:
     """Lines with trapezoidal speed profiles between the corner nodes."""
-    vmax, amax = limits.speed_m_s, limits.accel_m_s2
-    v, free_len, decs = _node_speeds(length, corners, limits, cap, end_share)
+    amax = limits.accel_m_s2
+    v, free_len, decs = _node_speeds(length, u, corners, limits, cap, end_share)
+    legs = leg_speed_caps(u, limits)
     cut_in = np.concatenate([[0.0], corners.cut_m])  # at the start of each leg
     b = _Builder()
     for i, ell in enumerate(free_len):
@@ -520,7 +544,7 @@ def _build(pts, length, u, corners: _Corners, limits: Limits, dwell_s: float, ca
         if ell > 0.0:
             dec = float(decs[i])
             peak2 = (2.0 * amax * dec * ell + dec * va * va + amax * vb * vb) / (amax + dec)
-            vp = min(vmax, math.sqrt(max(peak2, 0.0)))
+            vp = min(float(legs[i]), math.sqrt(max(peak2, 0.0)))
             vp = max(vp, va, vb)
             s_acc = (vp * vp - va * va) / (2.0 * amax)
             s_dec = (vp * vp - vb * vb) / (2.0 * dec)

@@ -30,6 +30,8 @@ class VehicleOptions:
     max_items: int | None = None  # None: 700 for ArduPilot, 500 for PX4
     max_accel_m_s2: float = 2.0  # offboard trajectory limit
     max_jerk_m_s3: float | None = None  # optional offboard jerk limit
+    max_climb_m_s: float = 2.5  # offboard upward speed bound (ArduCopter WPNAV_SPEED_UP; PX4 allows 3)
+    max_descent_m_s: float = 1.5  # offboard downward speed bound (ArduCopter WPNAV_SPEED_DN, PX4 MPC_Z_VEL_MAX_DN)
     decimation_tolerance_m: float = 0.5  # how far a mission may deviate from the planned path
     rtl_alt_m: float | None = None  # the vehicle's RTL altitude above home; None: the autopilot's default
     launch: tuple[float, float] | None = None  # ENU m where the vehicle stands before the climb; None: below the start

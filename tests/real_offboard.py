@@ -39,15 +39,21 @@ def fly(url: str, scenario, traj, opts: OffboardOptions, *, cancel: threading.Ev
     return report, flown_clearance(report, scenario.world)
 
 
-def open_link(url: str, attempts: int = 3):
-    """connect(), retried: ArduCopter's TCP port may reset the first connection after
-    real_sitl's readiness probe (seen: "Connection reset by peer")."""
+def open_link(url: str, attempts: int = 10, pause_s: float = 0.5):
+    """connect(), retried (bounded): ArduCopter's TCP port may reset the first connection after
+    real_sitl's readiness probe (seen: "Connection reset by peer"), and refuses connections for a
+    moment after a client disconnects (seen: "Connection refused" right after a flight)."""
+    import time
+
+    from mbpf_uav.errors import ConnectError
+
     for attempt in range(attempts):
         try:
             return connect(url)
-        except ConnectionError:
+        except (ConnectionError, ConnectError):
             if attempt == attempts - 1:
                 raise
+            time.sleep(pause_s)  # the port re-listens on its own poll; nothing to wait on
     raise AssertionError("unreachable")
 
 
@@ -60,20 +66,24 @@ def flown_clearance(report: OffboardReport, world) -> float:
 
 
 def altitude_after(url_link, seconds: float) -> list[float]:
-    """Heights above home (m) reported over ``seconds`` of wall time, by a fresh telemetry reader."""
+    """Heights above home (m) reported over ``seconds`` of wall time, by a fresh telemetry reader.
+
+    GLOBAL_POSITION_INT.relative_alt is the autopilot's own height above home. (LOCAL_POSITION_NED
+    is from the EKF origin, which is not home on ArduCopter: mixing the two before HOME_POSITION
+    arrives made a steady hold look like a 4 m drop.)
+    """
     from mbpf_uav.mavlink import commands as C
 
     tel = C.Telemetry(url_link)
     C.request_streams(tel)
+    link = tel.link  # and GLOBAL_POSITION_INT (33) at 10 Hz: MAV_CMD_SET_MESSAGE_INTERVAL (511)
+    link.send("command_long", link.target_system, link.target_component, 511, 0, 33.0, 1e5, 0, 0, 0, 0, 0)
     heights: list[float] = []
-    home_d = None
     import time
 
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         msg = tel.pump(0.1)
-        if tel.home_ned_m is not None:
-            home_d = tel.home_ned_m[2]
-        if msg is not None and msg.get_type() == "LOCAL_POSITION_NED":
-            heights.append(-(msg.z - (home_d or 0.0)))
+        if msg is not None and msg.get_type() == "GLOBAL_POSITION_INT":
+            heights.append(msg.relative_alt / 1000.0)
     return heights

@@ -62,5 +62,6 @@ def test_abort_mid_flight_holds_altitude_in_guided(copter):
     assert report.mode == "GUIDED" and "GUIDED hold" in report.action and "taken" in report.action
     with open_link(sitl.connect) as link:
         heights = altitude_after(link, 4.0)  # about 20 s of vehicle time at 5x
+    print('HEIGHTS', [round(h, 2) for h in heights[::4]], report.summary())
     assert len(heights) > 5
     assert max(heights) - min(heights) < 0.5 and min(heights) > 10.0, heights

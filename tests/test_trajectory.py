@@ -242,3 +242,19 @@ def test_the_core_module_imports_numpy_and_scipy_only():
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_climbs_and_descents_keep_the_vertical_speed_bounds() -> None:
+    # A path that climbs steeply, runs level and descends steeply: the vertical speed of the
+    # timed trajectory never exceeds the bounds, while the level leg still reaches cruise.
+    from mbpf_uav.trajectory import Limits, trajectory_from_path
+
+    pts = np.array([[0.0, 0.0, 10.0], [10.0, 0.0, 30.0], [60.0, 0.0, 30.0], [70.0, 0.0, 10.0]])
+    lim = Limits(speed_m_s=5.0, accel_m_s2=2.0, climb_m_s=2.5, descent_m_s=1.5)
+    traj = trajectory_from_path(pts, lim)
+    v = traj.sample_arrays(50.0).vel_ned_m_s
+    vd = v[:, 2]  # NED: down is positive
+    assert vd.min() >= -2.5 - 1e-6 and vd.max() <= 1.5 + 1e-6
+    assert np.hypot(v[:, 0], v[:, 1]).max() > 4.9  # the level leg at cruise
+    free = trajectory_from_path(pts, Limits(speed_m_s=5.0, accel_m_s2=2.0))
+    assert free.sample_arrays(50.0).vel_ned_m_s[:, 2].max() > 3.0  # without the bounds it would descend fast
