@@ -8,6 +8,7 @@ without the SITL (``MBPF_SITL_TOOLS``).
 
 from __future__ import annotations
 
+import re
 import threading
 
 import pytest
@@ -62,6 +63,10 @@ def test_abort_mid_flight_holds_altitude_in_guided(copter):
     assert report.mode == "GUIDED" and "GUIDED hold" in report.action and "taken" in report.action
     with open_link(sitl.connect) as link:
         heights = altitude_after(link, 4.0)  # about 20 s of vehicle time at 5x
-    print('HEIGHTS', [round(h, 2) for h in heights[::4]], report.summary())
-    assert len(heights) > 5
-    assert max(heights) - min(heights) < 0.5 and min(heights) > 10.0, heights
+    # The hold target is where the abort found the vehicle; it brakes past it (a few metres
+    # at 5 m/s) and comes back, then stays: it must settle at the target's height and never sink.
+    target = float(re.search(r"GUIDED hold at .* alt (-?[\d.]+) m", report.action).group(1))
+    assert len(heights) > 10
+    settled = heights[len(heights) // 2:]
+    assert max(settled) - min(settled) < 0.5, heights
+    assert abs(settled[-1] - target) < 1.0 and min(heights) > target - 1.0, (target, heights)
