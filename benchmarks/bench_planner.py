@@ -102,7 +102,8 @@ def run_world(n: int, seed: int, budgets=BUDGETS_S, planners=("RRTConnect", "RRT
     wall = time.perf_counter() - t0
     ok = res.ok and world.path_free(res.final.points)
     row["runs"].append({"method": "ours", "ok": bool(ok), "length_m": res.final.length_m if ok else None,
-                        "time_s": wall, "stages": {p.stage: [p.length_m, p.time_s] for p in res.stages}})
+                        "time_s": wall, "stages": {p.stage: [p.length_m, p.time_s] for p in res.stages},
+                        "chain": res.chain})
     for planner in planners:
         for b in budgets:
             exact, pts, wall = ompl_plan(world, start, goal, planner, b)
@@ -182,6 +183,10 @@ def table(rows: list[dict]) -> str:
     if 100 in summ and 1000 in summ:
         r = summ[1000]["stats"]["ours"]["time_med"] / summ[100]["stats"]["ours"]["time_med"]
         lines.append(f"- ours at 1000 vs 100 obstacles: {r:.1f}x the median time (target <= 10x): {_yes(r <= 10.0)}")
+    for n in summ:
+        kept = [x.get("chain") for r in rows if r["n"] == n for x in r["runs"] if x["method"] == "ours" and x["ok"]]
+        lines.append(f"- {n} obstacles: ours kept the plain MBPF chain in {kept.count('plain')} of {len(kept)} "
+                     f"worlds, the coherent-exits chain in {kept.count('exits')}")
     bad = sum(1 for r in rows for x in r["runs"] if x.get("exact_solution") and not x["ok"])
     lines.append(f"- OMPL exact solutions that failed the exact re-check (World.path_free): {bad}")
     stage = _stage_medians(rows)
@@ -218,7 +223,7 @@ def _ours(world, start, goal, config: PlannerConfig) -> dict:
     short = next((p for p in res.stages if p.stage == "shortcut"), None)
     return {"ok": bool(ok), "answered": bool(res.ok), "length_m": res.final.length_m if ok else None, "time_s": wall,
             "reason": res.reason, "mbpf_free": bool(mbpf is not None and mbpf.collision_free),
-            "bridges": None if short is None else short.bridges}
+            "bridges": None if short is None else short.bridges, "chain": res.chain}
 
 
 def run_family_world(family: str, seed: int, ompl: bool = True) -> dict:
@@ -242,7 +247,8 @@ def run_family_world(family: str, seed: int, ompl: bool = True) -> dict:
 def family_table(rows: list[dict]) -> str:
     """Per family and method: success, exactly safe, length / reference, detour needed, MBPF chain free, time."""
     lines = ["| family | method | worlds | success | exactly safe | length/ref median | length/ref worst "
-             "| detour needed | MBPF chain free | time median (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| detour needed | MBPF chain free | plain chain kept | time median (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for fam in dict.fromkeys(r["family"] for r in rows):
         sub = [r for r in rows if r["family"] == fam]
         for m in sub[0]["runs"]:
@@ -253,11 +259,14 @@ def family_table(rows: list[dict]) -> str:
             has_ref = sum(1 for r, _ in runs if r["ref_m"])
             detour = [x["bridges"] for _, x in runs if x.get("bridges") is not None]
             mfree = [x["mbpf_free"] for _, x in runs if "mbpf_free" in x]
+            kept = [x["chain"] for _, x in runs if x.get("chain") and x["ok"]]
+            plain_kept = "-" if not kept else f"{kept.count('plain')}/{len(kept)}"
             lines.append(
                 f"| {fam} | {m} | {len(runs)} | {ok}/{has_ref} | {ok}/{answered} "
                 f"| {np.median(ratios) if ratios else float('nan'):.3f} | {max(ratios) if ratios else float('nan'):.3f} "
                 f"| {'-' if not detour else f'{sum(d > 0 for d in detour)}/{len(detour)}'} "
                 f"| {'-' if not mfree else f'{sum(mfree)}/{len(mfree)}'} "
+                f"| {plain_kept} "
                 f"| {np.median([x['time_s'] for _, x in runs]):.3f} |")
     return "\n".join(lines)
 

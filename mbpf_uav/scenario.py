@@ -31,7 +31,7 @@ from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.limits import LIMITS, MissionLimits
 from mbpf_uav.motion import MovingObstacle, read_motion
-from mbpf_uav.planner.config import MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
+from mbpf_uav.planner.config import CHAINS, MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
 from mbpf_uav.traffic import TrafficOptions
 from mbpf_uav.vehicle import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
@@ -501,6 +501,8 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
             out[key] = _post(r, value, where)
         elif key == "exits":
             out[key] = r.boolean(value, where)
+        elif key == "chains":
+            out[key] = _chains(r, value, where)
         elif key == "mend_rounds":
             out[key] = r.integer(value, where, minimum=0, maximum=MAX_MEND_ROUNDS)
         elif key == "window":
@@ -518,6 +520,8 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
         raise r.fail("planner.altitude_m", "is required with mode: 2d (the height above home to plan at)")
     if not cfg.planar and cfg.altitude_m is not None:
         raise r.fail("planner.altitude_m", "is used only with mode: 2d")
+    if not cfg.exits and "chains" in raw and "exits" in cfg.chains:
+        raise r.fail("planner.chains", "lists exits, but planner.exits is false (drop one of them)")
     if cfg.densify is not None:
         inserted = cfg.points * int(np.ceil(1.0 / cfg.densify.sensitivity))
         if inserted > limits.densified_points:
@@ -535,6 +539,16 @@ def _post(r: Reader, value: Any, where: str) -> tuple[str, ...]:
     names = tuple(r.choice(v, f"{where}[{i}]", POST_STAGES) for i, v in enumerate(value))
     if len(set(names)) != len(names):
         raise r.fail(where, f"lists a stage twice (got {short_repr(value)})")
+    return names
+
+
+def _chains(r: Reader, value: Any, where: str) -> tuple[str, ...]:
+    """``planner.chains``: the MBPF chains to post-process (at least one, each once); the shortest result wins."""
+    if not isinstance(value, list) or not value:
+        raise r.fail(where, f"must be a non-empty list of chains from {', '.join(CHAINS)} (got {short_repr(value)})")
+    names = tuple(r.choice(v, f"{where}[{i}]", CHAINS) for i, v in enumerate(value))
+    if len(set(names)) != len(names):
+        raise r.fail(where, f"lists a chain twice (got {short_repr(value)})")
     return names
 
 

@@ -69,18 +69,20 @@ def test_case1_mbpf_converges_but_is_long_and_postprocessing_halves_it(planned):
 
 def test_case2_mbpf_collides_and_postprocessing_repairs_and_shortens(planned):
     """Table 1, case 2: the paper's plain MBPF collides; ours (coherent exits) does not and is shorter;
-    shortcut and snake are free and >= 15 % shorter than our MBPF chain."""
+    shortcut and snake are free and >= 15 % shorter than our MBPF chain; the mission keeps the shorter."""
     sc, result = planned["case2"]
     assert sc.planner.points == 255 and sc.planner.safe_zone == 0.05
     plain = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, exits=False))
     assert not plain.stage("mbpf").collision_free
-    mbpf = result.stage("mbpf")
+    ours = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, chains=("exits",)))
+    mbpf = ours.stage("mbpf")
     assert mbpf.collision_free
     assert mbpf.length_m < plain.stage("mbpf").length_m
     for name in ("shortcut", "snake"):
-        stage = result.stage(name)
+        stage = ours.stage(name)
         assert stage.collision_free
         assert stage.length_m <= 0.85 * mbpf.length_m, (name, stage.length_m, mbpf.length_m)
+    assert result.final.length_m <= min(ours.final.length_m, plain.final.length_m) + 1e-9
 
 
 def test_stage_names_follow_the_pipeline(planned):
@@ -107,9 +109,12 @@ def test_thin_wall_across_the_line_is_passed_on_one_side():
     plain = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, exits=False))
     assert not plain.stage("mbpf").collision_free  # the paper's MBPF: points settle on both faces
     assert plain.ok and world.path_free(plain.final.points)  # the detour search repairs it
-    result = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None))
-    assert result.stage("mbpf").collision_free  # ours: the run leaves the wall by one side
-    assert result.ok and world.path_free(result.final.points)
+    ours = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, chains=("exits",)))
+    assert ours.stage("mbpf").collision_free  # ours: the run leaves the wall by one side
+    assert ours.ok and world.path_free(ours.final.points)
+    both = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None))
+    assert both.ok and world.path_free(both.final.points)
+    assert both.final.length_m <= min(ours.final.length_m, plain.final.length_m) + 1e-9
 
 
 def test_each_improvement_can_be_switched_off():

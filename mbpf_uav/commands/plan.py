@@ -51,6 +51,7 @@ def result_json(result, scenario=None) -> dict:
         "status": "ok" if result.ok else "no_safe_path",
         "reason": result.reason or None,  # null when ok; no_path | time_limit | gate_failed | flight_unsafe
         "margin_m": None if result.margin_m is None else round(result.margin_m, 4),
+        "mbpf_chain": getattr(result, "chain", "") or None,  # exits | plain (exits+plain: leg by leg); null: none
         "stages": [s.summary() for s in result.stages],
         "path": path,
     }
@@ -99,6 +100,12 @@ def stage_table(result) -> str:
     lines = ["  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def chain_line(result) -> str:
+    """One line on the MBPF chain kept, and every chain tried with its final length."""
+    tried = "; ".join(f"{k} {'failed the gate' if m is None else f'{m:.1f} m'}" for k, m in result.chains_tried)
+    return f"mbpf chain: {result.chain} kept" + (f" (final path: {tried})" if len(result.chains_tried) > 1 else "")
 
 
 def spacetime_line(st, n_moving: int) -> str:
@@ -167,6 +174,8 @@ def run(args: argparse.Namespace) -> int:
             kept = (f"planning margin {result.margin_m:g} m" if result.margin_m == asked else
                     f"planning margin {result.margin_m:g} m (no path kept the {asked:g} m asked)")
             print(f"{kept} beyond the clearance")
+        if getattr(result, "chain", ""):
+            print(chain_line(result))
         if result.ok:
             final = result.final
             fl = result.flight
@@ -202,7 +211,8 @@ def compare_rows(scenario) -> list[dict]:
     rows = []
     mbpf_len = None
     for label, post in COMPARE_ROWS:
-        cfg = replace(scenario.planner, post=post, shortcut=True, snake=scenario.planner.snake or SnakeConfig())
+        cfg = replace(scenario.planner, post=post, shortcut=True, snake=scenario.planner.snake or SnakeConfig(),
+                      chains=scenario.planner.chain_kinds[:1])  # one chain, so every row post-processes it
         t0 = time.perf_counter()
         res = plan(scenario.world, scenario.start_m, scenario.goal_m, cfg)
         wall = time.perf_counter() - t0

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 POST_STAGES = ("shortcut", "snake")  # the post-processing stages a mission may list in ``post``
 MODES = ("3d", "2d")
+CHAINS = ("exits", "plain")  # the MBPF chains a mission may list in ``chains``: coherent exits, the paper's plain MBPF
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,6 +56,7 @@ class PlannerConfig:
     step_min_m: float = 0.05  # ... and at least this (m)
     max_iterations: int = 60  # MBPF iterations per point (converging points need ~20 at most)
     exits: bool = True  # points inside one obstacle leave it together by the shortest side (our addition)
+    chains: tuple[str, ...] = CHAINS  # MBPF chains post-processed in turn; the shortest that passes the gate is kept
     mend_rounds: int = 3  # rounds of densifying MBPF segments that still cut a corner
     densify: DensifyConfig | None = field(default_factory=DensifyConfig)  # None: plain MBPF
     shortcut: bool = True  # Visibility-Maps shortcutting
@@ -69,6 +71,12 @@ class PlannerConfig:
     @property
     def planar(self) -> bool:
         return self.mode == "2d"
+
+    @property
+    def chain_kinds(self) -> tuple[str, ...]:
+        """The MBPF chains to build, in order: ``chains``, without ``exits`` when ``exits`` is off."""
+        kinds = tuple(c for c in self.chains if self.exits or c != "exits")
+        return kinds or ("plain",)
 
     def runs(self, stage: str) -> bool:
         """Whether post-processing ``stage`` runs: listed in ``post`` and not switched off."""

@@ -1,5 +1,9 @@
 """The planning pipeline: densify -> MBPF -> shortcut -> snake -> exact safety gate.
 
+The MBPF stage may build two chains from the same densified points (coherent
+exits and the paper's plain chain, ``planner.chains``); each is post-processed
+and the shortest that passes the gate is kept.
+
 The paper's improvements are separate alternatives; we chain them and keep
 every stage's ``Path`` with its metrics, so each improvement's effect can be
 measured (and each can be switched off to compare with the paper's
@@ -34,6 +38,7 @@ REASON_NO_PATH = "no_path"  # the detour search covered the world: no path exist
 REASON_TIME = "time_limit"  # planner.time_limit_s was reached first
 REASON_GATE = "gate_failed"  # a path was built but the exact final gate refused it
 REASON_FLIGHT = "flight_unsafe"  # the path passed, the whole flight (climb, end action) did not
+STRAIGHT_REL_TOL = 1e-6  # a chain whose final path is this close (relative) to the straight line stops the others
 
 
 class PlanStatus(Enum):
@@ -54,6 +59,8 @@ class PlanResult:
     reason: str = ""  # why not OK: REASON_NO_PATH, REASON_TIME, REASON_GATE, REASON_FLIGHT, invalid_start/goal
     trajectory: object | None = None  # with moving obstacles: the timed flight (timed.HeldTrajectory)
     spacetime: object | None = None  # with moving obstacles: spacetime.SpaceTimeReport
+    chain: str = ""  # the MBPF chain the stages come from: "exits" or "plain" ("exits+plain": leg by leg)
+    chains_tried: tuple[tuple[str, float | None], ...] = ()  # (chain, final length m or None: failed the gate)
 
     @property
     def ok(self) -> bool:
@@ -104,6 +111,15 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     In 2-D mode (``config.mode == "2d"``) the start and the goal are taken at
     ``config.altitude_m`` (when given) and every point stays at that height.
     The whole run is bounded by ``config.time_limit_s``.
+
+    Every MBPF chain of ``config.chain_kinds`` (coherent exits, the paper's
+    plain chain) is built from the same densified points and field and
+    post-processed; the shortest final path that passes the exact gate is
+    kept (``PlanResult.chain`` names its chain). The margins are tried in
+    turn, the preferred first: a chain that finds a path with a larger margin
+    beats a shorter one that needs a smaller margin. A chain whose final path
+    is as short as the straight line (``STRAIGHT_REL_TOL``) ends the search,
+    and a chain equal to one already post-processed is not processed again.
     """
     cfg = config or PlannerConfig()
     deadline = Deadline(cfg.time_limit_s)
@@ -121,41 +137,100 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                                   f"{goal[2]:g} m")
     fld = Field(world, safe_zone=cfg.safe_zone, steepness_per_m=cfg.steepness_per_m)
     stages: list[Path] = []
-    report = None
-    try:
-        t0 = time.perf_counter()
-        pts = initial_points(start, goal, cfg.points)
-        if cfg.densify is not None:
-            pts = densify(pts, fld, cfg.densify)
-            stages.append(make_path("densify", pts, world, time.perf_counter() - t0))
+    t0 = time.perf_counter()
+    pts = initial_points(start, goal, cfg.points)
+    if cfg.densify is not None:
+        pts = densify(pts, fld, cfg.densify)
+        stages.append(make_path("densify", pts, world, time.perf_counter() - t0))
+    c_mend, band = planning_limits(world, start, goal, cfg.margin_m)
+    straight_m = float(np.linalg.norm(goal - start))
+    built: dict[str, _Chain] = {}  # each MBPF chain once, reused at every margin
+    first: _Candidate | None = None  # the first chain's outcome at the margin that found a path
+    margin = cfg.margin_m
+    for margin in margins_to_try(cfg.margin_m):
+        found: list[_Candidate] = []
+        for kind in cfg.chain_kinds:
+            try:
+                chain = built.get(kind) or _build_chain(kind, pts, fld, cfg, c_mend, band)
+                built[kind] = chain
+                twin = next((c for c in found if np.array_equal(c.chain.mbpf.points, chain.mbpf.points)), None)
+                cand = (_Candidate(chain=chain, post=twin.post, why=twin.why) if twin is not None else
+                        _candidate(chain, world, cfg, margin, deadline, start, goal))
+            except TimeLimitReached as exc:
+                if any(c.why is None for c in found):
+                    break  # keep what passed; the later chains ran out of time
+                done = tuple(stages) + ((built[kind].mbpf,) if kind in built else ())
+                return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=done,
+                                  mbpf=built[kind].report if kind in built else None, reason=REASON_TIME,
+                                  message=f"{exc}; set planner.time_limit_s to allow more")
+            if cand is None:
+                continue
+            found.append(cand)
+            if cand.why is None and cand.length_m <= straight_m * (1.0 + STRAIGHT_REL_TOL) + 1e-9:
+                break  # as short as the straight line: no other chain can do better
+        if found:
+            first = found[0]
+            break
+    else:
+        chain = built[cfg.chain_kinds[0]]
+        return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=(*stages, chain.mbpf), mbpf=chain.report,
+                          margin_m=0.0, reason=REASON_NO_PATH, chain=chain.kind,
+                          message="no collision-free path joins the start to the goal (the detour search "
+                                  "covered the world, with every planning margin down to 0)")
+    tried = tuple((c.chain.kind, c.length_m if c.why is None else None) for c in found)
+    passed = [c for c in found if c.why is None]
+    best = min(passed, key=lambda c: c.length_m) if passed else first
+    out = (*stages, best.chain.mbpf, *best.post)
+    if best.why is None:
+        return PlanResult(status=PlanStatus.OK, stages=out, mbpf=best.chain.report, margin_m=margin,
+                          chain=best.chain.kind, chains_tried=tried)
+    return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=out, mbpf=best.chain.report, margin_m=margin,
+                      reason=REASON_GATE, chain=best.chain.kind, chains_tried=tried,
+                      message=f"the final path failed the exact safety gate: {best.why}")
 
-        t0 = time.perf_counter()
-        c_mend, band = planning_limits(world, start, goal, cfg.margin_m)
-        pts, report, _ = mbpf_chain(pts, fld, cfg, mend_clearance_m=c_mend, band_m=band)
-        stages.append(make_path("mbpf", pts, world, time.perf_counter() - t0))
 
-        post: list[Path] = []
-        margin = cfg.margin_m
-        for margin in margins_to_try(cfg.margin_m):
-            post = _post_process(pts, world, cfg, margin, deadline)
-            if post is not None:
-                break
-        if post is None:
-            return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=tuple(stages), mbpf=report, margin_m=0.0,
-                              reason=REASON_NO_PATH,
-                              message="no collision-free path joins the start to the goal (the detour search "
-                                      "covered the world, with every planning margin down to 0)")
-        stages.extend(post)
-    except TimeLimitReached as exc:
-        return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=tuple(stages), mbpf=report, reason=REASON_TIME,
-                          message=f"{exc}; set planner.time_limit_s to allow more")
+@dataclass(frozen=True, kw_only=True)
+class _Chain:
+    """One MBPF chain (``kind`` of ``CHAINS``) and its per-point report."""
 
-    final = stages[-1].points
-    why = gate(world, final, start, goal)
-    if why is None:
-        return PlanResult(status=PlanStatus.OK, stages=tuple(stages), mbpf=report, margin_m=margin)
-    return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=tuple(stages), mbpf=report, margin_m=margin,
-                      reason=REASON_GATE, message=f"the final path failed the exact safety gate: {why}")
+    kind: str
+    mbpf: Path
+    report: MbpfReport
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Candidate:
+    """One chain post-processed with one margin, and the gate's verdict (None: it passed)."""
+
+    chain: _Chain
+    post: tuple[Path, ...]
+    why: str | None
+
+    @property
+    def final(self) -> Path:
+        return self.post[-1] if self.post else self.chain.mbpf
+
+    @property
+    def length_m(self) -> float:
+        return self.final.length_m
+
+
+def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_mend: float,
+                 band: float) -> _Chain:
+    """The MBPF stage from the (densified) points: coherent exits (``exits``) or the paper's plain chain."""
+    t0 = time.perf_counter()
+    out, report, _ = mbpf_chain(pts, fld, replace(cfg, exits=kind == "exits"), mend_clearance_m=c_mend, band_m=band)
+    return _Chain(kind=kind, mbpf=make_path("mbpf", out, fld.world, time.perf_counter() - t0), report=report)
+
+
+def _candidate(chain: _Chain, world: World, cfg: PlannerConfig, margin_m: float, deadline: Deadline,
+               start: np.ndarray, goal: np.ndarray) -> _Candidate | None:
+    """``chain`` post-processed with ``margin_m`` and gated; None when the shortcut finds no path."""
+    post = _post_process(chain.mbpf.points, world, cfg, margin_m, deadline)
+    if post is None:
+        return None
+    final = post[-1].points if post else chain.mbpf.points
+    return _Candidate(chain=chain, post=tuple(post), why=gate(world, final, start, goal))
 
 
 def _post_process(pts: np.ndarray, world: World, cfg: PlannerConfig, margin_m: float,
@@ -232,7 +307,9 @@ def _joined(world: World, first: PlanResult, second: PlanResult, start: np.ndarr
                    for p in second.stages if p.stage in by_name)
     why = gate(world, stages[-1].points, start, goal)
     margins = [m for m in (first.margin_m, second.margin_m) if m is not None]
+    chain = first.chain if first.chain == second.chain else f"{first.chain}+{second.chain}"
     return PlanResult(status=PlanStatus.OK if why is None else PlanStatus.NO_SAFE_PATH, stages=stages,
-                      mbpf=second.mbpf, margin_m=min(margins) if margins else None,
+                      mbpf=second.mbpf, margin_m=min(margins) if margins else None, chain=chain,
+                      chains_tried=second.chains_tried,
                       reason="" if why is None else REASON_GATE,
                       message="" if why is None else f"the final path failed the exact safety gate: {why}")
