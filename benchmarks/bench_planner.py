@@ -5,8 +5,10 @@
 
 First the hard families of ``benchmarks.worlds.family_world`` (slalom, cup
 with its mouth away from the goal, narrow slot, wide low blocks, 2-D slab),
-where our MBPF (coherent exits) and the paper's plain MBPF chain, each with
-our post-processing, run beside OMPL; then the random worlds.
+where ours (both MBPF chains, coherent exits and plain, post-processed and the
+shorter kept: ``planner.chains``) and the paper's plain MBPF chain alone, each
+with our post-processing, run beside OMPL; then the random worlds. Both
+tables say in how many worlds ours kept the plain chain.
 
 On seeded random worlds (``benchmarks.worlds.random_world``) every method
 gets the same start, goal, world and clearance. OMPL plans in R^3 inside the
@@ -227,7 +229,7 @@ def _ours(world, start, goal, config: PlannerConfig) -> dict:
 
 
 def run_family_world(family: str, seed: int, ompl: bool = True) -> dict:
-    """Ours (coherent exits), the paper's plain MBPF chain + our post-processing, OMPL; one family world."""
+    """Ours (both chains, the shorter kept), the paper's plain MBPF chain + our post-processing, OMPL; one world."""
     world, start, goal = family_world(family, seed)
     t0 = time.perf_counter()
     ref = reference_length(world, start, goal)
