@@ -5,8 +5,10 @@
 
 First the hard families of ``benchmarks.worlds.family_world`` (slalom, cup
 with its mouth away from the goal, narrow slot, wide low blocks, 2-D slab),
-where our MBPF (coherent exits) and the paper's plain MBPF chain, each with
-our post-processing, run beside OMPL; then the random worlds.
+where ours (both MBPF chains, coherent exits and plain, post-processed and the
+shorter kept: ``planner.chains``) and the paper's plain MBPF chain alone, each
+with our post-processing, run beside OMPL; then the random worlds. Both
+tables say in how many worlds ours kept the plain chain.
 
 On seeded random worlds (``benchmarks.worlds.random_world``) every method
 gets the same start, goal, world and clearance. OMPL plans in R^3 inside the
@@ -102,7 +104,8 @@ def run_world(n: int, seed: int, budgets=BUDGETS_S, planners=("RRTConnect", "RRT
     wall = time.perf_counter() - t0
     ok = res.ok and world.path_free(res.final.points)
     row["runs"].append({"method": "ours", "ok": bool(ok), "length_m": res.final.length_m if ok else None,
-                        "time_s": wall, "stages": {p.stage: [p.length_m, p.time_s] for p in res.stages}})
+                        "time_s": wall, "stages": {p.stage: [p.length_m, p.time_s] for p in res.stages},
+                        "chain": res.chain})
     for planner in planners:
         for b in budgets:
             exact, pts, wall = ompl_plan(world, start, goal, planner, b)
@@ -182,6 +185,10 @@ def table(rows: list[dict]) -> str:
     if 100 in summ and 1000 in summ:
         r = summ[1000]["stats"]["ours"]["time_med"] / summ[100]["stats"]["ours"]["time_med"]
         lines.append(f"- ours at 1000 vs 100 obstacles: {r:.1f}x the median time (target <= 10x): {_yes(r <= 10.0)}")
+    for n in summ:
+        kept = [x.get("chain") for r in rows if r["n"] == n for x in r["runs"] if x["method"] == "ours" and x["ok"]]
+        lines.append(f"- {n} obstacles: ours kept the plain MBPF chain in {kept.count('plain')} of {len(kept)} "
+                     f"worlds, the coherent-exits chain in {kept.count('exits')}")
     bad = sum(1 for r in rows for x in r["runs"] if x.get("exact_solution") and not x["ok"])
     lines.append(f"- OMPL exact solutions that failed the exact re-check (World.path_free): {bad}")
     stage = _stage_medians(rows)
@@ -218,11 +225,11 @@ def _ours(world, start, goal, config: PlannerConfig) -> dict:
     short = next((p for p in res.stages if p.stage == "shortcut"), None)
     return {"ok": bool(ok), "answered": bool(res.ok), "length_m": res.final.length_m if ok else None, "time_s": wall,
             "reason": res.reason, "mbpf_free": bool(mbpf is not None and mbpf.collision_free),
-            "bridges": None if short is None else short.bridges}
+            "bridges": None if short is None else short.bridges, "chain": res.chain}
 
 
 def run_family_world(family: str, seed: int, ompl: bool = True) -> dict:
-    """Ours (coherent exits), the paper's plain MBPF chain + our post-processing, OMPL; one family world."""
+    """Ours (both chains, the shorter kept), the paper's plain MBPF chain + our post-processing, OMPL; one world."""
     world, start, goal = family_world(family, seed)
     t0 = time.perf_counter()
     ref = reference_length(world, start, goal)
@@ -242,7 +249,8 @@ def run_family_world(family: str, seed: int, ompl: bool = True) -> dict:
 def family_table(rows: list[dict]) -> str:
     """Per family and method: success, exactly safe, length / reference, detour needed, MBPF chain free, time."""
     lines = ["| family | method | worlds | success | exactly safe | length/ref median | length/ref worst "
-             "| detour needed | MBPF chain free | time median (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| detour needed | MBPF chain free | plain chain kept | time median (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for fam in dict.fromkeys(r["family"] for r in rows):
         sub = [r for r in rows if r["family"] == fam]
         for m in sub[0]["runs"]:
@@ -253,11 +261,14 @@ def family_table(rows: list[dict]) -> str:
             has_ref = sum(1 for r, _ in runs if r["ref_m"])
             detour = [x["bridges"] for _, x in runs if x.get("bridges") is not None]
             mfree = [x["mbpf_free"] for _, x in runs if "mbpf_free" in x]
+            kept = [x["chain"] for _, x in runs if x.get("chain") and x["ok"]]
+            plain_kept = "-" if not kept else f"{kept.count('plain')}/{len(kept)}"
             lines.append(
                 f"| {fam} | {m} | {len(runs)} | {ok}/{has_ref} | {ok}/{answered} "
                 f"| {np.median(ratios) if ratios else float('nan'):.3f} | {max(ratios) if ratios else float('nan'):.3f} "
                 f"| {'-' if not detour else f'{sum(d > 0 for d in detour)}/{len(detour)}'} "
                 f"| {'-' if not mfree else f'{sum(mfree)}/{len(mfree)}'} "
+                f"| {plain_kept} "
                 f"| {np.median([x['time_s'] for _, x in runs]):.3f} |")
     return "\n".join(lines)
 
