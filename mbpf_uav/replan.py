@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mbpf_uav.motion import Conflict, MovingObstacle, SpaceTimeCheck
-from mbpf_uav.trajectory import Limits, SampledTrajectory, Setpoint, _enu_to_ned
+from mbpf_uav.trajectory import Limits, TimedCurve
 
 SAMPLE_S = 0.02  # the current trajectory is resampled this finely into the new one's curve
 ARC_STEP_M = 0.05  # grid of the new speed profile along the curve
@@ -45,7 +45,7 @@ CHECK_STEP_S = 0.1  # sample step of the check (bound between samples: a_max h^2
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class ArcTimed:
+class ArcTimed(TimedCurve):
     """A trajectory along a fixed curve with its own timing ``s(t)``.
 
     Answers what ``trajectory.Trajectory`` answers (``states_enu``,
@@ -102,31 +102,6 @@ class ArcTimed:
     def positions_enu(self, t_s) -> np.ndarray:
         t = np.clip(np.atleast_1d(np.asarray(t_s, dtype=float)), 0.0, self.duration_s)
         return self._at_arc(np.interp(t, self.t_s, self.s_m))[0]
-
-    def _sampled(self, t: np.ndarray) -> SampledTrajectory:
-        p, v, a, g = self.states_enu(t)
-        yaw = np.arctan2(g[:, 0], g[:, 1]) if isinstance(self.yaw, str) else np.full(len(t), float(self.yaw))
-        return SampledTrajectory(t_s=t, pos_ned_m=_enu_to_ned(p), vel_ned_m_s=_enu_to_ned(v),
-                                 acc_ned_m_s2=_enu_to_ned(a), yaw_rad=yaw)
-
-    def samples_at(self, t_s) -> SampledTrajectory:
-        return self._sampled(np.atleast_1d(np.asarray(t_s, dtype=float)))
-
-    def sample_arrays(self, rate_hz: float, *, t0_s: float = 0.0) -> SampledTrajectory:
-        if not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(f"rate_hz must be > 0 (got {rate_hz!r})")
-        n = int(math.floor((self.duration_s - t0_s) * rate_hz + 1e-9)) + 1
-        t = t0_s + np.arange(max(n, 1)) / rate_hz
-        if t[-1] < self.duration_s - 1e-9:
-            t = np.append(t, self.duration_s)
-        return self._sampled(t)
-
-    def sample(self, rate_hz: float) -> list[Setpoint]:
-        return self.sample_arrays(rate_hz).setpoints()
-
-    def state_at(self, t_s: float) -> Setpoint:
-        t = min(max(float(t_s), 0.0), self.duration_s)
-        return self._sampled(np.array([t])).setpoints()[0]
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

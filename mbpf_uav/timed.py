@@ -17,11 +17,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mbpf_uav.trajectory import Limits, SampledTrajectory, Setpoint, Trajectory, _enu_to_ned
+from mbpf_uav.trajectory import Limits, TimedCurve, Trajectory
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
-class HeldTrajectory:
+class HeldTrajectory(TimedCurve):
     """Legs flown one after another, leg k starting at ``starts_s[k]`` (hovering before it)."""
 
     legs: tuple[Trajectory, ...]
@@ -90,34 +90,6 @@ class HeldTrajectory:
 
     def positions_enu(self, t_s: np.ndarray) -> np.ndarray:
         return self.states_enu(t_s)[0]
-
-    def _sampled(self, t: np.ndarray) -> SampledTrajectory:
-        p, v, a, g = self.states_enu(t)
-        if isinstance(self.yaw, str):
-            yaw = np.arctan2(g[:, 0], g[:, 1])
-        else:
-            yaw = np.full(len(t), float(self.yaw))
-        return SampledTrajectory(t_s=t, pos_ned_m=_enu_to_ned(p), vel_ned_m_s=_enu_to_ned(v),
-                                 acc_ned_m_s2=_enu_to_ned(a), yaw_rad=yaw)
-
-    def sample_arrays(self, rate_hz: float, *, t0_s: float = 0.0) -> SampledTrajectory:
-        if not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(f"rate_hz must be > 0 (got {rate_hz!r})")
-        n = int(math.floor((self.duration_s - t0_s) * rate_hz + 1e-9)) + 1
-        t = t0_s + np.arange(max(n, 1)) / rate_hz
-        if t[-1] < self.duration_s - 1e-9:
-            t = np.append(t, self.duration_s)
-        return self._sampled(t)
-
-    def samples_at(self, t_s: np.ndarray) -> SampledTrajectory:
-        return self._sampled(np.atleast_1d(np.asarray(t_s, dtype=float)))
-
-    def sample(self, rate_hz: float) -> list[Setpoint]:
-        return self.sample_arrays(rate_hz).setpoints()
-
-    def state_at(self, t_s: float) -> Setpoint:
-        t = min(max(float(t_s), 0.0), self.duration_s)
-        return self._sampled(np.array([t])).setpoints()[0]
 
     def points_enu(self, step_s: float) -> np.ndarray:
         n = max(int(math.ceil(self.duration_s / step_s)), 1)

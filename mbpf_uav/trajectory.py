@@ -266,8 +266,54 @@ def _eval_pieces(pc: _Pieces, k: np.ndarray, tau: np.ndarray):
     return pos, vel, acc, tan, integ
 
 
+class TimedCurve:
+    """Sampling shared by every timed flight (:class:`Trajectory`, a trajectory with holds, a
+    re-timed one): a subclass gives ``duration_s``, ``yaw`` ("path" or a fixed NED yaw, rad) and
+    ``states_enu(t) -> (position, velocity, acceleration, unit tangent)`` in ENU."""
+
+    duration_s: float
+    yaw: str | float
+
+    def states_enu(self, t_s: np.ndarray):  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
+
+    def _sampled(self, t: np.ndarray) -> SampledTrajectory:
+        p, v, a, g = self.states_enu(t)
+        if isinstance(self.yaw, str):
+            yaw = np.arctan2(g[:, 0], g[:, 1])  # ENU tangent -> NED yaw (east over north)
+        else:
+            yaw = np.full(len(t), float(self.yaw))
+        return SampledTrajectory(
+            t_s=t, pos_ned_m=_enu_to_ned(p), vel_ned_m_s=_enu_to_ned(v),
+            acc_ned_m_s2=_enu_to_ned(a), yaw_rad=yaw,
+        )  # fmt: skip
+
+    def sample_arrays(self, rate_hz: float, *, t0_s: float = 0.0) -> SampledTrajectory:
+        """Samples every ``1 / rate_hz`` s from ``t0_s``, the last one at exactly the end."""
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError(f"rate_hz must be > 0 (got {rate_hz!r})")
+        n = int(math.floor((self.duration_s - t0_s) * rate_hz + 1e-9)) + 1
+        t = t0_s + np.arange(max(n, 1)) / rate_hz
+        if t[-1] < self.duration_s - 1e-9:
+            t = np.append(t, self.duration_s)
+        return self._sampled(t)
+
+    def samples_at(self, t_s: np.ndarray) -> SampledTrajectory:
+        """Setpoints at arbitrary times ``t_s`` (M,) (clamped to rest outside the flight)."""
+        return self._sampled(np.atleast_1d(np.asarray(t_s, dtype=float)))
+
+    def sample(self, rate_hz: float) -> list[Setpoint]:
+        """Setpoints at the stream rate, from rest at t = 0 to rest at ``duration_s``."""
+        return self.sample_arrays(rate_hz).setpoints()
+
+    def state_at(self, t_s: float) -> Setpoint:
+        """The setpoint at time ``t_s`` (clamped to the flight)."""
+        t = min(max(float(t_s), 0.0), self.duration_s)
+        return self._sampled(np.array([t])).setpoints()[0]
+
+
 @dataclass(frozen=True, eq=False)
-class Trajectory:
+class Trajectory(TimedCurve):
     """A timed flight along a path, from rest to rest.
 
     ``duration_s`` is the flight time. ``state_at(t)`` and ``sample(rate_hz)``
@@ -302,40 +348,6 @@ class Trajectory:
         p0, v0, a0, _, i0 = self._pieces.evaluate(t - w)
         _, _, _, g, _ = self._pieces.evaluate(t - w / 2.0)
         return (i1 - i0) / w, (p1 - p0) / w, (v1 - v0) / w, g
-
-    def sample_arrays(self, rate_hz: float, *, t0_s: float = 0.0) -> SampledTrajectory:
-        """Samples every ``1 / rate_hz`` s from ``t0_s``, the last one at exactly the end."""
-        if not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(f"rate_hz must be > 0 (got {rate_hz!r})")
-        n = int(math.floor((self.duration_s - t0_s) * rate_hz + 1e-9)) + 1
-        t = t0_s + np.arange(max(n, 1)) / rate_hz
-        if t[-1] < self.duration_s - 1e-9:
-            t = np.append(t, self.duration_s)
-        return self._sampled(t)
-
-    def samples_at(self, t_s: np.ndarray) -> SampledTrajectory:
-        """Setpoints at arbitrary times ``t_s`` (M,) (clamped to rest outside the flight)."""
-        return self._sampled(np.atleast_1d(np.asarray(t_s, dtype=float)))
-
-    def _sampled(self, t: np.ndarray) -> SampledTrajectory:
-        p, v, a, g = self.states_enu(t)
-        if isinstance(self.yaw, str):
-            yaw = np.arctan2(g[:, 0], g[:, 1])  # ENU tangent -> NED yaw (east over north)
-        else:
-            yaw = np.full(len(t), float(self.yaw))
-        return SampledTrajectory(
-            t_s=t, pos_ned_m=_enu_to_ned(p), vel_ned_m_s=_enu_to_ned(v),
-            acc_ned_m_s2=_enu_to_ned(a), yaw_rad=yaw,
-        )  # fmt: skip
-
-    def sample(self, rate_hz: float) -> list[Setpoint]:
-        """Setpoints at the stream rate, from rest at t = 0 to rest at ``duration_s``."""
-        return self.sample_arrays(rate_hz).setpoints()
-
-    def state_at(self, t_s: float) -> Setpoint:
-        """The setpoint at time ``t_s`` (clamped to the flight)."""
-        t = min(max(float(t_s), 0.0), self.duration_s)
-        return self._sampled(np.array([t])).setpoints()[0]
 
     def points_enu(self, step_s: float) -> np.ndarray:
         """The flown curve sampled every ``step_s`` (ENU (M, 3)), for plots and checks."""
