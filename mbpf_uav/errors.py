@@ -72,7 +72,40 @@ class MissionTransferError(LinkError):
 
 
 class MissionRejected(MissionTransferError):
-    """The vehicle answered a MISSION_ACK with a non-zero MAV_MISSION_RESULT."""
+    """The vehicle answered a MISSION_ACK with a non-zero MAV_MISSION_RESULT.
+
+    Callers branch on the attributes, never on the message text (like MAVSDK's
+    ``MissionRawError``, which carries its result).
+
+    Attributes
+    ----------
+    result : int or None
+        The MAV_MISSION_RESULT value (e.g. 4 = MAV_MISSION_NO_SPACE); None when
+        the backend did not say which (MAVSDK's own result names a cause that
+        has no MAV_MISSION_RESULT).
+    mission_type : int or None
+        The MAV_MISSION_TYPE of the transfer (0 mission, 1 fence, 2 rally).
+    seq : int or None
+        The item the refusal came at, when known.
+    busy : bool
+        The vehicle refused because another transfer holds it (DENIED/ERROR
+        before the first item, still so after waiting).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        result: int | None = None,
+        mission_type: int | None = None,
+        seq: int | None = None,
+        busy: bool = False,
+    ) -> None:
+        super().__init__(message)
+        self.result = None if result is None else int(result)
+        self.mission_type = None if mission_type is None else int(mission_type)
+        self.seq = None if seq is None else int(seq)
+        self.busy = bool(busy)
 
 
 class MissionTimeout(MissionTransferError):

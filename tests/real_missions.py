@@ -98,7 +98,7 @@ def _upload_when_ready(link, items, mt: int, *, timeout_s: float) -> None:
             mp.upload(link, items, mt)
             return
         except MissionRejected as exc:
-            if "NO_SPACE" not in str(exc) or time.monotonic() > deadline:
+            if exc.result != mp.MAV_MISSION_NO_SPACE or time.monotonic() > deadline:
                 raise
             link.recv(0.5)  # let the vehicle's boot go on
 

@@ -7,6 +7,7 @@ Also home of the link options and the session helpers that ``download`` and
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -278,7 +279,7 @@ def deliver(
                       " (a vehicle still busy with the upload may take up to 12 s to answer)...",
                       file=sys.stderr, flush=True)
             res.note = describe_holdings(session, int(mtype), items, before)
-            raise type(err)(f"{err}; {res.note}") from exc
+            raise with_note(err, res.note) from exc
         finally:
             res.elapsed_s = time.monotonic() - start
         if bar:
@@ -290,6 +291,13 @@ def deliver(
             shown = "; ".join(res.mismatches[:5])
             more = f" (+{len(bad) - 5} more)" if len(bad) > 5 else ""
             raise VerifyError(f"{name} read back differs from what was sent: {shown}{more}")
+    return out
+
+
+def with_note(err: MbpfError, note: str) -> MbpfError:
+    """``err`` with ``; note`` added to its message, every attribute (result, seq...) kept."""
+    out = copy.copy(err)
+    out.args = (f"{err}; {note}",)
     return out
 
 

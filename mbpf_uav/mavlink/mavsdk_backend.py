@@ -161,7 +161,7 @@ def _wait(link: MavsdkLink, done: threading.Event, timeout_s: float, what: str, 
         raise MissionCancelled(f"{what} cancelled (Ctrl-C)") from None
 
 
-def _raise_for(result: Any, what: str, link: MavsdkLink) -> None:
+def _raise_for(result: Any, what: str, link: MavsdkLink, mission_type: int) -> None:
     name = getattr(result, "name", str(result))
     if name == "SUCCESS":
         return
@@ -170,9 +170,16 @@ def _raise_for(result: Any, what: str, link: MavsdkLink) -> None:
         raise MissionTimeout(f"{what}: vehicle stopped answering (MAVSDK TIMEOUT){hint}")
     if name == "TRANSFER_CANCELLED":
         raise MissionCancelled(f"{what}: transfer cancelled{hint}")
+    code = _MAVSDK_RESULTS.get(name)
     if name in ("BUSY", "DENIED"):
-        raise MissionRejected(f"{what}: vehicle is busy (MAVSDK {name}){hint}")
-    raise MissionRejected(f"{what}: MAVSDK answered {name}{hint}")
+        raise MissionRejected(f"{what}: vehicle is busy (MAVSDK {name}){hint}", result=code,
+                              mission_type=mission_type, busy=True)
+    raise MissionRejected(f"{what}: MAVSDK answered {name}{hint}", result=code, mission_type=mission_type)
+
+
+# MAVSDK MissionRaw results that stand for exactly one MAV_MISSION_RESULT (the others,
+# e.g. ERROR or INVALID_ARGUMENT, stand for several or for none: MissionRejected.result is None).
+_MAVSDK_RESULTS = {"TOO_MANY_MISSION_ITEMS": 4, "UNSUPPORTED": 3, "INVALID_SEQUENCE": 13, "DENIED": 14}
 
 
 def upload(
@@ -200,7 +207,7 @@ def upload(
     start = time.monotonic()
     getattr(link.raw, _UPLOAD[mtype])(raws, finished)
     _wait(link, done, timeout_s, what, _cancel_upload(link))
-    _raise_for(out["result"], what, link)
+    _raise_for(out["result"], what, link, mtype)
     if progress is not None:
         progress(len(items), len(items))
     return UploadReport(
@@ -246,7 +253,7 @@ def download(
     _wait(link, done, timeout_s, what, cancel)
     if getattr(out["result"], "name", "") == "NO_MISSION_AVAILABLE":
         return []
-    _raise_for(out["result"], what, link)
+    _raise_for(out["result"], what, link, mtype)
     items = [_from_raw(r, mtype) for r in out["items"]]
     if progress is not None:
         progress(len(items), len(items))
@@ -276,7 +283,7 @@ def clear(link: MavsdkLink, mission_type: int = MissionType.MISSION, *, timeout_
 
     link.raw.clear_mission_async(finished)
     _wait(link, done, timeout_s, what, lambda: None)
-    _raise_for(out["result"], what, link)
+    _raise_for(out["result"], what, link, mtype)
 
 
 _CLEAR_RESEND_S = 0.3  # MISSION_CLEAR_ALL resend period until its ACK arrives
@@ -318,7 +325,8 @@ def _clear_all_direct(link: MavsdkLink, mtype: int, what: str, timeout_s: float)
     if acks[0] != 0:
         from mbpf_uav.mavlink.mission_protocol import result_name
 
-        raise MissionRejected(f"vehicle answered {result_name(acks[0])} to the {what}")
+        raise MissionRejected(f"vehicle answered {result_name(acks[0])} to the {what}", result=acks[0],
+                              mission_type=mtype)
 
 
 def read_param(link: MavsdkLink, name: str) -> float:

@@ -37,6 +37,7 @@ Progress = Callable[[int, int], None]  # (items done, total)
 
 MAV_MISSION_ACCEPTED = 0
 MAV_MISSION_ERROR = 1
+MAV_MISSION_NO_SPACE = 4
 MAV_MISSION_INVALID_SEQUENCE = 13
 MAV_MISSION_DENIED = 14
 MAV_MISSION_OPERATION_CANCELLED = 15
@@ -268,12 +269,13 @@ class _Upload:
         next_resend = start + t.count_resend_s
         # A refusal that may not end the transfer (PX4 answers ERROR to a duplicated
         # MISSION_COUNT and goes on): fail only if no request follows within the grace.
-        pending: tuple[int, float, str] | None = None
+        pending: tuple[int, float, str, int | None] | None = None
         while True:
             now = time.monotonic()
             if pending is not None and now >= pending[1]:
                 raise MissionRejected(
-                    f"vehicle answered {result_name(pending[0])} {pending[2]}" + self._texts()
+                    f"vehicle answered {result_name(pending[0])} {pending[2]}" + self._texts(),
+                    result=pending[0], mission_type=self.mtype, seq=pending[3],
                 )
             if now - last_progress > t.stall_timeout_s:
                 raise MissionTimeout(
@@ -357,7 +359,8 @@ class _Upload:
                     if time.monotonic() >= busy_until:
                         raise MissionRejected(
                             f"vehicle answered {result_name(code)} to the {self.name} upload:"
-                            " it is busy (another ground station's transfer?)" + self._texts()
+                            " it is busy (another ground station's transfer?)" + self._texts(),
+                            result=code, mission_type=self.mtype, busy=True,
                         )
                     self._sleep_draining(t.busy_backoff_s)  # another GCS holds the vehicle
                     self._send_count()
@@ -367,7 +370,7 @@ class _Upload:
                     continue
                 if pending is None:
                     grace = self.rtt.refusal_grace_s
-                    pending = (code, now + grace, self._where())
+                    pending = (code, now + grace, self._where(), self.highest if self.highest >= 0 else None)
                 continue
 
     def _sleep_draining(self, seconds: float) -> None:
@@ -467,9 +470,10 @@ def _fetch_items(
     while len(got) < count:
         now = time.monotonic()
         if refused is not None and now >= refused[1]:
+            at = min(sent_at, default=next_seq)
             raise MissionRejected(
-                f"vehicle answered {result_name(refused[0])} during the {name} download"
-                f" at item {min(sent_at, default=next_seq)}"
+                f"vehicle answered {result_name(refused[0])} during the {name} download at item {at}",
+                result=refused[0], mission_type=mtype, seq=at,
             )
         if now - last_progress > t.stall_timeout_s:
             raise MissionTimeout(
@@ -588,7 +592,8 @@ def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, 
                 break  # ask again
             if code in busy or code in refused_by:
                 hint = " (still busy after waiting; another ground station's transfer?)" if code in busy else ""
-                raise MissionRejected(f"vehicle answered {result_name(code)} to {what}{hint}")
+                raise MissionRejected(f"vehicle answered {result_name(code)} to {what}{hint}",
+                                      result=code, mission_type=mtype, busy=code in busy)
             refused_now.add(code)
             break  # ask again at once: a refusal stands only if the fresh request gets it too
         refused_by |= refused_now
