@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import MbpfError
 
 MAV_CMD_MISSION_START = 300
@@ -88,7 +89,7 @@ class DemoOptions:
     def __post_init__(self) -> None:
         if not (self.speedup > 0 and math.isfinite(self.speedup)):
             raise ValueError(f"speedup must be > 0 (got {self.speedup})")
-        if self.autopilot not in (None, "ardupilot", "px4"):
+        if self.autopilot is not None and not profile_for(self.autopilot).known:
             raise ValueError(f"autopilot must be 'ardupilot' or 'px4' (got {self.autopilot!r})")
         if self.vehicle not in VEHICLES:
             raise ValueError(f"vehicle must be one of {', '.join(VEHICLES)} (got {self.vehicle!r})")
@@ -546,14 +547,15 @@ def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
     C.wait_ready(tel, timeout_s=ready_timeout_s)
     tel.recording = True
     reached: list[int] = []
-    if link.autopilot == "ardupilot":
-        C.set_mode(tel, "GUIDED")
+    prof = profile_for(link.autopilot)
+    if prof.mission_start == "command":
+        C.set_mode(tel, prof.offboard_mode)
         C.arm(tel, timeout_s=arm_timeout_s)
         C.request_streams(tel)  # ArduCopter sets home where it armed: ask HOME_POSITION again
         result = C.command_long(tel, MAV_CMD_MISSION_START, (0, 0), what="mission start")
         if result != 0:
             raise DemoFailed("auto", f"mission start refused ({C.ACK_NAMES.get(result, result)}){C._said(tel)}")  # noqa: SLF001
-        want = "AUTO"
+        want = prof.mission_mode
         C.request_heartbeat(tel)
         if not tel.pump_until(lambda: tel.mode_name == want, 5.0):
             raise DemoFailed("auto", f"mission started, but the vehicle is in {tel.mode_name}")
@@ -561,10 +563,10 @@ def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
         # MISSION first, then arm, as a ground station's "start mission" does: armed first and
         # then switched, the real PX4 has climbed to the takeoff height and said "No valid
         # mission available, loitering" (seen once in three runs)
-        C.set_mode(tel, "MISSION")
+        want = prof.mission_mode
+        C.set_mode(tel, want)
         C.arm(tel, timeout_s=arm_timeout_s)
         C.request_streams(tel)
-        want = "MISSION"
     deadline = time.monotonic() + timeout_s
     t_goal: float | None = None
     while time.monotonic() < deadline:  # bounded by the deadline; each pump waits <= 0.1 s
@@ -669,7 +671,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
         ts, enu = cut_at_goal(t_all, enu_all, goal, t_goal)
         after = dedupe(enu_all[len(ts) - 1:])
         end_clear = float(world.path_min_clearance(after)) if len(after) >= 2 else None
-        mode = "AUTO" if autopilot == "ardupilot" else "MISSION"
+        mode = profile_for(autopilot).mission_mode
         auto = replace(judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=end),
                        end_min_clearance_m=end_clear)
         clock.done("auto", t, f"{mode}: goal after {auto.flight_time_s:.1f} s vehicle time; {end}")
@@ -693,7 +695,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
             ts, enu = cut_at_goal(*from_liftoff(*track_enu(track)), goal, math.inf)
         else:
             ts, enu = cut_at_goal(*track_enu(veh.track_ned(None)), goal, veh.now_s(None))
-        mode = "GUIDED" if autopilot == "ardupilot" else "OFFBOARD"
+        mode = profile_for(autopilot).offboard_mode
         off = judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=rep.action)
         clock.done("offboard", t, f"{mode}: {traj.duration_s:.1f} s trajectory, goal after "
                                   f"{off.flight_time_s:.1f} s vehicle time; off-path max "

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.geo import geodetic_to_enu
 from mbpf_uav.items import Cmd
 
@@ -54,7 +55,7 @@ def waypoints(plan) -> list[Waypoint]:
     """The mission's positioned items, numbered as QGroundControl shows them (ArduPilot's home is not one)."""
     if plan is None:
         return []
-    body = [it for it in plan.mission if not (plan.autopilot == "ardupilot" and it.seq == 0)]
+    body = [it for it in plan.mission if not (profile_for(plan.autopilot).home_at_seq0 and it.seq == 0)]
     out = []
     for number, it in enumerate(body, start=1):
         if int(it.command) in _POSITIONLESS:

@@ -63,6 +63,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mbpf_uav.autopilots import KNOWN, profile_for
 from mbpf_uav.errors import MissionBuildError
 from mbpf_uav.flight import check_flight, takeoff_altitude_m
 from mbpf_uav.geo import GeoOrigin, deg_to_e7, enu_to_geodetic
@@ -292,7 +293,10 @@ def shape_for(items: Sequence[MissionItemInt], autopilot: str, home: GeoOrigin |
     first item after home, unless the input already marks exactly one.
     """
     body = list(items[1:] if has_home else items)
-    if autopilot == "ardupilot":
+    prof = profile_for(autopilot)
+    if not prof.known:
+        raise MissionBuildError(f"unknown autopilot {autopilot!r} (known: {', '.join(KNOWN)})")
+    if prof.home_at_seq0:
         if has_home:
             head = items[0]
         elif home is not None:
@@ -300,12 +304,10 @@ def shape_for(items: Sequence[MissionItemInt], autopilot: str, home: GeoOrigin |
         else:
             raise MissionBuildError("an ArduPilot mission needs a home position for seq 0")
         out = [head, *body]
-    elif autopilot == "px4":
-        out = body
     else:
-        raise MissionBuildError(f"unknown autopilot {autopilot!r} (known: ardupilot, px4)")
+        out = body
     n_current = sum(1 for it in out if it.current == 1)
-    first = min(1 if autopilot == "ardupilot" else 0, len(out) - 1)
+    first = min(1 if prof.home_at_seq0 else 0, len(out) - 1)
     renumbered = [
         replace(it, seq=seq, current=it.current if n_current == 1 else int(seq == first))
         for seq, it in enumerate(out)

@@ -8,15 +8,13 @@ from typing import Any
 
 import numpy as np
 
+from mbpf_uav.autopilots import KNOWN, profile_for
 from mbpf_uav.checks import Reader
 from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 
-_DEFAULT_MAX_ITEMS = {"ardupilot": 700, "px4": 500}
-# Where each autopilot flies home by default: ArduCopter RTL_ALT 1500 cm, PX4 RTL_RETURN_ALT 30 m
-# (PX4's multicopter default, rc.mc_defaults; what the real PX4 SITL answers; the simulated vehicle
-# in sitl_fixtures uses these same values). `upload` reads the vehicle's own value instead
-# (mavlink/vehicle_checks.py).
-DEFAULT_RTL_ALT_M = {"ardupilot": 15.0, "px4": 30.0}
+# Where each autopilot flies home by default (its profile's RTL parameter default); the simulated
+# vehicle in sitl_fixtures uses these same values. `upload` reads the vehicle's own value instead.
+DEFAULT_RTL_ALT_M = {name: profile_for(name).default_rtl_alt_m for name in KNOWN}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -38,12 +36,12 @@ class VehicleOptions:
 
     @property
     def item_limit(self) -> int:
-        return self.max_items if self.max_items is not None else _DEFAULT_MAX_ITEMS[self.autopilot]
+        return self.max_items if self.max_items is not None else profile_for(self.autopilot).max_items
 
     @property
     def rtl_altitude_m(self) -> float:
         """Height above home at which ``end: rtl`` flies straight home (must match the vehicle's parameter)."""
-        return self.rtl_alt_m if self.rtl_alt_m is not None else DEFAULT_RTL_ALT_M[self.autopilot]
+        return self.rtl_alt_m if self.rtl_alt_m is not None else profile_for(self.autopilot).default_rtl_alt_m
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, *, where: str = "vehicle", reader: Reader | None = None,
@@ -65,7 +63,7 @@ class VehicleOptions:
 
 def _check(r: Reader, key: str, value: Any, where: str, origin: GeoOrigin | None) -> Any:
     if key == "autopilot":
-        return r.choice(value, where, ("ardupilot", "px4"))
+        return r.choice(value, where, KNOWN)
     if key == "end":
         return r.choice(value, where, ("rtl", "land", "loiter"))
     if key == "max_items":

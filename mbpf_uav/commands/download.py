@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from mbpf_uav.autopilots import profile_for
 import argparse
 import sys
 from pathlib import Path
@@ -45,7 +46,7 @@ def _placeholder_home(mission) -> Any:
 def _write(path: Path, autopilot: str, lists: dict[int, list], *, home: Any, force: bool) -> None:
     mission, fence, rally = (tuple(lists.get(int(t), ())) for t in MissionType)
     suffix = path.suffix.lower()
-    if home is None and autopilot != "ardupilot":
+    if home is None and not profile_for(autopilot).home_at_seq0:
         home = _placeholder_home(mission)
     if suffix == ".plan":
         from mbpf_uav.formats.qgc_plan import write_plan_items
@@ -79,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
                     session.link, int(mtype), progress=bar.callback(f"download {mtype.name.lower()}"))
                 bar.close()
             home = None
-            if session.autopilot != "ardupilot":  # ArduPilot's mission item 0 is its home; PX4 has none
+            if not profile_for(session.autopilot).home_at_seq0:  # ArduPilot's mission item 0 is its home; PX4 has none
                 home = vehicle_home(session)
                 payload["home"] = None if home is None else [home.lat_deg, home.lon_deg, home.alt_amsl_m]
                 if home is None:

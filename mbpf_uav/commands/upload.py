@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mbpf_uav.argtypes import connection_string, int_in, mavlink_id, positive_float
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import (
     LinkError,
     MbpfError,
@@ -303,12 +304,12 @@ def with_note(err: MbpfError, note: str) -> MbpfError:
 
 def shaped_mission(lists: Lists, autopilot: str) -> tuple[MissionItemInt, ...]:
     """The mission for the detected autopilot (home item at seq 0 on ArduPilot only)."""
-    if autopilot == lists.shaped_for or autopilot not in ("ardupilot", "px4") or not lists.mission:
+    if autopilot == lists.shaped_for or not profile_for(autopilot).known or not lists.mission:
         return lists.mission
     from mbpf_uav.mission import shape_for
 
     return shape_for(lists.mission, autopilot, _origin(lists.home),
-                     has_home=lists.shaped_for == "ardupilot")
+                     has_home=profile_for(lists.shaped_for).home_at_seq0)
 
 
 def _origin(home: Any) -> Any:
@@ -328,7 +329,7 @@ def load_lists(args: argparse.Namespace) -> Lists:
         loaded = read_mission_file(Path(args.from_file))
         for warning in loaded.warnings:  # what the reader ignored, e.g. a QGC 3 geofence
             print(f"mbpf-uav: warning: {warning}", file=sys.stderr)
-        body = loaded.mission[1:] if loaded.autopilot == "ardupilot" else loaded.mission
+        body = profile_for(loaded.autopilot).body(loaded.mission)
         if not body:
             from mbpf_uav.errors import FormatError
 
@@ -416,7 +417,7 @@ def run(args: argparse.Namespace) -> int:
             except MbpfError:
                 payload["vehicle_holds"] = _holdings(session, lists, results)
                 raise
-            if lists.fence and session.autopilot == "ardupilot":
+            if lists.fence and profile_for(session.autopilot).fence_needs_enable:
                 from mbpf_uav.mavlink.vehicle_checks import check_fence, fence_text
 
                 payload["fence_check"] = check_fence(session)

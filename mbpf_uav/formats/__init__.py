@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import FormatError
 from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.items import Cmd, Frame, MissionItemInt
@@ -52,7 +53,7 @@ class LoadedMission:
         """The mission shaped for ``autopilot`` (adds or drops ArduPilot's home item)."""
         from mbpf_uav.mission import shape_for
 
-        return shape_for(self.mission, autopilot, self.home, has_home=self.autopilot == "ardupilot")
+        return shape_for(self.mission, autopilot, self.home, has_home=profile_for(self.autopilot).home_at_seq0)
 
 
 def file_frame(frame: int) -> int:

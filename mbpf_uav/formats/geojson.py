@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.formats import atomic_write_text, command_name, has_position
 from mbpf_uav.geo import GeoOrigin, enu_to_geodetic
 from mbpf_uav.items import Cmd, Frame
@@ -111,7 +112,7 @@ def geojson_text(plan, path_points, world) -> str:
     for it in plan.mission:
         if not has_position(it.command) or (it.x == 0 and it.y == 0):
             continue
-        is_home = it.frame == Frame.GLOBAL_INT and it.seq == 0 and plan.autopilot == "ardupilot"
+        is_home = it.frame == Frame.GLOBAL_INT and it.seq == 0 and profile_for(plan.autopilot).home_at_seq0
         rel_alt = float(it.z) - origin.alt_amsl_m if it.frame in (Frame.GLOBAL_INT, Frame.GLOBAL) else float(it.z)
         kind = "home" if is_home else "waypoint"
         features.append({"type": "Feature",

@@ -24,6 +24,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import FormatError
 from mbpf_uav.formats import (
     LoadedMission,
@@ -104,7 +105,7 @@ def plan_text(*, mission: Sequence[MissionItemInt], fence: Sequence[MissionItemI
     """The ``.plan`` JSON for records shaped for ``autopilot`` (ArduPilot: home at seq 0)."""
     body = list(mission)
     planned_home = None
-    if autopilot == "ardupilot" and body:
+    if profile_for(autopilot).home_at_seq0 and body:
         h = body.pop(0)
         planned_home = [h.x / 1e7, h.y / 1e7, float(h.z)]
     elif home is not None:
@@ -220,7 +221,7 @@ def read_plan(path) -> LoadedMission:
     body: list[MissionItemInt] = []
     for i, raw in enumerate(raw_items):
         body.append(_read_item(r, raw, f"mission.items[{i}]", seq=len(body)))
-    if autopilot == "ardupilot":
+    if profile_for(autopilot).home_at_seq0:
         from mbpf_uav.mission import home_item
 
         mission = tuple([home_item(home)] + [MissionItemInt(**{**_fields(it), "seq": it.seq + 1}) for it in body])

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import FormatError
 from mbpf_uav.formats import (
     LoadedMission,
@@ -66,7 +67,7 @@ def _deg(e7: int) -> str:
 def _with_home(mission: Sequence[MissionItemInt], autopilot: str | None,
                home: GeoOrigin | None) -> list[MissionItemInt]:
     """The mission with a home item at seq 0: as given for ArduPilot, prepended for PX4."""
-    if autopilot == "ardupilot" or not mission:
+    if profile_for(autopilot).home_at_seq0 or not mission:
         return list(mission)
     if home is None:
         raise FormatError("a .waypoints file needs a home position for line 0 (none is known)")

@@ -6,7 +6,7 @@ whatever the caller waits for. Every wait has a timeout; every retry loop
 is bounded. Mode numbers follow docs/autopilots.md: ArduCopter's custom mode
 is a plain number (GUIDED 4, LOITER 5, RTL 6, LAND 9); PX4 packs a main
 mode in bits 16-23 and an AUTO sub-mode in bits 24-31, and DO_SET_MODE takes
-them as param2 and param3.
+them as param2 and param3 (the numbers: :mod:`mbpf_uav.autopilots`).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import CommandError
 
 MAV_CMD_NAV_TAKEOFF = 22
@@ -35,29 +36,18 @@ ACK_NAMES = {
     5: "IN_PROGRESS", 6: "CANCELLED",
 }  # fmt: skip
 
-# mode name -> ArduCopter custom mode, or PX4 (main, sub)
-ARDUPILOT_MODES = {"GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17, "AUTO": 3}
-PX4_MODES = {"OFFBOARD": (6, 0), "LOITER": (4, 3), "RTL": (4, 5), "LAND": (4, 6), "TAKEOFF": (4, 2),
-             "MISSION": (4, 4), "POSCTL": (3, 0)}  # fmt: skip
-
-
 def custom_mode_of(autopilot: str, name: str) -> int:
-    """The HEARTBEAT ``custom_mode`` that means mode ``name``."""
-    if autopilot == "px4":
-        main, sub = PX4_MODES[name]
-        return (main << 16) | (sub << 24)
-    return ARDUPILOT_MODES[name]
+    """The HEARTBEAT ``custom_mode`` that means mode ``name`` (the autopilot's profile)."""
+    return profile_for(autopilot).custom_mode(name)
 
 
 def mode_name_of(autopilot: str, custom_mode: int) -> str:
-    if autopilot == "px4":
-        for name, (main, sub) in PX4_MODES.items():
-            if custom_mode == (main << 16) | (sub << 24):
-                return name
-        return f"PX4({custom_mode >> 16 & 0xFF},{custom_mode >> 24 & 0xFF})"
-    for name, number in ARDUPILOT_MODES.items():
-        if number == custom_mode:
-            return name
+    prof = profile_for(autopilot)
+    name = prof.mode_name(custom_mode)
+    if name is not None:
+        return name
+    if len(prof.mode_shifts) > 1:  # packed numbers (PX4: main, sub)
+        return f"{prof.name.upper()}({','.join(str(custom_mode >> s & 0xFF) for s in prof.mode_shifts)})"
     return f"MODE{custom_mode}"
 
 
@@ -175,13 +165,9 @@ def command_long(
 def set_mode(tel: Telemetry, name: str, *, timeout_s: float = 5.0, ack_timeout_s: float = 1.5,
              attempts: int = 3) -> None:
     """Switch to mode ``name`` and wait until the heartbeat shows it."""
-    autopilot = tel.autopilot
-    if autopilot == "px4":
-        main, sub = PX4_MODES[name]
-        params = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
-    else:
-        params = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ARDUPILOT_MODES[name])
-    want = custom_mode_of(autopilot, name)
+    prof = profile_for(tel.autopilot)
+    params = (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *prof.modes[name])
+    want = prof.custom_mode(name)
     result = command_long(tel, MAV_CMD_DO_SET_MODE, params, what=f"switch to {name}",
                           timeout_s=ack_timeout_s, attempts=attempts)
     if result != 0:

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import (
     ConnectError,
     MissionCancelled,
@@ -87,7 +88,7 @@ class MavsdkLink:
         self._system = system
         self.target_system = int(system.get_system_id())
         kind = system.autopilot_type().name.lower()
-        self.autopilot = kind if kind in ("ardupilot", "px4") else "generic"
+        self.autopilot = profile_for(kind).name  # ardupilot, px4 or generic
         self.raw = MissionRaw(system)
 
     def _system_with_id(self, first: Any, sysid: int, timeout_s: float) -> Any:

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import ConnectError, OffboardError
 from mbpf_uav.mavlink.link import Endpoint, parse_endpoint
 from mbpf_uav.mavlink.mavsdk_backend import release_mavsdk
@@ -50,7 +51,7 @@ class MavsdkSystem:
             raise ConnectError(f"no heartbeat from any autopilot at {endpoint} within {timeout_s:g} s (MAVSDK)")
         self.system = system
         kind = system.autopilot_type().name.lower()
-        self.autopilot = kind if kind in ("ardupilot", "px4") else "generic"
+        self.autopilot = profile_for(kind).name  # ardupilot, px4 or generic
         self.offboard, self.action, self.telemetry = Offboard(system), Action(system), Telemetry(system)
 
     def _log(self, level: Any, message: str, file: Any, line: int) -> bool:
@@ -132,7 +133,7 @@ def fly_mavsdk(url: str, trajectory: Trajectory, options: OffboardOptions | None
     progress = [0.0]
     outcome, message = Outcome.COMPLETED, "flew the whole path"
     try:
-        if sys_.autopilot != "px4":
+        if profile_for(sys_.autopilot).offboard_start != "stream_first":  # MAVSDK's Offboard is PX4's
             raise OffboardError("--backend mavsdk flies PX4 OFFBOARD only; use --backend pymavlink for ArduPilot")
         here = sys_.wait_position(opts.ready_timeout_s)
         first = trajectory.state_at(0.0)

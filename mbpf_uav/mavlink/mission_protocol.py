@@ -29,6 +29,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import MissionBuildError, MissionCancelled, MissionRejected, MissionTimeout
 from mbpf_uav.items import Cmd, MissionItemInt, MissionType
 from mbpf_uav.mavlink.link import Link
@@ -439,7 +440,7 @@ def _download(
 
 def _download_window(link: Link, t: TransferTuning) -> int:
     """Requests in flight: ArduPilot answers any seq; PX4 aborts on an out-of-order request."""
-    return t.download_window if link.autopilot == "ardupilot" else 1
+    return t.download_window if profile_for(link.autopilot).download_any_order else 1
 
 
 def _fetch_items(
@@ -616,7 +617,7 @@ def _drain(link: Link, seconds: float) -> list[str]:
 
 def _body(items: Sequence[MissionItemInt], autopilot: str, mtype: int) -> Sequence[MissionItemInt]:
     """The items that are the operator's: ArduPilot's mission seq 0 is its own home."""
-    return items[1:] if autopilot == "ardupilot" and mtype == MissionType.MISSION else items
+    return profile_for(autopilot).body(items, mtype)
 
 
 def _same_items(a: Sequence[MissionItemInt], b: Sequence[MissionItemInt], autopilot: str) -> int:

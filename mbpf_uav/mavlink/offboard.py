@@ -62,6 +62,7 @@ from typing import Any
 
 import numpy as np
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import CommandError, OffboardError
 from mbpf_uav.mavlink import commands as C
 from mbpf_uav.trajectory import Limits, Trajectory, climb_trajectory
@@ -438,9 +439,10 @@ class _Flight:
         self.path: _Timed | None = None
         self.deadline_extra_s = 0.0  # wall seconds a replan added to the flight
         self.autopilot = getattr(link, "autopilot", "generic")
-        if self.autopilot not in ("ardupilot", "px4"):
+        self.profile = profile_for(self.autopilot)
+        if self.profile.offboard_mode is None:
             raise OffboardError(f"offboard flight needs ArduPilot or PX4 (the vehicle is {self.autopilot})")
-        self.guided = "OFFBOARD" if self.autopilot == "px4" else "GUIDED"
+        self.guided = self.profile.offboard_mode
         self.tel = C.Telemetry(link)
         self.tel.last_heartbeat_s = time.monotonic()  # connect() has just seen one
         self.home = np.zeros(3)
@@ -653,8 +655,8 @@ class _Flight:
             self.streamer.start(_Hold(pos_local, self._yaw_now(), position_only=True))
         rel = pos_local - self.home
         at = f"N {rel[0]:.1f} E {rel[1]:.1f} alt {-rel[2]:.1f} m"
-        if self.autopilot == "ardupilot":
-            C.try_set_mode(tel, "GUIDED", deadline_s=deadline_s)
+        if self.profile.hold == "position_target":
+            C.try_set_mode(tel, self.guided, deadline_s=deadline_s)
             # let a few targets arrive (a position-only target stays after the stream stops), and
             # judge by a fresh heartbeat, not by the last one heard
             t_fresh = time.monotonic()
@@ -774,7 +776,7 @@ def fly_offboard(
     outcome, message = Outcome.COMPLETED, "flew the whole path"
     try:
         try:
-            if fl.autopilot == "ardupilot":
+            if fl.profile.offboard_start == "takeoff_first":
                 fl.take_off_ardupilot()
                 fl.wanted_mode = fl.guided
             else:

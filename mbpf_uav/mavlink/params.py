@@ -2,7 +2,7 @@
 
 The value is decoded with the autopilot's profile: ArduPilot sends integer
 parameters as a float of the same value, PX4 as the integer's bytes in the
-float field (``mbpf_uav.mavlink.autopilots``).
+float field (``mbpf_uav.autopilots``).
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 
 from mbpf_uav.errors import LinkError
-from mbpf_uav.mavlink.autopilots import profile_for
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.mavlink.link import Link
 
 ANSWER_WAIT_S = 0.5  # wait this long for PARAM_VALUE before asking again

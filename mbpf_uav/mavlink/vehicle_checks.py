@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import MissionBuildError, UnsafePathError
 from mbpf_uav.items import Cmd
 
@@ -34,8 +35,6 @@ def ends_in_rtl(mission) -> bool:
 
 def vehicle_rtl_alt_m(session) -> tuple[float, str]:
     """The vehicle's return altitude above home (m) and the parameter it came from."""
-    from mbpf_uav.mavlink.autopilots import profile_for
-
     prof = profile_for(session.autopilot)
     if prof.rtl_alt_param is None:
         raise MissionBuildError(f"cannot tell the return altitude of a {session.autopilot} vehicle"
@@ -62,7 +61,7 @@ def check_rtl(session, scenario, path) -> tuple[Any, dict[str, Any]]:
     from mbpf_uav.flight import check_flight
 
     vehicle_opts = replace(scenario.vehicle, rtl_alt_m=value_m)
-    if session.autopilot in ("ardupilot", "px4"):  # shaped (and its item limit) for the vehicle there
+    if profile_for(session.autopilot).known:  # shaped (and its item limit) for the vehicle there
         vehicle_opts = replace(vehicle_opts, autopilot=session.autopilot)
     flight = check_flight(scenario.world, path, vehicle_opts, launch_xy=vehicle_opts.launch)
     if not flight.ok:

@@ -3,7 +3,7 @@
 A read-back is never byte-identical: each autopilot changes some fields in
 its own documented way (frames, ``autocontinue``, params it does not keep,
 altitudes cut to its storage unit, home at seq 0). Those allowances live in
-one place, the autopilot's profile in :mod:`mbpf_uav.mavlink.autopilots`;
+one place, the autopilot's profile in :mod:`mbpf_uav.autopilots`;
 :func:`verify` compares field by field with exactly those allowances and
 returns one :class:`Mismatch` per differing field; an empty list means the
 vehicle holds what was sent. Nobody reads ``current`` back as sent.
@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from mbpf_uav.items import Cmd, MissionItemInt, MissionType
-from mbpf_uav.mavlink.autopilots import alt_cut_ok, item_kind, profile_for
+from mbpf_uav.autopilots import alt_cut_ok, item_kind, profile_for
 
 _LATLON_TOL_E7 = 1  # one unit of degE7 (1.1 cm): float round-trips of lat/lon
 _FLOAT32_ALT_TOL_M = 1e-4  # float32 of an altitude up to ~3 km (its ulp at 584 m is 6e-5 m)
@@ -88,7 +88,7 @@ def compare_item(
             want = swap[1]
         if name == "param1" and cmd == Cmd.NAV_WAYPOINT and rb.hold_step_s > 0:
             tol = rb.hold_step_s / 2.0
-        if prof.name == "ardupilot" and name == "param4" and cmd in _YAW_NAN_OK and math.isnan(a):
+        if prof.yaw_nan_any and name == "param4" and cmd in _YAW_NAN_OK and math.isnan(a):
             continue  # yaw "unset": ArduPilot may store anything
         if not (_same_float(a, b, tol) or _same_float(want, b, tol)):
             bad(name, a, b)

@@ -1,4 +1,12 @@
-"""What each autopilot does with what we send it: one profile per autopilot, in one place.
+"""What each autopilot is to a ground station: one profile per autopilot, in one place.
+
+Everything the code does differently for ArduPilot and PX4 is a field of
+:class:`AutopilotProfile` (home item at seq 0, download window, mode numbers,
+how to hold and start an offboard flight, item limits, the RTL parameter and
+its unit, whether an upload is atomic, how integer parameters travel), so no
+other module compares autopilot names (``tests/test_autopilots.py`` checks it).
+Plain data: the core (mission building, file formats) reads it too, so this
+module imports neither pymavlink nor anything under ``mavlink/``.
 
 Every difference between an item sent and the same item downloaded again is
 listed here, as observed on the real autopilots (ArduCopter V4.7.0-dev,
@@ -32,11 +40,10 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
-from mbpf_uav.formats.mavcmd import has_location
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
 
 POSITION, COMMAND, FENCE, RALLY = "position", "command", "fence", "rally"
@@ -91,24 +98,95 @@ class AutopilotProfile:
     Attributes
     ----------
     name : str
+    known : bool
+        A family we plan for (ArduPilot, PX4); False: an unknown autopilot,
+        treated strictly.
     home_at_seq0 : bool
-        Mission item 0 is the vehicle's home (never compared).
+        Mission item 0 is the vehicle's home (never compared, never counted).
+    atomic_upload : bool
+        A failed upload leaves the previous list in place (PX4); False: the
+        vehicle may hold a mix (ArduPilot writes item by item).
+    download_any_order : bool
+        The vehicle answers requests for any seq, so several may be in flight
+        (ArduPilot); False: one at a time (PX4 aborts on an out-of-order request).
+    max_items : int or None
+        Mission items the planner lets a mission have (ArduPilot 700, PX4 500).
     read_back : ReadBack
+    yaw_nan_any : bool
+        A NaN yaw (param4: "unset") may be stored as anything (ArduPilot).
     rtl_alt_param : str or None
         The parameter holding the return altitude above home.
     rtl_alt_param_scale_m : float
         Metres per unit of that parameter (ArduPilot's RTL_ALT is in cm).
+    default_rtl_alt_m : float or None
+        That parameter's default in metres (ArduCopter RTL_ALT 1500 cm, PX4
+        RTL_RETURN_ALT 30 m): what the planner assumes until it reads the vehicle's.
     int_params_bytewise : bool
         Integer parameters travel as their bytes in PARAM_VALUE's float (PX4),
         not as a float of the same value (ArduPilot).
+    fence_needs_enable : bool
+        An uploaded fence is enforced only once parameters enable it (ArduPilot's
+        FENCE_ENABLE, FENCE_TYPE, FENCE_ACTION: read after a fence upload); PX4
+        enforces any fence it holds.
+    modes : mapping name -> numbers
+        The flight modes we use, as the DO_SET_MODE params after the base mode
+        (ArduCopter: the custom mode; PX4: main and sub mode).
+    mode_shifts : tuple of int
+        Where each of those numbers sits in HEARTBEAT ``custom_mode`` (PX4: main
+        mode in bits 16-23, sub mode in 24-31).
+    mission_mode, offboard_mode : str or None
+        The mode that flies an uploaded mission (AUTO, MISSION) and the one that
+        follows our setpoints (GUIDED, OFFBOARD); None: not flown by us.
+    mission_start : str or None
+        How an uploaded mission is started: ``command`` (arm in the offboard
+        mode, then MAV_CMD_MISSION_START switches to AUTO: ArduCopter) or
+        ``mode`` (switch to the mission mode, then arm, as a ground station's
+        "start mission" does: PX4).
+    offboard_start : str or None
+        ``takeoff_first``: arm and take off in the offboard mode, then stream
+        (ArduPilot GUIDED); ``stream_first``: setpoints must flow before the
+        mode switch is accepted (PX4 OFFBOARD).
+    hold : str or None
+        How a flight ends in a hold: ``position_target`` (stay in GUIDED with a
+        position target) or ``hold_mode`` (switch to the autopilot's hold mode).
     """
 
     name: str
+    known: bool = True
     home_at_seq0: bool = False
+    atomic_upload: bool = False
+    download_any_order: bool = False
+    max_items: int | None = None
     read_back: ReadBack = field(default_factory=ReadBack)
+    yaw_nan_any: bool = False
     rtl_alt_param: str | None = None
     rtl_alt_param_scale_m: float = 1.0
+    default_rtl_alt_m: float | None = None
     int_params_bytewise: bool = False
+    fence_needs_enable: bool = False
+    modes: Mapping[str, tuple[int, ...]] = field(default_factory=lambda: _frozen({}))
+    mode_shifts: tuple[int, ...] = (0,)
+    mission_mode: str | None = None
+    mission_start: str | None = None
+    offboard_mode: str | None = None
+    offboard_start: str | None = None
+    hold: str | None = None
+
+    def custom_mode(self, name: str) -> int:
+        """The HEARTBEAT ``custom_mode`` that means mode ``name`` (KeyError: no such mode here)."""
+        return sum(int(n) << s for n, s in zip(self.modes[name], self.mode_shifts))
+
+    def mode_name(self, custom_mode: int) -> str | None:
+        """The name of HEARTBEAT ``custom_mode``, or None when it is none of :attr:`modes`."""
+        for name in self.modes:
+            if self.custom_mode(name) == int(custom_mode):
+                return name
+        return None
+
+    def body(self, items: Sequence[MissionItemInt], mission_type: int = MissionType.MISSION
+             ) -> Sequence[MissionItemInt]:
+        """The operator's items of a list as the vehicle holds it (without ArduPilot's home at seq 0)."""
+        return items[1:] if self.home_at_seq0 and int(mission_type) == MissionType.MISSION else items
 
     def decode_param(self, value: float, param_type: int) -> float:
         """A PARAM_VALUE's ``param_value`` as the number the parameter holds."""
@@ -124,6 +202,18 @@ class AutopilotProfile:
 ARDUPILOT = AutopilotProfile(
     name="ardupilot",
     home_at_seq0=True,
+    download_any_order=True,
+    max_items=700,
+    yaw_nan_any=True,
+    default_rtl_alt_m=15.0,
+    fence_needs_enable=True,
+    modes=_frozen({"GUIDED": (4,), "LOITER": (5,), "RTL": (6,), "LAND": (9,), "BRAKE": (17,), "AUTO": (3,)}),
+    mode_shifts=(0,),
+    mission_mode="AUTO",
+    mission_start="command",
+    offboard_mode="GUIDED",
+    offboard_start="takeoff_first",
+    hold="position_target",
     read_back=ReadBack(
         frames=_frozen({
             POSITION: {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT,
@@ -144,6 +234,18 @@ ARDUPILOT = AutopilotProfile(
 
 PX4 = AutopilotProfile(
     name="px4",
+    atomic_upload=True,
+    max_items=500,
+    # PX4's multicopter default (rc.mc_defaults), what the real PX4 SITL answers
+    default_rtl_alt_m=30.0,
+    modes=_frozen({"OFFBOARD": (6, 0), "LOITER": (4, 3), "RTL": (4, 5), "LAND": (4, 6), "TAKEOFF": (4, 2),
+                   "MISSION": (4, 4), "POSCTL": (3, 0)}),
+    mode_shifts=(16, 24),
+    mission_mode="MISSION",
+    mission_start="mode",
+    offboard_mode="OFFBOARD",
+    offboard_start="stream_first",
+    hold="hold_mode",
     read_back=ReadBack(
         frames=_frozen({FENCE: int(Frame.GLOBAL_INT)}),
         autocontinue=_frozen({FENCE: 0}),
@@ -153,13 +255,18 @@ PX4 = AutopilotProfile(
     int_params_bytewise=True,
 )
 
-GENERIC = AutopilotProfile(name="generic")  # unknown autopilot: everything must read back as sent
+# unknown autopilot: everything must read back as sent; ArduPilot's mode numbers (MAVLink's
+# generic autopilots mostly copy them), but never flown by us (no mission or offboard mode)
+GENERIC = AutopilotProfile(name="generic", known=False, modes=ARDUPILOT.modes)
 
 PROFILES = _frozen({p.name: p for p in (ARDUPILOT, PX4, GENERIC)})
 
 
-def profile_for(autopilot: str) -> AutopilotProfile:
-    """The profile of ``autopilot`` (``ardupilot``, ``px4``; anything else: strict ``generic``)."""
+KNOWN = tuple(name for name, p in PROFILES.items() if p.known)  # the autopilots a mission file may name
+
+
+def profile_for(autopilot: str | None) -> AutopilotProfile:
+    """The profile of ``autopilot`` (``ardupilot``, ``px4``; anything else or None: strict ``generic``)."""
     return PROFILES.get(str(autopilot), GENERIC)
 
 
@@ -170,6 +277,8 @@ def item_kind(item: MissionItemInt) -> str:
         return FENCE
     if mt == MissionType.RALLY:
         return RALLY
+    from mbpf_uav.formats.mavcmd import has_location  # the dialect's flag (pymavlink, when first asked)
+
     return POSITION if has_location(int(item.command)) else COMMAND
 
 
