@@ -50,7 +50,6 @@ import numpy as np
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import MbpfError
 
-MAV_CMD_MISSION_START = 300
 WALL_BUDGET_S = 120.0  # the "under 2 minutes on 2 cores"
 VEHICLES = ("sim", "sitl", "px4-sitl")  # the built-in simulator, real ArduCopter SITL, real PX4 SITL
 AUTOPILOT_OF_VEHICLE = {"sitl": "ardupilot", "px4-sitl": "px4"}
@@ -552,7 +551,7 @@ def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
         C.set_mode(tel, prof.offboard_mode)
         C.arm(tel, timeout_s=arm_timeout_s)
         C.request_streams(tel)  # ArduCopter sets home where it armed: ask HOME_POSITION again
-        result = C.command_long(tel, MAV_CMD_MISSION_START, (0, 0), what="mission start")
+        result = C.command_long(tel, C.MAV_CMD_MISSION_START, (0, 0), what="mission start")
         if result != 0:
             raise DemoFailed("auto", f"mission start refused ({C.ACK_NAMES.get(result, result)}){C._said(tel)}")  # noqa: SLF001
         want = prof.mission_mode

@@ -176,9 +176,6 @@ def _snapshot(session: Session, mission_type: int) -> list[MissionItemInt] | Non
     except MbpfError:
         return None  # e.g. MAVSDK refuses to download an empty list; the report says less
 
-_MAV_CMD_REQUEST_MESSAGE = 512
-_MSG_HOME_POSITION = 242
-
 
 def vehicle_home(session: Session, *, timeout_s: float = 2.0) -> Any:
     """The vehicle's own home (HOME_POSITION, asked for with MAV_CMD_REQUEST_MESSAGE), or None.
@@ -189,10 +186,11 @@ def vehicle_home(session: Session, *, timeout_s: float = 2.0) -> Any:
     if session.backend != "pymavlink":
         return None
     from mbpf_uav.geo import GeoOrigin
+    from mbpf_uav.mavlink import messages as send
+    from mbpf_uav.mavlink.commands import MAV_CMD_REQUEST_MESSAGE, MSG_HOME_POSITION
 
     link = session.link
-    link.send("command_long", link.target_system, link.target_component, _MAV_CMD_REQUEST_MESSAGE, 0,
-              float(_MSG_HOME_POSITION), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    send.command_long(link, command=MAV_CMD_REQUEST_MESSAGE, params=(MSG_HOME_POSITION,))
     deadline = time.monotonic() + timeout_s
     while (remaining := deadline - time.monotonic()) > 0:
         msg = link.recv(min(remaining, 0.2))

@@ -19,17 +19,20 @@ from typing import Any
 
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import CommandError
+from mbpf_uav.mavlink import messages as send
+from mbpf_uav.mavlink.dialect import mavlink
 
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MSG_LOCAL_POSITION_NED = 32
-MSG_HOME_POSITION = 242
-MSG_HEARTBEAT = 0
+MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
+MAV_CMD_DO_SET_MODE = mavlink.MAV_CMD_DO_SET_MODE
+MAV_CMD_COMPONENT_ARM_DISARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+MAV_CMD_SET_MESSAGE_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+MAV_CMD_REQUEST_MESSAGE = mavlink.MAV_CMD_REQUEST_MESSAGE
+MAV_CMD_MISSION_START = mavlink.MAV_CMD_MISSION_START
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+MAV_MODE_FLAG_SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+MSG_LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+MSG_HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION
+MSG_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 
 ACK_NAMES = {
     0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
@@ -146,12 +149,12 @@ def command_long(
     Returns the MAV_RESULT. Raises CommandError when no ack arrives after
     ``attempts`` sends of ``timeout_s`` each.
     """
-    p = (tuple(float(x) for x in params) + (0.0,) * 7)[:7]
+    p = tuple(float(x) for x in params)[:7]
     link = tel.link
     label = what or f"command {command}"
     for confirmation in range(max(attempts, 1)):
         sent = time.monotonic()
-        link.send("command_long", link.target_system, link.target_component, command, confirmation, *p)
+        send.command_long(link, command=command, params=p, confirmation=confirmation)
         got = tel.pump_until(lambda: tel.acks.get(command, (0, -1.0))[1] >= sent, timeout_s)
         if got:
             result = tel.acks[command][0]
@@ -250,9 +253,7 @@ def takeoff(tel: Telemetry, alt_m: float, *, timeout_s: float = 60.0, tolerance_
 
 def request_heartbeat(tel: Telemetry) -> None:
     """Ask for a HEARTBEAT now, so a mode or arming change shows before the next 1 Hz one (best effort)."""
-    link = tel.link
-    link.send("command_long", link.target_system, link.target_component, MAV_CMD_REQUEST_MESSAGE, 0,
-              float(MSG_HEARTBEAT), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # fmt: skip
+    send.command_long(tel.link, command=MAV_CMD_REQUEST_MESSAGE, params=(MSG_HEARTBEAT,))
 
 
 def request_streams(tel: Telemetry, *, position_hz: float = 20.0) -> None:
@@ -263,8 +264,7 @@ def request_streams(tel: Telemetry, *, position_hz: float = 20.0) -> None:
         (MAV_CMD_REQUEST_MESSAGE, (MSG_HOME_POSITION,)),
         (MAV_CMD_REQUEST_MESSAGE, (MSG_HEARTBEAT,)),
     ):
-        p = (tuple(float(x) for x in params) + (0.0,) * 7)[:7]
-        link.send("command_long", link.target_system, link.target_component, command, 0, *p)
+        send.command_long(link, command=command, params=params)
 
 
 def wait_ready(tel: Telemetry, *, timeout_s: float = 60.0, home_timeout_s: float = 3.0) -> None:

@@ -25,12 +25,9 @@ import time
 from dataclasses import dataclass
 from typing import Any, Literal
 
-os.environ.setdefault("MAVLINK20", "1")
-
-from pymavlink import mavutil  # noqa: E402  (MAVLINK20 must be set first)
-
-from mbpf_uav.errors import ConnectError, EndpointError  # noqa: E402
-from mbpf_uav.mavlink.signing import (  # noqa: E402
+from mbpf_uav.errors import ConnectError, EndpointError
+from mbpf_uav.mavlink.dialect import mavlink, mavutil
+from mbpf_uav.mavlink.signing import (
     NEW_STREAM_WINDOW_TICKS,
     TICKS_PER_S,
     SigningConfig,
@@ -44,12 +41,12 @@ from mbpf_uav.mavlink.signing import (  # noqa: E402
 EndpointKind = Literal["udpin", "udpout", "tcp", "tcpin", "serial"]
 Autopilot = Literal["ardupilot", "px4", "generic"]
 
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_INVALID = 8
-MAV_AUTOPILOT_PX4 = 12
-MAV_STATE_ACTIVE = 4
-MSG_ID_HEARTBEAT = 0
+MAV_TYPE_GCS = mavlink.MAV_TYPE_GCS
+MAV_AUTOPILOT_ARDUPILOTMEGA = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+MAV_AUTOPILOT_INVALID = mavlink.MAV_AUTOPILOT_INVALID
+MAV_AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4
+MAV_STATE_ACTIVE = mavlink.MAV_STATE_ACTIVE
+MSG_ID_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 DEFAULT_BAUD = 57600
 
 _HOST_PORT = re.compile(r"^(?P<host>\[[^\]]*\]|[^:]*):(?P<port>\d{1,5})$")

@@ -32,40 +32,25 @@ from typing import Any
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import MissionBuildError, MissionCancelled, MissionRejected, MissionTimeout
 from mbpf_uav.items import Cmd, MissionItemInt, MissionType
+from mbpf_uav.mavlink import messages as send
+from mbpf_uav.mavlink.dialect import enum_name, mavlink
 from mbpf_uav.mavlink.link import Link
 
 Progress = Callable[[int, int], None]  # (items done, total)
 
-MAV_MISSION_ACCEPTED = 0
-MAV_MISSION_ERROR = 1
-MAV_MISSION_NO_SPACE = 4
-MAV_MISSION_INVALID_SEQUENCE = 13
-MAV_MISSION_DENIED = 14
-MAV_MISSION_OPERATION_CANCELLED = 15
+MAV_MISSION_ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
+MAV_MISSION_ERROR = mavlink.MAV_MISSION_ERROR
+MAV_MISSION_NO_SPACE = mavlink.MAV_MISSION_NO_SPACE
+MAV_MISSION_INVALID_SEQUENCE = mavlink.MAV_MISSION_INVALID_SEQUENCE
+MAV_MISSION_DENIED = mavlink.MAV_MISSION_DENIED
+MAV_MISSION_OPERATION_CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
 
-RESULT_NAMES = {
-    0: "MAV_MISSION_ACCEPTED",
-    1: "MAV_MISSION_ERROR",
-    2: "MAV_MISSION_UNSUPPORTED_FRAME",
-    3: "MAV_MISSION_UNSUPPORTED",
-    4: "MAV_MISSION_NO_SPACE",
-    5: "MAV_MISSION_INVALID",
-    6: "MAV_MISSION_INVALID_PARAM1",
-    7: "MAV_MISSION_INVALID_PARAM2",
-    8: "MAV_MISSION_INVALID_PARAM3",
-    9: "MAV_MISSION_INVALID_PARAM4",
-    10: "MAV_MISSION_INVALID_PARAM5_X",
-    11: "MAV_MISSION_INVALID_PARAM6_Y",
-    12: "MAV_MISSION_INVALID_PARAM7",
-    13: "MAV_MISSION_INVALID_SEQUENCE",
-    14: "MAV_MISSION_DENIED",
-    15: "MAV_MISSION_OPERATION_CANCELLED",
-}
 TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
 
 def result_name(code: int) -> str:
-    return RESULT_NAMES.get(code, f"MAV_MISSION_RESULT {code}")
+    """The dialect's name of a MAV_MISSION_RESULT, e.g. ``MAV_MISSION_NO_SPACE``."""
+    return enum_name("MAV_MISSION_RESULT", code)
 
 
 def command_name(command: int) -> str:
@@ -151,13 +136,7 @@ class _Rtt:
 def _cancel(link: Link, mission_type: int, what: str) -> MissionCancelled:
     for _ in range(2):  # the ACK may be lost; a duplicate is harmless
         try:
-            link.send(
-                "mission_ack",
-                link.target_system,
-                link.target_component,
-                MAV_MISSION_OPERATION_CANCELLED,
-                mission_type,
-            )
+            send.mission_ack(link, result=MAV_MISSION_OPERATION_CANCELLED, mission_type=mission_type)
         except Exception:  # noqa: BLE001  (the link may be gone; cancelling anyway)
             break
     return MissionCancelled(f"{TYPE_NAMES.get(mission_type, mission_type)} {what} cancelled (Ctrl-C)")
@@ -213,29 +192,11 @@ class _Upload:
         self.name = TYPE_NAMES.get(mtype, str(mtype))
 
     def _send_count(self) -> None:
-        self.link.send("mission_count", self.link.target_system, self.link.target_component, self.n, self.mtype)
+        send.mission_count(self.link, count=self.n, mission_type=self.mtype)
         self.count_sends += 1
 
     def _send_item(self, seq: int) -> None:
-        it = self.items[seq]
-        self.link.send(
-            "mission_item_int",
-            self.link.target_system,
-            self.link.target_component,
-            it.seq,
-            int(it.frame),
-            int(it.command),
-            int(it.current),
-            int(it.autocontinue),
-            float(it.param1),
-            float(it.param2),
-            float(it.param3),
-            float(it.param4),
-            int(it.x),
-            int(it.y),
-            float(it.z),
-            self.mtype,
-        )
+        send.mission_item_int(self.link, self.items[seq], mission_type=self.mtype)
         self.items_sent += 1
         if seq == self.n - 1:
             self.sent_last = True
@@ -424,7 +385,6 @@ def _download(
     link: Link, mtype: int, progress: Progress | None, t: TransferTuning
 ) -> list[MissionItemInt]:
     name = TYPE_NAMES.get(mtype, str(mtype))
-    ts, tc = link.target_system, link.target_component
     # DENIED / ERROR to the request list: the vehicle is taking an upload (ArduPilot
     # until its 8 s timeout, e.g. after an interrupted one; PX4 while busy): wait it out.
     answer = _ask(link, mtype, "mission_request_list", t, what=f"the {name} download", want="MISSION_COUNT",
@@ -432,7 +392,7 @@ def _download(
     count = int(answer.count)
     items = _fetch_items(link, mtype, count, progress, t, window=_download_window(link, t))
     for _ in range(2):  # the final ACK is ours; a lost one leaves PX4 waiting, so send two
-        link.send("mission_ack", ts, tc, MAV_MISSION_ACCEPTED, mtype)
+        send.mission_ack(link, result=MAV_MISSION_ACCEPTED, mission_type=mtype)
     if progress is not None:
         progress(count, count)
     return items
@@ -448,7 +408,6 @@ def _fetch_items(
 ) -> list[MissionItemInt]:
     """Request seq 0..count-1 (up to ``window`` at a time), resending on a short timer."""
     name = TYPE_NAMES.get(mtype, str(mtype))
-    ts, tc = link.target_system, link.target_component
     rtt = _Rtt(t)
     got: dict[int, MissionItemInt] = {}
     sent_at: dict[int, float] = {}
@@ -463,7 +422,7 @@ def _fetch_items(
                 f"{name} download: no answer for item {seq} of {count} after {t.max_retries + 1} requests"
             )
         sent_at[seq] = time.monotonic()
-        link.send("mission_request_int", ts, tc, seq, mtype)
+        send.mission_request_int(link, seq=seq, mission_type=mtype)
 
     # A refusal stands only if no item follows within the grace: ArduPilot answers a late
     # duplicate of an item from the upload before with ERROR, which is not about this download.
@@ -551,8 +510,12 @@ _CLEAR_ATTEMPTS = 3  # MISSION_CLEAR_ALL sent (each resent until acknowledged) u
 # MISSION_REQUEST_LIST or a MISSION_CLEAR_ALL. Met while asking, they are stale: the end
 # of a transfer we did not start in this exchange (ArduPilot's 8 s upload timeout sends
 # OPERATION_CANCELLED after we gave up; NO_SPACE answers a MISSION_COUNT).
-_UPLOAD_ONLY_RESULTS = frozenset({MAV_MISSION_ACCEPTED, 2, 4, 5, 6, 7, 8, 9, 10, 11, 12,
-                                  MAV_MISSION_INVALID_SEQUENCE, MAV_MISSION_OPERATION_CANCELLED})
+_UPLOAD_ONLY_RESULTS = frozenset({
+    MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_UNSUPPORTED_FRAME, MAV_MISSION_NO_SPACE, mavlink.MAV_MISSION_INVALID,
+    mavlink.MAV_MISSION_INVALID_PARAM1, mavlink.MAV_MISSION_INVALID_PARAM2, mavlink.MAV_MISSION_INVALID_PARAM3,
+    mavlink.MAV_MISSION_INVALID_PARAM4, mavlink.MAV_MISSION_INVALID_PARAM5_X, mavlink.MAV_MISSION_INVALID_PARAM6_Y,
+    mavlink.MAV_MISSION_INVALID_PARAM7, MAV_MISSION_INVALID_SEQUENCE, MAV_MISSION_OPERATION_CANCELLED,
+})
 
 
 def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, want: str,
@@ -571,7 +534,7 @@ def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, 
     busy_until = time.monotonic() + t.busy_wait_s
     refused_by: set[int] = set()  # codes refused in answer to an earlier send
     for _ in range(t.max_retries + 1):
-        link.send(request, link.target_system, link.target_component, mtype)
+        getattr(send, request)(link, mission_type=mtype)
         refused_now: set[int] = set()
         deadline = time.monotonic() + t.count_resend_s
         while (remaining := deadline - time.monotonic()) > 0:

@@ -63,17 +63,26 @@ from typing import Any
 import numpy as np
 
 from mbpf_uav.autopilots import profile_for
+from mbpf_uav.mavlink import messages as send
+from mbpf_uav.mavlink.dialect import mavlink
 from mbpf_uav.errors import CommandError, OffboardError
 from mbpf_uav.mavlink import commands as C
 from mbpf_uav.trajectory import Limits, Trajectory, climb_trajectory
 
-FRAME_LOCAL_NED = 1
+FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 # type_mask bits mean "ignore": x 1, y 2, z 4, vx 8, vy 16, vz 32, ax 64, ay 128, az 256,
 # (512: the acceleration is a force; never set), yaw 1024, yaw rate 2048.
-MASK_POS_YAW = 0x038 | 0x1C0 | 0x800  # 0x9F8: a position to hold
-MASK_POS_VEL_YAW = 0x1C0 | 0x800  # 0x9C0: ignore accel and yaw rate
-MASK_POS_VEL_ACC_YAW = 0x800  # ignore yaw rate
-MASK_VEL_YAW = 0x007 | 0x1C0 | 0x800  # 0x9C7: ignore position, accel and yaw rate
+_IGNORE_POS = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+               | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+_IGNORE_VEL = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+               | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
+_IGNORE_ACC = (mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+               | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+_IGNORE_YAW_RATE = mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+MASK_POS_YAW = _IGNORE_VEL | _IGNORE_ACC | _IGNORE_YAW_RATE  # 0x9F8: a position to hold
+MASK_POS_VEL_YAW = _IGNORE_ACC | _IGNORE_YAW_RATE  # 0x9C0: ignore accel and yaw rate
+MASK_POS_VEL_ACC_YAW = _IGNORE_YAW_RATE  # 0x800: ignore yaw rate
+MASK_VEL_YAW = _IGNORE_POS | _IGNORE_ACC | _IGNORE_YAW_RATE  # 0x9C7: ignore position, accel and yaw rate
 AIRBORNE_M = 0.5  # above home by more than this: airborne (the one definition)
 END_ACTIONS = ("land", "rtl", "loiter", "hold")
 _MODE_OF_ACTION = {"land": "LAND", "rtl": "RTL"}
@@ -407,13 +416,10 @@ class SetpointStreamer:
         else:
             mask = MASK_POS_VEL_ACC_YAW if self.opts.feed_forward_accel else MASK_POS_VEL_YAW
         ms = int((due_s - self.t_start) * 1000) & 0xFFFFFFFF
-        link = self.link
-        link.send(
-            "set_position_target_local_ned", ms, link.target_system, link.target_component,
-            FRAME_LOCAL_NED, mask, float(pos[0]), float(pos[1]), float(pos[2]),
-            float(vel[0]), float(vel[1]), float(vel[2]), float(acc[0]), float(acc[1]), float(acc[2]),
-            float(yaw), 0.0,
-        )  # fmt: skip
+        send.set_position_target_local_ned(
+            self.link, time_boot_ms=ms, frame=FRAME_LOCAL_NED, type_mask=mask,
+            pos_ned_m=pos[:3], vel_ned_m_s=vel[:3], acc_ned_m_s2=acc[:3], yaw_rad=yaw,
+        )
 
 
 # --------------------------------------------------------------------------- the flight

@@ -11,6 +11,7 @@ import time
 
 from mbpf_uav.errors import LinkError
 from mbpf_uav.autopilots import profile_for
+from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.link import Link
 
 ANSWER_WAIT_S = 0.5  # wait this long for PARAM_VALUE before asking again
@@ -30,9 +31,8 @@ def read_param(link: Link, name: str, *, tries: int = TRIES, answer_wait_s: floa
         No PARAM_VALUE for ``name`` after ``tries`` requests.
     """
     prof = profile_for(link.autopilot)
-    wanted = name.encode()
     for _ in range(max(1, tries)):
-        link.send("param_request_read", link.target_system, link.target_component, wanted, -1)
+        send.param_request_read(link, name=name)
         deadline = time.monotonic() + answer_wait_s
         while (remaining := deadline - time.monotonic()) > 0:
             msg = link.recv(remaining)
