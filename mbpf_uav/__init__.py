@@ -22,7 +22,7 @@ from mbpf_uav.errors import (
 if TYPE_CHECKING:
     from mbpf_uav.field import Field, safe_distance_m
     from mbpf_uav.geo import GeoOrigin, enu_to_geodetic, geodetic_to_enu
-    from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+    from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType
     from mbpf_uav.mission import MissionPlan, mission_for_scenario, mission_from_path, to_mavlink_items
     from mbpf_uav.path import Path
     from mbpf_uav.planner import PlannerConfig, PlanResult, PlanStatus, gate, plan, plan_scenario
@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 _HOMES = {
     "mbpf_uav.field": ("Field", "safe_distance_m"),
     "mbpf_uav.geo": ("GeoOrigin", "enu_to_geodetic", "geodetic_to_enu"),
-    "mbpf_uav.items": ("Cmd", "Frame", "MissionItemInt", "MissionType"),
+    "mbpf_uav.items": ("Cmd", "Frame", "MissionItemInt", "MissionLists", "MissionType"),
     "mbpf_uav.mission": ("MissionPlan", "mission_for_scenario", "mission_from_path",
                          "to_mavlink_items"),
     "mbpf_uav.path": ("Path",),
@@ -79,6 +79,7 @@ __all__ = [
     "MbpfError",
     "MissionBuildError",
     "MissionItemInt",
+    "MissionLists",
     "MissionPlan",
     "MissionType",
     "Path",

@@ -277,7 +277,9 @@ def item_kind(item: MissionItemInt) -> str:
         return FENCE
     if mt == MissionType.RALLY:
         return RALLY
-    from mbpf_uav.formats.mavcmd import has_location  # the dialect's flag (pymavlink, when first asked)
+    from mbpf_uav.formats.mavcmd import (
+        has_location,  # the dialect's flag (pymavlink, when first asked)
+    )
 
     return POSITION if has_location(int(item.command)) else COMMAND
 

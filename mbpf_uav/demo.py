@@ -504,28 +504,16 @@ def _vehicle(autopilot: str, origin, options, say: Callable[[str], None] = lambd
 
 
 def _upload_verify(link, plan) -> tuple[int, int, float, list[str]]:
-    """Upload mission (+fence, rally), read back, verify. Returns (uploaded, verified, mission s, notes)."""
-    from mbpf_uav.mavlink import mission_protocol as mp
-    from mbpf_uav.mavlink.verify import verify
+    """Upload mission (+fence, rally), read back, verify (:func:`~mbpf_uav.mavlink.session.deliver`).
 
-    notes = []
-    uploaded = verified = 0
-    mission_s = 0.0
-    for mtype, items, name in ((0, plan.mission, "mission"), (1, plan.fence, "fence"), (2, plan.rally, "rally")):
-        if not items:
-            continue
-        t = time.monotonic()
-        mp.upload(link, list(items), mtype)
-        held = mp.download(link, mtype)
-        bad = verify(list(items), held, link.autopilot)
-        if bad:
-            shown = "; ".join(str(m) for m in bad[:3])
-            raise DemoFailed("upload", f"{name} read back differs: {shown}")
-        if mtype == 0:
-            uploaded, verified, mission_s = len(items), len(held), time.monotonic() - t
-        else:
-            notes.append(f"{len(items)} {name}")
-    return uploaded, verified, mission_s, notes
+    Returns (uploaded, verified, mission s, notes).
+    """
+    from mbpf_uav.mavlink.session import TYPE_NAMES, deliver, pymavlink_session
+
+    report = deliver(pymavlink_session(link), plan.lists)  # a failure: DemoFailed("upload") by _step
+    mission = report.transfers[0]
+    notes = [f"{t.count} {TYPE_NAMES[t.mission_type]}" for t in report.transfers[1:]]
+    return mission.count, mission.count, mission.elapsed_s, notes
 
 
 def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,

@@ -25,9 +25,15 @@ from __future__ import annotations
 
 
 class MbpfError(Exception):
-    """Base of every error this package raises on purpose."""
+    """Base of every error this package raises on purpose.
+
+    ``delivery`` is set on an error that ended a delivery
+    (:func:`mbpf_uav.mavlink.session.deliver`): its ``DeliveryReport``, saying
+    what was sent and what the vehicle now holds; None otherwise.
+    """
 
     exit_code = 1
+    delivery: object | None = None
 
 
 class ScenarioError(MbpfError):

@@ -10,6 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # geo loads numpy and pymap3d: not needed to hold lists
+    from mbpf_uav.geo import GeoOrigin
 
 
 class Frame(IntEnum):
@@ -68,3 +72,51 @@ class MissionItemInt:
     @property
     def lon_deg(self) -> float:
         return self.y / 1e7
+
+
+@dataclass(frozen=True, kw_only=True)
+class MissionLists:
+    """The three lists a vehicle holds (mission, fence, rally), wherever they come from.
+
+    The one type for them: a planned mission (``MissionPlan.lists``), a file
+    read back (``formats.read_mission_file``) and what ``deliver`` uploads.
+
+    Attributes
+    ----------
+    mission, fence, rally : tuple of MissionItemInt
+        mission_type 0, 1 and 2 records, each numbered from seq 0.
+    autopilot : str or None
+        The autopilot ``mission`` is shaped for (``ardupilot``: home at seq 0;
+        ``px4``: none); None: not known (a file that does not say).
+    home : GeoOrigin or None
+    source : str
+        Where the lists came from (a file name), for messages.
+    warnings : tuple of str
+        What a reader ignored, one line each (shown to the user).
+    """
+
+    mission: tuple[MissionItemInt, ...] = ()
+    fence: tuple[MissionItemInt, ...] = ()
+    rally: tuple[MissionItemInt, ...] = ()
+    autopilot: str | None = None
+    home: GeoOrigin | None = None
+    source: str = ""
+    warnings: tuple[str, ...] = ()
+
+    def mission_for(self, autopilot: str) -> tuple[MissionItemInt, ...]:
+        """The mission shaped for ``autopilot`` (adds or drops ArduPilot's home item)."""
+        from mbpf_uav.autopilots import profile_for
+        from mbpf_uav.mission import shape_for
+
+        return shape_for(self.mission, autopilot, _origin(self.home),
+                         has_home=profile_for(self.autopilot).home_at_seq0)
+
+
+def _origin(home: object) -> GeoOrigin | None:
+    """``home`` as a GeoOrigin (a (lat, lon[, alt]) sequence is accepted)."""
+    if home is None or hasattr(home, "lat_deg"):
+        return home  # type: ignore[return-value]
+    from mbpf_uav.geo import GeoOrigin
+
+    h = tuple(home)  # type: ignore[call-overload]
+    return GeoOrigin(lat_deg=float(h[0]), lon_deg=float(h[1]), alt_amsl_m=float(h[2]) if len(h) > 2 else 0.0)

@@ -68,7 +68,7 @@ from mbpf_uav.errors import MissionBuildError
 from mbpf_uav.flight import check_flight, takeoff_altitude_m
 from mbpf_uav.geo import GeoOrigin, deg_to_e7, enu_to_geodetic
 from mbpf_uav.geofence import FenceOptions, fence_crossings, fence_items, fence_zones, point_inside, rally_items
-from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType
 from mbpf_uav.vehicle import VehicleOptions
 
 _YAW_PARAM4_DEG = 0.0  # see the module docstring ("NaN")
@@ -107,6 +107,12 @@ class MissionPlan:
     @property
     def takeoff_alt_m(self) -> float:
         return float(next(it.z for it in self.mission if it.command == Cmd.NAV_TAKEOFF))
+
+    @property
+    def lists(self) -> MissionLists:
+        """The three lists, as every exporter and ``deliver`` take them."""
+        return MissionLists(mission=self.mission, fence=self.fence, rally=self.rally, autopilot=self.autopilot,
+                            home=self.origin)
 
 
 # --------------------------------------------------------------------------- decimation

@@ -55,7 +55,8 @@ def copter_mission(n: int) -> list[MissionItemInt]:
 
 
 def test_ctrl_c_report_on_the_real_arducopter(copter):
-    from mbpf_uav.commands.upload import Lists, Session, deliver
+    from mbpf_uav.items import MissionLists
+    from mbpf_uav.mavlink.session import Session, deliver
 
     def interrupted(link, items, mtype, progress=None):
         def stop(done, total):
@@ -72,7 +73,7 @@ def test_ctrl_c_report_on_the_real_arducopter(copter):
         session = Session(link=link, backend="pymavlink", upload=interrupted, download=mp.download,
                           clear=mp.clear)
         with pytest.raises(MissionCancelled) as info:
-            deliver(session, Lists(mission=tuple(new), shaped_for="ardupilot"))
+            deliver(session, MissionLists(mission=tuple(new), autopilot="ardupilot"))
         text = str(info.value)
         held = mp.download(link, MissionType.MISSION)
         body = len(held) - 1

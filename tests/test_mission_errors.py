@@ -67,7 +67,7 @@ def test_busy_vehicle_is_flagged_busy(autopilot):
 
 
 def test_a_note_added_keeps_the_data():
-    from mbpf_uav.commands.upload import with_note
+    from mbpf_uav.mavlink.session import with_note
 
     err = MissionRejected("vehicle answered MAV_MISSION_NO_SPACE", result=NO_SPACE, mission_type=1, seq=None)
     noted = with_note(err, "the vehicle still holds its previous fence")

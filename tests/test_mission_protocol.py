@@ -394,7 +394,7 @@ def test_a_refusal_that_answers_the_fresh_request_too_still_fails_the_download(a
 
 
 def _session(link, upload=mp.upload):
-    from mbpf_uav.commands.upload import Session
+    from mbpf_uav.mavlink.session import Session
 
     return Session(link=link, backend="pymavlink", upload=upload, download=mp.download, clear=mp.clear)
 
@@ -412,7 +412,8 @@ def _interrupting_upload(at: int):
 
 @pytest.mark.parametrize("autopilot", FLAVOURS)
 def test_ctrl_c_report_says_what_a_download_shows(autopilot):
-    from mbpf_uav.commands.upload import Lists, deliver
+    from mbpf_uav.items import MissionLists
+    from mbpf_uav.mavlink.session import deliver
 
     with SimVehicle(autopilot=autopilot, port=0, max_items=1000) as sim, \
             connect(url(sim.port), heartbeat_timeout_s=5) as link:
@@ -420,7 +421,7 @@ def test_ctrl_c_report_says_what_a_download_shows(autopilot):
         roundtrip(link, old, autopilot)
         new = mission(600, autopilot)
         with pytest.raises(MissionCancelled) as info:
-            deliver(_session(link, _interrupting_upload(140)), Lists(mission=tuple(new), shaped_for=autopilot))
+            deliver(_session(link, _interrupting_upload(140)), MissionLists(mission=tuple(new), autopilot=autopilot))
         text = str(info.value)
         held = mp.download(link, MissionType.MISSION)
         if autopilot == "px4":  # atomic: the previous plan stays
@@ -436,14 +437,15 @@ def test_ctrl_c_report_says_what_a_download_shows(autopilot):
 
 @pytest.mark.parametrize("autopilot", FLAVOURS)
 def test_no_space_report_says_the_previous_mission_is_unchanged(autopilot):
-    from mbpf_uav.commands.upload import Lists, deliver
+    from mbpf_uav.items import MissionLists
+    from mbpf_uav.mavlink.session import deliver
 
     with SimVehicle(autopilot=autopilot, port=0, max_items=50) as sim, \
             connect(url(sim.port), heartbeat_timeout_s=5) as link:
         old = mission(20, autopilot)
         roundtrip(link, old, autopilot)
         with pytest.raises(MissionRejected, match="NO_SPACE") as info:
-            deliver(_session(link), Lists(mission=tuple(mission(60, autopilot)), shaped_for=autopilot))
+            deliver(_session(link), MissionLists(mission=tuple(mission(60, autopilot)), autopilot=autopilot))
         n = 19 if autopilot == "ardupilot" else 20
         assert verify(old, mp.download(link, MissionType.MISSION), autopilot) == []
         assert f"still holds its previous mission ({n} items" in str(info.value)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from mbpf_uav.autopilots import profile_for
 import argparse
 import sys
 from pathlib import Path
 from typing import Any
 
+from mbpf_uav.autopilots import profile_for
 from mbpf_uav.commands.upload import (
     EXIT_CODES_HELP,
     TYPE_NAMES,
@@ -15,7 +15,6 @@ from mbpf_uav.commands.upload import (
     add_link_options,
     emit,
     open_session,
-    vehicle_home,
 )
 from mbpf_uav.errors import FormatError, MbpfError, MissionCancelled
 from mbpf_uav.items import MissionType
@@ -81,6 +80,8 @@ def run(args: argparse.Namespace) -> int:
                 bar.close()
             home = None
             if not profile_for(session.autopilot).home_at_seq0:  # ArduPilot's mission item 0 is its home; PX4 has none
+                from mbpf_uav.mavlink.session import vehicle_home
+
                 home = vehicle_home(session)
                 payload["home"] = None if home is None else [home.lat_deg, home.lon_deg, home.alt_amsl_m]
                 if home is None:

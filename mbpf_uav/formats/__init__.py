@@ -2,7 +2,7 @@
 write GeoJSON and CSV for maps and spreadsheets.
 
 Every writer takes the records of ``mission.py`` (``MissionItemInt``) and
-every reader gives them back (``LoadedMission``): a round trip write -> read
+every reader gives them back (:class:`~mbpf_uav.items.MissionLists`): a round trip write -> read
 is identical. Files carry the frame numbers ground stations write and
 ArduPilot reads back (3 relative, 0 AMSL, 10 terrain); the records carry the
 ``_INT`` frames (6, 5, 11) that MISSION_ITEM_INT is sent with, and readers
@@ -17,13 +17,10 @@ Readers raise ``FormatError`` naming the file and the line or item.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path as FsPath
 
-from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import FormatError
-from mbpf_uav.geo import GeoOrigin
-from mbpf_uav.items import Cmd, Frame, MissionItemInt
+from mbpf_uav.items import Cmd, Frame, MissionLists
 
 # record (MISSION_ITEM_INT) frame -> file frame, and back. 2 is MAV_FRAME_MISSION (no position).
 FILE_FRAME = {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT,
@@ -32,28 +29,8 @@ RECORD_FRAME = {0: 5, 2: 2, 3: 6, 5: 5, 6: 6, 10: 11, 11: 11}
 NAN_PARAM4_OK = frozenset({Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF})  # ArduPilot's only NaN
 
 
-@dataclass(frozen=True, kw_only=True)
-class LoadedMission:
-    """What a mission file holds, as records ready to upload.
-
-    ``mission`` is shaped for ``autopilot`` (ArduPilot: home at seq 0) when
-    that is known; ``mission_for`` reshapes it for the vehicle actually
-    connected.
-    """
-
-    mission: tuple[MissionItemInt, ...]
-    fence: tuple[MissionItemInt, ...] = ()
-    rally: tuple[MissionItemInt, ...] = ()
-    autopilot: str | None = None  # ardupilot | px4 | None (not said by the file)
-    home: GeoOrigin | None = None
-    source: str = ""
-    warnings: tuple[str, ...] = ()  # what the reader ignored, one line each (shown to the user)
-
-    def mission_for(self, autopilot: str) -> tuple[MissionItemInt, ...]:
-        """The mission shaped for ``autopilot`` (adds or drops ArduPilot's home item)."""
-        from mbpf_uav.mission import shape_for
-
-        return shape_for(self.mission, autopilot, self.home, has_home=profile_for(self.autopilot).home_at_seq0)
+# What every reader returns: the one lists type (kept under this name for callers of the readers).
+LoadedMission = MissionLists
 
 
 def file_frame(frame: int) -> int:
@@ -151,10 +128,15 @@ def read_mission_file(path) -> LoadedMission:
 from mbpf_uav.formats.csv import read_csv, write_csv  # noqa: E402
 from mbpf_uav.formats.geojson import geojson_text, write_geojson  # noqa: E402
 from mbpf_uav.formats.qgc_plan import plan_text, read_plan, write_plan, write_plan_items  # noqa: E402
-from mbpf_uav.formats.wpl import read_waypoints, waypoints_text, write_waypoints, write_waypoints_items  # noqa: E402
+from mbpf_uav.formats.wpl import (  # noqa: E402
+    read_waypoints,
+    waypoints_text,
+    write_waypoints,
+    write_waypoints_items,
+)
 
 __all__ = sorted([
-    "LoadedMission", "atomic_write_text", "geojson_text", "plan_text", "read_csv", "read_mission_file",
+    "LoadedMission", "MissionLists", "atomic_write_text", "geojson_text", "plan_text", "read_csv", "read_mission_file",
     "read_plan", "read_waypoints", "waypoints_text", "write_csv", "write_geojson", "write_plan",
     "write_plan_items", "write_waypoints", "write_waypoints_items",
 ])

@@ -27,7 +27,6 @@ from typing import Any
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import FormatError
 from mbpf_uav.formats import (
-    LoadedMission,
     atomic_write_text,
     check_command,
     check_params,
@@ -38,7 +37,7 @@ from mbpf_uav.formats import (
     record_frame,
 )
 from mbpf_uav.geo import GeoOrigin, deg_to_e7
-from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType
 
 _FIRMWARE = {"ardupilot": 3, "px4": 12}
 _AUTOPILOT = {3: "ardupilot", 12: "px4"}
@@ -196,7 +195,7 @@ class _R:
         return vals
 
 
-def read_plan(path) -> LoadedMission:
+def read_plan(path) -> MissionLists:
     """Read a QGroundControl ``.plan``; FormatError names the file and the item."""
     source, text = read_text(path)
     r = _R(source)
@@ -230,7 +229,7 @@ def read_plan(path) -> LoadedMission:
 
     fence = _read_fence(r, doc.get("geoFence"))
     rally = _read_rally(r, doc.get("rallyPoints"))
-    return LoadedMission(mission=mission, fence=fence, rally=rally, autopilot=autopilot, home=home, source=source,
+    return MissionLists(mission=mission, fence=fence, rally=rally, autopilot=autopilot, home=home, source=source,
                          warnings=tuple(r.warnings))
 
 

@@ -33,7 +33,6 @@ from collections.abc import Sequence
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import FormatError
 from mbpf_uav.formats import (
-    LoadedMission,
     atomic_write_text,
     check_command,
     check_params,
@@ -43,7 +42,7 @@ from mbpf_uav.formats import (
     record_frame,
 )
 from mbpf_uav.geo import GeoOrigin, deg_to_e7
-from mbpf_uav.items import Cmd, Frame, MissionItemInt
+from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists
 
 HEADER = "QGC WPL 110"
 _FIELDS = ("index", "current", "frame", "command", "param1", "param2", "param3", "param4",
@@ -122,7 +121,7 @@ def _float(text: str, name: str, where: str) -> float:
 _HOME_COMMANDS = (0, int(Cmd.NAV_WAYPOINT))  # Mission Planner's old home lines carry command 0
 
 
-def read_waypoints(path) -> LoadedMission:
+def read_waypoints(path) -> MissionLists:
     """Read a QGC WPL 110 file; FormatError names the file and line."""
     source, text = read_text(path)
     lines = text.splitlines()
@@ -175,5 +174,5 @@ def read_waypoints(path) -> LoadedMission:
         from dataclasses import replace
 
         items[1] = replace(items[1], current=1)  # the first item after home, as shape_for marks it
-    return LoadedMission(mission=tuple(items), autopilot="ardupilot" if home is not None else None, home=home,
+    return MissionLists(mission=tuple(items), autopilot="ardupilot" if home is not None else None, home=home,
                          source=source)

@@ -332,7 +332,8 @@ def _clear_all_direct(link: MavsdkLink, mtype: int, what: str, timeout_s: float)
 
 def read_param(link: MavsdkLink, name: str) -> float:
     """A parameter's value through MAVSDK's param plugin (float first, then integer)."""
-    from mavsdk.plugins.param.param import Param, ParamError as MavsdkParamError
+    from mavsdk.plugins.param.param import Param
+    from mavsdk.plugins.param.param import ParamError as MavsdkParamError
 
     from mbpf_uav.mavlink.params import ParamError
 

@@ -63,10 +63,10 @@ from typing import Any
 import numpy as np
 
 from mbpf_uav.autopilots import profile_for
-from mbpf_uav.mavlink import messages as send
-from mbpf_uav.mavlink.dialect import mavlink
 from mbpf_uav.errors import CommandError, OffboardError
 from mbpf_uav.mavlink import commands as C
+from mbpf_uav.mavlink import messages as send
+from mbpf_uav.mavlink.dialect import mavlink
 from mbpf_uav.trajectory import Limits, Trajectory, climb_trajectory
 
 FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import time
 
-from mbpf_uav.errors import LinkError
 from mbpf_uav.autopilots import profile_for
+from mbpf_uav.errors import LinkError
 from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.link import Link
 
