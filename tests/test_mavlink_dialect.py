@@ -35,10 +35,25 @@ def test_mavlink2_is_chosen_in_one_place_and_in_force():
     assert setters == ["mbpf_uav/mavlink/dialect.py"]
 
 
+def _hand_declared(text: str) -> list[str]:
+    """Module-level ``NAME = <int>`` whose name is a dialect constant's (or its tail) with that value."""
+    numbers = {k: v for k, v in vars(mavlink).items() if k.isupper() and isinstance(v, int)}
+    out = []
+    for m in re.finditer(r"^(_?[A-Z][A-Z0-9_]*)\s*=\s*(0x[0-9A-Fa-f]+|\d+)\b", text, re.MULTILINE):
+        name, value = m.group(1).lstrip("_"), int(m.group(2), 0)
+        if any(v == value and (k == name or k.endswith("_" + name)) for k, v in numbers.items()):
+            out.append(m.group(1))
+    return out
+
+
 def test_no_mavlink_number_is_declared_by_hand_in_the_delivery_layer():
-    hand = re.compile(r"^(MAV_|MSG_|MASK_|FRAME_)\w* = (0x[0-9A-Fa-f]+|\d+)\b", re.MULTILINE)
-    found = {p.name: hand.findall(p.read_text()) for p in (ROOT / "mbpf_uav" / "mavlink").glob("*.py")}
+    found = {p.name: _hand_declared(p.read_text()) for p in (ROOT / "mbpf_uav" / "mavlink").glob("*.py")}
     assert {k: v for k, v in found.items() if v} == {}
+
+
+def test_the_hand_declared_scan_sees_one():  # guard: the scan above can fail
+    assert _hand_declared("MAV_CMD_DO_SET_MODE = 176\nVALID_COORDS = 1\nTRIES = 6\n") == [
+        "MAV_CMD_DO_SET_MODE", "VALID_COORDS"]
 
 
 class _Recorder:

@@ -484,7 +484,7 @@ def clear(
     """
     mtype = int(mission_type)
     name = TYPE_NAMES.get(mtype, str(mtype))
-    keeps = 1 if link.autopilot == "ardupilot" and mtype == MissionType.MISSION else 0  # its home
+    keeps = 1 if profile_for(link.autopilot).home_at_seq0 and mtype == MissionType.MISSION else 0  # its home
     held = None
     try:
         for _ in range(_CLEAR_ATTEMPTS):
@@ -494,13 +494,13 @@ def clear(
                          want="MISSION_COUNT", busy=(MAV_MISSION_DENIED, MAV_MISSION_ERROR))
             held = int(count.count)
             if held > 0:  # end the download we opened; we only wanted the count
-                link.send("mission_ack", link.target_system, link.target_component, MAV_MISSION_ACCEPTED, mtype)
+                send.mission_ack(link, result=MAV_MISSION_ACCEPTED, mission_type=mtype)
             if held <= keeps:
                 return
     except KeyboardInterrupt:
         raise MissionCancelled(f"{name} clear cancelled (Ctrl-C)") from None
     raise MissionRejected(f"the vehicle acknowledged clearing the {name} {_CLEAR_ATTEMPTS} times but still "
-                          f"holds {held} items")
+                          f"holds {held} items", mission_type=mtype)
 
 
 _CLEAR_ATTEMPTS = 3  # MISSION_CLEAR_ALL sent (each resent until acknowledged) until a count shows it took

@@ -26,11 +26,15 @@ import time
 from dataclasses import dataclass
 
 from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
+from mbpf_uav.mavlink.dialect import mavlink
 from mbpf_uav.replan import conflict, replan, shifted
 from mbpf_uav.traffic import Report, TrafficOptions, TrafficPicture
 
-VALID_COORDS, VALID_ALTITUDE, VALID_HEADING, VALID_VELOCITY = 1, 2, 4, 8
-VERTICAL_VELOCITY_VALID = 128
+VALID_COORDS = mavlink.ADSB_FLAGS_VALID_COORDS
+VALID_ALTITUDE = mavlink.ADSB_FLAGS_VALID_ALTITUDE
+VALID_HEADING = mavlink.ADSB_FLAGS_VALID_HEADING
+VALID_VELOCITY = mavlink.ADSB_FLAGS_VALID_VELOCITY
+VERTICAL_VELOCITY_VALID = mavlink.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
 
 
 def report_from_adsb(msg, origin: GeoOrigin, now_s: float) -> Report | None:

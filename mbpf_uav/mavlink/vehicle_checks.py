@@ -23,8 +23,9 @@ from typing import Any
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import MissionBuildError, UnsafePathError
 from mbpf_uav.items import Cmd
+from mbpf_uav.mavlink.dialect import mavlink
 
-FENCE_TYPE_POLYGON = 4  # ArduPilot FENCE_TYPE bit: polygon (and circle) fence items
+FENCE_TYPE_POLYGON = mavlink.FENCE_TYPE_POLYGON  # ArduPilot FENCE_TYPE bit: polygon (and circle) fence items
 FENCE_ACTION_NAMES = {0: "report only", 1: "RTL or land", 2: "always land", 3: "SmartRTL or RTL or land",
                       4: "brake or land", 5: "SmartRTL or land", 6: "guided", 7: "guided, throttle pass-through"}
 
