@@ -24,11 +24,12 @@ if TYPE_CHECKING:
     from mbpf_uav.geo import GeoOrigin, enu_to_geodetic, geodetic_to_enu
     from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType
     from mbpf_uav.mission import MissionPlan, mission_for_scenario, mission_from_path, to_mavlink_items
-    from mbpf_uav.path import Path
+    from mbpf_uav.path import PlannedPath
+    from mbpf_uav.path import PlannedPath as Path
     from mbpf_uav.planner import PlannerConfig, PlanResult, PlanStatus, gate, plan, plan_scenario
     from mbpf_uav.scenario import Scenario, load_scenario
     from mbpf_uav.trajectory import Limits, Setpoint, Trajectory, trajectory_from_path
-    from mbpf_uav.vehicle import VehicleOptions
+    from mbpf_uav.vehicle_options import VehicleOptions
     from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox
 
 # Where each public name lives. They are imported on first use (PEP 562), so
@@ -39,22 +40,24 @@ _HOMES = {
     "mbpf_uav.items": ("Cmd", "Frame", "MissionItemInt", "MissionLists", "MissionType"),
     "mbpf_uav.mission": ("MissionPlan", "mission_for_scenario", "mission_from_path",
                          "to_mavlink_items"),
-    "mbpf_uav.path": ("Path",),
+    "mbpf_uav.path": ("PlannedPath",),
     "mbpf_uav.planner": ("PlannerConfig", "PlanResult", "PlanStatus", "gate", "plan",
                          "plan_scenario"),
     "mbpf_uav.scenario": ("Scenario", "load_scenario"),
     "mbpf_uav.trajectory": ("Limits", "Setpoint", "Trajectory", "trajectory_from_path"),
-    "mbpf_uav.vehicle": ("VehicleOptions",),
+    "mbpf_uav.vehicle_options": ("VehicleOptions",),
     "mbpf_uav.world": ("Bounds", "Box", "Cylinder", "Prism", "Sphere", "World", "YawedBox"),
 }
 _LAZY = {name: module for module, names in _HOMES.items() for name in names}
+_RENAMED = {"Path": "PlannedPath"}  # the old name of path.PlannedPath, kept importable
+_LAZY.update({old: _LAZY[new] for old, new in _RENAMED.items()})
 
 
 def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'mbpf_uav' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
+    value = getattr(importlib.import_module(module), _RENAMED.get(name, name))
     globals()[name] = value  # later lookups skip this function
     return value
 
@@ -85,6 +88,7 @@ __all__ = [
     "Path",
     "PlanResult",
     "PlanStatus",
+    "PlannedPath",
     "PlannerConfig",
     "Prism",
     "Scenario",

@@ -42,7 +42,7 @@ import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from pathlib import Path as FsPath
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -132,7 +132,7 @@ class DemoReport:
     items_uploaded: int
     items_verified: int
     upload_s: float  # upload + read back + verify of the mission (wall)
-    files: dict[str, FsPath]
+    files: dict[str, Path]
     auto: FlightResult
     offboard: FlightResult
     step_s: dict[str, float]
@@ -278,7 +278,7 @@ def _step(step: str, exit_code: int = 3):
 DEMO_MANIFEST = ".mbpf-uav-demo.json"  # in OUT: the files the demo wrote there, with their SHA-256
 
 
-def _sha256(path: FsPath) -> str | None:
+def _sha256(path: Path) -> str | None:
     import hashlib
 
     try:
@@ -287,7 +287,7 @@ def _sha256(path: FsPath) -> str | None:
         return None
 
 
-def _demo_owned(out_dir: FsPath) -> dict[str, str]:
+def _demo_owned(out_dir: Path) -> dict[str, str]:
     """name -> SHA-256 of each file a previous demo run wrote into ``out_dir``."""
     import json
 
@@ -306,7 +306,7 @@ def _demo_owned(out_dir: FsPath) -> dict[str, str]:
     return {str(k): str(v) for k, v in data.items()}
 
 
-def export_files(scenario, result, plan, out_dir: FsPath, *, force: bool = False) -> dict[str, FsPath]:
+def export_files(scenario, result, plan, out_dir: Path, *, force: bool = False) -> dict[str, Path]:
     """Write every format and the picture into ``out_dir``, all or nothing.
 
     A file that exists is replaced only with ``force``, or when it is one a
@@ -524,7 +524,7 @@ def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
     recorded every position report of the flight).
     """
     from mbpf_uav.items import Cmd
-    from mbpf_uav.mavlink import commands as C
+    from mbpf_uav.mavlink import control as C
 
     items = plan.mission
     goal_seq = max(it.seq for it in items if it.command == Cmd.NAV_WAYPOINT)
@@ -621,7 +621,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
     # 2. export
     t = time.monotonic()
     with _step("export", 1):
-        files = export_files(scenario, result, plan, FsPath(options.out), force=options.force)
+        files = export_files(scenario, result, plan, Path(options.out), force=options.force)
     clock.done("export", t, f"{len(files)} files in {options.out}/: "
                             + ", ".join(p.suffix[1:] for p in files.values()))
 

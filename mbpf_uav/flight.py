@@ -123,7 +123,7 @@ def check_flight(world, path, options, *, launch_xy=None) -> FlightCheck:
     ----------
     world : World
         The judge: ``segments_free`` with the world's clearance, inside the bounds.
-    path : Path or array (N, 3)
+    path : PlannedPath or array (N, 3)
         The planned path, ENU metres, start first and goal last.
     options : VehicleOptions
         ``takeoff_alt_m``, ``end`` and the RTL altitude decide the climb and the end legs.

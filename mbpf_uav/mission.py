@@ -69,7 +69,7 @@ from mbpf_uav.flight import check_flight, takeoff_altitude_m
 from mbpf_uav.geo import GeoOrigin, deg_to_e7, enu_to_geodetic
 from mbpf_uav.geofence import FenceOptions, fence_crossings, fence_items, fence_zones, point_inside, rally_items
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType
-from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.vehicle_options import VehicleOptions
 
 _YAW_PARAM4_DEG = 0.0  # see the module docstring ("NaN")
 _SPEED_TYPE_GROUND = 1.0  # DO_CHANGE_SPEED param1: 0 airspeed, 1 ground speed (MAVLink SPEED_TYPE)
@@ -181,7 +181,7 @@ def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world
 
     Parameters
     ----------
-    path : Path or array (N, 3)
+    path : PlannedPath or array (N, 3)
         The planned path in ENU metres (start first, goal last).
     origin : GeoOrigin
         Home.

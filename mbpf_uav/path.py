@@ -1,4 +1,7 @@
-"""A frozen path (N x 3 local ENU metres) with the metrics every stage reports."""
+"""A frozen path (N x 3 local ENU metres) with the metrics every stage reports.
+
+``PlannedPath``, not ``Path``: modules that also write files use :class:`pathlib.Path`.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +12,7 @@ import numpy as np
 
 
 @dataclass(frozen=True, kw_only=True)
-class Path:
+class PlannedPath:
     """One stage's path and its metrics.
 
     Attributes
@@ -76,12 +79,12 @@ def turn_angles_deg(points: np.ndarray) -> np.ndarray:
     return ang
 
 
-def make_path(stage: str, points: np.ndarray, world, time_s: float, *, bridges: int | None = None) -> Path:
-    """Freeze ``points`` into a Path, measuring it against ``world`` (a ``World``)."""
+def make_path(stage: str, points: np.ndarray, world, time_s: float, *, bridges: int | None = None) -> PlannedPath:
+    """Freeze ``points`` into a PlannedPath, measuring it against ``world`` (a ``World``)."""
     pts = np.array(points, dtype=float, copy=True)
     pts.setflags(write=False)
     turns = turn_angles_deg(pts)
-    return Path(
+    return PlannedPath(
         stage=stage,
         points=pts,
         length_m=polyline_length(pts),

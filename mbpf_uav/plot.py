@@ -8,7 +8,7 @@ until :func:`plot_plan` is called.
 from __future__ import annotations
 
 import math
-from pathlib import Path as FsPath
+from pathlib import Path
 
 import numpy as np
 
@@ -61,7 +61,7 @@ def _labels(waypoints) -> dict:
     return out
 
 
-def plot_plan(scenario, result, mission_plan, out_path, *, force: bool = False) -> FsPath:
+def plot_plan(scenario, result, mission_plan, out_path, *, force: bool = False) -> Path:
     """Draw ``scenario``'s world, every stage of ``result`` and ``mission_plan``'s waypoints to ``out_path``.
 
     Parameters
@@ -75,7 +75,7 @@ def plot_plan(scenario, result, mission_plan, out_path, *, force: bool = False) 
         PNG (or any format matplotlib writes from its suffix); written
         atomically, and over an existing file only with ``force``.
     """
-    out = FsPath(out_path)
+    out = Path(out_path)
     return write_file(out, figure_bytes(plan_figure(scenario, result, mission_plan), out), force=force)
 
 
@@ -183,7 +183,7 @@ def plan_figure(scenario, result, mission_plan):
     return fig
 
 
-def figure_bytes(fig, out: FsPath) -> bytes:
+def figure_bytes(fig, out: Path) -> bytes:
     """The picture, rendered in memory in the format of ``out``'s suffix (PNG by default)."""
     import io
 

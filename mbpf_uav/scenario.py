@@ -19,7 +19,7 @@ import re
 import stat
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-from pathlib import Path as FsPath
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,7 +33,7 @@ from mbpf_uav.limits import LIMITS, MissionLimits
 from mbpf_uav.motion import MovingObstacle, read_motion
 from mbpf_uav.planner.config import CHAINS, MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
 from mbpf_uav.traffic import TrafficOptions
-from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.vehicle_options import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
 
 
@@ -71,7 +71,7 @@ BOUNDS_MARGIN_M = 100.0  # default `bounds_margin_m`: the bounds around start an
 MAX_ALT_M = 120.0  # default `max_alt_m`: their ceiling (above home)
 
 
-def read_mapping(path: str | FsPath, *, limits: MissionLimits = LIMITS) -> tuple[str, Any]:
+def read_mapping(path: str | Path, *, limits: MissionLimits = LIMITS) -> tuple[str, Any]:
     """Parse a YAML or JSON mission file; the error names the file and the line.
 
     Only a regular file of at most ``limits.file_bytes`` is read (a FIFO or a
@@ -192,7 +192,7 @@ def _yaml_loader() -> type:
     return MissionLoader
 
 
-def load_scenario(path: str | FsPath) -> Scenario:
+def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a mission file, every section. Raises ScenarioError naming the file and key."""
     source, data = read_mapping(path)
     return scenario_from_mapping(data, source=source)
@@ -206,7 +206,7 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
     for key in ("bounds", "obstacles"):
         if key not in data and not has_imports:
             raise r.fail(key, "is required (or give imports: the map files to read obstacles from)")
-    name = r.text(data["name"], "name") if "name" in data else FsPath(source).stem
+    name = r.text(data["name"], "name") if "name" in data else Path(source).stem
     if "description" in data and not isinstance(data["description"], str):
         raise r.fail("description", f"must be text (got {kind_name(data['description'])})")
 
@@ -310,7 +310,7 @@ def _import_specs(r: Reader, raw: Any, source: str, limits: MissionLimits) -> li
     from mbpf_uav.importers import KINDS, FORMATS, ImportSpec, file_format
 
     items = r.items(raw, "imports", what="{file, kind} entries", most=limits.imports, limit_name="imports")
-    base = FsPath(source).parent
+    base = Path(source).parent
     specs = []
     for i, item in enumerate(items):
         where = f"imports[{i}]"
@@ -319,7 +319,7 @@ def _import_specs(r: Reader, raw: Any, source: str, limits: MissionLimits) -> li
         if file_format(name) is None:
             raise r.fail(f"{where}.file", f"{short_repr(name)}: unknown format (the name must end in "
                                           f"{', '.join(sorted(FORMATS))})")
-        path = FsPath(name) if FsPath(name).is_absolute() else base / name
+        path = Path(name) if Path(name).is_absolute() else base / name
         if not path.exists():
             raise r.fail(f"{where}.file", f"{path}: no such file")
         kind = r.choice(item.get("kind", "buildings"), f"{where}.kind", KINDS)

@@ -21,7 +21,7 @@ import numpy as np
 
 from mbpf_uav.geo import GeoOrigin, deg_to_e7, geodetic_to_enu
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
-from mbpf_uav.mavlink import commands as C
+from mbpf_uav.mavlink import control as C
 from mbpf_uav.mavlink import mission_protocol as mp
 from mbpf_uav.mavlink.link import connect
 

@@ -72,7 +72,7 @@ def altitude_after(url_link, seconds: float) -> list[float]:
     is from the EKF origin, which is not home on ArduCopter: mixing the two before HOME_POSITION
     arrives made a steady hold look like a 4 m drop.)
     """
-    from mbpf_uav.mavlink import commands as C
+    from mbpf_uav.mavlink import control as C
 
     tel = C.Telemetry(url_link)
     C.request_streams(tel)

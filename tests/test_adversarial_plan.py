@@ -28,7 +28,7 @@ from mbpf_uav.limits import LIMITS
 from mbpf_uav.mission import mission_from_path
 from mbpf_uav.planner import plan_scenario
 from mbpf_uav.scenario import load_scenario, scenario_from_mapping
-from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.vehicle_options import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Sphere, World
 
 HOME = {"lat_deg": -35.363261, "lon_deg": 149.165230, "alt_amsl_m": 584.0}

@@ -85,7 +85,7 @@ def test_the_operators_items_leave_out_ardupilots_home_only():
 
 
 def test_unknown_mode_names_say_their_numbers():
-    from mbpf_uav.mavlink.commands import mode_name_of
+    from mbpf_uav.mavlink.control import mode_name_of
 
     assert mode_name_of("px4", (7 << 16) | (1 << 24)) == "PX4(7,1)"
     assert mode_name_of("ardupilot", 99) == "MODE99"

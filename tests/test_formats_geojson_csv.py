@@ -13,7 +13,7 @@ from mbpf_uav.formats import atomic_write_text, read_csv, write_csv, write_geojs
 from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.mission import mission_from_path
-from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.vehicle_options import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World
 
 HOME = GeoOrigin(lat_deg=47.397742, lon_deg=8.545594, alt_amsl_m=488.0)

@@ -26,7 +26,7 @@ from mbpf_uav.formats.qgc_plan import plan_text
 from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.items import Cmd, Frame, MissionItemInt
 from mbpf_uav.mission import mission_from_path
-from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.vehicle_options import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, World
 
 REAL = Path(__file__).parent / "fixtures" / "real"

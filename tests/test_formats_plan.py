@@ -15,7 +15,7 @@ from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
 from mbpf_uav.mission import mission_from_path
-from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.vehicle_options import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, World
 
 FIXTURES = Path(__file__).parent / "fixtures"

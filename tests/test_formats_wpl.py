@@ -14,7 +14,7 @@ from mbpf_uav.formats import RECORD_FRAME, read_mission_file, read_waypoints, wa
 from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.items import Frame
 from mbpf_uav.mission import mission_from_path
-from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.vehicle_options import VehicleOptions
 from mbpf_uav.world import Bounds, Box, World
 
 FIXTURES = Path(__file__).parent / "fixtures"

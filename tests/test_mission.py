@@ -23,7 +23,7 @@ from mbpf_uav.mission import (
     to_mavlink_items,
 )
 from mbpf_uav.scenario import scenario_from_mapping
-from mbpf_uav.vehicle import VehicleOptions
+from mbpf_uav.vehicle_options import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Sphere, World
 
 HOME = GeoOrigin(lat_deg=-35.3632617, lon_deg=149.1652374, alt_amsl_m=584.0)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mbpf_uav.errors import CommandError, OffboardError
-from mbpf_uav.mavlink import commands as C
+from mbpf_uav.mavlink import control as C
 from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome, fly_offboard
 from mbpf_uav.planner import plan_scenario

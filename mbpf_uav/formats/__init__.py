@@ -17,7 +17,7 @@ Readers raise ``FormatError`` naming the file and the line or item.
 from __future__ import annotations
 
 import math
-from pathlib import Path as FsPath
+from pathlib import Path
 
 from mbpf_uav.errors import FormatError
 from mbpf_uav.items import Cmd, Frame, MissionLists
@@ -93,7 +93,7 @@ def command_name(command: int) -> str:
     return mavcmd.name(command)
 
 
-def atomic_write_text(path, text: str, *, force: bool) -> FsPath:
+def atomic_write_text(path, text: str, *, force: bool) -> Path:
     """Write ``text`` to ``path`` atomically, never over an existing file without ``force``.
 
     See :mod:`mbpf_uav.files`; raises FormatError naming the file.
@@ -105,7 +105,7 @@ def atomic_write_text(path, text: str, *, force: bool) -> FsPath:
 
 def read_text(path) -> tuple[str, str]:
     """(source name, text) of a file; FormatError naming it when it cannot be read."""
-    p = FsPath(path)
+    p = Path(path)
     try:
         return str(p), p.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
@@ -116,7 +116,7 @@ def read_text(path) -> tuple[str, str]:
 
 def read_mission_file(path) -> LoadedMission:
     """Read a ``.plan`` or ``.waypoints`` (also Mission Planner's ``.txt``) file."""
-    suffix = FsPath(path).suffix.lower()
+    suffix = Path(path).suffix.lower()
     if suffix == ".plan":
         return read_plan(path)
     if suffix in (".waypoints", ".txt"):

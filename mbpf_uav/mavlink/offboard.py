@@ -64,7 +64,7 @@ import numpy as np
 
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import CommandError, OffboardError
-from mbpf_uav.mavlink import commands as C
+from mbpf_uav.mavlink import control as C
 from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.dialect import mavlink
 from mbpf_uav.trajectory import Limits, Trajectory, climb_trajectory

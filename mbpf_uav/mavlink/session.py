@@ -147,7 +147,7 @@ def vehicle_home(session: Session, *, timeout_s: float = 2.0) -> Any:
         return None
     from mbpf_uav.geo import GeoOrigin
     from mbpf_uav.mavlink import messages as send
-    from mbpf_uav.mavlink.commands import MAV_CMD_REQUEST_MESSAGE, MSG_HOME_POSITION
+    from mbpf_uav.mavlink.control import MAV_CMD_REQUEST_MESSAGE, MSG_HOME_POSITION
 
     link = session.link
     send.command_long(link, command=MAV_CMD_REQUEST_MESSAGE, params=(MSG_HOME_POSITION,))

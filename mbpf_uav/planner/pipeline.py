@@ -5,7 +5,7 @@ exits and the paper's plain chain, ``planner.chains``); each is post-processed
 and the shortest that passes the gate is kept.
 
 The paper's improvements are separate alternatives; we chain them and keep
-every stage's ``Path`` with its metrics, so each improvement's effect can be
+every stage's ``PlannedPath`` with its metrics, so each improvement's effect can be
 measured (and each can be switched off to compare with the paper's
 variants). The final gate is exact: the result is ``OK`` only when the final
 path is collision-free with the clearance (``World.segments_free``), inside
@@ -23,7 +23,7 @@ import numpy as np
 from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
 from mbpf_uav.flight import FlightCheck, check_flight
-from mbpf_uav.path import Path, make_path
+from mbpf_uav.path import PlannedPath, make_path
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.deadline import Deadline, TimeLimitReached
@@ -51,7 +51,7 @@ class PlanStatus(Enum):
 @dataclass(frozen=True, kw_only=True)
 class PlanResult:
     status: PlanStatus
-    stages: tuple[Path, ...]  # every stage's path, in order
+    stages: tuple[PlannedPath, ...]  # every stage's path, in order
     mbpf: MbpfReport | None  # per-point convergence of the MBPF stage
     message: str = ""
     flight: FlightCheck | None = None  # the whole flight (climb, path, end action); set by plan_scenario
@@ -67,13 +67,13 @@ class PlanResult:
         return self.status is PlanStatus.OK
 
     @property
-    def final(self) -> Path:
+    def final(self) -> PlannedPath:
         """The path that passed the gate. Raises UnsafePathError when there is none."""
         if not self.ok:
             raise UnsafePathError(self.message or f"no safe path ({self.status.value})")
         return self.stages[-1]
 
-    def stage(self, name: str) -> Path:
+    def stage(self, name: str) -> PlannedPath:
         for p in self.stages:
             if p.stage == name:
                 return p
@@ -136,7 +136,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                           message=f"2-D mode plans at one height; the start is at {start[2]:g} m and the goal at "
                                   f"{goal[2]:g} m")
     fld = Field(world, safe_zone=cfg.safe_zone, steepness_per_m=cfg.steepness_per_m)
-    stages: list[Path] = []
+    stages: list[PlannedPath] = []
     t0 = time.perf_counter()
     pts = initial_points(start, goal, cfg.points)
     if cfg.densify is not None:
@@ -203,11 +203,11 @@ class _Candidate:
     """One chain post-processed with one margin, and the gate's verdict (None: it passed)."""
 
     chain: _Chain
-    post: tuple[Path, ...]
+    post: tuple[PlannedPath, ...]
     why: str | None
 
     @property
-    def final(self) -> Path:
+    def final(self) -> PlannedPath:
         return self.post[-1] if self.post else self.chain.mbpf
 
     @property
@@ -234,9 +234,9 @@ def _candidate(chain: _Chain, world: World, cfg: PlannerConfig, margin_m: float,
 
 
 def _post_process(pts: np.ndarray, world: World, cfg: PlannerConfig, margin_m: float,
-                  deadline: Deadline) -> list[Path] | None:
+                  deadline: Deadline) -> list[PlannedPath] | None:
     """The post-processing stages of ``cfg.post`` with one margin; None when the shortcut finds no path."""
-    out: list[Path] = []
+    out: list[PlannedPath] = []
     for name in cfg.post:
         if not cfg.runs(name):
             continue
@@ -298,7 +298,7 @@ def _joined(world: World, first: PlanResult, second: PlanResult, start: np.ndarr
     if not second.ok:
         return second
     by_name = {p.stage: p for p in first.stages}
-    def bridges(p: Path) -> int | None:
+    def bridges(p: PlannedPath) -> int | None:
         q = by_name[p.stage]
         return None if p.bridges is None else p.bridges + (q.bridges or 0)
 
