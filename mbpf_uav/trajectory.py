@@ -46,6 +46,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mbpf_uav.geo import enu_to_ned
+
 # --------------------------------------------------------------------------- value types
 
 
@@ -284,8 +286,8 @@ class TimedCurve:
         else:
             yaw = np.full(len(t), float(self.yaw))
         return SampledTrajectory(
-            t_s=t, pos_ned_m=_enu_to_ned(p), vel_ned_m_s=_enu_to_ned(v),
-            acc_ned_m_s2=_enu_to_ned(a), yaw_rad=yaw,
+            t_s=t, pos_ned_m=enu_to_ned(p), vel_ned_m_s=enu_to_ned(v),
+            acc_ned_m_s2=enu_to_ned(a), yaw_rad=yaw,
         )  # fmt: skip
 
     def sample_arrays(self, rate_hz: float, *, t0_s: float = 0.0) -> SampledTrajectory:
@@ -353,11 +355,6 @@ class Trajectory(TimedCurve):
         """The flown curve sampled every ``step_s`` (ENU (M, 3)), for plots and checks."""
         n = max(int(math.ceil(self.duration_s / step_s)), 1)
         return self.states_enu(np.linspace(0.0, self.duration_s, n + 1))[0]
-
-
-def _enu_to_ned(x: np.ndarray) -> np.ndarray:
-    # the same swap as geo.enu_to_ned; kept local so the core imports numpy only
-    return np.column_stack([x[:, 1], x[:, 0], -x[:, 2]])
 
 
 # --------------------------------------------------------------------------- construction

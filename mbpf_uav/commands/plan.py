@@ -75,8 +75,10 @@ TRAJECTORY_RATE_HZ = 10.0  # plan --json's "trajectory" samples
 
 def trajectory_json(trajectory, rate_hz: float = TRAJECTORY_RATE_HZ) -> list[list[float]]:
     """``[[t_s, x, y, z], ...]`` (ENU m) every ``1 / rate_hz`` s from leaving the start to arriving."""
+    from mbpf_uav.geo import ned_to_enu
+
     s = trajectory.sample_arrays(rate_hz)
-    enu = s.pos_ned_m[:, [1, 0, 2]] * [1.0, 1.0, -1.0]
+    enu = ned_to_enu(s.pos_ned_m)
     return [[round(float(t), 3), *(round(float(x), 4) for x in p)] for t, p in zip(s.t_s, enu, strict=True)]
 
 

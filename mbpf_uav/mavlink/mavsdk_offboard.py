@@ -19,6 +19,7 @@ import numpy as np
 
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import ConnectError, OffboardError
+from mbpf_uav.geo import ned_to_enu
 from mbpf_uav.mavlink.link import Endpoint, parse_endpoint
 from mbpf_uav.mavlink.mavsdk_backend import release_mavsdk
 from mbpf_uav.mavlink.offboard import OffboardOptions, OffboardReport, Outcome, StreamTiming
@@ -146,7 +147,7 @@ def fly_mavsdk(url: str, trajectory: Trajectory, options: OffboardOptions | None
         say("OFFBOARD (MAVSDK)")
         sys_.action.arm()
         say("armed")
-        climb = climb_trajectory(np.array([here[1], here[0], -here[2]]), np.array([start[1], start[0], -start[2]]),
+        climb = climb_trajectory(ned_to_enu(here), ned_to_enu(start),
                                  trajectory.limits, yaw=first.yaw_rad)  # fmt: skip
         stream(sys_, climb, opts.rate_hz, time_scale=opts.time_scale)
         say("following the path")

@@ -64,6 +64,7 @@ import numpy as np
 
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import CommandError, OffboardError
+from mbpf_uav.geo import ned_to_enu
 from mbpf_uav.mavlink import control as C
 from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.dialect import mavlink
@@ -431,10 +432,6 @@ class _Abort(Exception):
         self.outcome, self.message = outcome, message
 
 
-def _ned_to_enu(x: np.ndarray) -> np.ndarray:
-    return np.array([x[1], x[0], -x[2]])
-
-
 class _Flight:
     """One flight: prepare (per autopilot), follow, finish. Internal; see :func:`fly_offboard`."""
 
@@ -533,7 +530,7 @@ class _Flight:
     def _check_obstacles(self, pos: C.PositionSample) -> None:
         if self.world is None or not self.airborne():
             return
-        enu = _ned_to_enu(self.local(pos) - self.home)
+        enu = ned_to_enu(self.local(pos) - self.home)
         reach = (self.min_allowed or 0.0) + 20.0
         d = float(self.world.signed_distance(enu[None, :], reach)[0])
         self.min_dist = min(self.min_dist, d)
@@ -567,11 +564,19 @@ class _Flight:
         self.arm_attempts = C.arm(self.tel, timeout_s=self.opts.arm_timeout_s, progress=self.say)
         self.say(f"armed after {self.arm_attempts} attempt(s)")
 
-    def take_off_ardupilot(self) -> None:
+    def start(self) -> None:
+        """Get into the offboard mode, armed, the way this autopilot needs (its profile's ``offboard_start``)."""
+        if self.profile.offboard_start == "takeoff_first":
+            self.take_off_first()
+            self.wanted_mode = self.guided  # also when it was airborne already (no takeoff then)
+        else:
+            self.stream_first()
+
+    def take_off_first(self) -> None:
         """GUIDED, arm, NAV_TAKEOFF to the path's first altitude (ArduPilot's own vertical climb)."""
         tel, opts = self.tel, self.opts
-        C.set_mode(tel, "GUIDED")
-        self.say("GUIDED")
+        C.set_mode(tel, self.guided)
+        self.say(self.guided)
         alt = float(self.home[2] - self.start_local[2])
         if self.airborne():
             return
@@ -585,14 +590,14 @@ class _Flight:
                    what=f"the takeoff to {alt:.1f} m")
         self.say(f"took off to {alt:.1f} m")
 
-    def start_stream_px4(self) -> None:
+    def stream_first(self) -> None:
         """Stream a hold first, then OFFBOARD, then arm (PX4 refuses OFFBOARD without a stream)."""
         tel, opts = self.tel, self.opts
         self.streamer.start(_Hold(self.here(), self.yaw))
         tel.pump_until(lambda: False, opts.pre_stream_s)
-        if not C.try_set_mode(tel, "OFFBOARD", deadline_s=time.monotonic() + opts.mode_timeout_s):
-            raise CommandError(f"OFFBOARD refused for {opts.mode_timeout_s:g} s{C._said(tel)}")  # noqa: SLF001
-        self.say("OFFBOARD")
+        if not C.try_set_mode(tel, self.guided, deadline_s=time.monotonic() + opts.mode_timeout_s):
+            raise CommandError(f"{self.guided} refused for {opts.mode_timeout_s:g} s{C._said(tel)}")  # noqa: SLF001
+        self.say(self.guided)
         self.wanted_mode = self.guided
         self.arm()
 
@@ -603,8 +608,8 @@ class _Flight:
         (ArduPilot's NAV_TAKEOFF ends still climbing: starting the path then
         carries the overshoot into it).
         """
-        here_enu = _ned_to_enu(self.here() - self.home)
-        start_enu = _ned_to_enu(self.start_local - self.home)
+        here_enu = ned_to_enu(self.here() - self.home)
+        start_enu = ned_to_enu(self.start_local - self.home)
         limit_s = self.opts.takeoff_timeout_s
         if np.linalg.norm(start_enu - here_enu) > 0.05:
             climb = climb_trajectory(here_enu, start_enu, self.opts.climb_limits or self.traj.limits, yaw=self.yaw)
@@ -782,11 +787,7 @@ def fly_offboard(
     outcome, message = Outcome.COMPLETED, "flew the whole path"
     try:
         try:
-            if fl.profile.offboard_start == "takeoff_first":
-                fl.take_off_ardupilot()
-                fl.wanted_mode = fl.guided
-            else:
-                fl.start_stream_px4()
+            fl.start()  # per autopilot, from its profile
             fl.climb()
             fl.follow()
         except (_Abort, CommandError, KeyboardInterrupt) as exc:
