@@ -408,7 +408,7 @@ class _RealHandle:
         self.sitl.stop()
 
 
-def _start_real(vehicle: str, origin, options, run_dir: FsPath):
+def _start_real(vehicle: str, origin, options, run_dir: Path):
     """Start the real SITL ``vehicle`` names; DemoFailed (exit 1) when it is not there."""
     from sitl_fixtures import real
 
@@ -437,7 +437,7 @@ def _connect(handle, options):
     again (:data:`REAL_CONNECT_TRIES` tries, :data:`REAL_CONNECT_PAUSE_S` apart).
     """
     from mbpf_uav.errors import ConnectError
-    from mbpf_uav.mavlink import commands as C
+    from mbpf_uav.mavlink import control as C
     from mbpf_uav.mavlink.link import connect
 
     timeout_s = REAL_HEARTBEAT_TIMEOUT_S if handle.real else options.heartbeat_timeout_s
@@ -480,7 +480,7 @@ def _vehicle(autopilot: str, origin, options, say: Callable[[str], None] = lambd
 
     run_dir = None
     if options.real:
-        run_dir = FsPath(tempfile.mkdtemp(prefix=f"mbpf-uav-demo-{options.vehicle}-"))
+        run_dir = Path(tempfile.mkdtemp(prefix=f"mbpf-uav-demo-{options.vehicle}-"))
         handle = _start_real(options.vehicle, origin, options, run_dir)
     else:
         with _step("sim"):

@@ -194,7 +194,7 @@ class _Chain:
     """One MBPF chain (``kind`` of ``CHAINS``) and its per-point report."""
 
     kind: str
-    mbpf: Path
+    mbpf: PlannedPath
     report: MbpfReport
 
 
