@@ -1,9 +1,9 @@
 """Offboard flights on the real PX4 SITL (SIH quadrotor): case 2 and a slalom to the end, and Hold.
 
 Each test starts its own PX4 (instance 3, API link udp 14543), so the session
-fixture's vehicle is left as the other tests expect it. PX4 runs in real time here
-(speedup 1): at 3x our 20 Hz stream is under 7 Hz of the vehicle's time, and PX4 then
-tracked 5 m behind on case 2.
+fixture's vehicle is left as the other tests expect it. PX4 runs at 2x here, and the
+stream at 40 Hz of wall time, so the vehicle still gets 20 setpoints a second of its own
+time (the trajectory follows the vehicle's clock).
 Skipped with a reason without the SITL (``MBPF_SITL_TOOLS``).
 """
 
@@ -26,15 +26,18 @@ def px4(request, tmp_path):
     if why:
         pytest.skip(why)
     scenario, traj = planned(request.param)
-    sitl = real_sitl.start_px4(tmp_path / "px4", home=home_of(scenario), instance=INSTANCE, speedup=1.0)
+    sitl = real_sitl.start_px4(tmp_path / "px4", home=home_of(scenario), instance=INSTANCE, speedup=SPEEDUP)
     try:
         yield sitl, scenario, traj
     finally:
         sitl.stop()
 
 
+SPEEDUP = 2.0
+
+
 def _opts(**kw) -> OffboardOptions:
-    return OffboardOptions(rate_hz=20.0, end="hold", arm_timeout_s=30.0, ready_timeout_s=30.0, **kw)
+    return OffboardOptions(rate_hz=20.0 * SPEEDUP, time_scale=SPEEDUP, end="hold", arm_timeout_s=30.0, ready_timeout_s=30.0, **kw)
 
 
 @pytest.mark.parametrize("px4", [CASE2, SLALOM], indirect=True, ids=["case2", "slalom"])
@@ -53,7 +56,7 @@ def test_abort_mid_flight_holds_altitude_in_hold(px4):
 
     def on_event(msg: str) -> None:
         if msg == "following the path":
-            threading.Timer(5.0, cancel.set).start()
+            threading.Timer(5.0 / SPEEDUP, cancel.set).start()  # 5 s of the vehicle's time
 
     report, _ = fly(sitl.api_connect, scenario, traj, _opts(), cancel=cancel, on_event=on_event)
     assert report.outcome is Outcome.INTERRUPTED and report.phase == "path", report.summary()
