@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # make demo VEHICLE=sitl | px4-sitl: the real ArduCopter / PX4 SITL from MBPF_SITL_TOOLS
 VEHICLE ?= sim
 
-.PHONY: test demo bench clean venv browser
+.PHONY: test test-fast lint demo bench clean venv browser
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,11 @@ browser:
 
 test: $(STAMP) browser
 	$(PY) -m pytest -q -p no:cacheprovider
+
+# ruff and mypy, configured in pyproject.toml; .ci/run runs this after the tests.
+lint: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m mypy
 
 demo: $(STAMP)
 	$(PY) -m mbpf_uav demo --out out --vehicle $(VEHICLE)
