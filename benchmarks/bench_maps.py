@@ -58,11 +58,10 @@ def synthetic_city(directory: Path, n_side: int = 100, seed: int = 7) -> Path:
 
 def _case(mission: str) -> dict:
     import resource
+    from dataclasses import replace
 
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
-
-    from dataclasses import replace
 
     t0 = time.perf_counter()
     sc = load_scenario(mission)

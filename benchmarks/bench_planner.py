@@ -44,7 +44,8 @@ BUDGETS_S = (0.1, 0.5, 2.0)
 
 def ompl_plan(world, start, goal, planner: str, budget_s: float):
     """``(ok, points or None, wall_s)`` for OMPL ``planner`` ("RRTConnect" or "RRTstar")."""
-    from ompl import base as ob, geometric as og
+    from ompl import base as ob
+    from ompl import geometric as og
 
     space = ob.RealVectorStateSpace(3)
     bounds = ob.RealVectorBounds(3)

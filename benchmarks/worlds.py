@@ -34,7 +34,7 @@ def random_world(n_obstacles: int, seed: int, *, clearance_m: float = 2.0, heigh
             ob = Box(min_m=(xy[0] - size[0] / 2, xy[1] - size[1] / 2, 0.0),
                      max_m=(xy[0] + size[0] / 2, xy[1] + size[1] / 2, size[2]))
             lo, hi = np.array(ob.min_m), np.array(ob.max_m)
-            dist = lambda p: float(np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0)))  # noqa: E731
+            dist = lambda p, lo=lo, hi=hi: float(np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0)))  # noqa: E731
         elif kind == 1:
             r, h = rng.uniform(1.0, 5.0), rng.uniform(10.0, height_m * 0.9)
             ob = Cylinder(center_m=(xy[0], xy[1]), radius_m=r, z_min_m=0.0, z_max_m=h)

@@ -40,10 +40,9 @@ def check_target(path: str | os.PathLike[str], *, force: bool) -> Path:
     p = Path(path)
     if p.is_dir():
         raise FormatError(f"{p}: is a directory (give a file name)")
-    if os.path.lexists(p):
-        if not force:
-            what = "a symbolic link" if p.is_symlink() and not p.exists() else "already exists"
-            raise FormatError(f"{p}: {what} (use --force to replace it)")
+    if os.path.lexists(p) and not force:
+        what = "a symbolic link" if p.is_symlink() and not p.exists() else "already exists"
+        raise FormatError(f"{p}: {what} (use --force to replace it)")
     parent = p.parent
     if not parent.is_dir():
         raise FormatError(f"{p}: the directory {parent} does not exist")

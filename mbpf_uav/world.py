@@ -226,10 +226,7 @@ def convex_vertices(poly: np.ndarray) -> np.ndarray:
 def offset_vertices(poly: np.ndarray, delta_m: float) -> np.ndarray:
     """Each vertex pushed outward to the miter point at ``delta_m`` from both adjacent edges."""
     pts = np.asarray(poly, dtype=float)
-    if polygon_area(pts) < 0:
-        sign = -1.0
-    else:
-        sign = 1.0
+    sign = -1.0 if polygon_area(pts) < 0 else 1.0
     nxt = np.roll(pts, -1, axis=0)
     edge = nxt - pts
     edge /= np.linalg.norm(edge, axis=1, keepdims=True)

@@ -361,12 +361,12 @@ class Autopilot:
     def _timers(self, proto_t: float) -> None:
         if not self.armed:
             return
-        if self.profile.preflight_disarm_s > 0 and not self.took_off:
-            if proto_t - self.armed_at_proto_t > self.profile.preflight_disarm_s:
-                self.timer_events.append(("preflight_disarm", proto_t, self.armed_at_proto_t))
-                self._do_disarm("Disarming: no takeoff" if self.ap == "ardupilot"
-                                else "Disarmed: no takeoff (auto preflight disarm)")
-                return
+        if (self.profile.preflight_disarm_s > 0 and not self.took_off
+                and proto_t - self.armed_at_proto_t > self.profile.preflight_disarm_s):
+            self.timer_events.append(("preflight_disarm", proto_t, self.armed_at_proto_t))
+            self._do_disarm("Disarming: no takeoff" if self.ap == "ardupilot"
+                            else "Disarmed: no takeoff (auto preflight disarm)")
+            return
         if self.ap == "px4" and self.mode.behaviour == M.Behaviour.GUIDED:
             last = self.setpoint_times[-1] if self.setpoint_times else -1e9
             if proto_t - last > self.profile.offboard_loss_s:

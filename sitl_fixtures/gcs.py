@@ -133,7 +133,7 @@ class Gcs:
             else:
                 self.mav.mission_request_send(ts, tc, seq, mission_type)
             msg = self.recv(["MISSION_ITEM_INT", "MISSION_ITEM"], 0.3,
-                            cond=lambda m: mine(m) and m.seq == seq)
+                            cond=lambda m: mine(m) and m.seq == seq)  # noqa: B023 - called here
             if msg is not None:
                 d = msg.to_dict()
                 d.pop("mavpackettype", None)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
-
 import real_sitl
 
 # Home of the shipped missions (case1, case2, ...): the SITLs start there.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -10,14 +11,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from mbpf_uav.items import Cmd, Frame, MissionItemInt
-from mbpf_uav.mavlink.verify import verify
-from mbpf_uav.scenario import load_scenario
 from mission_files import SHIPPED, with_fence_and_rally
-from real_missions import HOME, ROOT, cli, fly_auto, held_counts, round_trip, set_param
+from real_missions import HOME, ROOT, cli, fly_auto, held_counts, set_param
 
-import os
+from mbpf_uav.scenario import load_scenario
 
 
 def upload_download_clear_shipped(url: str, autopilot: str, tmp: Path) -> None:

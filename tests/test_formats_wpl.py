@@ -10,7 +10,13 @@ import pytest
 
 from mbpf_uav import cli
 from mbpf_uav.errors import FormatError
-from mbpf_uav.formats import RECORD_FRAME, read_mission_file, read_waypoints, waypoints_text, write_waypoints
+from mbpf_uav.formats import (
+    RECORD_FRAME,
+    read_mission_file,
+    read_waypoints,
+    waypoints_text,
+    write_waypoints,
+)
 from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.items import Frame
 from mbpf_uav.mission import mission_from_path

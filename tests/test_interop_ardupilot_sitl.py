@@ -8,8 +8,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
 import real_sitl
+
 from mbpf_uav.cli import main
 from mbpf_uav.formats import waypoints_text
 

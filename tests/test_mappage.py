@@ -175,7 +175,7 @@ def test_page_in_headless_chromium_draws_the_path_where_the_data_says(planned, t
     assert sx_e == pytest.approx(-sy_n, rel=1e-3)
     assert rep["north_px"] == pytest.approx(sy_n, abs=0.02)
     assert rep["scale_px"] == pytest.approx(rep["scale_m"] * sx_e, rel=1e-3)
-    assert 0 <= screen[:, 0].min() and screen[:, 0].max() <= 1000
+    assert screen[:, 0].min() >= 0 and screen[:, 0].max() <= 1000
     # the waypoints sit on the path's vertices, and the hover read-out inverts the map
     wp = {n: xy for n, xy in rep["waypoints"]}
     assert np.allclose(wp[1], screen[0], atol=0.05)

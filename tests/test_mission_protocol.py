@@ -134,9 +134,10 @@ def test_rejection_at_item_k_names_result_and_item(autopilot):
 
 
 def test_no_space_is_reported():
-    with SimVehicle(autopilot="px4", port=0, max_items=50) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
-        with pytest.raises(MissionRejected, match="MAV_MISSION_NO_SPACE"):
-            mp.upload(link, mission(51, "px4"))
+    with (SimVehicle(autopilot="px4", port=0, max_items=50) as sim,
+          connect(url(sim.port), heartbeat_timeout_s=5) as link,
+          pytest.raises(MissionRejected, match="MAV_MISSION_NO_SPACE")):
+        mp.upload(link, mission(51, "px4"))
 
 
 def test_silent_endpoint_fails_fast_naming_it():
@@ -302,7 +303,6 @@ def test_stale_refusal_during_a_download_is_not_the_downloads_end():
 
 def test_mavsdk_backend_honours_target_system():
     from mbpf_uav.mavlink import mavsdk_backend as mb
-
     from sitl_fixtures.config import SimConfig
 
     with SimVehicle(config=SimConfig(autopilot="px4", port=0, system_id=3)) as sim:
@@ -388,9 +388,10 @@ def test_a_stale_accepted_never_makes_a_clear_look_done(autopilot):
 def test_a_refusal_that_answers_the_fresh_request_too_still_fails_the_download(autopilot):
     # The filter must not swallow real refusals: a mission type the vehicle does not hold
     # (3) is refused UNSUPPORTED in answer to every request.
-    with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
-        with pytest.raises(MissionRejected, match="MAV_MISSION_UNSUPPORTED to the 3 download"):
-            mp.download(link, 3)
+    with (SimVehicle(autopilot=autopilot, port=0) as sim,
+          connect(url(sim.port), heartbeat_timeout_s=5) as link,
+          pytest.raises(MissionRejected, match="MAV_MISSION_UNSUPPORTED to the 3 download")):
+        mp.download(link, 3)
 
 
 def _session(link, upload=mp.upload):

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import test_offboard
+from test_offboard import SPEEDUP, _options
 
 from mbpf_uav.errors import OffboardError
 from mbpf_uav.mavlink.mavsdk_offboard import fly_mavsdk
 from mbpf_uav.mavlink.offboard import Outcome
 from sitl_fixtures import SimVehicle
-from test_offboard import SPEEDUP, _options, example  # noqa: F401 - the same flight set-up as the pymavlink tests
+
+example = test_offboard.example  # the fixture: the same flight set-up as the pymavlink tests
 
 
 def test_mavsdk_backend_flies_the_path_clear_of_obstacles_on_px4(example):
@@ -27,6 +30,6 @@ def test_mavsdk_backend_flies_the_path_clear_of_obstacles_on_px4(example):
 
 def test_mavsdk_backend_refuses_ardupilot(example):
     _, traj = example
-    with SimVehicle(autopilot="ardupilot", speedup=SPEEDUP) as sim:
-        with pytest.raises(OffboardError, match="PX4 OFFBOARD only"):
-            fly_mavsdk(f"udpout://127.0.0.1:{sim.port}", traj, _options())
+    with SimVehicle(autopilot="ardupilot", speedup=SPEEDUP) as sim, \
+            pytest.raises(OffboardError, match="PX4 OFFBOARD only"):
+        fly_mavsdk(f"udpout://127.0.0.1:{sim.port}", traj, _options())

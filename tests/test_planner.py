@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import glob
-from dataclasses import replace
 import os
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,7 +14,15 @@ from hypothesis import strategies as st
 
 from mbpf_uav.field import Field
 from mbpf_uav.path import polyline_length
-from mbpf_uav.planner import DensifyConfig, PlannerConfig, PlanStatus, SnakeConfig, gate, plan, plan_scenario
+from mbpf_uav.planner import (
+    DensifyConfig,
+    PlannerConfig,
+    PlanStatus,
+    SnakeConfig,
+    gate,
+    plan,
+    plan_scenario,
+)
 from mbpf_uav.planner.mbpf import densify, initial_points, settle
 from mbpf_uav.planner.shortcut import shortcut
 from mbpf_uav.planner.snake import snake
@@ -93,7 +101,7 @@ def test_stage_names_follow_the_pipeline(planned):
 
 
 def test_shortcut_never_longer_and_snake_stays_free(planned):
-    for name, (sc, result) in planned.items():
+    for name, (_sc, result) in planned.items():
         short = result.stage("shortcut")
         assert short.length_m <= result.stage("mbpf").length_m + 1e-9 or not result.stage("mbpf").collision_free
         assert result.stage("snake").collision_free, name
@@ -212,7 +220,8 @@ def _contour_energy(v: np.ndarray, alpha: float, beta: float) -> float:
 
 @pytest.mark.parametrize("n", [3, 4, 5, 9])
 def test_snake_energy_change_matches_the_whole_contour_energy(n: int) -> None:
-    from mbpf_uav.planner.snake import _OFFSETS_3D as _OFFSETS, _energy
+    from mbpf_uav.planner.snake import _OFFSETS_3D as _OFFSETS
+    from mbpf_uav.planner.snake import _energy
 
     rng = np.random.default_rng(n)
     v = rng.uniform(-5, 5, (n, 3))

@@ -9,9 +9,9 @@ simulated side is still checked against the read-back recorded from the real one
 from __future__ import annotations
 
 import pytest
+from real_missions import comparable, round_trip
 
 from mbpf_uav.mavlink.verify import verify
-from real_missions import comparable, round_trip
 
 sitl = pytest.importorskip("sitl_fixtures")
 

@@ -12,10 +12,10 @@ import re
 import threading
 
 import pytest
-
 import real_sitl
-from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
 from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, open_link, planned
+
+from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
 
 pytestmark = pytest.mark.ardupilot_sitl
 SPEEDUP = 5.0

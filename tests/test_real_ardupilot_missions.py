@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
-
 import real_mission_cases as cases
 import real_sitl
 from conftest import MISSION_HOME

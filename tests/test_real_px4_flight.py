@@ -12,10 +12,10 @@ from __future__ import annotations
 import threading
 
 import pytest
-
 import real_sitl
-from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
 from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, open_link, planned
+
+from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
 
 pytestmark = pytest.mark.px4_sitl
 

@@ -6,7 +6,6 @@ no speed-up: the flight runs in real time (about a minute)."""
 from __future__ import annotations
 
 import pytest
-
 import real_mission_cases as cases
 
 pytestmark = pytest.mark.px4_sitl

@@ -4,16 +4,15 @@ leaves, and `clear --backend mavsdk`, against the simulated vehicle over loopbac
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
+from mission_files import ROOT, with_fence_and_rally
 
 from mbpf_uav.cli import main
 from mbpf_uav.items import MissionType
 from mbpf_uav.mavlink import mission_protocol as mp
 from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.params import read_param
-from mission_files import ROOT, with_fence_and_rally
 
 sitl = pytest.importorskip("sitl_fixtures")
 SimVehicle, SimConfig = sitl.SimVehicle, sitl.SimConfig

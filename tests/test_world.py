@@ -257,7 +257,7 @@ def test_thin_wall_between_samples_is_caught(clearance: float) -> None:
     assert not world.path_free(np.array([[0.0, 0.0, 30.0], [40.0, 0.0, 30.0]]))
     # and beside the wall it is free
     assert world.segments_free(np.array([[0.0, 0.0, 30.0]]), np.array([[9.0, 5.0, 30.0]]))[0] == (
-        1.0004 > clearance)
+        clearance < 1.0004)
 
 
 @pytest.mark.parametrize("sign", [+1, -1])

@@ -7,7 +7,13 @@ import json
 import sys
 from typing import Any
 
-from mbpf_uav.commands.upload import EXIT_CODES_HELP, TYPE_NAMES, add_link_options, emit, open_session
+from mbpf_uav.commands.upload import (
+    EXIT_CODES_HELP,
+    TYPE_NAMES,
+    add_link_options,
+    emit,
+    open_session,
+)
 from mbpf_uav.errors import MbpfError, MissionCancelled
 
 _WHICH = {"mission": (0,), "fence": (1,), "rally": (2,), "all": (0, 1, 2)}

@@ -27,7 +27,6 @@ import shapely
 from shapely.geometry import LinearRing, MultiPolygon, Polygon, box
 from shapely.validation import make_valid
 
-
 SIMPLIFY_TOLERANCE_M = 0.2
 MIN_AREA_M2 = 1e-3  # pieces smaller than this (slivers from cutting) are dropped
 _MAX_SPLIT_DEPTH = 16

@@ -318,9 +318,9 @@ class Link:
     def _wanted(self, msg: Any) -> bool:
         if self.target_system and msg.get_srcSystem() != self.target_system:
             return False
-        if self.target_component and msg.get_type() != "HEARTBEAT":
-            if msg.get_srcComponent() != self.target_component:
-                return False
+        if (self.target_component and msg.get_type() != "HEARTBEAT"
+                and msg.get_srcComponent() != self.target_component):
+            return False
         ts = getattr(msg, "target_system", 0)
         if ts not in (0, self.sysid):
             return False

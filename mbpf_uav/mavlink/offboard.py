@@ -202,8 +202,7 @@ class OffboardReport:
 
     def summary(self) -> str:
         where = "unknown" if self.position_ned_m is None else (
-            "N {:.1f} E {:.1f} alt {:.1f} m".format(self.position_ned_m[0], self.position_ned_m[1],
-                                                    -self.position_ned_m[2]))  # fmt: skip
+            f"N {self.position_ned_m[0]:.1f} E {self.position_ned_m[1]:.1f} alt {-self.position_ned_m[2]:.1f} m")  # fmt: skip
         near = "" if self.min_obstacle_distance_m is None else (
             f"closest obstacle {self.min_obstacle_distance_m:.2f} m; ")
         return (

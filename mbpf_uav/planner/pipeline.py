@@ -32,7 +32,6 @@ from mbpf_uav.planner.shortcut import shortcut
 from mbpf_uav.planner.snake import snake
 from mbpf_uav.world import World
 
-
 MARGIN_SHRINK = 0.5  # when no path keeps the planning margin, try this fraction of it, then 0
 REASON_NO_PATH = "no_path"  # the detour search covered the world: no path exists, even with no margin
 REASON_TIME = "time_limit"  # planner.time_limit_s was reached first

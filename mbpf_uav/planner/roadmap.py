@@ -25,8 +25,16 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from mbpf_uav.planner.deadline import NEVER, Deadline
-from mbpf_uav.world import Box, Cylinder, Prism, Sphere, World, YawedBox, convex_vertices, offset_vertices
-
+from mbpf_uav.world import (
+    Box,
+    Cylinder,
+    Prism,
+    Sphere,
+    World,
+    YawedBox,
+    convex_vertices,
+    offset_vertices,
+)
 
 ROOF_CLEAR_M = 0.5  # m: roof nodes only where they sit at least this far below the bounds' top
 CYLINDER_SIDES = 8  # sides of the polygon circumscribed round a cylinder (or a sphere's slice in 2-D)

@@ -39,8 +39,8 @@ import numpy as np
 from mbpf_uav.flight import airborne_points, flown_polyline
 from mbpf_uav.motion import (
     CYLINDER,
-    SpaceTimeCheck,
     Conflict,
+    SpaceTimeCheck,
     clearance_along,
     hold_clearance,
     segment_shape_distance,
