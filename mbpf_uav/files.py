@@ -25,6 +25,7 @@ import tempfile
 from collections.abc import Iterable, Mapping
 from os import write as _os_write  # the one low-level write (tests inject a full disk here)
 from pathlib import Path
+from typing import TypeVar
 
 from mbpf_uav.errors import FormatError
 
@@ -49,6 +50,9 @@ def check_target(path: str | os.PathLike[str], *, force: bool) -> Path:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise FormatError(f"{p}: the directory {parent} is not writable")
     return p
+
+
+_PathT = TypeVar("_PathT", bound="str | os.PathLike[str]")  # write_files takes any path key type
 
 
 def check_targets(paths: Iterable[str | os.PathLike[str]], *, force: bool) -> list[Path]:
@@ -135,7 +139,7 @@ def write_file(path: str | os.PathLike[str], data: bytes | str, *, force: bool) 
     return write_files({path: data}, force=force)[0]
 
 
-def write_files(files: Mapping[str | os.PathLike[str], bytes | str], *, force: bool) -> list[Path]:
+def write_files(files: Mapping[_PathT, bytes | str], *, force: bool) -> list[Path]:
     """Write every file or none: check all targets, write all temporaries, then rename them all."""
     targets = check_targets(files, force=force)
     blobs = [_as_bytes(d) for d in files.values()]

@@ -85,11 +85,11 @@ def flown_polyline(path, options, *, launch_xy=None) -> tuple[np.ndarray, list[s
         labels.append(f"vehicle.end: land: the descent at the goal {g}")
     elif options.end == "rtl":
         z = max(float(goal[2]), float(options.rtl_altitude_m))
-        for v, label in (((goal[0], goal[1], z), f"vehicle.end: rtl: the climb at the goal {g} to {_num(z)} m"),
+        for xyz, label in (((goal[0], goal[1], z), f"vehicle.end: rtl: the climb at the goal {g} to {_num(z)} m"),
                          ((lx, ly, z), f"vehicle.end: rtl: the return home in a straight line at {_num(z)} m above "
                                        f"home to the launch point {launch}"),
                          ((lx, ly, GROUND_Z_M), f"vehicle.end: rtl: the descent at the launch point {launch}")):
-            verts.append(np.array(v, dtype=float))
+            verts.append(np.array(xyz, dtype=float))
             labels.append(label)
     out_v, out_l = [verts[0]], []
     for v, label in zip(verts[1:], labels, strict=True):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import html
 import json
+from typing import Any
 
 import numpy as np
 
@@ -41,10 +42,11 @@ def scene_data(scenario, result, plan) -> dict:
         obstacles.append(item)
     fence = []
     for f in mapscene.fence_shapes(plan):
-        d = {"inclusion": f.inclusion}
+        d: dict[str, Any] = {"inclusion": f.inclusion}
         if f.polygon_m:
             d["polygon"] = [[_r(x), _r(y)] for x, y in f.polygon_m]
         else:
+            assert f.center_m is not None  # a fence shape is a polygon or a circle
             d["circle"] = [_r(f.center_m[0]), _r(f.center_m[1]), _r(f.radius_m)]
         fence.append(d)
     path = np.asarray(result.stages[-1].points, float) if result.ok else np.zeros((0, 3))

@@ -62,7 +62,7 @@ def waypoints(plan) -> list[Waypoint]:
             continue
         p = _enu(plan.origin, [it])[0]
         out.append(Waypoint(number=number, seq=int(it.seq), command=_NAMES.get(int(it.command), str(it.command)),
-                            enu_m=tuple(float(v) for v in p), lat_deg=it.x / 1e7, lon_deg=it.y / 1e7))
+                            enu_m=(float(p[0]), float(p[1]), float(p[2])), lat_deg=it.x / 1e7, lon_deg=it.y / 1e7))
     return out
 
 

@@ -36,6 +36,7 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -212,7 +213,8 @@ def clearance_along(movers, states_at: Callable[[np.ndarray], np.ndarray], durat
         bad = np.flatnonzero(d <= clearance_m)
         if len(bad) and (first is None or t[bad[0]] < first.t_s):
             k = int(bad[0])
-            first = Conflict(t_s=float(t[k]), obstacle=j, point_m=tuple(map(float, p[k])), distance_m=float(d[k]))
+            first = Conflict(t_s=float(t[k]), obstacle=j, point_m=(float(p[k][0]), float(p[k][1]), float(p[k][2])),
+                             distance_m=float(d[k]))
     return SpaceTimeCheck(ok=first is None, min_clearance_m=best, conflict=first, sag_m=sag)
 
 
@@ -296,7 +298,7 @@ def read_motion(r, ob, where: str, shape, index: int, *, most_track_points: int,
         kind = CYLINDER
     else:
         hh, start, kind = 0.0, np.array(shape.center_m, dtype=float), SPHERE
-    common = {"kind": kind, "radius_m": float(shape.radius_m), "half_height_m": float(hh), "start_m": start,
+    common: dict[str, Any] = {"kind": kind, "radius_m": float(shape.radius_m), "half_height_m": float(hh), "start_m": start,
               "index": index}
     if "velocity_m_s" in ob:
         v = r.vector(ob["velocity_m_s"], f"{where}.velocity_m_s", 3)
@@ -310,7 +312,8 @@ def read_motion(r, ob, where: str, shape, index: int, *, most_track_points: int,
                   limit_name="track_points")
     if not raw:
         raise r.fail(key, "must have at least one [t_s, x, y(, z)] entry")
-    times, pts = [], []
+    times: list[float] = []
+    pts: list[np.ndarray] = []
     for i, entry in enumerate(raw):
         w = f"{key}[{i}]"
         if not isinstance(entry, (list, tuple)) or len(entry) not in (3, 4):

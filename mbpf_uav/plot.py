@@ -136,8 +136,11 @@ def plan_figure(scenario, result, mission_plan):
     fence = mapscene.fence_shapes(mission_plan)
     for f in fence:
         colour, style = ("#1565c0", "--") if f.inclusion else ("#b71c1c", ":")
-        ring = np.vstack([f.polygon_m, f.polygon_m[:1]]) if f.polygon_m else \
-            _circle_xy(f.center_m[0], f.center_m[1], f.radius_m)
+        if f.polygon_m:
+            ring = np.vstack([f.polygon_m, f.polygon_m[:1]])
+        else:
+            assert f.center_m is not None  # a fence shape is a polygon or a circle
+            ring = _circle_xy(f.center_m[0], f.center_m[1], f.radius_m)
         ax2.plot(ring[:, 0], ring[:, 1], color=colour, linestyle=style, linewidth=1.6)
     if fence:
         handles.append(Line2D([], [], color="#1565c0", linestyle="--", label="fence: inclusion"))

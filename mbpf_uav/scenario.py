@@ -249,6 +249,7 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
 
     planner = _planner(r, data.get("planner"), limits)
     if planner.planar:
+        assert planner.altitude_m is not None  # _planner requires it in 2-D mode
         start, goal = _at_height(r, world, start, goal, planner.altitude_m)
     vehicle = VehicleOptions.from_mapping(data.get("vehicle"), reader=r, origin=origin)
     if vehicle.launch is not None:
@@ -302,7 +303,8 @@ def _bounds(r: Reader, data: Mapping, start: np.ndarray, goal: np.ndarray, limit
         if bmax[i] - bmin[i] > limits.extent_m:
             raise r.fail("bounds", f"are {bmax[i] - bmin[i]:g} m along {axis}; the mission file limit extent_m "
                                    f"is {limits.extent_m:g} m")
-    return Bounds(min_m=tuple(map(float, bmin)), max_m=tuple(map(float, bmax)))
+    return Bounds(min_m=(float(bmin[0]), float(bmin[1]), float(bmin[2])),
+                  max_m=(float(bmax[0]), float(bmax[1]), float(bmax[2])))
 
 
 def _import_specs(r: Reader, raw: Any, source: str, limits: MissionLimits) -> list:
@@ -580,7 +582,7 @@ def _sub(r: Reader, value: Any, where: str, cls, limits: MissionLimits):
         return cls()
     keys = {f.name for f in fields(cls)}
     r.mapping(value, where, keys)
-    out = {}
+    out: dict[str, float] = {}
     minimum = {"spacing_m": limits.snake_spacing_min_m, "final_value": limits.snake_final_value_min_m}
     for key, v in value.items():
         if isinstance(getattr(cls(), key), int) and not isinstance(getattr(cls(), key), bool):
@@ -602,5 +604,5 @@ def _rally(r: Reader, raw: Any, bounds: Bounds, origin: GeoOrigin,
         v = _endpoint(r, p, f"rally[{i}]", origin, limits)
         if not bounds.contains(v[None])[0]:
             raise r.fail(f"rally[{i}]", f"{v.tolist()} is outside the bounds")
-        pts.append(tuple(float(x) for x in v))
+        pts.append((float(v[0]), float(v[1]), float(v[2])))
     return tuple(pts)

@@ -15,6 +15,7 @@ import io
 import json
 import math
 import sys
+from typing import Any
 
 from mbpf_uav.argtypes import connection_string, mavlink_id, positive_float
 from mbpf_uav.errors import FormatError
@@ -145,6 +146,7 @@ def run(args) -> int:
     limits = limits_from_vehicle(scenario.vehicle, speed_m_s=args.speed)
     # exactly the checked flight: from the top of the climb (takeoff altitude above the launch point) on
     flown = airborne_points(path.points, scenario.vehicle, launch_xy=scenario.vehicle.launch)
+    traj: Any  # a Trajectory, or a HeldTrajectory (the same setpoint interface, hovers included)
     if result.trajectory is not None:  # moving obstacles: the timed flight that keeps clear of them
         traj = result.trajectory.with_yaw(_yaw(args.yaw))
     else:

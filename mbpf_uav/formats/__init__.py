@@ -23,8 +23,8 @@ from mbpf_uav.errors import FormatError
 from mbpf_uav.items import Cmd, Frame, MissionLists
 
 # record (MISSION_ITEM_INT) frame -> file frame, and back. 2 is MAV_FRAME_MISSION (no position).
-FILE_FRAME = {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT,
-              Frame.GLOBAL_TERRAIN_ALT_INT: Frame.GLOBAL_TERRAIN_ALT}
+FILE_FRAME: dict[int, int] = {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT,
+                              Frame.GLOBAL_TERRAIN_ALT_INT: Frame.GLOBAL_TERRAIN_ALT}
 RECORD_FRAME = {0: 5, 2: 2, 3: 6, 5: 5, 6: 6, 10: 11, 11: 11}
 NAN_PARAM4_OK = frozenset({Cmd.NAV_WAYPOINT, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF})  # ArduPilot's only NaN
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -182,7 +183,7 @@ def load_imports(specs: list[ImportSpec], *, origin: GeoOrigin, box_xy: tuple[fl
             near &= ~shapely.is_empty(geoms)
             skipped["empty geometry"] += int(np.sum(shapely.is_empty(geoms)))
         cand = [f for f, k in zip(readable, near) if k]
-        enu = _to_enu(np.array([f.geometry for f in cand], dtype=object), origin) if cand else []
+        enu: Any = _to_enu(np.array([f.geometry for f in cand], dtype=object), origin) if cand else []
         outside = int(np.sum(~near)) - skipped.get("empty geometry", 0)
         rules: Counter = Counter()
         n_repaired = n_simplified = n_cut = loaded = 0

@@ -39,7 +39,7 @@ def _feature(feat: Any) -> RawFeature:
     if not isinstance(geom, Mapping):
         return RawFeature(tags=tags, problem="no geometry")
     kind = geom.get("type")
-    coords = geom.get("coordinates")
+    coords: Any = geom.get("coordinates")
     try:
         if kind == "Polygon":
             rings, closed = _close(list(coords))

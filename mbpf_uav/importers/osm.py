@@ -24,6 +24,8 @@ def read_osm(source: str, *, most_bytes: int) -> list[RawFeature]:
     try:
         processor = osmium.FileProcessor(source).with_areas(osmium.filter.KeyFilter("building"))
         for obj in processor:
+            if not isinstance(obj, osmium.osm.Area):  # with_areas also yields the nodes, ways, relations
+                continue
             if not obj.is_area() or "building" not in obj.tags or obj.tags.get("building") == "no":
                 continue
             tags = {t.k: t.v for t in obj.tags}

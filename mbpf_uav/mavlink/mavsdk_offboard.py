@@ -177,7 +177,7 @@ def fly_mavsdk(url: str, trajectory: Trajectory, options: OffboardOptions | None
         flight_time_s=trajectory.duration_s, min_obstacle_distance_m=None,
         wall_time_s=time.monotonic() - t_begin, trajectory_time_s=progress[0], timing=timing,
         max_tracking_error_m=float(err.max()), rms_tracking_error_m=float(np.sqrt(np.mean(err**2))),
-        max_setpoint_error_m=float(err.max()), position_ned_m=tuple(float(x) for x in pos),
+        max_setpoint_error_m=float(err.max()), position_ned_m=(float(pos[0]), float(pos[1]), float(pos[2])),
         mode="?", action=action_text, arm_attempts=1, home_offset_ned_m=(0.0, 0.0, 0.0),
         track_ned_m=np.zeros((0, 4)),
     )  # fmt: skip

@@ -87,12 +87,12 @@ def now_ticks(*, clock_s: float | None = None) -> int:
     return int(max(t - _EPOCH_2015_S, 0.0) * TICKS_PER_S)
 
 
-def is_signed(packet: bytes) -> bool:
+def is_signed(packet: bytes | bytearray) -> bool:
     """True when ``packet`` (one MAVLink frame's bytes) is a signed MAVLink 2 frame."""
     return len(packet) > 2 and packet[0] == _MAVLINK2_MAGIC and bool(packet[2] & _SIGNED_FLAG)
 
 
-def signature_matches(key: bytes, packet: bytes) -> bool:
+def signature_matches(key: bytes, packet: bytes | bytearray) -> bool:
     """True when the signature of a signed MAVLink 2 frame is right for ``key``.
 
     The signature is the first 6 bytes of SHA-256(key + the frame up to and

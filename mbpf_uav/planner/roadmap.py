@@ -59,6 +59,7 @@ def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: n
         roof = None
         if isinstance(ob, (Cylinder, Sphere)):
             if isinstance(ob, Sphere):
+                assert planar_z_m is not None  # 3-D spheres took the branch above
                 dz = planar_z_m - ob.center_m[2]
                 rr = (ob.radius_m + delta_m) ** 2 - dz * dz
                 if rr <= 0:

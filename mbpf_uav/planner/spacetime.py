@@ -74,7 +74,8 @@ class _Candidate:
 
     @property
     def conflict_t(self) -> float:
-        return math.inf if self.check.ok else self.check.conflict.t_s
+        conflict = self.check.conflict  # None exactly when the check is ok
+        return math.inf if conflict is None else conflict.t_s
 
 
 class _Legs:
@@ -149,7 +150,8 @@ def judge(scenario, traj: HeldTrajectory, flown: np.ndarray, path: np.ndarray) -
         for d, t, at in extra:
             best = min(best, d)
             if d <= c and (first is None or t < first.t_s):
-                first = Conflict(t_s=t, obstacle=j, point_m=tuple(map(float, at)), distance_m=d)
+                first = Conflict(t_s=t, obstacle=j, point_m=(float(at[0]), float(at[1]), float(at[2])),
+                                 distance_m=d)
     return SpaceTimeCheck(ok=first is None, min_clearance_m=best, conflict=first, sag_m=chk.sag_m)
 
 
@@ -250,6 +252,7 @@ def _holds(scenario, cur: _Candidate, limits, deadline: Deadline) -> list[_Candi
     """Hover before the first conflict: at the start, or some way back along the path, for the shortest wait."""
     legs = _Legs(cur.flown, limits, scenario.world)
     conflict = cur.check.conflict
+    assert conflict is not None  # only a failed check is mended
     mover = scenario.moving[conflict.obstacle]
     s_c = legs.arc_at(cur.traj, min(conflict.t_s, cur.traj.duration_s))
     back = mover.extent_m + scenario.world.clearance_m + 2.0
@@ -276,6 +279,7 @@ def _detours(scenario, cur: _Candidate, limits) -> list[_Candidate]:
     from mbpf_uav.planner.pipeline import plan_scenario
 
     conflict = cur.check.conflict
+    assert conflict is not None  # only a failed check is mended
     if not math.isfinite(conflict.t_s) or conflict.t_s >= cur.traj.duration_s:
         return []  # a conflict on the hover at the goal, or before t = 0: no detour helps
     m = scenario.moving[conflict.obstacle]
@@ -287,7 +291,7 @@ def _detours(scenario, cur: _Candidate, limits) -> list[_Candidate]:
     n = int(min(FREEZE_COPIES, max(1, math.ceil((t1 - t0) * speed / (FREEZE_SPACING * m.radius_m)))))
     pts = m.positions_at(np.linspace(t0, t1, n + 1))
     ends = np.vstack([scenario.start_m, scenario.goal_m, cur.flown[0]])
-    copies = []
+    copies: list[Cylinder | Sphere] = []
     for p in pts:
         if np.min(_copy_distance(m, p, ends)) <= c + 0.5:
             continue  # a copy on an endpoint: that part is for a hold to solve
@@ -295,7 +299,7 @@ def _detours(scenario, cur: _Candidate, limits) -> list[_Candidate]:
             copies.append(Cylinder(center_m=(float(p[0]), float(p[1])), radius_m=m.radius_m,
                                    z_min_m=float(p[2] - m.half_height_m), z_max_m=float(p[2] + m.half_height_m)))
         else:
-            copies.append(Sphere(center_m=tuple(map(float, p)), radius_m=m.radius_m))
+            copies.append(Sphere(center_m=(float(p[0]), float(p[1]), float(p[2])), radius_m=m.radius_m))
     if not copies:
         return []
     frozen = (*cur.frozen, *copies)
@@ -331,6 +335,7 @@ def _quick_refusal(scenario) -> str | None:
 
 
 def _refusal(scenario, best: _Candidate | None, limits) -> str:
+    assert best is not None and best.check.conflict is not None  # a refusal follows a failed check
     conflict = best.check.conflict
     m = scenario.moving[conflict.obstacle]
     c = scenario.world.clearance_m
