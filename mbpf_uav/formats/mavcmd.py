@@ -21,9 +21,9 @@ _FENCE_RETURN_POINT = 5000
 
 @lru_cache(maxsize=1)
 def _commands() -> dict[int, Any]:
-    from pymavlink.dialects.v20 import common
+    from mbpf_uav.mavlink.dialect import common_enum
 
-    return dict(common.enums["MAV_CMD"])
+    return common_enum("MAV_CMD")
 
 
 def is_known(command: int) -> bool:
