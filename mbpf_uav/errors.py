@@ -8,6 +8,7 @@ file, the field or the peer, so the CLI can print it on one line.
      +-- ScenarioError          a mission file is malformed            (exit 1)
      +-- FormatError            an exported/imported file is malformed (exit 1)
      +-- MissionBuildError      a path cannot become a mission         (exit 1)
+     +-- MissingExtraError      an optional extra is not installed     (exit 1)
      +-- UnsafePathError        the exact safety gate refused a path   (exit 2)
      +-- LinkError              the MAVLink peer or transport failed   (exit 3)
           +-- ConnectError          no heartbeat, transport failure
@@ -46,6 +47,10 @@ class FormatError(MbpfError):
 
 class MissionBuildError(MbpfError):
     """A planned path cannot be turned into a mission (e.g. too many items)."""
+
+
+class MissingExtraError(MbpfError):
+    """An option needs an optional extra (``mavsdk``, ``plot``) that is not installed; names the pip line."""
 
 
 class UnsafePathError(MbpfError):

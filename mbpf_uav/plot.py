@@ -81,6 +81,9 @@ def plot_plan(scenario, result, mission_plan, out_path, *, force: bool = False) 
 
 def plan_figure(scenario, result, mission_plan):
     """The matplotlib ``Figure`` (Agg canvas) that :func:`plot_plan` writes."""
+    from mbpf_uav.extras import require
+
+    require("plot", "a picture")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D

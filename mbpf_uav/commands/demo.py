@@ -56,6 +56,9 @@ def add_parser(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from mbpf_uav.demo import DEFAULT_SPEEDUP, DemoFailed, DemoOptions, run_demo
+    from mbpf_uav.extras import require
+
+    require("plot", "the demo (it draws the planned path)")
 
     def say(line: str) -> None:
         print(line, flush=True)

@@ -118,6 +118,10 @@ def run(args) -> int:
             raise FormatError(f"{name}: must be > 0 (got {value})")
     if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
         raise FormatError(f"--speed: must be > 0 (got {args.speed})")
+    if args.backend == "mavsdk":  # before planning: the operator learns at once
+        from mbpf_uav.extras import require
+
+        require("mavsdk", "--backend mavsdk")
     if args.dry_run:
         from mbpf_uav.files import check_target
 

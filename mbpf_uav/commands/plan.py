@@ -137,6 +137,10 @@ def run(args: argparse.Namespace) -> int:
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
 
+    if args.plot:  # before planning: the operator learns at once
+        from mbpf_uav.extras import require
+
+        require("plot", "--plot")
     scenario = load_scenario(args.mission)
     if args.compare:
         return _compare(scenario, args.json)

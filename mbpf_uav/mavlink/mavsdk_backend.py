@@ -46,6 +46,9 @@ _DOWNLOAD = {0: "download_mission_async", 1: "download_geofence_async", 2: "down
 
 
 def _mavsdk() -> Any:
+    from mbpf_uav.extras import require
+
+    require("mavsdk", "the MAVSDK backend")
     import mavsdk  # imported lazily: only the MAVSDK backend pays for the native library
 
     major = int(str(getattr(mavsdk, "__version__", "0")).split(".")[0] or 0)

@@ -30,6 +30,9 @@ class MavsdkSystem:
     """One MAVSDK instance and its first autopilot, with the offboard, action and telemetry plugins."""
 
     def __init__(self, url: str | Endpoint, *, sysid: int = 245, compid: int = 190, timeout_s: float = 10.0):
+        from mbpf_uav.extras import require
+
+        require("mavsdk", "the MAVSDK backend")
         import mavsdk
 
         if int(str(mavsdk.__version__).split(".")[0]) != 4:
