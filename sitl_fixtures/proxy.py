@@ -3,16 +3,27 @@
 The GCS talks to ``127.0.0.1:proxy.port``; for each GCS address the proxy
 opens its own upstream socket to the vehicle (like a NAT), so the vehicle
 sees one peer per GCS. Each datagram (one MAVLink packet or more) is, in
-this order and with a seeded ``random.Random``: dropped while a
-:meth:`cut` lasts; dropped with probability ``loss``; held back so that the
-next datagram of the same direction overtakes it (``reorder``); sent
-after ``delay_s``; and sent twice (``duplicate``). "up" is GCS -> vehicle,
-"down" vehicle -> GCS; ``direction`` chooses where the random faults
-apply (a cut always drops both ways). All times are wall time.
+this order: dropped while a :meth:`cut` lasts; dropped with probability
+``loss``; held back so that the next datagram of the same direction
+overtakes it (``reorder``); sent after ``delay_s``; and sent twice
+(``duplicate``). "up" is GCS -> vehicle, "down" vehicle -> GCS;
+``direction`` chooses where the random faults apply (a cut always drops
+both ways). All times are wall time.
+
+The random faults of a datagram are drawn from its own ``random.Random``,
+seeded by ``seed``, its direction, its content (each frame without the
+MAVLink sequence byte, checksum and signature, which change on every send)
+and how many times that content went that way before. So the n-th
+MISSION_ACK(ACCEPTED) of a run meets the same fate whatever telemetry
+passed before it and however a loaded machine interleaved the two: a test
+that passes with a seed passes with it every time. (One stream shared by
+every datagram made the mission traffic's fate depend on how many
+heartbeats slipped in between, which depends on scheduling.)
 """
 
 from __future__ import annotations
 
+import hashlib
 import heapq
 import itertools
 import random
@@ -52,7 +63,8 @@ class FaultProxy:
         self.target = (target_host, target_port)
         self.loss, self.duplicate, self.reorder, self.delay_s = loss, duplicate, reorder, delay_s
         self.direction = direction
-        self._rng = random.Random(seed)
+        self._seed = seed
+        self._seen: dict[tuple[str, bytes], int] = {}  # (way, content digest) -> times seen
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -183,13 +195,14 @@ class FaultProxy:
                 self._stats["dropped"] += 1
                 return
             faulty = self.direction in (BOTH, way)
-            if faulty and self.loss and self._rng.random() < self.loss:
+            rng = self._fate(way, data) if faulty and (self.loss or self.duplicate or self.reorder) else None
+            if rng is not None and self.loss and rng.random() < self.loss:
                 self._stats["dropped"] += 1
                 return
-            copies = 2 if faulty and self.duplicate and self._rng.random() < self.duplicate else 1
+            copies = 2 if rng is not None and self.duplicate and rng.random() < self.duplicate else 1
             if copies == 2:
                 self._stats["duplicated"] += 1
-            hold = faulty and self.reorder and self._rng.random() < self.reorder
+            hold = rng is not None and self.reorder and rng.random() < self.reorder
         delay = self.delay_s if faulty else 0.0
         held = self._held[way]
         if hold and held is None:
@@ -204,6 +217,13 @@ class FaultProxy:
         if held is not None:  # this one overtook the held datagram: now release it
             self._held[way] = None
             self._schedule(now + delay, held[1], held[2], held[3])
+
+    def _fate(self, way: str, data: bytes) -> random.Random:
+        """The random source of this datagram: seed, direction, content, and its occurrence count."""
+        digest = hashlib.blake2b(_content(data), digest_size=16).digest()
+        n = self._seen.get((way, digest), 0)
+        self._seen[(way, digest)] = n + 1
+        return random.Random(b"%d:%s:%d:" % (self._seed, way.encode(), n) + digest)
 
     def _flush_held(self, now: float) -> None:
         for way, held in self._held.items():
@@ -225,6 +245,30 @@ class FaultProxy:
             except OSError:
                 with self._lock:
                     self._stats["dropped"] += 1
+
+
+def _content(data: bytes) -> bytes:
+    """A datagram's MAVLink frames without what changes on a resend (sequence byte, CRC, signature).
+
+    Anything that does not parse as MAVLink is taken whole.
+    """
+    out, i = [], 0
+    while i < len(data):
+        magic = data[i]
+        if magic == 0xFD and i + 10 <= len(data):
+            n = data[i + 1]
+            end = i + 10 + n
+            out.append(data[i:i + 4] + data[i + 5:end])
+            i = end + 2 + (13 if data[i + 2] & 0x01 else 0)
+        elif magic == 0xFE and i + 6 <= len(data):
+            n = data[i + 1]
+            end = i + 6 + n
+            out.append(data[i:i + 2] + data[i + 3:end])
+            i = end + 2
+        else:
+            out.append(data[i:])
+            break
+    return b"".join(out)
 
 
 def _msgid(data: bytes) -> int:

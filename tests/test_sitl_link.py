@@ -90,8 +90,58 @@ def test_proxy_counts_are_seeded_and_reproducible() -> None:
     assert a == b and a["dropped"] > 30 and a["duplicated"] > 10 and a["reordered"] > 5
 
 
+def test_a_datagrams_fate_does_not_depend_on_the_traffic_before_it() -> None:
+    # The same 100 messages sent twice each, alone and with other datagrams interleaved at random
+    # (as telemetry interleaves with a mission transfer): with the same seed the same sends are
+    # lost. A resend of the same content is a new occurrence with a fate of its own.
+    import random
+
+    def delivered(noise: int) -> dict[int, int]:
+        got: dict[int, int] = {i: 0 for i in range(100)}
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+            sink.bind(("127.0.0.1", 0))
+            with FaultProxy(sink.getsockname()[1], loss=0.3, seed=5, direction="up") as proxy, \
+                    socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as src:
+
+                def send(data: bytes, n: int) -> None:
+                    # one at a time, so no socket buffer overflows and drops on its own
+                    src.sendto(data, ("127.0.0.1", proxy.port))
+                    deadline = time.monotonic() + 2.0
+                    while proxy.stats["up"] < n and time.monotonic() < deadline:
+                        time.sleep(0.0005)
+
+                def drain(timeout_s: float) -> None:
+                    sink.settimeout(timeout_s)
+                    try:
+                        while True:
+                            d = sink.recvfrom(64)[0]
+                            if len(d) == 2:
+                                got[int.from_bytes(d, "big")] += 1
+                    except (TimeoutError, BlockingIOError):
+                        pass
+
+                rng, n = random.Random(noise), 0
+                for i in [*range(100), *range(100)]:
+                    for _ in range(rng.randrange(3) if noise else 0):
+                        n += 1
+                        send(b"noise-%d" % rng.randrange(10**9), n)
+                    n += 1
+                    send(i.to_bytes(2, "big"), n)
+                    if n % 20 == 0:
+                        drain(0.0)
+                drain(0.3)
+                assert proxy.stats["up"] == n
+        return got
+
+    quiet, busy, busier = delivered(0), delivered(1), delivered(2)
+    assert 20 < sum(2 - k for k in quiet.values()) < 120  # about 30 % of the 200 sends lost
+    assert quiet == busy == busier
+
+
 def test_upload_through_a_lossy_link_completes(tmp_path: Path) -> None:
     # PX4 re-requests every 250 ms: a client that answers whatever is asked gets through.
+    # The proxy draws each datagram's fate from its content and occurrence, so seed 3 loses
+    # the same mission messages however telemetry interleaves on a loaded machine.
     with SimVehicle("px4") as sim, FaultProxy(sim.port, loss=0.2, duplicate=0.1, reorder=0.1,
                                               seed=3) as proxy, Gcs(proxy.port) as g:
         g.hello()
@@ -104,6 +154,8 @@ def test_upload_through_a_lossy_link_completes(tmp_path: Path) -> None:
         assert ack is not None and ack.type == 0
         assert [it["x"] for it in sim.stored_items()] == [it["x"] for it in items]
         assert proxy.stats["dropped"] > 0
+        # the loss hit the mission traffic and the vehicle's re-request timer recovered from it
+        assert any(name == "mission_rerequest" for name, _, _ in sim.timer_events)
 
 
 def test_duplicates_make_ardupilot_answer_invalid_sequence() -> None:
