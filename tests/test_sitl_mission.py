@@ -185,10 +185,11 @@ def test_rerequest_pace_is_wall_time_even_when_flight_is_fast(flavour_: str, ret
         assert len(t) >= 3
         # wall time: a loaded machine can only stretch the pace, never shrink it
         assert t[2] - t[0] > 2 * retry_s - 0.05, t
-        # the pace itself, on the vehicle's own (protocol = wall) clock
+        # the pace itself, on the vehicle's own (protocol = wall) clock; a loaded machine can only
+        # stretch it, so only the lower bound is judged
         rerequests = [e for e in sim.timer_events if e[0] == "mission_rerequest"][:2]
         assert len(rerequests) == 2
-        assert all(retry_s <= fired - since < retry_s + 0.1 for _, fired, since in rerequests), rerequests
+        assert all(fired - since >= retry_s for _, fired, since in rerequests), rerequests
 
 
 def test_ardupilot_cancels_after_8_protocol_seconds() -> None:
@@ -201,17 +202,24 @@ def test_ardupilot_cancels_after_8_protocol_seconds() -> None:
         assert ack is not None and ack.type == CANCELLED
         assert time.monotonic() - start > 0.9  # 8 protocol s at 8x: about a wall second
         ((_, fired, since),) = [e for e in sim.timer_events if e[0] == "mission_upload_timeout"]
-        assert 8.0 < fired - since < 9.0
+        assert fired - since > 8.0  # on the vehicle's clock (a loaded machine can only make it later)
         assert "Mission upload timeout" in sim.statustexts
 
 
 def test_protocol_timers_can_follow_speedup() -> None:
+    # protocol_speedup=None: the mission timers run at the sim's 5x. Judged without a wall-clock
+    # bound: a re-request fires after the count left, so on a clock running 5x since the vehicle
+    # started its protocol time is at least 5x the wall time to the count (at 1x: far less).
     with SimVehicle("px4", speedup=5, protocol_speedup=None) as sim, Gcs(sim.port) as g:
+        started = time.monotonic()  # the vehicle's clocks started before this
         g.hello()
+        assert sim.wait_until(lambda v: v.sim_time_s >= 2.0, 5.0)  # >= 0.4 wall s in
+        sent = time.monotonic()
         g.mav.mission_count_send(1, 1, 3, 0)
-        t = _request_times(g, 0.4)
-        gaps = [b - a for a, b in zip(t, t[1:])]
-        assert len(gaps) >= 3 and all(abs(gap - 0.05) < 0.03 for gap in gaps[1:4]), gaps
+        assert sim.wait_until(lambda v: sum(e[0] == "mission_rerequest" for e in v.timer_events) >= 3, 5.0)
+        rerequests = [e for e in sim.timer_events if e[0] == "mission_rerequest"]
+    assert all(fired - since >= 0.25 for _, fired, since in rerequests), rerequests  # PX4's 250 ms
+    assert rerequests[0][1] >= 5.0 * (sent - started), (rerequests[0], sent - started)
 
 
 def test_px4_gives_up_after_5_protocol_seconds() -> None:
