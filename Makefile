@@ -26,6 +26,11 @@ browser:
 test: $(STAMP) browser
 	$(PY) -m pytest -q -p no:cacheprovider
 
+# The quick loop while editing: every test but the end-to-end ones (marked slow) and those that
+# fly the real ArduCopter and PX4 SITLs. `make test` stays the whole suite, and CI runs that.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -p no:cacheprovider -m "not slow and not ardupilot_sitl and not px4_sitl"
+
 # ruff and mypy, configured in pyproject.toml; .ci/run runs this after the tests.
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -107,6 +107,7 @@ def test_mavproxy_download_asks_again_until_counted_then_waits(clock):
     assert B._mavproxy_download(short, back, 3, clock.monotonic() + 10) == "download-short"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("client", ["mbpf-uav", "MAVSDK", "MAVProxy"])
 def test_each_client_round_trips_without_loss(client):
     need = {"MAVSDK": "mavsdk", "MAVProxy": "MAVProxy"}.get(client)

@@ -168,6 +168,7 @@ def test_vehicle_going_silent_mid_upload_times_out(autopilot):
         assert proxy.stats["cut"] > 0  # the cut, not a refusal, ended it
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("autopilot", FLAVOURS)
 @pytest.mark.parametrize(("loss", "dup", "reorder", "seed"), [(0.1, 0.05, 0.05, 11), (0.3, 0.05, 0.05, 12)])
 def test_lossy_link_upload_succeeds_and_verifies(autopilot, loss, dup, reorder, seed):
@@ -415,7 +416,8 @@ def test_ctrl_c_report_says_what_a_download_shows(autopilot):
     from mbpf_uav.items import MissionLists
     from mbpf_uav.mavlink.session import deliver
 
-    with SimVehicle(autopilot=autopilot, port=0, max_items=1000) as sim, \
+    # protocol_speedup=8: ArduPilot's 8 s upload timeout, which the read-back waits out, is 1 wall s
+    with SimVehicle(autopilot=autopilot, port=0, max_items=1000, protocol_speedup=8) as sim, \
             connect(url(sim.port), heartbeat_timeout_s=5) as link:
         old = mission(20, autopilot)
         roundtrip(link, old, autopilot)

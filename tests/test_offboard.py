@@ -22,6 +22,8 @@ from mbpf_uav.scenario import load_scenario
 from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
 from sitl_fixtures import FaultProxy, SimVehicle
 
+pytestmark = pytest.mark.slow  # whole flights on the simulated vehicle: end to end
+
 SPEEDUP = 10.0
 FOLLOWING = "following the path"
 

@@ -12,6 +12,8 @@ from mbpf_uav.mavlink.mavsdk_offboard import fly_mavsdk
 from mbpf_uav.mavlink.offboard import Outcome
 from sitl_fixtures import SimVehicle
 
+pytestmark = pytest.mark.slow  # whole flights on the simulated vehicle: end to end
+
 example = test_offboard.example  # the fixture: the same flight set-up as the pymavlink tests
 
 

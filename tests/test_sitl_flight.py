@@ -10,6 +10,8 @@ import pytest
 from sitl_fixtures import SimVehicle, geo
 from sitl_fixtures.gcs import Gcs, waypoint
 
+pytestmark = pytest.mark.slow  # whole flights on the simulated vehicle: end to end
+
 HOME = (-35.363261, 149.165230, 584.0)
 ACCEPTED, TEMP_REJECTED, FAILED = 0, 1, 4
 ARM, SET_MODE, TAKEOFF, MISSION_START = 400, 176, 22, 300

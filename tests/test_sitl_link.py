@@ -223,6 +223,7 @@ def _mavproxy(port: int, cmd: str, tmp_path: Path, until, timeout_s: float) -> s
     return out
 
 
+@pytest.mark.slow  # MAVProxy in its own process, end to end
 @pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
 def test_mavproxy_wp_load_and_list(flavour: str, tmp_path: Path) -> None:
     lines = ["QGC WPL 110"]

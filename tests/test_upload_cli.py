@@ -41,6 +41,7 @@ def test_upload_plans_uploads_and_verifies(autopilot, capsys):
         assert len(sim.stored_items(mission_type=0)) == mission["count"]
 
 
+@pytest.mark.slow
 def test_download_then_upload_from_file_round_trip(tmp_path, capsys):
     with SimVehicle(autopilot="ardupilot", port=0) as sim:
         assert main(["upload", str(EXAMPLE), "--connect", url(sim.port), "--quiet"]) == 0
@@ -98,6 +99,7 @@ def test_signed_upload_through_the_cli(tmp_path, capsys, monkeypatch):
         assert sim.rejected_unsigned == 0
 
 
+@pytest.mark.slow
 def test_ctrl_c_mid_upload_exits_130_and_says_what_the_vehicle_holds(tmp_path):
     """A real SIGINT to a real process, mid-upload over a slow (lossy) link."""
     with SimVehicle(autopilot="ardupilot", port=0) as sim, \
@@ -117,6 +119,7 @@ def test_ctrl_c_mid_upload_exits_130_and_says_what_the_vehicle_holds(tmp_path):
         assert "MissionCancelled" in err and "vehicle holds" in err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", [".plan", ".waypoints"])
 def test_px4_download_asks_the_vehicle_for_its_home(tmp_path, capsys, suffix):
     from mbpf_uav.formats import read_mission_file

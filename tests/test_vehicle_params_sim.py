@@ -63,6 +63,7 @@ def test_rtl_is_checked_with_the_vehicles_altitude_and_refused_when_unsafe(autop
         assert payload["transfers"] == [] and [sim.stored_items(t) for t in MissionType] == before
 
 
+@pytest.mark.slow  # the CLI end to end against the simulated vehicle
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_rtl_high_enough_on_the_vehicle_uploads_and_says_which_value(autopilot, tmp_path, capsys):
     mission = with_fence_and_rally(CASE2, tmp_path, autopilot=autopilot, end="rtl")
@@ -88,6 +89,7 @@ def test_ardupilot_fence_enable_is_read_back_and_a_disabled_fence_is_warned(enab
         assert ("will NOT be enforced" in err) is (not enforced)
 
 
+@pytest.mark.slow  # the CLI end to end against the simulated vehicle
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_a_failed_mission_upload_says_the_old_fence_and_rally_are_still_there(autopilot, tmp_path, capsys):
     """The mission is refused (NO_SPACE): fence and rally are never sent, and the report says the
@@ -112,6 +114,7 @@ def test_a_failed_mission_upload_says_the_old_fence_and_rally_are_still_there(au
         assert len(sim.stored_items(MissionType.FENCE)) == len(fence())
 
 
+@pytest.mark.slow  # the CLI end to end against the simulated vehicle
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_clear_with_mavsdk_clears_fence_and_rally_and_prints_json(autopilot, tmp_path, capsys):
     mission = with_fence_and_rally(CASE2, tmp_path, autopilot=autopilot)
