@@ -131,10 +131,8 @@ def _tracking(autopilot: str, speedup: float, mission: str = "missions/case2.yam
     from mbpf_uav.mavlink.offboard import OffboardOptions, fly_offboard
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
-    from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
+    from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
     from sitl_fixtures import SimVehicle
-
-    from mbpf_uav.trajectory import offboard_options
 
     sc = load_scenario(mission)
     res = plan_scenario(sc)

@@ -466,13 +466,12 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
     at the end); each run replaces the whole mission, so the vehicle's stored
     mission does not carry over.
     """
-    from sitl_fixtures import FaultProxy
-    from sitl_fixtures.real import start_px4
-
     from mbpf_uav.errors import MbpfError
     from mbpf_uav.mavlink import mission_protocol as mp
     from mbpf_uav.mavlink.link import connect
     from mbpf_uav.mavlink.verify import verify
+    from sitl_fixtures import FaultProxy
+    from sitl_fixtures.real import start_px4
 
     out: dict[tuple[int, float], list[Run]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-px4-") as tmp:
@@ -512,12 +511,11 @@ def real_arducopter_runs(sizes: Sequence[int], runs: int, instance: int,
                          budget_s: float) -> dict[tuple[int, float], list[Run]]:
     """mbpf-uav against the real ArduCopter SITL, lossless only: its links are TCP
     (``start.sh``: SERIAL0/1 ``tcp:``) and the fault proxy carries UDP only."""
-    from sitl_fixtures.real import start_arducopter
-
     from mbpf_uav.errors import MbpfError
     from mbpf_uav.mavlink import mission_protocol as mp
     from mbpf_uav.mavlink.link import connect
     from mbpf_uav.mavlink.verify import verify
+    from sitl_fixtures.real import start_arducopter
 
     out: dict[tuple[int, float], list[Run]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-arducopter-") as tmp:

@@ -456,7 +456,7 @@ def _connect(handle, options):
         tel = C.Telemetry(link)
         t0 = time.monotonic()
         try:
-            if tel.pump_until(lambda: tel.last_heartbeat_s is not None and tel.last_heartbeat_s > t0,
+            if tel.pump_until(lambda: tel.last_heartbeat_s is not None and tel.last_heartbeat_s > t0,  # noqa: B023
                               REAL_LINK_CHECK_S):
                 return link
         except (ConnectionError, OSError) as exc:
@@ -559,11 +559,12 @@ def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
     while time.monotonic() < deadline:  # bounded by the deadline; each pump waits <= 0.1 s
         msg = tel.pump(0.1)
         kind = msg.get_type() if msg is not None else ""
+        seq = int(msg.seq) if msg is not None and kind in ("MISSION_ITEM_REACHED", "MISSION_CURRENT") else -1
         if kind == "MISSION_ITEM_REACHED":
-            reached.append(int(msg.seq))
+            reached.append(seq)
         # the goal's REACHED, or (should that one datagram be lost) MISSION_CURRENT past the goal
-        if (kind == "MISSION_ITEM_REACHED" and int(msg.seq) == goal_seq) or (
-                kind == "MISSION_CURRENT" and int(msg.seq) > goal_seq):
+        if (kind == "MISSION_ITEM_REACHED" and seq == goal_seq) or (
+                kind == "MISSION_CURRENT" and seq > goal_seq):
             t_goal = vehicle.now_s(tel)
             break
         if tel.heartbeat_age_s() > 3.0:

@@ -67,7 +67,7 @@ class ArcTimed(TimedCurve):
     max_deviation_m: float = 0.0
 
     @property
-    def duration_s(self) -> float:
+    def duration_s(self) -> float:  # type: ignore[override]  # TimedCurve declares it; here it is derived
         return float(self.t_s[-1])
 
     @property
@@ -243,7 +243,7 @@ def conflict(traj, tau0_s: float, movers: list[MovingObstacle], *, clearance_m: 
     if first < 0:
         return SpaceTimeCheck(ok=True, min_clearance_m=float(dist.min()), conflict=None, sag_m=sag)
     j = int(np.argmin(dist[:, first]))
-    c = Conflict(t_s=float(t[first]), obstacle=j, point_m=tuple(map(float, p[first])),
+    c = Conflict(t_s=float(t[first]), obstacle=j, point_m=(float(p[first][0]), float(p[first][1]), float(p[first][2])),
                  distance_m=float(dist[j, first]))
     return SpaceTimeCheck(ok=False, min_clearance_m=float(dist.min()), conflict=c, sag_m=sag)
 
@@ -279,7 +279,7 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
         cand = build(traj, tau0_s, switch_s, d, 0.0, accel_m_s2=accel, ahead=ah, cache=cache)
         if cand is not None:
             built[d] = cand
-    order = sorted(((built[d].duration_s + w, d, w) for d in built for w in WAITS_S))
+    order = sorted((built[d].duration_s + w, d, w) for d in built for w in WAITS_S)
     # every candidate on one time grid: a wait w (a multiple of the step) is the w = 0 candidate
     # shifted by w/h samples after its rest, so each delay's positions are computed once
     h = CHECK_STEP_S

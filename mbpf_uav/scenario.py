@@ -31,7 +31,15 @@ from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 from mbpf_uav.geofence import FenceOptions
 from mbpf_uav.limits import LIMITS, MissionLimits
 from mbpf_uav.motion import MovingObstacle, read_motion
-from mbpf_uav.planner.config import CHAINS, MODES, POST_STAGES, DensifyConfig, DetourConfig, PlannerConfig, SnakeConfig
+from mbpf_uav.planner.config import (
+    CHAINS,
+    MODES,
+    POST_STAGES,
+    DensifyConfig,
+    DetourConfig,
+    PlannerConfig,
+    SnakeConfig,
+)
 from mbpf_uav.traffic import TrafficOptions
 from mbpf_uav.vehicle_options import VehicleOptions
 from mbpf_uav.world import Bounds, Box, Cylinder, Prism, Sphere, World, YawedBox, polygon_problem
@@ -309,7 +317,7 @@ def _bounds(r: Reader, data: Mapping, start: np.ndarray, goal: np.ndarray, limit
 
 def _import_specs(r: Reader, raw: Any, source: str, limits: MissionLimits) -> list:
     """``imports:`` entries, each checked (the file exists, its format is known) before any is read."""
-    from mbpf_uav.importers import KINDS, FORMATS, ImportSpec, file_format
+    from mbpf_uav.importers import FORMATS, KINDS, ImportSpec, file_format
 
     items = r.items(raw, "imports", what="{file, kind} entries", most=limits.imports, limit_name="imports")
     base = Path(source).parent

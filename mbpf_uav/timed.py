@@ -36,7 +36,7 @@ class HeldTrajectory(TimedCurve):
                 raise ValueError(f"leg {k} starts before leg {k - 1} ends")
 
     @property
-    def duration_s(self) -> float:
+    def duration_s(self) -> float:  # type: ignore[override]  # TimedCurve declares it; here it is derived
         return float(self.starts_s[-1] + self.legs[-1].duration_s)
 
     @property

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 import real_sitl
+
 from mbpf_uav import cli
 from mbpf_uav import demo as D
 

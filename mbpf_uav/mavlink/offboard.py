@@ -645,7 +645,7 @@ class _Flight:
         self._stream(path)
         self.phase = "path"
         self.say("following the path")
-        self.watch(path, lambda: self.path.done(time.monotonic()),
+        self.watch(path, lambda: self.path is not None and self.path.done(time.monotonic()),
                    self.traj.duration_s / opts.time_scale + 60.0, track=True, what="the path")
         self.progress_s = self.traj.duration_s
         self.phase = "settle"
@@ -699,6 +699,7 @@ class _Flight:
         now = time.monotonic()
         try:
             if outcome is Outcome.COMPLETED:
+                assert self.path is not None  # set by follow(), which completed
                 end_pos = self.path.at_traj_full(self.path.traj.duration_s)[0]
                 return self.act(opts.end, now + opts.hold_timeout_s, end_pos)
             if outcome is Outcome.MODE_CHANGED:

@@ -135,6 +135,7 @@ class TrafficGuard:
             if chk.ok:
                 return path
             c = chk.conflict
+            assert c is not None  # a failed check names its conflict
             m = movers[c.obstacle]
             cause = (f"{f'aircraft {m.index:06X}' if c.obstacle < len(aircraft) else m.label} within {max(c.distance_m, 0):.1f} m "
                      f"in {c.t_s:.1f} s")
@@ -165,7 +166,7 @@ class TrafficGuard:
         return new
 
     def _say_events(self, flight) -> None:
-        for t, text in self.picture.events[self._events_said:]:
+        for _t, text in self.picture.events[self._events_said:]:
             flight.say(f"traffic: {text}")
         self._events_said = len(self.picture.events)
 

@@ -122,8 +122,8 @@ def _preferences(planar: bool) -> list[tuple[tuple[int, int], ...]]:
 
 
 def exit_candidates(points: np.ndarray, field: Field, *, planar: bool = False,
-                    bounds_margin_m: float = 0.5) -> list[tuple[np.ndarray, int]]:
-    """The chain with its runs moved out, in every consistent way: ``[(points, runs moved), ...]``.
+                    bounds_margin_m: float = 0.5) -> list[tuple[np.ndarray, int, str]]:
+    """The chain with its runs moved out, in every consistent way: ``[(points, runs moved, label), ...]``.
 
     The first entry lets each run pick its own best face (``leave_together``).
     Then, where runs are neighbours (closer than ``CLUSTER_GAP_SAFE`` safe

@@ -158,7 +158,7 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
         return out, report, cands[0][1]
     best = (sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window), out, report, cands[0][1])
     rest = sorted(cands[1:], key=lambda c: polyline_length(c[0]))[:ALTERNATIVES]
-    for cand, moved, label in rest:
+    for cand, moved, _label in rest:
         found = _settle_and_mend(cand, field, config, mend_clearance_m, band_m, most_hits=own_hits)
         if found is None:
             continue

@@ -17,6 +17,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 from enum import Enum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,6 +32,10 @@ from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points, mbpf_chai
 from mbpf_uav.planner.shortcut import shortcut
 from mbpf_uav.planner.snake import snake
 from mbpf_uav.world import World
+
+if TYPE_CHECKING:
+    from mbpf_uav.planner.spacetime import SpaceTimeReport
+    from mbpf_uav.timed import HeldTrajectory
 
 MARGIN_SHRINK = 0.5  # when no path keeps the planning margin, try this fraction of it, then 0
 REASON_NO_PATH = "no_path"  # the detour search covered the world: no path exists, even with no margin
@@ -56,8 +61,8 @@ class PlanResult:
     flight: FlightCheck | None = None  # the whole flight (climb, path, end action); set by plan_scenario
     margin_m: float | None = None  # the planning margin the post-processing kept (None: it did not run)
     reason: str = ""  # why not OK: REASON_NO_PATH, REASON_TIME, REASON_GATE, REASON_FLIGHT, invalid_start/goal
-    trajectory: object | None = None  # with moving obstacles: the timed flight (timed.HeldTrajectory)
-    spacetime: object | None = None  # with moving obstacles: spacetime.SpaceTimeReport
+    trajectory: HeldTrajectory | None = None  # with moving obstacles: the timed flight
+    spacetime: SpaceTimeReport | None = None  # with moving obstacles: what keeping clear cost
     chain: str = ""  # the MBPF chain the stages come from: "exits" or "plain" ("exits+plain": leg by leg)
     chains_tried: tuple[tuple[str, float | None], ...] = ()  # (chain, final length m or None: failed the gate)
 
@@ -247,6 +252,7 @@ def _post_process(pts: np.ndarray, world: World, cfg: PlannerConfig, margin_m: f
             pts = found.points
             out.append(make_path("shortcut", pts, world, time.perf_counter() - t0, bridges=found.bridges))
         else:
+            assert cfg.snake is not None  # cfg.runs("snake") said so
             pts = snake(pts, world, cfg.snake, margin_m=margin_m, planar=cfg.planar, deadline=deadline)
             out.append(make_path("snake", pts, world, time.perf_counter() - t0))
     return out
