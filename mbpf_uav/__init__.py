@@ -11,23 +11,46 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from mbpf_uav.errors import (
+    CommandError,
+    ConnectError,
+    EndpointError,
     FormatError,
     LinkError,
     MbpfError,
     MissingExtraError,
     MissionBuildError,
+    MissionCancelled,
+    MissionRejected,
+    MissionTimeout,
+    MissionTransferError,
+    OffboardError,
     ScenarioError,
     UnsafePathError,
+    VerifyError,
 )
 
 if TYPE_CHECKING:
     from mbpf_uav.field import Field, safe_distance_m
     from mbpf_uav.geo import GeoOrigin, enu_to_geodetic, geodetic_to_enu
     from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType
-    from mbpf_uav.mission import MissionPlan, mission_for_scenario, mission_from_path, to_mavlink_items
+    from mbpf_uav.mission import (
+        MissionPlan,
+        mission_for_scenario,
+        mission_from_path,
+        to_mavlink_items,
+    )
     from mbpf_uav.path import PlannedPath
     from mbpf_uav.path import PlannedPath as Path
-    from mbpf_uav.planner import PlannerConfig, PlanResult, PlanStatus, gate, plan, plan_scenario
+    from mbpf_uav.planner import (
+        DensifyConfig,
+        PlannerConfig,
+        PlanResult,
+        PlanStatus,
+        SnakeConfig,
+        gate,
+        plan,
+        plan_scenario,
+    )
     from mbpf_uav.scenario import Scenario, load_scenario
     from mbpf_uav.trajectory import Limits, Setpoint, Trajectory, trajectory_from_path
     from mbpf_uav.vehicle_options import VehicleOptions
@@ -42,8 +65,8 @@ _HOMES = {
     "mbpf_uav.mission": ("MissionPlan", "mission_for_scenario", "mission_from_path",
                          "to_mavlink_items"),
     "mbpf_uav.path": ("PlannedPath",),
-    "mbpf_uav.planner": ("PlannerConfig", "PlanResult", "PlanStatus", "gate", "plan",
-                         "plan_scenario"),
+    "mbpf_uav.planner": ("DensifyConfig", "PlannerConfig", "PlanResult", "PlanStatus", "SnakeConfig",
+                         "gate", "plan", "plan_scenario"),
     "mbpf_uav.scenario": ("Scenario", "load_scenario"),
     "mbpf_uav.trajectory": ("Limits", "Setpoint", "Trajectory", "trajectory_from_path"),
     "mbpf_uav.vehicle_options": ("VehicleOptions",),
@@ -73,7 +96,11 @@ __all__ = [
     "Bounds",
     "Box",
     "Cmd",
+    "CommandError",
+    "ConnectError",
     "Cylinder",
+    "DensifyConfig",
+    "EndpointError",
     "Field",
     "FormatError",
     "Frame",
@@ -83,10 +110,15 @@ __all__ = [
     "MbpfError",
     "MissingExtraError",
     "MissionBuildError",
+    "MissionCancelled",
     "MissionItemInt",
     "MissionLists",
     "MissionPlan",
+    "MissionRejected",
+    "MissionTimeout",
+    "MissionTransferError",
     "MissionType",
+    "OffboardError",
     "Path",
     "PlanResult",
     "PlanStatus",
@@ -96,10 +128,12 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "Setpoint",
+    "SnakeConfig",
     "Sphere",
     "Trajectory",
     "UnsafePathError",
     "VehicleOptions",
+    "VerifyError",
     "World",
     "YawedBox",
     "enu_to_geodetic",

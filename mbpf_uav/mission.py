@@ -67,7 +67,14 @@ from mbpf_uav.autopilots import KNOWN, profile_for
 from mbpf_uav.errors import MissionBuildError
 from mbpf_uav.flight import check_flight, takeoff_altitude_m
 from mbpf_uav.geo import GeoOrigin, deg_to_e7, enu_to_geodetic
-from mbpf_uav.geofence import FenceOptions, fence_crossings, fence_items, fence_zones, point_inside, rally_items
+from mbpf_uav.geofence import (
+    FenceOptions,
+    fence_crossings,
+    fence_items,
+    fence_zones,
+    point_inside,
+    rally_items,
+)
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType
 from mbpf_uav.vehicle_options import VehicleOptions
 

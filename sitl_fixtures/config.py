@@ -26,7 +26,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
-from mbpf_uav.vehicle_options import DEFAULT_RTL_ALT_M  # one value for the planner and the simulated vehicle
+from mbpf_uav.vehicle_options import (
+    DEFAULT_RTL_ALT_M,  # one value for the planner and the simulated vehicle
+)
 
 ARDUPILOT = "ardupilot"
 PX4 = "px4"

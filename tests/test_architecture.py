@@ -131,7 +131,7 @@ def test_type_checkers_see_the_names_imported_on_first_use() -> None:
     tree = ast.parse((ROOT / "mbpf_uav" / "__init__.py").read_text())
     block = next(node for node in tree.body if isinstance(node, ast.If)
                  and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING")
-    typed = {alias.name: node.module for node in block.body if isinstance(node, ast.ImportFrom)
+    typed = {alias.asname or alias.name: node.module for node in block.body if isinstance(node, ast.ImportFrom)
              for alias in node.names}
     assert typed == mbpf_uav._LAZY
 
@@ -196,7 +196,7 @@ def test_only_the_delivery_package_imports_pymavlink_or_mavsdk() -> None:
 
 def test_the_mavlink_import_scan_sees_imports() -> None:
     # the scan above must be able to fail: the delivery package's own modules are caught by it
-    assert "pymavlink" in " ".join(_mavlink_imports(_DELIVERY / "link.py"))
+    assert "pymavlink" in " ".join(_mavlink_imports(_DELIVERY / "dialect.py"))
     assert any(n.startswith("mavsdk") for n in _mavlink_imports(_DELIVERY / "mavsdk_backend.py"))
 
 

@@ -90,5 +90,5 @@ def test_the_mission_commands_hold_no_backend_or_protocol_code(command):
     imported |= {f"{node.module}.{a.name}" for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
                  and node.module for a in node.names}
     banned = {"mbpf_uav.mavlink.mission_protocol", "mbpf_uav.mavlink.mavsdk_backend", "mbpf_uav.mavlink.link",
-              "mbpf_uav.mavlink.params", "mbpf_uav.mavlink.mission_protocol", "mbpf_uav.mavlink.verify"}
+              "mbpf_uav.mavlink.params", "mbpf_uav.mavlink.verify"}
     assert not any(m in banned or m.startswith(tuple(b + "." for b in banned)) for m in imported), imported

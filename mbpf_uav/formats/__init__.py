@@ -135,8 +135,8 @@ from mbpf_uav.formats.wpl import (  # noqa: E402
     write_waypoints_items,
 )
 
-__all__ = sorted([
+__all__ = [
     "LoadedMission", "MissionLists", "atomic_write_text", "geojson_text", "plan_text", "read_csv", "read_mission_file",
     "read_plan", "read_waypoints", "waypoints_text", "write_csv", "write_geojson", "write_plan",
     "write_plan_items", "write_waypoints", "write_waypoints_items",
-])
+]

@@ -155,7 +155,7 @@ def command_long(
     for confirmation in range(max(attempts, 1)):
         sent = time.monotonic()
         send.command_long(link, command=command, params=p, confirmation=confirmation)
-        got = tel.pump_until(lambda: tel.acks.get(command, (0, -1.0))[1] >= sent, timeout_s)
+        got = tel.pump_until(lambda: tel.acks.get(command, (0, -1.0))[1] >= sent, timeout_s)  # noqa: B023 - called here
         if got:
             result = tel.acks[command][0]
             if result != 5:  # IN_PROGRESS: keep waiting for the final answer

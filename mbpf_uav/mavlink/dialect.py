@@ -11,6 +11,7 @@ other module imports pymavlink only through it.
 from __future__ import annotations
 
 import os
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink's first import: MAVLink 2 framing
 
@@ -23,3 +24,14 @@ def enum_name(enum: str, value: int) -> str:
     """The dialect's name of ``value`` in ``enum`` (e.g. ``MAV_MISSION_NO_SPACE``), or ``"<enum> <value>"``."""
     entry = mavlink.enums.get(enum, {}).get(int(value))
     return entry.name if entry is not None else f"{enum} {int(value)}"
+
+
+def common_enum(name: str) -> dict[int, Any]:
+    """The common dialect's enum ``name`` (e.g. ``"MAV_CMD"``): value -> entry, for ``formats/mavcmd.py``.
+
+    The file formats check commands against the common dialect (not ardupilotmega) and ask here,
+    so that pymavlink stays inside ``mavlink/``.
+    """
+    from pymavlink.dialects.v20 import common
+
+    return dict(common.enums[name])

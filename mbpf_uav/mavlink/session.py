@@ -115,6 +115,9 @@ def connect(
     if backend == "mavsdk":
         if signing_key:
             raise LinkError("--signing-key needs --backend pymavlink (MAVSDK does not sign)")
+        from mbpf_uav.extras import require
+
+        require("mavsdk", "--backend mavsdk")
         from mbpf_uav.mavlink import mavsdk_backend as mb
 
         link = mb.connect(url, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s,

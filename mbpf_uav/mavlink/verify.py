@@ -18,8 +18,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mbpf_uav.items import Cmd, MissionItemInt, MissionType
 from mbpf_uav.autopilots import alt_cut_ok, item_kind, profile_for
+from mbpf_uav.items import Cmd, MissionItemInt, MissionType
 
 _LATLON_TOL_E7 = 1  # one unit of degE7 (1.1 cm): float round-trips of lat/lon
 _FLOAT32_ALT_TOL_M = 1e-4  # float32 of an altitude up to ~3 km (its ulp at 584 m is 6e-5 m)
