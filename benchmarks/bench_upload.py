@@ -466,10 +466,7 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
     at the end); each run replaces the whole mission, so the vehicle's stored
     mission does not carry over.
     """
-    from mbpf_uav.errors import MbpfError
-    from mbpf_uav.mavlink import mission_protocol as mp
     from mbpf_uav.mavlink.link import connect
-    from mbpf_uav.mavlink.verify import verify
     from sitl_fixtures import FaultProxy
     from sitl_fixtures.real import start_px4
 
@@ -486,20 +483,7 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
                         with FaultProxy(target_port=ours, loss=loss, seed=2000 + i,
                                         listen_port=14540 + instance) as _proxy, \
                                 connect(f"udpin:127.0.0.1:{ours}", sysid=250, heartbeat_timeout_s=30) as link:
-                            t0 = time.monotonic()
-                            stage = "upload"
-                            try:
-                                mp.upload(link, items)
-                                stage = "download"
-                                held = mp.download(link, 0)
-                            except MbpfError as exc:
-                                cell.append(Run(ok=False, elapsed_s=time.monotonic() - t0,
-                                                why=f"{stage}: {_why(exc)}"))
-                                continue
-                            dt = time.monotonic() - t0
-                            bad = verify(items, held, link.autopilot)
-                            cell.append(Run(ok=not bad and dt <= budget_s, elapsed_s=dt,
-                                            why="mismatch: " + str(bad[0]) if bad else ""))
+                            cell.append(_timed_round_trip(link, items, budget_s))
                         print(f"[real PX4] {n} items {loss:.0%} run {i}: {cell[-1].elapsed_s:.2f} s "
                               f"{'ok' if cell[-1].ok else 'FAILED ' + cell[-1].why}", file=sys.stderr, flush=True)
         finally:
@@ -507,14 +491,31 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
     return out
 
 
+def _timed_round_trip(link, items: list[MissionItemInt], budget_s: float) -> Run:
+    """Upload ``items`` and download them back over ``link`` (a real SITL), timed and verified."""
+    from mbpf_uav.errors import MbpfError
+    from mbpf_uav.mavlink import mission_protocol as mp
+    from mbpf_uav.mavlink.verify import verify
+
+    t0 = time.monotonic()
+    stage = "upload"
+    try:
+        mp.upload(link, items)
+        stage = "download"
+        held = mp.download(link, 0)
+    except MbpfError as exc:
+        return Run(ok=False, elapsed_s=time.monotonic() - t0, why=f"{stage}: {_why(exc)}")
+    dt = time.monotonic() - t0
+    bad = verify(items, held, link.autopilot)
+    return Run(ok=not bad and dt <= budget_s, elapsed_s=dt, why="mismatch: " + str(bad[0]) if bad else "")
+
+
 def real_arducopter_runs(sizes: Sequence[int], runs: int, instance: int,
                          budget_s: float) -> dict[tuple[int, float], list[Run]]:
     """mbpf-uav against the real ArduCopter SITL, lossless only: its links are TCP
     (``start.sh``: SERIAL0/1 ``tcp:``) and the fault proxy carries UDP only."""
     from mbpf_uav.errors import MbpfError
-    from mbpf_uav.mavlink import mission_protocol as mp
     from mbpf_uav.mavlink.link import connect
-    from mbpf_uav.mavlink.verify import verify
     from sitl_fixtures.real import start_arducopter
 
     out: dict[tuple[int, float], list[Run]] = {}
@@ -536,21 +537,8 @@ def real_arducopter_runs(sizes: Sequence[int], runs: int, instance: int,
                     items = mission(n)
                     cell = out.setdefault((n, 0.0), [])
                     for i in range(runs):
-                        t0 = time.monotonic()
-                        stage = "upload"
-                        try:
-                            mp.upload(link, items)
-                            stage = "download"
-                            held = mp.download(link, 0)
-                        except MbpfError as exc:
-                            cell.append(Run(ok=False, elapsed_s=time.monotonic() - t0,
-                                            why=f"{stage}: {_why(exc)}"))
-                            continue
-                        dt = time.monotonic() - t0
-                        bad = verify(items, held, link.autopilot)
-                        cell.append(Run(ok=not bad and dt <= budget_s, elapsed_s=dt,
-                                        why="mismatch: " + str(bad[0]) if bad else ""))
-                        print(f"[real ArduCopter] {n} items run {i}: {dt:.2f} s "
+                        cell.append(_timed_round_trip(link, items, budget_s))
+                        print(f"[real ArduCopter] {n} items run {i}: {cell[-1].elapsed_s:.2f} s "
                               f"{'ok' if cell[-1].ok else 'FAILED ' + cell[-1].why}", file=sys.stderr, flush=True)
         finally:
             sitl.stop()
