@@ -184,7 +184,16 @@ def _wait_tcp(port: int, sitl: RealSitl) -> None:
         with socket.socket() as s:
             s.settimeout(0.5)
             if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
+                # Up only once it talks: ArduCopter sends its first HEARTBEAT at once on a new
+                # connection. Returning on the bare connect left clients to race the SITL's
+                # re-listen after this probe (seen: "no heartbeat" or "refused" right after).
+                s.settimeout(max(min(deadline - time.monotonic(), 10.0), 0.1))
+                try:
+                    if s.recv(1):
+                        time.sleep(0.5)  # let it notice the probe closing and listen again
+                        return
+                except OSError:
+                    pass
         time.sleep(0.1)
     sitl.stop()
     raise SitlError(f"{sitl.kind} SITL did not listen on 127.0.0.1:{port} within {START_TIMEOUT_S:g} s")

@@ -15,11 +15,11 @@ from dataclasses import replace
 
 import pytest
 import real_sitl
+from real_offboard import open_link
 
 from mbpf_uav.errors import MissionCancelled
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
 from mbpf_uav.mavlink import mission_protocol as mp
-from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.verify import verify
 
 pytestmark = [pytest.mark.ardupilot_sitl, pytest.mark.slow]
@@ -65,7 +65,7 @@ def test_ctrl_c_report_on_the_real_arducopter(copter):
 
         return mp.upload(link, items, mtype, progress=stop)
 
-    with connect(copter.connect, heartbeat_timeout_s=30) as link:
+    with open_link(copter.connect) as link:
         old = copter_mission(20)
         mp.upload(link, old)
         assert verify(old, mp.download(link, MissionType.MISSION), "ardupilot") == []
