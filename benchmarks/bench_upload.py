@@ -79,24 +79,10 @@ class Run:
 
 
 def run_ours(port: int, items: list[MissionItemInt], budget_s: float, sim: object = None) -> Run:
-    from mbpf_uav.errors import MbpfError
-    from mbpf_uav.mavlink import mission_protocol as mp
     from mbpf_uav.mavlink.link import connect
-    from mbpf_uav.mavlink.verify import verify
 
     with connect(f"udpout:127.0.0.1:{port}", sysid=250, heartbeat_timeout_s=15) as link:
-        t0 = time.monotonic()
-        stage = "upload"
-        try:
-            mp.upload(link, items)
-            stage = "download"
-            held = mp.download(link, 0)
-        except MbpfError as exc:
-            return Run(ok=False, elapsed_s=time.monotonic() - t0, why=f"{stage}: {_why(exc)}")
-        dt = time.monotonic() - t0
-        bad = verify(items, held, link.autopilot)
-        why = "mismatch" if bad else ("over budget" if dt > budget_s else "")
-        return Run(ok=not bad and dt <= budget_s, elapsed_s=dt, why=why)
+        return _timed_round_trip(link, items, budget_s)
 
 
 def run_mavsdk(port: int, items: list[MissionItemInt], budget_s: float, sim: object = None) -> Run:
@@ -492,7 +478,8 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
 
 
 def _timed_round_trip(link, items: list[MissionItemInt], budget_s: float) -> Run:
-    """Upload ``items`` and download them back over ``link`` (a real SITL), timed and verified."""
+    """Upload ``items`` and download them back over ``link``, timed and verified (ours, on the
+    simulated vehicle through the fault proxy or on a real SITL)."""
     from mbpf_uav.errors import MbpfError
     from mbpf_uav.mavlink import mission_protocol as mp
     from mbpf_uav.mavlink.verify import verify
@@ -507,7 +494,8 @@ def _timed_round_trip(link, items: list[MissionItemInt], budget_s: float) -> Run
         return Run(ok=False, elapsed_s=time.monotonic() - t0, why=f"{stage}: {_why(exc)}")
     dt = time.monotonic() - t0
     bad = verify(items, held, link.autopilot)
-    return Run(ok=not bad and dt <= budget_s, elapsed_s=dt, why="mismatch: " + str(bad[0]) if bad else "")
+    why = "mismatch" if bad else ("over budget" if dt > budget_s else "")
+    return Run(ok=not bad and dt <= budget_s, elapsed_s=dt, why=why)
 
 
 def real_arducopter_runs(sizes: Sequence[int], runs: int, instance: int,
