@@ -1,8 +1,9 @@
-"""Checked argparse types for the numeric options: one argparse-style line and exit 1 on a bad value.
+"""Checked argparse types, and the help formatter every ``mbpf-uav`` parser uses.
 
 ``float("nan")``, ``inf``, ``0`` or ``-1`` as a timeout, a speed or a rate is
 refused here, when the command line is read, before any file is opened or
-any byte is sent.
+any byte is sent: one argparse-style line and exit 1 on a bad value.
+:class:`HelpFormatter` shows each option's default in ``--help``.
 """
 
 from __future__ import annotations
@@ -20,6 +21,25 @@ def positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a number (got {text!r})") from None
     if not math.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"must be a finite number > 0 (got {text!r})")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """Any finite number (a coordinate, an altitude)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number (got {text!r})") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number (got {text!r})")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """A finite number >= 0 (a delay that may be none)."""
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 (got {text!r})")
     return value
 
 
@@ -56,3 +76,57 @@ def connection_string(text: str) -> str:
     except EndpointError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
+
+
+def heading(text: str) -> str | float:
+    """``path`` (face along the path), or a heading in degrees: a finite number."""
+    if text == "path":
+        return "path"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'path' or a heading in degrees (got {text!r})") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"'path' or a finite heading in degrees (got {text!r})")
+    return value
+
+
+def signing_key(text: str) -> str:
+    """A signing key that loads: 64 hex digits, or a file of 32 raw bytes or 64 hex digits."""
+    from mbpf_uav.errors import MbpfError
+    from mbpf_uav.mavlink.signing import load_key
+
+    try:
+        load_key(text)
+    except MbpfError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Epilogs and descriptions as written, and every option that has a default says it.
+
+    ``(default: X)`` is added to an option whose default is a value; an option
+    without one (None), a flag (False) and a help text that already spells
+    ``%(default)s`` are left as they are, so ``--help`` shows neither
+    ``(default: None)`` nor a default twice.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help
+        default = action.default
+        if (text is None or "%(default)" in text or default is None or default is False
+                or default is argparse.SUPPRESS or not action.option_strings):
+            return text
+        return f"{text} (default: {show_default(default)})"
+
+
+def show_default(value: object) -> str:
+    """A default as ``--help`` shows it: 10.0 as 10, a path as written; ``%`` escaped for argparse."""
+    if isinstance(value, float):
+        text = f"{value:g}"
+    elif isinstance(value, (list, tuple)):
+        text = " ".join(show_default(v) for v in value)
+    else:
+        text = str(value)
+    return text.replace("%", "%%")

@@ -14,7 +14,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from mbpf_uav.errors import MbpfError
 
@@ -37,7 +37,15 @@ class Parser(argparse.ArgumentParser):
     """argparse, but a bad command line is bad input: one line on stderr and exit 1.
 
     (argparse's own exit 2 would read as "no safe path" in the exit-code table.)
+    Every parser, subcommands included, shows the options' defaults in
+    ``--help`` (:class:`mbpf_uav.argtypes.HelpFormatter`).
     """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        from mbpf_uav.argtypes import HelpFormatter
+
+        kwargs["formatter_class"] = HelpFormatter  # one look for every subcommand
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         self.exit(1, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -63,6 +71,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a bad command line (1): an exit code, like every outcome
         return exc.code if isinstance(exc.code, int) else 1
+    check = getattr(args, "check_options", None)  # options that cannot go together (link_options)
+    problem = check(args) if check is not None else None
+    if problem:
+        prog = f"{parser.prog} {args.command}"
+        print(f"{prog}: error: {problem} (see {prog} --help)", file=sys.stderr)
+        return 1
     try:
         return int(args.run(args))
     except MbpfError as exc:

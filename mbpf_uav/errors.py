@@ -9,6 +9,7 @@ file, the field or the peer, so the CLI can print it on one line.
      +-- FormatError            an exported/imported file is malformed (exit 1)
      +-- MissionBuildError      a path cannot become a mission         (exit 1)
      +-- MissingExtraError      an optional extra is not installed     (exit 1)
+     +-- FarHomeError           the mission's home is far from the vehicle's (exit 1)
      +-- UnsafePathError        the exact safety gate refused a path   (exit 2)
      +-- LinkError              the MAVLink peer or transport failed   (exit 3)
           +-- ConnectError          no heartbeat, transport failure
@@ -51,6 +52,14 @@ class MissionBuildError(MbpfError):
 
 class MissingExtraError(MbpfError):
     """An option needs an optional extra (``mavsdk``, ``plot``) that is not installed; names the pip line."""
+
+
+class FarHomeError(MbpfError):
+    """The mission's home is farther from the vehicle's own home than allowed; nothing was sent.
+
+    A mission planned for another field (a wrong file, a wrong vehicle)
+    would be flown there: ``upload --force`` sends it anyway.
+    """
 
 
 class UnsafePathError(MbpfError):

@@ -107,6 +107,20 @@ def ned_to_enu(ned) -> np.ndarray:
     return np.stack([p[..., 1], p[..., 0], -p[..., 2]], axis=-1)
 
 
+MEAN_EARTH_RADIUS_M = 6_371_008.8  # IUGG mean radius
+
+
+def distance_m(lat1_deg: float, lon1_deg: float, lat2_deg: float, lon2_deg: float) -> float:
+    """The great-circle distance between two places on the mean Earth radius (m).
+
+    pymap3d's haversine angle; within 0.5 % of the ellipsoid's geodesic,
+    which is plenty for judging whether two homes are the same field.
+    """
+    from pymap3d.haversine import anglesep
+
+    return math.radians(float(anglesep(lon1_deg, lat1_deg, lon2_deg, lat2_deg))) * MEAN_EARTH_RADIUS_M
+
+
 def deg_to_e7(deg: float) -> int:
     """Degrees -> MAVLink degE7 integer, rounded to the nearest (never truncated)."""
     v = float(deg)

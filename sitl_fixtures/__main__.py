@@ -8,19 +8,32 @@ import sys
 import threading
 from collections.abc import Sequence
 
+from mbpf_uav.argtypes import finite_float, int_in, non_negative_float, positive_float
+
+
+def _key_hex(text: str) -> str:
+    """64 hex digits (a 32-byte signing key)."""
+    try:
+        ok = len(bytes.fromhex(text)) == 32
+    except ValueError:
+        ok = False
+    if not ok:
+        raise argparse.ArgumentTypeError(f"must be 64 hex digits (got {text!r})")
+    return text
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options shared by ``python -m sitl_fixtures`` and ``mbpf-uav sim``."""
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
-                   help="which autopilot to imitate (default: ardupilot)")
-    p.add_argument("--port", type=int, default=14550,
+                   help="which autopilot to imitate")
+    p.add_argument("--port", type=int_in(0, 65535), default=14550,
                    help="UDP port on 127.0.0.1; a GCS connects with udpout:127.0.0.1:PORT")
-    p.add_argument("--speedup", type=float, default=1.0, help="sim seconds per wall second")
-    p.add_argument("--home", type=float, nargs=3, metavar=("LAT_DEG", "LON_DEG", "ALT_AMSL_M"),
+    p.add_argument("--speedup", type=positive_float, default=1.0, help="sim seconds per wall second")
+    p.add_argument("--home", type=finite_float, nargs=3, metavar=("LAT_DEG", "LON_DEG", "ALT_AMSL_M"),
                    default=None, help="home position (default: CMAC, Canberra)")
-    p.add_argument("--arm-delay", type=float, default=0.0, dest="arm_delay_s",
+    p.add_argument("--arm-delay", type=non_negative_float, default=0.0, dest="arm_delay_s",
                    help="sim seconds after start before arming is allowed")
-    p.add_argument("--signing-key-hex", default=None,
+    p.add_argument("--signing-key-hex", default=None, type=_key_hex,
                    help="64 hex digits: accept only messages signed with this key")
     p.add_argument("--traffic", metavar="MISSION", default=None,
                    help="fly the mission file's moving obstacles as other aircraft, reported as ADSB_VEHICLE "

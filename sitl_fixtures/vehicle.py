@@ -216,6 +216,13 @@ class SimVehicle:
             return {} if link is None or link.signing is None else link.signing.stream_timestamps
 
     @property
+    def heard_from(self) -> set[tuple[int, int]]:
+        """(system id, component id) of every sender heard so far: which ids a ground station uses."""
+        with self._lock:
+            link = self._link
+            return set() if link is None else {ids for peer in link.peers.values() for ids in peer.systems}
+
+    @property
     def statustexts(self) -> list[str]:
         with self._lock:
             return list(self._texts)

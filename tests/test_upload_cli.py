@@ -83,8 +83,9 @@ def test_mavsdk_backend_through_the_cli(capsys):
              "--json"], capsys)
         assert code == 0, err
         assert payload["backend"] == "mavsdk" and all(t["verified"] for t in payload["transfers"])
+    # MAVSDK does not sign: a bad combination of options, refused when the command line is read
     assert main(["clear", "--connect", "udpout:127.0.0.1:9", "--backend", "mavsdk",
-                 "--signing-key", "00" * 32]) == 3
+                 "--signing-key", "00" * 32]) == 1
 
 
 def test_signed_upload_through_the_cli(tmp_path, capsys, monkeypatch):
@@ -126,7 +127,9 @@ def test_px4_download_asks_the_vehicle_for_its_home(tmp_path, capsys, suffix):
 
     home = (47.397742, 8.545594, 488.25)
     with SimVehicle(autopilot="px4", port=0, home=home) as sim:
-        assert main(["upload", str(EXAMPLE), "--connect", url(sim.port), "--quiet"]) == 0
+        # the mission's home (CMAC) is not the vehicle's (Zurich): uploaded anyway, on purpose
+        assert main(["upload", str(EXAMPLE), "--connect", url(sim.port), "--quiet", "--force"]) == 0
+        capsys.readouterr()  # the far-home warning
         out = tmp_path / f"back{suffix}"
         code, payload, err = run_json(["download", "--connect", url(sim.port), "-o", str(out), "--json"], capsys)
         assert code == 0, err

@@ -10,10 +10,9 @@ from typing import Any
 from mbpf_uav.commands.upload import (
     EXIT_CODES_HELP,
     TYPE_NAMES,
-    add_link_options,
     emit,
-    open_session,
 )
+from mbpf_uav.link_options import add_link_options, open_session
 from mbpf_uav.errors import MbpfError, MissionCancelled
 
 _WHICH = {"mission": (0,), "fence": (1,), "rally": (2,), "all": (0, 1, 2)}
@@ -23,8 +22,8 @@ def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "clear", help="clear the vehicle's mission (and fence, rally)",
         description="Clear mission, fence and rally on the vehicle (or just --only one).",
-        epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--only", choices=tuple(_WHICH), default="all", help="what to clear (default all)")
+        epilog=EXIT_CODES_HELP)
+    p.add_argument("--only", choices=tuple(_WHICH), default="all", help="what to clear")
     add_link_options(p)
     p.set_defaults(run=run)
 

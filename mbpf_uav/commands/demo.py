@@ -11,7 +11,7 @@ import argparse
 import sys
 from typing import Any
 
-from mbpf_uav.argtypes import positive_float
+from mbpf_uav.argtypes import int_in, positive_float
 
 VEHICLES = ("sim", "sitl", "px4-sitl")  # mbpf_uav.demo.VEHICLES (not imported here: --help stays light)
 
@@ -32,13 +32,13 @@ def add_parser(subparsers: Any) -> None:
                     "PX4 SITL from the directory MBPF_SITL_TOOLS names), upload and verify the mission, "
                     "fly it in AUTO, fly the same path again in offboard mode, and report. A real SITL "
                     "the demo started is stopped again, also on failure and Ctrl-C.",
-        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--mission", default="missions/case2.yaml", help="mission file (default: missions/case2.yaml)")
+        epilog=EPILOG)
+    p.add_argument("--mission", default="missions/case2.yaml", help="mission file")
     p.add_argument("--out", default="out", metavar="DIR",
-                   help="output directory (default: out); the demo replaces the files it wrote there"
-                        " before, and no other file unless --force")
+                   help="output directory; the demo replaces the files it wrote there before, and no other"
+                        " file unless --force")
     p.add_argument("--vehicle", choices=VEHICLES, default="sim",
-                   help="sim: the built-in simulated vehicle (default); sitl: the real ArduCopter SITL; "
+                   help="sim: the built-in simulated vehicle; sitl: the real ArduCopter SITL; "
                         "px4-sitl: the real PX4 SITL (both from MBPF_SITL_TOOLS; the mission is planned "
                         "for that autopilot)")
     p.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,
@@ -46,9 +46,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--speedup", type=positive_float, default=None, metavar="X",
                    help="vehicle seconds per wall second (default: sim 10, sitl 5, px4-sitl 1; the real "
                         "SITLs need the CPU for it: on 2 cores about 5 for ArduCopter, 3 for PX4)")
-    p.add_argument("--sitl-instance", type=int, default=0, metavar="I",
-                   help="instance of the real SITL (its ports: ArduCopter tcp 5760+10*I, PX4 udp "
-                        "14540+I / 14580+I / 18570+I; default 0)")
+    p.add_argument("--sitl-instance", type=int_in(0, 99), default=0, metavar="I",
+                   help="instance 0..99 of the real SITL (its ports: ArduCopter tcp 5760+10*I, PX4 udp "
+                        "14540+I / 14580+I / 18570+I)")
     p.add_argument("--force", action="store_true",
                    help="replace existing files in OUT even if the demo did not write them")
     p.set_defaults(run=run)

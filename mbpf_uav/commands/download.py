@@ -12,10 +12,9 @@ from mbpf_uav.commands.upload import (
     EXIT_CODES_HELP,
     TYPE_NAMES,
     ProgressBar,
-    add_link_options,
     emit,
-    open_session,
 )
+from mbpf_uav.link_options import add_link_options, open_session
 from mbpf_uav.errors import FormatError, MbpfError, MissionCancelled
 from mbpf_uav.items import MissionType
 
@@ -25,7 +24,7 @@ def add_parser(subparsers: Any) -> None:
         "download", help="read the vehicle's mission (+fence, rally) into a file",
         description="Download mission, fence and rally and write them as .plan or .waypoints"
                     " (.waypoints holds the mission only).",
-        epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=EXIT_CODES_HELP)
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="FILE.plan or FILE.waypoints")
     p.add_argument("--force", action="store_true", help="replace FILE if it exists")
     add_link_options(p)

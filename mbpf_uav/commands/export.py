@@ -32,7 +32,7 @@ def add_parser(subparsers: Any) -> None:
                    help="format to write (repeatable; default: all = plan, waypoints, geojson, csv; html: the "
                         "offline map page, only when named)")
     p.add_argument("-o", "--output", dest="output", metavar="DIR", default=".",
-                   help="directory to write into (created if missing; default: .)")
+                   help="directory to write into (created if missing)")
     p.add_argument("--name", default=None, help="file name stem (default: the scenario's name)")
     p.add_argument("--force", action="store_true", help="replace existing files")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")

@@ -17,7 +17,8 @@ import math
 import sys
 from typing import Any
 
-from mbpf_uav.argtypes import connection_string, mavlink_id, positive_float
+from mbpf_uav.argtypes import heading, positive_float
+from mbpf_uav.link_options import CONNECT_HELP, add_link_options, check_link_options
 from mbpf_uav.errors import FormatError
 
 EXIT_CODES_HELP = """exit codes:
@@ -42,23 +43,21 @@ def add_parser(subparsers) -> None:
         help="fly the planned path in PX4 OFFBOARD or ArduPilot GUIDED",
         description=__doc__,
         epilog=EXIT_CODES_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
-    p.add_argument("--connect", metavar="URL", type=connection_string, help="e.g. udpout:127.0.0.1:14550 (required unless --dry-run)")
     p.add_argument("--speed", type=positive_float, default=None, metavar="M_S", help="cruise speed (default: vehicle.cruise_speed_m_s)")
-    p.add_argument("--rate", type=positive_float, default=20.0, metavar="HZ", help="setpoint rate (default 20)")
-    p.add_argument("--yaw", default="path", metavar="path|DEG", help="'path' (default) or a fixed heading in degrees")
+    p.add_argument("--rate", type=positive_float, default=20.0, metavar="HZ", help="setpoint rate")
+    p.add_argument("--yaw", type=heading, default="path", metavar="path|DEG",
+                   help="'path' (face along the path) or a fixed heading in degrees")
     p.add_argument("--dry-run", metavar="CSV", default=None, help="write the timed setpoints (NED) to CSV, do not fly")
     p.add_argument("--force", action="store_true", help="replace the --dry-run CSV if it exists")
-    p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink",
-                   help="pymavlink (default) or MAVSDK's offboard plugin (PX4 only)")
     p.add_argument("--setpoint", choices=("position", "velocity"), default="position",
-                   help="position+velocity targets (default) or velocity targets with our own position loop")
-    p.add_argument("--link-timeout", type=positive_float, default=3.0, metavar="S", help="lost heartbeat after S seconds (default 3)")
-    p.add_argument("--max-error", type=positive_float, default=None, metavar="M",
-                   help="abort when this far off the planned path (default 5, a backstop: the obstacle "
-                        "bound below is what keeps the flight safe)")
+                   help="position+velocity targets, or velocity targets with our own position loop")
+    p.add_argument("--link-timeout", type=positive_float, default=3.0, metavar="S",
+                   help="in flight: the link is lost after S seconds without the vehicle's heartbeat")
+    p.add_argument("--max-error", type=positive_float, default=5.0, metavar="M",
+                   help="abort when this far off the planned path (a backstop: the obstacle bound below is "
+                        "what keeps the flight safe)")
     p.add_argument("--min-distance", type=positive_float, default=None, metavar="M",
                    help="abort when closer than this to an obstacle, by the world's exact distance "
                         "(default: half the mission clearance)")
@@ -66,24 +65,34 @@ def add_parser(subparsers) -> None:
     p.add_argument("--end", choices=("land", "rtl", "loiter"), default=None, help="end action (default: vehicle.end)")
     p.add_argument("--time-scale", type=positive_float, default=1.0, metavar="X",
                    help="trajectory seconds per wall second: 1 for a real vehicle, the speedup of a simulator")
-    p.add_argument("--sysid", type=mavlink_id, default=255, help="our MAVLink system id (default 255)")
     p.add_argument("--ignore-traffic", action="store_true",
                    help="do not listen for ADSB_VEHICLE (by default other aircraft are avoided in flight "
                         "as the mission's traffic: section says)")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    add_link_options(p, connect_required=False,
+                     connect_help=f"where the vehicle is (required unless --dry-run): {CONNECT_HELP}",
+                     backend_help="pymavlink (the only one that signs), or MAVSDK's offboard plugin (PX4 only)",
+                     quiet_help="print nothing on success but warnings (traffic replans, a backend that "
+                                "cannot listen for traffic); a failed flight's report is always printed",
+                     json_help="print the report as JSON")
+    p.set_defaults(check_options=check_options)
     p.set_defaults(run=run)
 
 
-def _yaw(text: str):
-    if text == "path":
-        return "path"
-    try:
-        deg = float(text)
-    except ValueError:
-        raise FormatError(f"--yaw: 'path' or degrees (got {text!r})") from None
-    if not math.isfinite(deg):
-        raise FormatError(f"--yaw: must be finite (got {text!r})")
-    return math.radians(deg)
+def check_options(args: argparse.Namespace) -> str | None:
+    """Options that cannot go together (``cli.main`` makes the answer an argparse-style error, exit 1)."""
+    if not args.dry_run and not args.connect:
+        return "--connect URL is required (or --dry-run CSV)"
+    return check_link_options(args)
+
+
+def _yaw(value: str | float) -> str | float:
+    """``path``, or the heading given in degrees as radians."""
+    return "path" if value == "path" else math.radians(float(value))
+
+
+def _warning(message: str) -> bool:
+    """An in-flight event said even with --quiet: a traffic replan changes the flight."""
+    return message.startswith("traffic")
 
 
 def setpoints_csv_text(trajectory, rate_hz: float) -> tuple[str, int]:
@@ -113,11 +122,6 @@ def run(args) -> int:
     from mbpf_uav.scenario import load_scenario
     from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
 
-    for name, value in (("--rate", args.rate), ("--time-scale", args.time_scale), ("--link-timeout", args.link_timeout)):
-        if not (value > 0 and math.isfinite(value)):
-            raise FormatError(f"{name}: must be > 0 (got {value})")
-    if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
-        raise FormatError(f"--speed: must be > 0 (got {args.speed})")
     if args.backend == "mavsdk":  # before planning: the operator learns at once
         from mbpf_uav.extras import require
 
@@ -165,7 +169,8 @@ def run(args) -> int:
                  f"{len(st.holds)} hover(s), {st.extra_time_s:+.1f} s against ignoring them")
     if args.dry_run:
         n = write_setpoints_csv(args.dry_run, traj, args.rate, force=args.force)
-        print(f"{head}\nwrote {n} setpoints at {args.rate:g} Hz to {args.dry_run}")
+        if not args.quiet:
+            print(f"{head}\nwrote {n} setpoints at {args.rate:g} Hz to {args.dry_run}")
         return 0
     if not args.connect:
         raise FormatError("--connect URL is required (or --dry-run CSV)")
@@ -173,33 +178,37 @@ def run(args) -> int:
 
     opts = OffboardOptions(
         rate_hz=args.rate, time_scale=args.time_scale, setpoint=args.setpoint,
-        heartbeat_timeout_s=args.link_timeout,
-        max_tracking_error_m=args.max_error if args.max_error is not None else 5.0,
+        heartbeat_timeout_s=args.link_timeout, max_tracking_error_m=args.max_error,
         min_obstacle_distance_m=args.min_distance,
         on_abort=args.on_abort, end=args.end or scenario.vehicle.end,
     )  # fmt: skip
-    print(head, file=sys.stderr)
+
+    def say(message: str) -> None:
+        if not args.quiet or _warning(message):
+            print(f"  {message}", file=sys.stderr)
+
+    if not args.quiet:
+        print(head, file=sys.stderr)
     if args.backend == "mavsdk":
+        from mbpf_uav.link_options import mavsdk_ids
         from mbpf_uav.mavlink.mavsdk_offboard import fly_mavsdk
 
         if not args.ignore_traffic:
-            print("  ADS-B traffic is not listened for with --backend mavsdk", file=sys.stderr)
-
-        report = fly_mavsdk(args.connect, traj, opts, on_event=lambda m: print(f"  {m}", file=sys.stderr))
+            print("mbpf-uav: warning: ADS-B traffic is not listened for with --backend mavsdk", file=sys.stderr)
+        report = fly_mavsdk(args.connect, traj, opts, on_event=say, **mavsdk_ids(args))
     else:
-        from mbpf_uav.mavlink.link import connect
+        from mbpf_uav.link_options import open_link
         from mbpf_uav.mavlink.offboard import fly_offboard
         from mbpf_uav.mavlink.traffic import TrafficGuard
 
         guard = None if args.ignore_traffic else TrafficGuard(
             scenario.traffic, scenario.origin, scenario.world.clearance_m,
             movers=scenario.moving if result.trajectory is not None else ())
-        with connect(args.connect, sysid=args.sysid) as link:
-            report = fly_offboard(link, traj, opts, world=scenario.world,
-                                  on_event=lambda m: print(f"  {m}", file=sys.stderr), traffic=guard)
+        with open_link(args) as link:
+            report = fly_offboard(link, traj, opts, world=scenario.world, on_event=say, traffic=guard)
     if args.json:
         print(json.dumps(report_dict(report), indent=2))
-    else:
+    elif not args.quiet or report.outcome is not Outcome.COMPLETED:
         print(report.summary())
     if report.outcome is Outcome.COMPLETED:
         return 0

@@ -1,9 +1,9 @@
 """``mbpf-uav upload``: plan (or load) a mission, upload mission/fence/rally, read back, verify.
 
 Parse, call, print: the delivery itself (backends, read-back, what the vehicle
-holds after a failure) is :mod:`mbpf_uav.mavlink.session`. Also home of the
-link options that ``download`` and ``clear`` share: one place spells
-``--connect``, ``--sysid``, ``--backend``...
+holds after a failure) is :mod:`mbpf_uav.mavlink.session`; the link options are
+:mod:`mbpf_uav.link_options`. Also home of the progress bar and the
+output helpers that ``download`` and ``clear`` share.
 """
 
 from __future__ import annotations
@@ -11,14 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mbpf_uav.argtypes import connection_string, int_in, mavlink_id, positive_float
+from mbpf_uav.argtypes import positive_float
 from mbpf_uav.autopilots import profile_for
+from mbpf_uav.link_options import add_link_options, open_session
 from mbpf_uav.errors import MbpfError, MissionCancelled
 from mbpf_uav.items import MissionLists
 
@@ -30,43 +30,6 @@ EXIT_CODES_HELP = """exit codes:
   2    the planned path failed the safety gate (nothing was sent)
   3    link or transfer failed: no heartbeat, rejected, timed out, read-back differs
   130  cancelled with Ctrl-C (the vehicle was told; what it holds is reported)"""
-
-
-# ---- shared options ----------------------------------------------------------------
-
-
-def add_link_options(p: argparse.ArgumentParser) -> None:
-    """--connect, ids, signing, backend, output flags (upload, download, clear)."""
-    g = p.add_argument_group("link")
-    g.add_argument("--connect", required=True, metavar="URL", type=connection_string,
-                   help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[:baud],"
-                        " or MAVSDK's udpin://, udpout://, tcp://, serial://")
-    g.add_argument("--sysid", type=mavlink_id, default=255, help="our MAVLink system id (default 255)")
-    g.add_argument("--compid", type=mavlink_id, default=190, help="our component id (default 190)")
-    g.add_argument("--target-system", type=mavlink_id, default=None,
-                   help="talk to this system id (default: the first autopilot heard)")
-    g.add_argument("--heartbeat-timeout", type=positive_float, default=10.0, metavar="S",
-                   help="seconds to wait for the autopilot's heartbeat (default 10)")
-    g.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink",
-                   help="pymavlink (default; the only one with signing) or MAVSDK mission_raw")
-    g.add_argument("--signing-key", metavar="FILE|HEX", default=None,
-                   help="MAVLink 2 signing key: 64 hex digits, or a file of 32 bytes / 64 hex digits")
-    g.add_argument("--signing-link-id", type=int_in(0, 255), default=0, metavar="N",
-                   help="signing link id 0..255 (default 0)")
-    o = p.add_argument_group("output")
-    o.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
-    o.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-
-
-@contextmanager
-def open_session(args: argparse.Namespace) -> Iterator[Any]:
-    """:func:`mbpf_uav.mavlink.session.connect` with the link options of the command line."""
-    from mbpf_uav.mavlink.session import connect
-
-    with connect(args.connect, backend=args.backend, sysid=args.sysid, compid=args.compid,
-                 target_system=args.target_system, heartbeat_timeout_s=args.heartbeat_timeout,
-                 signing_key=args.signing_key, signing_link_id=args.signing_link_id) as session:
-        yield session
 
 
 class ProgressBar:
@@ -171,13 +134,19 @@ def add_parser(subparsers: Any) -> None:
         "upload", help="upload mission (+fence, rally), read back and verify",
         description="Plan MISSION (or take --from FILE), upload mission, fence and rally,"
                     " read everything back and verify it field by field.",
-        epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=EXIT_CODES_HELP)
     p.add_argument("mission", nargs="?", metavar="MISSION", help="scenario file to plan")
     p.add_argument("--from", dest="from_file", metavar="FILE",
                    help="upload an exported .plan or .waypoints instead of planning")
     p.add_argument("--ignore-moving", action="store_true",
                    help="with moving obstacles in MISSION: upload the path planned round the static ones only "
                         "(a mission has no timing, so it cannot keep clear of obstacles that move)")
+    p.add_argument("--max-home-distance", type=positive_float, default=5.0, metavar="KM",
+                   help="refuse to upload when the mission's home is farther than this from the vehicle's own"
+                        " home (HOME_POSITION)")
+    p.add_argument("--force", action="store_true",
+                   help="upload even when the mission's home is farther than --max-home-distance from the"
+                        " vehicle's (with a warning)")
     add_link_options(p)
     p.set_defaults(run=run)
 
@@ -199,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with open_session(args) as session:
             payload["autopilot"] = session.autopilot
+            payload["home_check"] = _check_home(args, session, planned)
             lists = _with_vehicle_rtl(session, planned, payload, notes)
             report = deliver(session, lists, progress=bar.callback, on_event=notice(bar))
             bar.close()
@@ -234,6 +204,34 @@ def run(args: argparse.Namespace) -> int:
     if warning and (args.json or args.quiet):
         print(f"mbpf-uav: {warning}", file=sys.stderr)  # never silent, whatever the output mode
     return 0
+
+
+def mission_home(planned: MissionLists | PendingRtl) -> tuple[float, float, str] | None:
+    """Where the mission starts, to compare with the vehicle's home: its home, else its first position."""
+    if isinstance(planned, PendingRtl):
+        origin = planned.scenario.origin
+        return origin.lat_deg, origin.lon_deg, "the mission's home"
+    if planned.home is not None:
+        return planned.home.lat_deg, planned.home.lon_deg, "the mission's home"
+    from mbpf_uav.formats import has_position
+
+    first = next((it for it in planned.mission if has_position(it.command) and (it.x or it.y)), None)
+    if first is None:
+        return None
+    return first.x / 1e7, first.y / 1e7, f"the mission's first position (item {first.seq})"
+
+
+def _check_home(args: argparse.Namespace, session: Any, planned: MissionLists | PendingRtl) -> dict[str, Any] | None:
+    """The vehicle's home against the mission's (see mavlink.vehicle_checks.check_home); its warning said."""
+    where = mission_home(planned)
+    if where is None:  # no position anywhere in the mission: nothing to compare
+        return None
+    from mbpf_uav.mavlink.vehicle_checks import check_home
+
+    report = check_home(session, where[0], where[1], where[2], max_km=args.max_home_distance, force=args.force)
+    if report["warning"]:
+        print(f"mbpf-uav: warning: {report['warning']}", file=sys.stderr)  # whatever the output mode
+    return report
 
 
 def _with_vehicle_rtl(session: Any, planned: MissionLists | PendingRtl, payload: dict[str, Any],

@@ -45,7 +45,8 @@ _UPLOAD = {0: "upload_mission_async", 1: "upload_geofence_async", 2: "upload_ral
 _DOWNLOAD = {0: "download_mission_async", 1: "download_geofence_async", 2: "download_rallypoints_async"}
 
 
-def _mavsdk() -> Any:
+def mavsdk_module() -> Any:
+    """The ``mavsdk`` module: the extra installed (else MissingExtraError) and the 4.x native binding."""
     from mbpf_uav.extras import require
 
     require("mavsdk", "the MAVSDK backend")
@@ -59,54 +60,76 @@ def _mavsdk() -> Any:
     return mavsdk
 
 
+def open_autopilot(owner: Any, endpoint: Endpoint, *, sysid: int, compid: int, heartbeat_timeout_s: float,
+                   target_system: int | None) -> Any:
+    """Start MAVSDK as ground station ``sysid``/``compid`` on ``endpoint``; the autopilot's ``System``.
+
+    The ids go to ``Configuration.create_manual(sysid, compid, True)``: MAVSDK
+    then sends its heartbeat, and everything else, from exactly those ids.
+    The native objects are kept on ``owner`` (``_config``, ``_sdk``) for
+    :func:`release_mavsdk`, which runs here too when this fails.
+
+    Raises
+    ------
+    ConnectError
+        The endpoint does not open, no autopilot heartbeat (from ``target_system``
+        when given) within ``heartbeat_timeout_s``.
+    """
+    mavsdk = mavsdk_module()
+    owner._config = mavsdk.Configuration.create_manual(int(sysid), int(compid), True)
+    owner._sdk = sdk = mavsdk.Mavsdk(owner._config)
+    try:
+        result = sdk.add_any_connection(endpoint.mavsdk_url)
+        if int(result) != 0:
+            raise ConnectError(f"MAVSDK cannot open {endpoint.mavsdk_url}: {result!r}")
+        system = sdk.first_autopilot(heartbeat_timeout_s)
+        if system is None:
+            raise ConnectError(
+                f"no heartbeat from any autopilot at {endpoint} within {heartbeat_timeout_s:g} s"
+                " (MAVSDK backend)"
+            )
+        if target_system is not None:
+            system = _system_with_id(sdk, system, target_system, heartbeat_timeout_s, endpoint)
+    except BaseException:
+        release_mavsdk(owner)
+        raise
+    return system
+
+
+def _system_with_id(sdk: Any, first: Any, sysid: int, timeout_s: float, endpoint: Endpoint) -> Any:
+    """The system whose id is ``sysid`` (``--target-system``), heard within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        systems = [first, *sdk.get_systems()]
+        for system in systems:
+            if int(system.get_system_id()) == sysid:
+                return system
+        if time.monotonic() >= deadline:
+            heard = sorted({int(x.get_system_id()) for x in systems})
+            raise ConnectError(f"no heartbeat from system {sysid} at {endpoint} within"
+                               f" {timeout_s:g} s (heard system {', '.join(map(str, heard))}; MAVSDK backend)")
+        time.sleep(0.1)
+
+
 class MavsdkLink:
     """One MAVSDK instance connected to one autopilot (use :func:`connect`)."""
 
     def __init__(self, *, endpoint: Endpoint, sysid: int, compid: int, heartbeat_timeout_s: float,
                  target_system: int | None = None) -> None:
-        mavsdk = _mavsdk()
+        mavsdk = mavsdk_module()
         from mavsdk.plugins.mission_raw.mission_raw import MissionRaw
 
         mavsdk.log_subscribe(self._log)  # keep MAVSDK's console chatter off our stdout
         self.endpoint = endpoint
         self.sysid, self.compid = int(sysid), int(compid)
         self.log: list[str] = []
-        self._config = mavsdk.Configuration.create_manual(sysid, compid, True)
-        self._sdk = mavsdk.Mavsdk(self._config)
-        try:
-            result = self._sdk.add_any_connection(endpoint.mavsdk_url)
-            if int(result) != 0:
-                raise ConnectError(f"MAVSDK cannot open {endpoint.mavsdk_url}: {result!r}")
-            system = self._sdk.first_autopilot(heartbeat_timeout_s)
-            if system is None:
-                raise ConnectError(
-                    f"no heartbeat from any autopilot at {endpoint} within {heartbeat_timeout_s:g} s"
-                    " (MAVSDK backend)"
-                )
-            if target_system is not None:
-                system = self._system_with_id(system, target_system, heartbeat_timeout_s)
-        except BaseException:
-            self.close()
-            raise
+        system = open_autopilot(self, endpoint, sysid=sysid, compid=compid,
+                                heartbeat_timeout_s=heartbeat_timeout_s, target_system=target_system)
         self._system = system
         self.target_system = int(system.get_system_id())
         kind = system.autopilot_type().name.lower()
         self.autopilot = profile_for(kind).name  # ardupilot, px4 or generic
         self.raw = MissionRaw(system)
-
-    def _system_with_id(self, first: Any, sysid: int, timeout_s: float) -> Any:
-        """The system whose id is ``sysid`` (``--target-system``), heard within ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            systems = [first, *self._sdk.get_systems()]
-            for system in systems:
-                if int(system.get_system_id()) == sysid:
-                    return system
-            if time.monotonic() >= deadline:
-                heard = sorted({int(x.get_system_id()) for x in systems})
-                raise ConnectError(f"no heartbeat from system {sysid} at {self.endpoint} within"
-                                   f" {timeout_s:g} s (heard system {', '.join(map(str, heard))}; MAVSDK backend)")
-            time.sleep(0.1)
 
     def _log(self, level: Any, message: str, file: Any, line: int) -> bool:
         self.log.append(f"{getattr(level, 'name', level)}: {message}")
@@ -124,7 +147,7 @@ class MavsdkLink:
 
 
 def connect(
-    url: str | Endpoint, *, sysid: int = 245, compid: int = 190, heartbeat_timeout_s: float = 10.0,
+    url: str | Endpoint, *, sysid: int = 255, compid: int = 190, heartbeat_timeout_s: float = 10.0,
     target_system: int | None = None,
 ) -> MavsdkLink:
     """Open ``url`` with MAVSDK and wait for the first autopilot (or the one ``target_system``)."""
@@ -351,5 +374,32 @@ def read_param(link: MavsdkLink, name: str) -> float:
             return float(plugin.get_param_int(name))
         except MavsdkParamError as exc:
             raise ParamError(f"the vehicle did not tell {name} (MAVSDK {exc.result.name})") from None
+    finally:
+        plugin.destroy()
+
+
+def read_home(link: MavsdkLink, timeout_s: float) -> Any:
+    """The vehicle's home through MAVSDK's telemetry plugin (a GeoOrigin), or None within ``timeout_s``.
+
+    MAVSDK keeps the last HOME_POSITION it heard (NaN before any); polled every 50 ms.
+    """
+    import math
+
+    from mavsdk.plugins.telemetry.telemetry import Telemetry
+
+    from mbpf_uav.geo import GeoOrigin
+
+    plugin = Telemetry(link._system)  # noqa: SLF001  (the link's own system)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            home = plugin.home()
+            lat, lon = float(home.latitude_deg), float(home.longitude_deg)
+            if math.isfinite(lat) and math.isfinite(lon) and (lat or lon):
+                alt = float(home.absolute_altitude_m)
+                return GeoOrigin(lat_deg=lat, lon_deg=lon, alt_amsl_m=alt if math.isfinite(alt) else 0.0)
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.05)
     finally:
         plugin.destroy()

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from mbpf_uav.autopilots import profile_for
-from mbpf_uav.errors import ConnectError, OffboardError
+from mbpf_uav.errors import OffboardError
 from mbpf_uav.geo import ned_to_enu
-from mbpf_uav.mavlink.link import Endpoint, parse_endpoint
-from mbpf_uav.mavlink.mavsdk_backend import release_mavsdk
+from mbpf_uav.mavlink.link import Endpoint, check_endpoint, parse_endpoint
+from mbpf_uav.mavlink.mavsdk_backend import mavsdk_module, open_autopilot, release_mavsdk
 from mbpf_uav.mavlink.offboard import OffboardOptions, OffboardReport, Outcome, StreamTiming
 from mbpf_uav.trajectory import Trajectory, climb_trajectory
 
@@ -29,30 +29,18 @@ from mbpf_uav.trajectory import Trajectory, climb_trajectory
 class MavsdkSystem:
     """One MAVSDK instance and its first autopilot, with the offboard, action and telemetry plugins."""
 
-    def __init__(self, url: str | Endpoint, *, sysid: int = 245, compid: int = 190, timeout_s: float = 10.0):
-        from mbpf_uav.extras import require
-
-        require("mavsdk", "the MAVSDK backend")
-        import mavsdk
-
-        if int(str(mavsdk.__version__).split(".")[0]) != 4:
-            raise ConnectError(f"--backend mavsdk needs mavsdk>=4,<5 (found {mavsdk.__version__})")
+    def __init__(self, url: str | Endpoint, *, sysid: int = 255, compid: int = 190,
+                 heartbeat_timeout_s: float = 10.0, target_system: int | None = None):
+        mavsdk = mavsdk_module()  # the extra installed, and the 4.x binding
         from mavsdk.plugins.action.action import Action
         from mavsdk.plugins.offboard.offboard import Offboard
         from mavsdk.plugins.telemetry.telemetry import Telemetry
 
-        endpoint = url if isinstance(url, Endpoint) else parse_endpoint(url)
+        endpoint = check_endpoint(url if isinstance(url, Endpoint) else parse_endpoint(url))
         self.log: list[str] = []
         mavsdk.log_subscribe(self._log)
-        self._config = mavsdk.Configuration.create_manual(sysid, compid, True)
-        self._sdk = mavsdk.Mavsdk(self._config)
-        if int(self._sdk.add_any_connection(endpoint.mavsdk_url)) != 0:
-            self.close()
-            raise ConnectError(f"MAVSDK cannot open {endpoint.mavsdk_url}")
-        system = self._sdk.first_autopilot(timeout_s)
-        if system is None:
-            self.close()
-            raise ConnectError(f"no heartbeat from any autopilot at {endpoint} within {timeout_s:g} s (MAVSDK)")
+        system = open_autopilot(self, endpoint, sysid=sysid, compid=compid,
+                                heartbeat_timeout_s=heartbeat_timeout_s, target_system=target_system)
         self.system = system
         kind = system.autopilot_type().name.lower()
         self.autopilot = profile_for(kind).name  # ardupilot, px4 or generic
@@ -127,11 +115,17 @@ def stream(sys_: MavsdkSystem, traj: Trajectory, rate_hz: float, *, time_scale: 
 
 
 def fly_mavsdk(url: str, trajectory: Trajectory, options: OffboardOptions | None = None, *,
-               on_event=None) -> OffboardReport:
-    """Arm, start offboard, climb and fly ``trajectory`` through MAVSDK (PX4), then the end action."""
+               on_event=None, sysid: int = 255, compid: int = 190, heartbeat_timeout_s: float = 10.0,
+               target_system: int | None = None) -> OffboardReport:
+    """Arm, start offboard, climb and fly ``trajectory`` through MAVSDK (PX4), then the end action.
+
+    ``sysid``/``compid`` are ours (MAVSDK sends from them); ``target_system``
+    picks the autopilot when several are heard (None: the first).
+    """
     opts = options or OffboardOptions()
     say = on_event or (lambda _m: None)
-    sys_ = MavsdkSystem(url)
+    sys_ = MavsdkSystem(url, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s,
+                        target_system=target_system)
     t_begin = time.monotonic()
     errors: list[float] = []
     progress = [0.0]

@@ -45,6 +45,10 @@ def _no_params(_link: Any, name: str) -> float:
     raise LinkError(f"this link cannot read the vehicle's parameters (wanted {name})")
 
 
+def _no_home(_link: Any, _timeout_s: float) -> Any:
+    return None
+
+
 @dataclass(frozen=True, kw_only=True)
 class Session:
     """One open link through either backend, with the backend's verbs.
@@ -59,6 +63,8 @@ class Session:
     download : callable (link, mission_type, *, progress) -> list of MissionItemInt
     clear : callable (link, mission_type) -> None
     read_param : callable (link, name) -> float
+    read_home : callable (link, timeout_s) -> GeoOrigin or None
+        The vehicle's own home, None when it reports none within ``timeout_s``.
     """
 
     link: Any
@@ -67,6 +73,7 @@ class Session:
     download: Callable[..., list[MissionItemInt]]
     clear: Callable[..., None]
     read_param: Callable[[Any, str], float] = field(default=_no_params)
+    read_home: Callable[[Any, float], Any] = field(default=_no_home)
 
     @property
     def autopilot(self) -> str:
@@ -86,7 +93,7 @@ def pymavlink_session(link: Any) -> Session:
     from mbpf_uav.mavlink.params import read_param
 
     return Session(link=link, backend="pymavlink", upload=mp.upload, download=mp.download, clear=mp.clear,
-                   read_param=read_param)
+                   read_param=read_param, read_home=pymavlink_home)
 
 
 @contextmanager
@@ -123,7 +130,7 @@ def connect(
         link = mb.connect(url, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s,
                           target_system=target_system)
         session = Session(link=link, backend="mavsdk", upload=mb.upload, download=mb.download, clear=mb.clear,
-                          read_param=mb.read_param)
+                          read_param=mb.read_param, read_home=mb.read_home)
     else:
         from mbpf_uav.mavlink.link import connect as connect_link
         from mbpf_uav.mavlink.signing import SigningConfig, load_key
@@ -141,18 +148,20 @@ def connect(
 
 
 def vehicle_home(session: Session, *, timeout_s: float = 2.0) -> Any:
-    """The vehicle's own home (HOME_POSITION, asked for with MAV_CMD_REQUEST_MESSAGE), or None.
+    """The vehicle's own home (a GeoOrigin), or None when it reports none within ``timeout_s``.
 
-    pymavlink backend only (None with MAVSDK); a vehicle that has no home yet
-    (no GPS fix) does not answer within ``timeout_s``: None.
+    A vehicle has no home before its first GPS fix (ArduPilot and PX4 set it
+    then, and again where they arm).
     """
-    if session.backend != "pymavlink":
-        return None
+    return session.read_home(session.link, timeout_s)
+
+
+def pymavlink_home(link: Any, timeout_s: float) -> Any:
+    """HOME_POSITION, asked for with MAV_CMD_REQUEST_MESSAGE; None when none comes within ``timeout_s``."""
     from mbpf_uav.geo import GeoOrigin
     from mbpf_uav.mavlink import messages as send
     from mbpf_uav.mavlink.control import MAV_CMD_REQUEST_MESSAGE, MSG_HOME_POSITION
 
-    link = session.link
     send.command_long(link, command=MAV_CMD_REQUEST_MESSAGE, params=(MSG_HOME_POSITION,))
     deadline = time.monotonic() + timeout_s
     while (remaining := deadline - time.monotonic()) > 0:

@@ -13,6 +13,13 @@
   exclusion polygons and circles) and ``FENCE_ACTION`` is not 0 (report
   only). After a fence upload these are read and the report says whether the
   fence will be enforced, with a clear warning when it will not.
+* **Home.** A mission planned round another home (a wrong file, a wrong
+  vehicle) would be flown where the vehicle is, far from the world it was
+  proven against. Before anything is sent the vehicle's own home
+  (HOME_POSITION) is compared with the mission's; farther apart than the
+  limit, the upload is refused (exit 1) unless forced, and then warned
+  about. A vehicle that reports no home yet (no GPS fix) is said in one
+  warning, and the upload goes on.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from dataclasses import replace
 from typing import Any
 
 from mbpf_uav.autopilots import profile_for
-from mbpf_uav.errors import MissionBuildError, UnsafePathError
+from mbpf_uav.errors import FarHomeError, MissionBuildError, UnsafePathError
 from mbpf_uav.items import Cmd
 from mbpf_uav.mavlink.dialect import mavlink
 
@@ -108,3 +115,42 @@ def fence_text(report: dict[str, Any]) -> str:
     if report.get("enforced"):
         return f"fence enforced (FENCE_ENABLE 1, FENCE_TYPE {report['FENCE_TYPE']}, on breach: {report['action']})"
     return report.get("warning", "")
+
+
+HOME_TIMEOUT_S = 2.0  # how long a vehicle has to answer the HOME_POSITION request
+
+
+def check_home(session, lat_deg: float, lon_deg: float, what: str, *, max_km: float, force: bool,
+               timeout_s: float = HOME_TIMEOUT_S) -> dict[str, Any]:
+    """Compare ``what`` (the mission's home, at ``lat_deg, lon_deg``) with the vehicle's own home.
+
+    Returns the ``home_check`` report: ``vehicle_home`` ([lat, lon] or None),
+    ``mission_home``, ``distance_km`` (None when the vehicle reports no home),
+    ``max_km``, ``forced`` and ``warning`` (one line to show, or None).
+
+    Raises
+    ------
+    FarHomeError
+        Farther apart than ``max_km`` and not ``force`` (exit 1; nothing was sent).
+    """
+    from mbpf_uav.geo import distance_m
+    from mbpf_uav.mavlink.session import vehicle_home
+
+    report: dict[str, Any] = {"vehicle_home": None, "mission_home": [lat_deg, lon_deg], "distance_km": None,
+                              "max_km": max_km, "forced": False, "warning": None}
+    home = vehicle_home(session, timeout_s=timeout_s)
+    if home is None:
+        report["warning"] = (f"the vehicle reported no home (HOME_POSITION) within {timeout_s:g} s (no GPS fix"
+                             f" yet?): {what} could not be compared with it")
+        return report
+    km = distance_m(lat_deg, lon_deg, home.lat_deg, home.lon_deg) / 1000.0
+    report.update(vehicle_home=[home.lat_deg, home.lon_deg], distance_km=round(km, 3))
+    if km <= max_km:
+        return report
+    text = (f"{what} is {km:.1f} km from the vehicle's home at {home.lat_deg:.6f},{home.lon_deg:.6f}"
+            f" (more than --max-home-distance {max_km:g} km)")
+    if not force:
+        raise FarHomeError(f"{text}: a mission for another place or another vehicle? give --force to upload"
+                           " anyway; nothing was sent")
+    report.update(forced=True, warning=f"{text}; uploading anyway (--force)")
+    return report
