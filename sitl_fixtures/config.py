@@ -138,6 +138,7 @@ class SimConfig:
     speedup: float = 1.0  # sim seconds per wall second (flight dynamics)
     protocol_speedup: float | None = 1.0  # protocol s per wall s (timers judging the GCS); None: = speedup
     home: tuple[float, float, float] = DEFAULT_HOME  # lat_deg, lon_deg, alt_amsl_m
+    home_set: bool = True  # False: no home yet (no GPS fix): HOME_POSITION neither streamed nor answered
     arm_delay_s: float = 0.0  # sim seconds after start before arming is allowed
     max_items: int | None = None  # None: the flavour's limit
     signing_key: bytes | None = None  # 32 bytes: accept only correctly signed messages

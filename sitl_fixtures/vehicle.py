@@ -321,7 +321,7 @@ class SimVehicle:
         if self._due("pos", rates.position_hz, now):
             self._send(T.global_position(mav, ap, self.config.home, self._sim_t))
             self._send(T.local_position(mav, ap, self._sim_t))
-        if self._due("home", rates.home_hz, now):
+        if self.config.home_set and self._due("home", rates.home_hz, now):
             self._send(T.home_position(mav, self.config.home))
         if self._due("cur", rates.mission_current_hz, now):
             self._send_mission_current()
@@ -437,6 +437,8 @@ class SimVehicle:
                         0: lambda: T.heartbeat(mav, self.autopilot)}
             result = ACCEPTED if wanted in builders else UNSUPPORTED
             self._ack(command, result, src)
+            if wanted == 242 and not self.config.home_set:
+                return  # accepted, and nothing sent: a ground station can only wait out its timeout
             if wanted in builders:
                 self._send(builders[wanted](), to=src)
             return
