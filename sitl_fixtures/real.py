@@ -18,7 +18,11 @@ Ports:
   (SERIAL0) and ``5762 + 10 * instance`` (SERIAL1).
 * PX4: UDP; the ground-station link listens on ``18570 + instance`` and
   sends to ``127.0.0.1:14550``; the API/offboard link listens on
-  ``14580 + instance`` and sends to ``14540 + instance``.
+  ``14580 + instance`` and sends to ``14540 + instance``, or to ``14549``
+  from instance 10 on (PX4's ``px4-rc.mavlink``: every such instance shares
+  it; tell them apart by system id, ``instance + 1`` in PX4's SITL). Seen
+  with instance 12: once a client talks to the link's own port, PX4 sends
+  only to that client's address for the rest of its run.
 
 Before starting, the ports of the instance are checked to be free: a SITL
 already running there would otherwise answer in the new one's place.
@@ -76,7 +80,12 @@ def ports_of(kind: str, instance: int) -> dict[str, tuple[str, int]]:
     if kind == "arducopter":
         return {"SERIAL0": ("tcp", 5760 + 10 * instance), "SERIAL1": ("tcp", 5762 + 10 * instance)}
     return {"ground-station link": ("udp", 18570 + instance), "API link": ("udp", 14580 + instance),
-            "API link (ours)": ("udp", 14540 + instance)}
+            "API link (ours)": ("udp", px4_api_port(instance))}
+
+
+def px4_api_port(instance: int) -> int:
+    """Where PX4 instance ``instance`` sends its API/offboard link (we listen there)."""
+    return 14540 + instance if instance < 10 else 14549
 
 
 def busy_port(kind: str, instance: int) -> str | None:
@@ -279,4 +288,5 @@ def start_px4(run_dir: Path, *, home: tuple[float, float, float] | None = None,
     _CHILDREN[proc.pid] = proc  # held, so it is not collected while it runs
     (run_dir / "px4.pid").write_text(f"{proc.pid}\n")
     return RealSitl(kind="px4", pid=proc.pid, run_dir=run_dir, connect="udpin:127.0.0.1:14550",
-                    api_connect=f"udpin:127.0.0.1:{14540 + instance}", instance=instance, speedup=speedup, process=proc)
+                    api_connect=f"udpin:127.0.0.1:{px4_api_port(instance)}", instance=instance, speedup=speedup,
+                    process=proc)
