@@ -12,8 +12,8 @@ from mbpf_uav.commands.upload import (
     TYPE_NAMES,
     emit,
 )
-from mbpf_uav.link_options import add_link_options, open_session
 from mbpf_uav.errors import MbpfError, MissionCancelled
+from mbpf_uav.link_options import add_link_options, open_session
 
 _WHICH = {"mission": (0,), "fence": (1,), "rally": (2,), "all": (0, 1, 2)}
 

@@ -14,9 +14,9 @@ from mbpf_uav.commands.upload import (
     ProgressBar,
     emit,
 )
-from mbpf_uav.link_options import add_link_options, open_session
 from mbpf_uav.errors import FormatError, MbpfError, MissionCancelled
 from mbpf_uav.items import MissionType
+from mbpf_uav.link_options import add_link_options, open_session
 
 
 def add_parser(subparsers: Any) -> None:

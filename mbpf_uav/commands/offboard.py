@@ -18,8 +18,8 @@ import sys
 from typing import Any
 
 from mbpf_uav.argtypes import heading, positive_float
-from mbpf_uav.link_options import CONNECT_HELP, add_link_options, check_link_options
 from mbpf_uav.errors import FormatError
+from mbpf_uav.link_options import CONNECT_HELP, add_link_options, check_link_options
 
 EXIT_CODES_HELP = """exit codes:
   0    the whole path was flown and the end action commanded (or --dry-run written)

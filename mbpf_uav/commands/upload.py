@@ -18,9 +18,9 @@ from typing import Any
 
 from mbpf_uav.argtypes import positive_float
 from mbpf_uav.autopilots import profile_for
-from mbpf_uav.link_options import add_link_options, open_session
 from mbpf_uav.errors import MbpfError, MissionCancelled
 from mbpf_uav.items import MissionLists
+from mbpf_uav.link_options import add_link_options, open_session
 
 TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 
