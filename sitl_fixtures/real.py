@@ -3,14 +3,20 @@
 The real autopilots are the reference for everything the product relies on:
 the simulated vehicle in this package is ours and may be wrong, they are not.
 They are not part of this repository. A directory holding
-``arducopter-sitl/start.sh`` and ``px4-sitl/`` (a SITL build of each
+``arducopter-sitl/`` (``arducopter``, ``copter.parm``, ``start.sh``) and ``px4-sitl/`` (a SITL build of each
 autopilot, listening on 127.0.0.1 only, with ``bin/px4`` and ``etc/``) is
 named by the environment variable ``MBPF_SITL_TOOLS``. Without it,
 :func:`missing_reason` says why nothing can be started.
 
-ArduCopter's ``start.sh`` prints the PID and writes it to ``RUN_DIR/sitl.pid``;
-PX4 is started here as its ``start.sh`` would (``RUN_DIR/px4.pid``). Both run
-in their own process group, which :meth:`RealSitl.stop` ends and waits for.
+Both are started here as their ``start.sh`` would start them (the same
+binary, arguments and environment), as children of this process, each in its
+own process group, which :meth:`RealSitl.stop` ends and waits for; the PIDs
+are written to ``RUN_DIR/sitl.pid`` and ``RUN_DIR/px4.pid``. ArduCopter is
+not started through its ``start.sh``: the SITL notes its parent process at
+start-up and exits, silently, as soon as that parent is gone. Started by the
+script (which exits at once), it lived only when the script had already
+exited before the SITL looked, and died a second or two after start-up when
+not: the more loaded the machine, the more often.
 
 Ports:
 
@@ -37,9 +43,10 @@ from typing import Any
 
 TOOLS_ENV = "MBPF_SITL_TOOLS"
 KINDS = ("arducopter", "px4")
-START_TIMEOUT_S = 30.0  # from start.sh to a listening port (measured: under 2 s)
+DEFAULT_HOME = "-35.363261,149.165230,584,0"  # start.sh's default: lat, lon, alt AMSL, heading
+START_TIMEOUT_S = 30.0  # from start to a listening port that talks (measured: under 2 s)
 STOP_TIMEOUT_S = 10.0
-_CHILDREN: dict[int, subprocess.Popen] = {}  # PX4 processes we started, reaped by RealSitl.stop()
+_CHILDREN: dict[int, subprocess.Popen] = {}  # the SITL processes we started, reaped by RealSitl.stop()
 
 
 class SitlError(RuntimeError):
@@ -54,7 +61,7 @@ def tools_dir() -> Path | None:
 
 def _needed(kind: str, top: Path) -> list[Path]:
     if kind == "arducopter":
-        return [top / "arducopter-sitl" / "start.sh", top / "arducopter-sitl" / "arducopter"]
+        return [top / "arducopter-sitl" / "arducopter", top / "arducopter-sitl" / "copter.parm"]
     return [top / "px4-sitl" / "bin" / "px4", top / "px4-sitl" / "etc"]
 
 
@@ -167,13 +174,19 @@ def _check(kind: str, instance: int) -> Path:
     return top
 
 
-def _start(script: Path, run_dir: Path, args: list[str]) -> int:
+def _spawn(argv: list[str], run_dir: Path, log_name: str, pid_name: str, env: dict[str, str] | None = None,
+           ) -> subprocess.Popen:
+    """Start ``argv`` in ``run_dir`` as our child, in its own process group, output to ``log_name``."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    proc = subprocess.run(["bash", str(script), str(run_dir), *args], capture_output=True, text=True,
-                          timeout=START_TIMEOUT_S, stdin=subprocess.DEVNULL)
-    if proc.returncode != 0:
-        raise SitlError(f"{script} failed ({proc.returncode}): {proc.stderr.strip()}")
-    return int(proc.stdout.strip().splitlines()[-1])
+    log = open(run_dir / log_name, "wb")  # noqa: SIM115 - handed to the child, closed below
+    try:
+        proc = subprocess.Popen(argv, cwd=run_dir, env=env, stdin=subprocess.DEVNULL, stdout=log,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+    finally:
+        log.close()
+    _CHILDREN[proc.pid] = proc  # held, so it is not collected while it runs
+    (run_dir / pid_name).write_text(f"{proc.pid}\n")
+    return proc
 
 
 def _wait_tcp(port: int, sitl: RealSitl) -> None:
@@ -209,14 +222,16 @@ def start_arducopter(run_dir: Path, *, home: tuple[float, float, float] | None =
     come up.
     """
     top = _check("arducopter", instance)
-    script = top / "arducopter-sitl" / "start.sh"
-    args = ["--speedup", f"{speedup:g}", "--instance", str(instance)]
-    if home is not None:
-        args += ["--home", f"{home[0]:.7f},{home[1]:.7f},{home[2]:g},0"]
-    pid = _start(script, run_dir, args)
+    here = top / "arducopter-sitl"
+    # What start.sh runs; "-w" wipes stored parameters and missions (a fresh vehicle).
+    argv = [str(here / "arducopter"), "--model", "+", "--speedup", f"{speedup:g}",
+            "--defaults", str(here / "copter.parm"),
+            "--home", f"{home[0]:.7f},{home[1]:.7f},{home[2]:g},0" if home is not None else DEFAULT_HOME,
+            "-w", "-I", str(instance), "--serial0", "tcp:0", "--serial1", "tcp:2"]
+    proc = _spawn(argv, run_dir, "sitl.log", "sitl.pid")
     port = 5760 + 10 * instance
-    sitl = RealSitl(kind="arducopter", pid=pid, run_dir=run_dir, connect=f"tcp:127.0.0.1:{port}",
-                    api_connect=f"tcp:127.0.0.1:{port + 2}", instance=instance, speedup=speedup)
+    sitl = RealSitl(kind="arducopter", pid=proc.pid, run_dir=run_dir, connect=f"tcp:127.0.0.1:{port}",
+                    api_connect=f"tcp:127.0.0.1:{port + 2}", instance=instance, speedup=speedup, process=proc)
     _wait_tcp(port, sitl)
     return sitl
 
@@ -268,15 +283,7 @@ def start_px4(run_dir: Path, *, home: tuple[float, float, float] | None = None,
     env["PX4_SIM_SPEED_FACTOR"] = f"{speedup:g}"
     if home is not None:
         env.update(PX4_HOME_LAT=f"{home[0]:.7f}", PX4_HOME_LON=f"{home[1]:.7f}", PX4_HOME_ALT=f"{home[2]:g}")
-    log = open(run_dir / "px4.log", "wb")  # noqa: SIM115 - handed to the child, closed below
-    try:
-        proc = subprocess.Popen([str(tools / "px4-sitl" / "bin" / "px4"), "-i", str(instance),
-                                 "-d", str(tools / "px4-sitl" / "etc"), "-w", str(run_dir)],
-                                cwd=run_dir, env=env, stdin=subprocess.DEVNULL, stdout=log,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-    finally:
-        log.close()
-    _CHILDREN[proc.pid] = proc  # held, so it is not collected while it runs
-    (run_dir / "px4.pid").write_text(f"{proc.pid}\n")
+    proc = _spawn([str(tools / "px4-sitl" / "bin" / "px4"), "-i", str(instance), "-d", str(tools / "px4-sitl" / "etc"),
+                   "-w", str(run_dir)], run_dir, "px4.log", "px4.pid", env)
     return RealSitl(kind="px4", pid=proc.pid, run_dir=run_dir, connect="udpin:127.0.0.1:14550",
                     api_connect=f"udpin:127.0.0.1:{14540 + instance}", instance=instance, speedup=speedup, process=proc)

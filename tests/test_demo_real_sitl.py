@@ -136,7 +136,7 @@ def test_a_busy_instance_is_refused_not_joined(tmp_path: Path, monkeypatch, caps
 
     fake = tmp_path / "tools"
     (fake / "arducopter-sitl").mkdir(parents=True)
-    for name in ("start.sh", "arducopter"):
+    for name in ("arducopter", "copter.parm"):
         (fake / "arducopter-sitl" / name).write_text("exit 1\n")  # never run: the port check comes first
     monkeypatch.setenv("MBPF_SITL_TOOLS", str(fake))
     with socket.socket() as taken:
