@@ -58,6 +58,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # Ctrl-C at any point, while starting up and reading the command line too
+        print("mbpf-uav: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -69,8 +77,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
         _json_error(args, f"{type(exc).__name__}: {exc}")
         return exc.exit_code
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # one not turned into a command's own report (upload's MissionCancelled)
         print("mbpf-uav: interrupted", file=sys.stderr)
+        _json_error(args, "interrupted (Ctrl-C)")
         return 130
     except BrokenPipeError:  # e.g. `mbpf-uav plan x.yaml --json | head`
         sys.stderr.close()

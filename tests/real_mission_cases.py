@@ -111,7 +111,7 @@ def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int) -> None:
         assert held == payload["transfers"][0]["count"]
         return
     assert proc.returncode == 130, (proc.returncode, err[-800:], out[-300:])
-    if not payload["transfers"]:  # interrupted before the mission went out: nothing changed
+    if not payload.get("transfers"):  # interrupted before the mission went out: nothing changed
         assert held == before, (payload, before, held)
         return
     note = payload["transfers"][0]["note"]
