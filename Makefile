@@ -23,13 +23,19 @@ browser:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) >/dev/null 2>&1; } || \
 	  echo "chromium not installed: the map page's browser test will skip"
 
+# Two workers (pytest-xdist): the real-SITL tests run one after another in one of them (their
+# fixed ports and instances; see tests/conftest.py), the rest of the suite in both.
+# `make test JOBS=0` runs everything in one process.
+JOBS ?= 2
+XDIST = $(if $(filter 0,$(JOBS)),,-n $(JOBS) --dist loadgroup)
+
 test: $(STAMP) browser
-	$(PY) -m pytest -q -p no:cacheprovider
+	$(PY) -m pytest -q -p no:cacheprovider $(XDIST)
 
 # The quick loop while editing: every test but the end-to-end ones (marked slow) and those that
 # fly the real ArduCopter and PX4 SITLs. `make test` stays the whole suite, and CI runs that.
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -p no:cacheprovider -m "not slow and not ardupilot_sitl and not px4_sitl"
+	$(PY) -m pytest -q -p no:cacheprovider $(XDIST) -m "not slow and not ardupilot_sitl and not px4_sitl"
 
 # ruff and mypy, configured in pyproject.toml; .ci/run runs this after the tests.
 lint: $(STAMP)
