@@ -206,10 +206,76 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario_from_mapping(data, source=source)
 
 
+@dataclass(frozen=True, kw_only=True)
+class WorldFile:
+    """A mission file read as a world only: what is solid and how the vehicle flies, no start or goal.
+
+    What ``plan --from MISSION --world WORLD`` takes from WORLD (``remission.py``):
+    the same reader as a ``Scenario`` and the same rules for every section it
+    has, but ``start`` and ``goal`` are optional (read, checked for their form,
+    and not used), and with ``imports:`` and no ``bounds`` the bounds are the
+    box around the operator's mission (``span_latlon``) plus ``bounds_margin_m``.
+    """
+
+    name: str
+    source: str
+    origin: GeoOrigin
+    world: World
+    planner: PlannerConfig
+    vehicle: VehicleOptions
+    autopilot_given: bool  # the file's vehicle section names an autopilot (else the mission's flavour is kept)
+    fence: FenceOptions | None = None
+    rally: tuple[tuple[float, float, float], ...] = ()
+    imports: tuple = ()
+    moving: tuple[MovingObstacle, ...] = ()
+    static_index: tuple[int, ...] = ()
+
+    def file_index(self, i: int) -> int:
+        """The world file's index of ``world.obstacles[i]``."""
+        return self.static_index[i] if self.static_index else i
+
+
+def load_world(path: str | Path, *, span_latlon=()) -> WorldFile:
+    """Read a mission file as a world (its start and goal optional and unused); errors name the file and key.
+
+    ``span_latlon``: (lat_deg, lon_deg) pairs the bounds must cover when the
+    file has ``imports:`` and no ``bounds`` (the operator's mission).
+    """
+    source, data = read_mapping(path)
+    return world_from_mapping(data, source=source, span_latlon=span_latlon)
+
+
+def world_from_mapping(data: Any, *, source: str = "<world>", limits: MissionLimits = LIMITS,
+                       span_latlon=()) -> WorldFile:
+    """Validate a parsed mission file as a world (every section it has; start and goal optional)."""
+    parts = _read_sections(data, source, limits, world_only=True, span_latlon=span_latlon)
+    vehicle_raw = data.get("vehicle")
+    given = isinstance(vehicle_raw, dict) and "autopilot" in vehicle_raw
+    return WorldFile(name=parts["name"], source=source, origin=parts["origin"], world=parts["world"],
+                     planner=parts["planner"], vehicle=parts["vehicle"], autopilot_given=given,
+                     fence=parts["fence"], rally=parts["rally"], imports=parts["imports"], moving=parts["moving"],
+                     static_index=parts["static_index"])
+
+
 def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: MissionLimits = LIMITS) -> Scenario:
     """Validate a parsed mission file (every section) into a ``Scenario``."""
+    parts = _read_sections(data, source, limits, world_only=False)
+    return Scenario(name=parts["name"], source=source, origin=parts["origin"], world=parts["world"],
+                    start_m=parts["start"], goal_m=parts["goal"], planner=parts["planner"],
+                    vehicle=parts["vehicle"], fence=parts["fence"], rally=parts["rally"], imports=parts["imports"],
+                    moving=parts["moving"], static_index=parts["static_index"], traffic=parts["traffic"])
+
+
+def _read_sections(data: Any, source: str, limits: MissionLimits, *, world_only: bool,
+                   span_latlon=()) -> dict[str, Any]:
+    """Every section of a mission file, in the order they are checked (one reader for both uses).
+
+    ``world_only``: start and goal may be absent; when present they are read
+    (their form is checked) but neither the endpoint rule nor 2-D mode applies
+    to them, and they do not span the bounds (``span_latlon`` does).
+    """
     r = Reader(source)
-    r.mapping(data, "", _TOP_KEYS, {"home", "start", "goal"})
+    r.mapping(data, "", _TOP_KEYS, {"home"} if world_only else {"home", "start", "goal"})
     has_imports = "imports" in data
     for key in ("bounds", "obstacles"):
         if key not in data and not has_imports:
@@ -225,9 +291,14 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
     alt = r.number(home["alt_amsl_m"], "home.alt_amsl_m", minimum=-1000.0, maximum=10_000.0)
     origin = GeoOrigin(lat_deg=lat, lon_deg=lon, alt_amsl_m=alt)
 
-    start = _endpoint(r, data["start"], "start", origin, limits)
-    goal = _endpoint(r, data["goal"], "goal", origin, limits)
-    bounds = _bounds(r, data, start, goal, limits)
+    start = _endpoint(r, data["start"], "start", origin, limits) if "start" in data else None
+    goal = _endpoint(r, data["goal"], "goal", origin, limits) if "goal" in data else None
+    if world_only:
+        span = _span(r, span_latlon, origin, limits)
+    else:
+        assert start is not None and goal is not None  # required above
+        span = np.vstack([start, goal])
+    bounds = _bounds(r, data, span, limits)
 
     clearance = r.number(data.get("clearance_m", 2.0), "clearance_m", nonneg=True, maximum=limits.extent_m)
     obstacles_raw = r.items(data.get("obstacles", []), "obstacles", what="obstacles", most=limits.obstacles,
@@ -250,14 +321,16 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
             static_index += tuple(range(len(parsed), len(parsed) + len(imported)))
     world = World(obstacles=obstacles, bounds=bounds, clearance_m=clearance)
 
-    for label, p in (("start", start), ("goal", goal)):
-        _check_endpoint(r, world, label, p, static_index)
-    if np.linalg.norm(goal - start) < 1e-6:
-        raise r.fail("goal", f"equals the start {start.tolist()}: nothing to plan")
+    if not world_only:
+        assert start is not None and goal is not None
+        for label, p in (("start", start), ("goal", goal)):
+            _check_endpoint(r, world, label, p, static_index)
+        if np.linalg.norm(goal - start) < 1e-6:
+            raise r.fail("goal", f"equals the start {start.tolist()}: nothing to plan")
 
     planner = _planner(r, data.get("planner"), limits)
-    if planner.planar:
-        assert planner.altitude_m is not None  # _planner requires it in 2-D mode
+    if planner.planar and not world_only:
+        assert planner.altitude_m is not None and start is not None and goal is not None
         start, goal = _at_height(r, world, start, goal, planner.altitude_m)
     vehicle = VehicleOptions.from_mapping(data.get("vehicle"), reader=r, origin=origin)
     if vehicle.launch is not None:
@@ -269,9 +342,23 @@ def scenario_from_mapping(data: Any, *, source: str = "<mission>", limits: Missi
     fence = FenceOptions.from_mapping(data.get("fence"), reader=r)
     rally = _rally(r, data.get("rally"), bounds, origin, limits)
     traffic = TrafficOptions.from_mapping(data.get("traffic"), reader=r, extent_m=limits.extent_m)
-    return Scenario(name=name, source=source, origin=origin, world=world, start_m=start, goal_m=goal,
-                    planner=planner, vehicle=vehicle, fence=fence, rally=rally, imports=reports,
-                    moving=moving, static_index=static_index, traffic=traffic)
+    return {"name": name, "origin": origin, "world": world, "start": start, "goal": goal, "planner": planner,
+            "vehicle": vehicle, "fence": fence, "rally": rally, "imports": reports, "moving": moving,
+            "static_index": static_index, "traffic": traffic}
+
+
+def _span(r: Reader, span_latlon, origin: GeoOrigin, limits: MissionLimits) -> np.ndarray | None:
+    """The ENU points (z = 0) of ``span_latlon``: what bounds made from imports must cover; None: nothing."""
+    pts = [(float(a), float(b)) for a, b in span_latlon]
+    if not pts:
+        return None
+    arr = np.asarray(pts, dtype=float)
+    enu = geodetic_to_enu(origin, arr[:, 0], arr[:, 1], np.zeros(len(arr)))
+    far = float(np.max(np.hypot(enu[:, 0], enu[:, 1])))
+    if not np.all(np.abs(enu) <= limits.extent_m):
+        raise r.fail("home", f"the mission reaches {far:.0f} m from this home; the mission file limit extent_m is "
+                             f"{limits.extent_m:g} m (is it the world of this mission?)")
+    return enu
 
 
 def _endpoint(r: Reader, value: Any, where: str, origin: GeoOrigin, limits: MissionLimits) -> np.ndarray:
@@ -290,8 +377,11 @@ def _endpoint(r: Reader, value: Any, where: str, origin: GeoOrigin, limits: Miss
     return p
 
 
-def _bounds(r: Reader, data: Mapping, start: np.ndarray, goal: np.ndarray, limits: MissionLimits) -> Bounds:
-    """``bounds:`` as written, or (with imports and no bounds) the box around start and goal plus the margin."""
+def _bounds(r: Reader, data: Mapping, span: np.ndarray | None, limits: MissionLimits) -> Bounds:
+    """``bounds:`` as written, or (with imports and no bounds) the box around ``span`` plus the margin.
+
+    ``span``: the start and the goal of a mission file, or the operator's mission for a world file.
+    """
     if "bounds" in data:
         for key in ("bounds_margin_m", "max_alt_m"):
             if key in data:
@@ -302,7 +392,10 @@ def _bounds(r: Reader, data: Mapping, start: np.ndarray, goal: np.ndarray, limit
         margin = r.number(data.get("bounds_margin_m", BOUNDS_MARGIN_M), "bounds_margin_m", nonneg=True,
                           maximum=limits.extent_m)
         ceiling = r.number(data.get("max_alt_m", MAX_ALT_M), "max_alt_m", positive=True, maximum=limits.extent_m)
-        lo, hi = np.minimum(start, goal), np.maximum(start, goal)
+        if span is None:
+            raise r.fail("bounds", "is required here (with imports and no bounds, the bounds are made around "
+                                   "the mission's points, and there are none)")
+        lo, hi = span.min(axis=0), span.max(axis=0)
         bmin = np.array([lo[0] - margin, lo[1] - margin, 0.0])
         bmax = np.array([hi[0] + margin, hi[1] + margin, ceiling])
     for i, axis in enumerate("xyz"):
