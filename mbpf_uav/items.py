@@ -33,6 +33,11 @@ class Cmd(IntEnum):
     NAV_RETURN_TO_LAUNCH = 20
     NAV_LAND = 21
     NAV_TAKEOFF = 22
+    NAV_LOITER_TURNS = 18
+    NAV_LOITER_TIME = 19
+    NAV_LOITER_TO_ALT = 31
+    NAV_SPLINE_WAYPOINT = 82
+    DO_JUMP = 177  # param1: the seq to jump to (in the vehicle's numbering), param2: repeats
     DO_CHANGE_SPEED = 178
     NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
     NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
@@ -110,6 +115,18 @@ class MissionLists:
 
         return shape_for(self.mission, autopilot, _origin(self.home),
                          has_home=profile_for(self.autopilot).home_at_seq0)
+
+
+def shift_jumps(items, delta: int) -> list[MissionItemInt]:
+    """``items`` with every DO_JUMP's target (param1, a seq) moved by ``delta``.
+
+    For a list that gains (+1) or loses (-1) ArduPilot's home item at seq 0:
+    every item moves, so the seq a DO_JUMP names must move with it.
+    """
+    from dataclasses import replace
+
+    return [replace(it, param1=float(int(it.param1) + delta)) if int(it.command) == Cmd.DO_JUMP else it
+            for it in items]
 
 
 def _origin(home: object) -> GeoOrigin | None:

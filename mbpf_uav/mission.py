@@ -75,7 +75,7 @@ from mbpf_uav.geofence import (
     point_inside,
     rally_items,
 )
-from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType
+from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists, MissionType, shift_jumps
 from mbpf_uav.vehicle_options import VehicleOptions
 
 _YAW_PARAM4_DEG = 0.0  # see the module docstring ("NaN")
@@ -309,6 +309,8 @@ def shape_for(items: Sequence[MissionItemInt], autopilot: str, home: GeoOrigin |
     prof = profile_for(autopilot)
     if not prof.known:
         raise MissionBuildError(f"unknown autopilot {autopilot!r} (known: {', '.join(KNOWN)})")
+    if has_home != prof.home_at_seq0:  # every seq moves by one: so must each DO_JUMP's target
+        body = shift_jumps(body, 1 if prof.home_at_seq0 else -1)
     if prof.home_at_seq0:
         if has_home:
             head = items[0]

@@ -76,6 +76,20 @@ def _simple_item(it: MissionItemInt, jump_id: int) -> dict[str, Any]:
     return out
 
 
+def _jump_to_id(it: MissionItemInt, home_in_list: bool) -> MissionItemInt:
+    """A DO_JUMP as a ``.plan`` holds it: param1 is its target's ``doJumpId`` (item index + 1), not a seq.
+
+    QGroundControl numbers items from 1 after the planned home (``doJumpId``)
+    and turns a DO_JUMP's param1 into the vehicle's seq on upload (one less
+    for PX4, which has no home item). ArduPilot's seq already counts its home.
+    """
+    if int(it.command) != Cmd.DO_JUMP or home_in_list:
+        return it
+    from dataclasses import replace
+
+    return replace(it, param1=float(int(it.param1) + 1))
+
+
 def _fence_json(fence: Sequence[MissionItemInt]) -> dict[str, Any]:
     polygons, circles = [], []
     k = 0
@@ -104,7 +118,8 @@ def plan_text(*, mission: Sequence[MissionItemInt], fence: Sequence[MissionItemI
     """The ``.plan`` JSON for records shaped for ``autopilot`` (ArduPilot: home at seq 0)."""
     body = list(mission)
     planned_home = None
-    if profile_for(autopilot).home_at_seq0 and body:
+    home_in_list = profile_for(autopilot).home_at_seq0
+    if home_in_list and body:
         h = body.pop(0)
         planned_home = [h.x / 1e7, h.y / 1e7, float(h.z)]
     elif home is not None:
@@ -124,7 +139,7 @@ def plan_text(*, mission: Sequence[MissionItemInt], fence: Sequence[MissionItemI
             "firmwareType": _FIRMWARE.get(autopilot or "", 0),
             "globalPlanAltitudeMode": 1,
             "hoverSpeed": _whole(speed),
-            "items": [_simple_item(it, i + 1) for i, it in enumerate(body)],
+            "items": [_simple_item(_jump_to_id(it, home_in_list), i + 1) for i, it in enumerate(body)],
             "plannedHomePosition": planned_home,
             "vehicleType": _VEHICLE_QUADROTOR,
             "version": 2,
@@ -220,7 +235,9 @@ def read_plan(path) -> MissionLists:
     body: list[MissionItemInt] = []
     for i, raw in enumerate(raw_items):
         body.append(_read_item(r, raw, f"mission.items[{i}]", seq=len(body)))
-    if profile_for(autopilot).home_at_seq0:
+    home_in_list = profile_for(autopilot).home_at_seq0
+    body = _jump_targets(r, raw_items, body, first_seq=1 if home_in_list else 0)
+    if home_in_list:
         from mbpf_uav.mission import home_item
 
         mission = tuple([home_item(home)] + [MissionItemInt(**{**_fields(it), "seq": it.seq + 1}) for it in body])
@@ -231,6 +248,35 @@ def read_plan(path) -> MissionLists:
     rally = _read_rally(r, doc.get("rallyPoints"))
     return MissionLists(mission=mission, fence=fence, rally=rally, autopilot=autopilot, home=home, source=source,
                          warnings=tuple(r.warnings))
+
+
+def _jump_targets(r: _R, raw_items: list, body: list[MissionItemInt], *, first_seq: int) -> list[MissionItemInt]:
+    """Each DO_JUMP's param1 (the target's ``doJumpId`` in a ``.plan``) as the target's seq in the list.
+
+    As QGroundControl loads a plan: the target is the item whose ``doJumpId``
+    matches (an item without one has its index + 1), and a DO_JUMP naming
+    no item is an error. ``first_seq``: the seq of the first item (1 when the
+    list holds ArduPilot's home at seq 0).
+    """
+    if not any(int(it.command) == Cmd.DO_JUMP for it in body):
+        return body
+    from dataclasses import replace
+
+    ids: dict[int, int] = {}
+    for i, raw in enumerate(raw_items):
+        jump_id = raw.get("doJumpId", i + 1) if isinstance(raw, dict) else i + 1
+        if isinstance(jump_id, bool) or not isinstance(jump_id, int):
+            raise r.fail(f"mission.items[{i}].doJumpId", f"must be a whole number (got {json.dumps(jump_id)})")
+        ids.setdefault(jump_id, i)
+    out = []
+    for i, it in enumerate(body):
+        if int(it.command) == Cmd.DO_JUMP:
+            wanted = it.param1
+            if not float(wanted).is_integer() or int(wanted) not in ids:
+                raise r.fail(f"mission.items[{i}].params[0]", f"DO_JUMP to doJumpId {wanted:g}: no item has it")
+            it = replace(it, param1=float(ids[int(wanted)] + first_seq))
+        out.append(it)
+    return out
 
 
 def _item_params(r: _R, raw: dict[str, Any], where: str) -> list[Any]:

@@ -72,9 +72,10 @@ def _with_home(mission: Sequence[MissionItemInt], autopilot: str | None,
         raise FormatError("a .waypoints file needs a home position for line 0 (none is known)")
     from dataclasses import replace
 
+    from mbpf_uav.items import shift_jumps
     from mbpf_uav.mission import home_item
 
-    return [home_item(home)] + [replace(it, seq=it.seq + 1) for it in mission]
+    return [home_item(home)] + [replace(it, seq=it.seq + 1) for it in shift_jumps(mission, 1)]
 
 
 def waypoints_text(mission: Sequence[MissionItemInt], *, autopilot: str | None,
