@@ -27,7 +27,11 @@ def add_parser(subparsers: Any) -> None:
                     "GeoJSON and/or CSV into DIR (named after the scenario).",
         epilog="exit codes: 0 written, 1 bad input or a mission that cannot be built, "
                "2 no safe path (nothing written)")
-    p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
+    p.add_argument("mission", nargs="?", metavar="MISSION", help="mission file (YAML or JSON)")
+    p.add_argument("--from", dest="from_file", metavar="FILE",
+                   help="write a ground station's mission (.plan or .waypoints) made safe in --world instead "
+                        "(formats plan, waypoints, csv; files named FILE's stem + '-safe')")
+    p.add_argument("--world", metavar="WORLD", help="with --from: the mission file whose world applies")
     p.add_argument("--format", "-f", dest="formats", action="append", choices=(*FORMATS, *PAGES, "all"),
                    help="format to write (repeatable; default: all = plan, waypoints, geojson, csv; html: the "
                         "offline map page, only when named)")
@@ -59,10 +63,16 @@ def run(args: argparse.Namespace) -> int:
     from mbpf_uav.formats.geojson import geojson_text
     from mbpf_uav.formats.qgc_plan import mission_plan_text
     from mbpf_uav.formats.wpl import waypoints_text
+    from mbpf_uav.made_safe import check_usage
     from mbpf_uav.mappage import map_page
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.scenario import load_scenario
 
+    check_usage(args, "export")
+    if args.from_file:
+        return _run_from(args)
+    if not args.mission:
+        raise FormatError("export: give MISSION (a mission file), or --from FILE --world WORLD")
     scenario = load_scenario(args.mission)
     out_dir = Path(args.output)
     stem = file_stem(args.name, "--name") if args.name is not None else file_stem(scenario.name, f"{scenario.source}: name")
@@ -95,6 +105,46 @@ def run(args: argparse.Namespace) -> int:
         n_wp = len(plan.waypoints_enu)
         print(f"{scenario.name}: {len(path.points)} path points -> {n_wp} waypoints, {len(plan.mission)} "
               f"mission items ({plan.autopilot}), {len(plan.fence)} fence, {len(plan.rally)} rally")
+        for target in files.values():
+            print(f"  wrote {target}")
+    return 0
+
+
+def _run_from(args: argparse.Namespace) -> int:
+    """``export --from FILE --world WORLD``: the operator's mission made safe, written all or nothing."""
+    from mbpf_uav.errors import FormatError, MbpfError
+    from mbpf_uav.files import check_targets, file_stem, write_files
+    from mbpf_uav.made_safe import FROM_FORMATS, export_texts, make_safe_files, summary_lines, warn
+
+    if not args.world:
+        raise MbpfError("export: --from FILE needs --world WORLD.yaml (the obstacles to make it safe in)")
+    out_dir = Path(args.output)
+    stem = file_stem(args.name, "--name") if args.name is not None else f"{Path(args.from_file).stem}-safe"
+    wanted = list(FROM_FORMATS) if (not args.formats or "all" in args.formats) else list(args.formats)
+    bad = [f for f in wanted if f not in FROM_FORMATS]
+    if bad:
+        raise MbpfError(f"export --from: -f {bad[0]} needs a planned path (write it from a mission file); with "
+                        f"--from: {', '.join(FROM_FORMATS)}")
+    files = {f: out_dir / f"{stem}{SUFFIX[f]}" for f in wanted}
+    if out_dir.exists() and not out_dir.is_dir():
+        raise FormatError(f"{out_dir}: not a directory")
+    if out_dir.is_dir():
+        check_targets(files.values(), force=args.force)
+    done = make_safe_files(args.from_file, args.world)  # UnsafePathError: exit 2, nothing written
+    texts = export_texts(done, wanted)
+    contents = {files[f]: texts[f] for f in wanted}
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FormatError(f"{out_dir}: cannot create the directory ({exc.strerror or exc})") from None
+    write_files(contents, force=args.force)  # all or nothing
+    warn(done)
+    lists = done.safe.lists
+    if "waypoints" in wanted and (lists.fence or lists.rally):
+        print(f"mbpf-uav: note: {files['waypoints']} holds the mission only (a .waypoints file has no fence or "
+              "rally; the .plan keeps them)", file=sys.stderr)
+    if not args.quiet:
+        print("\n".join(summary_lines(done)))
         for target in files.values():
             print(f"  wrote {target}")
     return 0

@@ -19,7 +19,13 @@ def add_parser(subparsers: Any) -> None:
         description="Plan MISSION with MBPF (densify -> mbpf -> shortcut -> snake) and check the final "
                     "path exactly against every obstacle inflated by the clearance.",
         epilog="exit codes: 0 ok, 1 bad input, 2 no safe path")
-    p.add_argument("mission", metavar="MISSION", help="mission file (YAML or JSON)")
+    p.add_argument("mission", nargs="?", metavar="MISSION", help="mission file (YAML or JSON)")
+    p.add_argument("--from", dest="from_file", metavar="FILE",
+                   help="a ground station's mission (.plan or .waypoints) to make safe in --world: each blocked "
+                        "leg is planned round the obstacles, every other item kept")
+    p.add_argument("--world", metavar="WORLD",
+                   help="with --from: a mission file whose obstacles, imports, clearance, planner and vehicle "
+                        "sections apply (its start and goal are not needed)")
     p.add_argument("--json", action="store_true", help="print the result as JSON (stages and final path)")
     p.add_argument("--plot", metavar="PNG", help="draw the world, every stage and the waypoints to PNG")
     p.add_argument("--html", metavar="HTML", help="write a self-contained map page (works offline) of the plan")
@@ -134,8 +140,17 @@ def _check_plot_target(target: str, *, force: bool, option: str = "--plot", suff
 
 
 def run(args: argparse.Namespace) -> int:
+    from mbpf_uav.made_safe import check_usage
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
+
+    check_usage(args, "plan")
+    if args.from_file:
+        return _run_from(args)
+    if not args.mission:
+        from mbpf_uav.errors import MbpfError
+
+        raise MbpfError("plan: give MISSION (a mission file), or --from FILE --world WORLD")
 
     if args.plot:  # before planning: the operator learns at once
         from mbpf_uav.extras import require
@@ -200,6 +215,31 @@ def run(args: argparse.Namespace) -> int:
         print(f"mbpf-uav: {scenario.source}: no safe path ({result.reason or result.status.value}): "
               f"{result.message}", file=sys.stderr)
         return 2
+    return 0
+
+
+def _run_from(args: argparse.Namespace) -> int:
+    """``plan --from FILE --world WORLD``: make the operator's mission safe and say what was done (no file)."""
+    from mbpf_uav.errors import MbpfError, UnsafePathError
+    from mbpf_uav.made_safe import make_safe_files, summary_json, summary_lines, warn
+
+    if not args.world:
+        raise MbpfError("plan: --from FILE needs --world WORLD.yaml (the obstacles to make it safe in)")
+    if args.plot or args.html or args.compare:
+        raise MbpfError("plan: --plot, --html and --compare plan a mission file; not available with --from")
+    try:
+        done = make_safe_files(args.from_file, args.world)
+    except UnsafePathError as exc:
+        if args.json:
+            print(json.dumps({"status": "no_safe_path", "reason": "unsafe_leg", "error": str(exc)}))
+            args.json_printed = True
+        print(f"mbpf-uav: {args.from_file}: no safe mission: {exc}", file=sys.stderr)
+        return 2
+    warn(done)
+    if args.json:
+        print(json.dumps(summary_json(done)))
+    else:
+        print("\n".join(summary_lines(done)))
     return 0
 
 

@@ -118,8 +118,17 @@ class PendingRtl:
     path: Any
 
 
-def load_lists(args: argparse.Namespace) -> MissionLists | PendingRtl:
-    """The lists to upload: an exported file (--from) or the planned mission file."""
+def load_lists(args: argparse.Namespace) -> MissionLists | PendingRtl | Any:
+    """The lists to upload: an exported file (--from), made safe in --world, or the planned mission file."""
+    from mbpf_uav.made_safe import check_usage
+
+    check_usage(args, "upload")
+    if args.from_file and getattr(args, "world", None):  # proven again for the vehicle found (PendingSafe)
+        from mbpf_uav.made_safe import PendingSafe, make_safe_files, warn
+
+        done = make_safe_files(args.from_file, args.world)
+        warn(done)
+        return PendingSafe(done=done)
     if args.from_file:
         from mbpf_uav.formats import read_mission_file
 
@@ -174,7 +183,11 @@ def add_parser(subparsers: Any) -> None:
         epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("mission", nargs="?", metavar="MISSION", help="scenario file to plan")
     p.add_argument("--from", dest="from_file", metavar="FILE",
-                   help="upload an exported .plan or .waypoints instead of planning")
+                   help="upload an exported .plan or .waypoints instead of planning (unchanged, or made safe "
+                        "with --world)")
+    p.add_argument("--world", metavar="WORLD",
+                   help="with --from: make the file's mission safe in this mission file's world first (blocked "
+                        "legs planned round its obstacles, every other item kept)")
     p.add_argument("--ignore-moving", action="store_true",
                    help="with moving obstacles in MISSION: upload the path planned round the static ones only "
                         "(a mission has no timing, so it cannot keep clear of obstacles that move)")
@@ -236,11 +249,14 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _with_vehicle_rtl(session: Any, planned: MissionLists | PendingRtl, payload: dict[str, Any],
+def _with_vehicle_rtl(session: Any, planned: MissionLists | PendingRtl | Any, payload: dict[str, Any],
                       notes: list[str]) -> MissionLists:
     """Lists whose RTL return leg was checked with the vehicle's own RTL altitude (see mavlink.vehicle_checks)."""
+    from mbpf_uav.made_safe import PendingSafe
     from mbpf_uav.mavlink import vehicle_checks as vc
 
+    if isinstance(planned, PendingSafe):
+        return planned.for_vehicle(session, payload, notes)
     if isinstance(planned, PendingRtl):
         plan, report = vc.check_rtl(session, planned.scenario, planned.path)
         lists = plan.lists
