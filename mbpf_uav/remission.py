@@ -402,14 +402,14 @@ def make_safe(loaded: MissionLists, world_file, *, autopilot: str | None = None,
     _check_points(world_file, body, legs, label)
 
     blocked = _blocked(world, legs)
-    fixed = [g for g, bad in zip(legs, blocked, strict=True) if bad and not g.plannable]
-    if fixed:
-        raise UnsafePathError(_many(world_file, fixed, "cannot be replaced by planned waypoints and is not clear"))
     inserts: dict[int, np.ndarray] = {}
     failures: list[str] = []
     zones = _fence_zones(loaded, origin)
     for g, bad in zip(legs, blocked, strict=True):
         if not bad:
+            continue
+        if not g.plannable:  # a climb, a descent, RTL's legs, a jump: nowhere to insert waypoints
+            failures.append(_many(world_file, [g], "cannot be replaced by planned waypoints and is not clear"))
             continue
         pts = _plan_leg(world_file, g, decimate, failures)
         if pts is None:

@@ -3,7 +3,7 @@
 Fourteen lawnmower lines 200 m long over a 200 m x 260 m area at 30 m, each with
 its heading (CONDITION_YAW), the camera switched on (DO_SET_CAM_TRIGG_DIST,
 DO_DIGICAM_CONTROL) and off; a gimbal pointed down (DO_MOUNT_CONTROL), a
-speed (DO_CHANGE_SPEED), one DO_JUMP that flies the survey twice, RTL at the
+speed (DO_CHANGE_SPEED), one DO_JUMP that flies lines 4-13 twice, RTL at the
 end: 105 items after ArduPilot's home. The files are written the way the
 ground stations write them (not with mbpf-uav's writers): a QGroundControl
 ``.plan`` (``doJumpId``, a DO_JUMP's param1 is its target's ``doJumpId``) and
@@ -26,6 +26,7 @@ LINES = 14
 NAV_WAYPOINT, NAV_TAKEOFF, RTL, DO_JUMP = 16, 22, 20, 177
 CONDITION_YAW, DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST = 115, 178, 203, 205, 206
 POSITION_COMMANDS = (NAV_WAYPOINT, NAV_TAKEOFF)
+JUMP_SEQ = 4.0 + 7 * 4  # ArduPilot seq (home is 0) of line 4's first item, after line 2's blocked leg
 
 # (what, obstacle): each stands on one leg of the survey, more than the clearance from every waypoint
 OBSTACLES = [
@@ -64,7 +65,7 @@ def survey_items() -> list[dict]:
         items += [cmd(CONDITION_YAW, 90.0 if i % 2 == 0 else 270.0, 20.0, 1.0, 0.0), wp(x0, y0),
                   cmd(DO_SET_CAM_TRIGG_DIST, 15.0, 0.0, 1.0), cmd(DO_DIGICAM_CONTROL),
                   wp(x1, y1), wp(x2, y2), cmd(DO_SET_CAM_TRIGG_DIST, 0.0)]
-    items += [cmd(DO_JUMP, 4.0, 1.0),  # ArduPilot seq 4: line 0's CONDITION_YAW; fly the survey once more
+    items += [cmd(DO_JUMP, JUMP_SEQ, 1.0),  # line 4's CONDITION_YAW: fly lines 4 to 13 once more
               cmd(DO_CHANGE_SPEED, 1.0, 10.0, -1.0), cmd(RTL)]
     return items
 
