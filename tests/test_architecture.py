@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = ("pymavlink", "mavsdk", "matplotlib")
 CORE = ["mbpf_uav.world", "mbpf_uav.line_search", "mbpf_uav.checks", "mbpf_uav.field", "mbpf_uav.path", "mbpf_uav.trajectory", "mbpf_uav.mission",
         "mbpf_uav.geo", "mbpf_uav.scenario", "mbpf_uav.items", "mbpf_uav.vehicle_options", "mbpf_uav.geofence",
-        "mbpf_uav.flight", "mbpf_uav.limits",
+        "mbpf_uav.flight", "mbpf_uav.limits", "mbpf_uav.remission",
         "mbpf_uav.planner"] + sorted(
     f"mbpf_uav.planner.{m.name}" for m in pkgutil.iter_modules(mbpf_uav.planner.__path__))
 COMMANDS = ("plan", "export", "upload", "download", "clear", "offboard", "sim", "demo")

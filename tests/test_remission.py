@@ -296,3 +296,33 @@ def test_an_rtl_return_through_an_obstacle_is_unsafe(files, tmp_path) -> None:
     loaded = read_mission_file(files["plan"])
     with pytest.raises(UnsafePathError, match="straight return home of seq 104"):
         make_safe(loaded, load_world(sv.write_world(tmp_path / "t.yaml", obstacles=[tower])))
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_upload_from_world_to_the_simulated_vehicle_reads_back_equal(files, autopilot, capsys) -> None:
+    sitl = pytest.importorskip("sitl_fixtures")
+    loaded = read_mission_file(files["plan"])
+    expected = make_safe(loaded, load_world(files["world"])).lists.mission_for(autopilot)
+    with sitl.SimVehicle(autopilot=autopilot, port=0) as sim:
+        code = main(["upload", "--from", str(files["plan"]), "--world", str(files["world"]),
+                     "--connect", f"udpout:127.0.0.1:{sim.port}", "--json"])
+        out = capsys.readouterr()
+        assert code == 0, out.err
+        doc = json.loads(out.out.strip().splitlines()[-1])
+        assert doc["ok"] and doc["transfers"][0]["verified"] and doc["rtl"]["checked"]
+        stored = sim.stored_items(mission_type=0)
+    assert len(stored) == len(expected) > len(loaded.mission) - 1
+    first = 1 if autopilot == "ardupilot" else 0  # ArduPilot's seq 0 is its own home
+    assert [s["command"] for s in stored[first:]] == [int(it.command) for it in expected[first:]]
+    assert [(s["x"], s["y"]) for s in stored[first:]] == [(it.x, it.y) for it in expected[first:]]
+    jump = next(s for s in stored if s["command"] == Cmd.DO_JUMP)
+    assert stored[int(jump["param1"])]["command"] == sv.CONDITION_YAW
+
+
+def test_upload_from_without_world_still_sends_the_file_unchanged(files, capsys) -> None:
+    sitl = pytest.importorskip("sitl_fixtures")
+    loaded = read_mission_file(files["plan"])
+    with sitl.SimVehicle(autopilot="ardupilot", port=0) as sim:
+        assert main(["upload", "--from", str(files["plan"]), "--connect", f"udpout:127.0.0.1:{sim.port}",
+                     "--quiet"]) == 0, capsys.readouterr().err
+        assert len(sim.stored_items(mission_type=0)) == len(loaded.mission)
