@@ -59,7 +59,8 @@ def survey_items() -> list[dict]:
 
     items = [{"command": NAV_TAKEOFF, "frame": 3, "params": [0.0, 0.0, 0.0, 0.0, *at(0.0, 0.0)]},
              cmd(DO_CHANGE_SPEED, 1.0, 8.0, -1.0),
-             cmd(DO_MOUNT_CONTROL, -90.0, 0.0, 0.0, 0.0)]
+             {**cmd(DO_MOUNT_CONTROL, -90.0), "params": [-90.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0]}]  # p7: mount mode
+    # 2 MAVLINK_TARGETING (ArduCopter stores mode 0 as 2, so a read-back of 0 would differ)
     for i in range(LINES):
         (x0, y0), (x1, y1), (x2, y2) = line_points(i)
         items += [cmd(CONDITION_YAW, 90.0 if i % 2 == 0 else 270.0, 20.0, 1.0, 0.0), wp(x0, y0),

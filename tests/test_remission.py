@@ -298,6 +298,7 @@ def test_an_rtl_return_through_an_obstacle_is_unsafe(files, tmp_path) -> None:
         make_safe(loaded, load_world(sv.write_world(tmp_path / "t.yaml", obstacles=[tower])))
 
 
+@pytest.mark.slow  # the CLI against the simulated vehicle
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_upload_from_world_to_the_simulated_vehicle_reads_back_equal(files, autopilot, capsys) -> None:
     sitl = pytest.importorskip("sitl_fixtures")
@@ -319,6 +320,7 @@ def test_upload_from_world_to_the_simulated_vehicle_reads_back_equal(files, auto
     assert stored[int(jump["param1"])]["command"] == sv.CONDITION_YAW
 
 
+@pytest.mark.slow
 def test_upload_from_without_world_still_sends_the_file_unchanged(files, capsys) -> None:
     sitl = pytest.importorskip("sitl_fixtures")
     loaded = read_mission_file(files["plan"])
