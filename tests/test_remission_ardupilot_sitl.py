@@ -7,8 +7,8 @@ from collections.abc import Iterator
 
 import pytest
 import real_sitl
-
 import survey_missions as sv
+
 from mbpf_uav.cli import main
 from mbpf_uav.formats import read_mission_file
 from mbpf_uav.remission import make_safe
