@@ -81,8 +81,17 @@ class PendingRtl:
     path: Any
 
 
-def load_lists(args: argparse.Namespace) -> MissionLists | PendingRtl:
-    """The lists to upload: an exported file (--from) or the planned mission file."""
+def load_lists(args: argparse.Namespace) -> MissionLists | PendingRtl | Any:
+    """The lists to upload: an exported file (--from), made safe in --world, or the planned mission file."""
+    from mbpf_uav.made_safe import check_usage
+
+    check_usage(args, "upload")
+    if args.from_file and getattr(args, "world", None):  # proven again for the vehicle found (PendingSafe)
+        from mbpf_uav.made_safe import PendingSafe, make_safe_files, warn
+
+        done = make_safe_files(args.from_file, args.world)
+        warn(done)
+        return PendingSafe(done=done)
     if args.from_file:
         from mbpf_uav.formats import read_mission_file
 
@@ -137,7 +146,11 @@ def add_parser(subparsers: Any) -> None:
         epilog=EXIT_CODES_HELP)
     p.add_argument("mission", nargs="?", metavar="MISSION", help="scenario file to plan")
     p.add_argument("--from", dest="from_file", metavar="FILE",
-                   help="upload an exported .plan or .waypoints instead of planning")
+                   help="upload an exported .plan or .waypoints instead of planning (unchanged, or made safe "
+                        "with --world)")
+    p.add_argument("--world", metavar="WORLD",
+                   help="with --from: make the file's mission safe in this mission file's world first (blocked "
+                        "legs planned round its obstacles, every other item kept)")
     p.add_argument("--ignore-moving", action="store_true",
                    help="with moving obstacles in MISSION: upload the path planned round the static ones only "
                         "(a mission has no timing, so it cannot keep clear of obstacles that move)")
@@ -206,8 +219,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def mission_home(planned: MissionLists | PendingRtl) -> tuple[float, float, str] | None:
+def mission_home(planned: MissionLists | PendingRtl | Any) -> tuple[float, float, str] | None:
     """Where the mission starts, to compare with the vehicle's home: its home, else its first position."""
+    from mbpf_uav.made_safe import PendingSafe
+
+    if isinstance(planned, PendingSafe):  # proven in the world file's frame: that is where it belongs
+        origin = planned.done.world.origin
+        return origin.lat_deg, origin.lon_deg, "the world's home"
     if isinstance(planned, PendingRtl):
         origin = planned.scenario.origin
         return origin.lat_deg, origin.lon_deg, "the mission's home"
@@ -221,7 +239,8 @@ def mission_home(planned: MissionLists | PendingRtl) -> tuple[float, float, str]
     return first.x / 1e7, first.y / 1e7, f"the mission's first position (item {first.seq})"
 
 
-def _check_home(args: argparse.Namespace, session: Any, planned: MissionLists | PendingRtl) -> dict[str, Any] | None:
+def _check_home(args: argparse.Namespace, session: Any, planned: MissionLists | PendingRtl | Any,
+                ) -> dict[str, Any] | None:
     """The vehicle's home against the mission's (see mavlink.vehicle_checks.check_home); its warning said."""
     where = mission_home(planned)
     if where is None:  # no position anywhere in the mission: nothing to compare
@@ -234,11 +253,14 @@ def _check_home(args: argparse.Namespace, session: Any, planned: MissionLists | 
     return report
 
 
-def _with_vehicle_rtl(session: Any, planned: MissionLists | PendingRtl, payload: dict[str, Any],
+def _with_vehicle_rtl(session: Any, planned: MissionLists | PendingRtl | Any, payload: dict[str, Any],
                       notes: list[str]) -> MissionLists:
     """Lists whose RTL return leg was checked with the vehicle's own RTL altitude (see mavlink.vehicle_checks)."""
+    from mbpf_uav.made_safe import PendingSafe
     from mbpf_uav.mavlink import vehicle_checks as vc
 
+    if isinstance(planned, PendingSafe):
+        return planned.for_vehicle(session, payload, notes)
     if isinstance(planned, PendingRtl):
         plan, report = vc.check_rtl(session, planned.scenario, planned.path)
         lists = plan.lists
