@@ -79,8 +79,9 @@ def _main(argv: Sequence[str] | None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a bad command line (1): an exit code, like every outcome
         return exc.code if isinstance(exc.code, int) else 1
-    check = getattr(args, "check_options", None)  # options that cannot go together (link_options)
-    problem = check(args) if check is not None else None
+    # the command's inputs (MISSION / --from / --world) and options that cannot go together (link_options)
+    checks = [getattr(args, name, None) for name in ("check_usage", "check_options")]
+    problem = next((p for p in (check(args) for check in checks if check is not None) if p), None)
     if problem:
         prog = f"{parser.prog} {args.command}"
         print(f"{prog}: error: {problem} (see {prog} --help)", file=sys.stderr)

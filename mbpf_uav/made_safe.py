@@ -20,16 +20,21 @@ from mbpf_uav.errors import MbpfError
 FROM_FORMATS = ("plan", "waypoints", "csv")  # what `export --from` writes (geojson and html need a planned path)
 
 
-def check_usage(args: Any, command: str) -> None:
-    """``--world`` needs ``--from``, and ``--from`` takes no MISSION: one line, exit 1, before any work."""
+def check_usage(args: Any) -> str | None:
+    """MISSION or ``--from FILE`` (not both, not neither), and ``--world`` only with ``--from``:
+    what is wrong, checked when the command line is read (``cli``: one argparse-style line and
+    exit 1, before any work); None when nothing is."""
     world = getattr(args, "world", None)
     source = getattr(args, "from_file", None)
+    mission = getattr(args, "mission", None)
     if world and not source:
-        raise MbpfError(f"{command}: --world WORLD needs --from MISSION.plan|MISSION.waypoints (the mission to make "
-                        "safe in that world)")
-    if source and getattr(args, "mission", None):
-        raise MbpfError(f"{command}: give MISSION (a mission file to plan) or --from FILE (a ground station's "
-                        f"mission), not both (got {args.mission} and --from {source})")
+        return "--world WORLD needs --from MISSION.plan|MISSION.waypoints (the mission to make safe in that world)"
+    if source and mission:
+        return (f"give MISSION (a mission file to plan) or --from FILE (a ground station's mission), not both"
+                f" (got {mission} and --from {source})")
+    if not source and not mission:
+        return "give MISSION (a mission file), or --from FILE.plan|FILE.waypoints [--world WORLD]"
+    return None
 
 
 @dataclass(frozen=True, kw_only=True)

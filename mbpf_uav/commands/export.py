@@ -40,7 +40,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--name", default=None, help="file name stem (default: the scenario's name)")
     p.add_argument("--force", action="store_true", help="replace existing files")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
-    p.set_defaults(run=run)
+    from mbpf_uav.made_safe import check_usage
+
+    p.set_defaults(run=run, check_usage=check_usage)  # MISSION / --from / --world, when the line is read
 
 
 def _plan(scenario):
@@ -63,12 +65,10 @@ def run(args: argparse.Namespace) -> int:
     from mbpf_uav.formats.geojson import geojson_text
     from mbpf_uav.formats.qgc_plan import mission_plan_text
     from mbpf_uav.formats.wpl import waypoints_text
-    from mbpf_uav.made_safe import check_usage
     from mbpf_uav.mappage import map_page
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.scenario import load_scenario
 
-    check_usage(args, "export")
     if args.from_file:
         return _run_from(args)
     if not args.mission:

@@ -33,7 +33,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--compare", action="store_true",
                    help="plan four times and print the paper's Table 1 rows: MBPF, Visibility Maps alone, "
                         "Snake alone, Visibility Maps then Snake")
-    p.set_defaults(run=run)
+    from mbpf_uav.made_safe import check_usage
+
+    p.set_defaults(run=run, check_usage=check_usage)  # MISSION / --from / --world, when the line is read
 
 
 def path_geo(origin, points) -> list[list[float]]:
@@ -140,11 +142,9 @@ def _check_plot_target(target: str, *, force: bool, option: str = "--plot", suff
 
 
 def run(args: argparse.Namespace) -> int:
-    from mbpf_uav.made_safe import check_usage
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.scenario import load_scenario
 
-    check_usage(args, "plan")
     if args.from_file:
         return _run_from(args)
     if not args.mission:

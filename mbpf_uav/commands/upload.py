@@ -83,9 +83,7 @@ class PendingRtl:
 
 def load_lists(args: argparse.Namespace) -> MissionLists | PendingRtl | Any:
     """The lists to upload: an exported file (--from), made safe in --world, or the planned mission file."""
-    from mbpf_uav.made_safe import check_usage
 
-    check_usage(args, "upload")
     if args.from_file and getattr(args, "world", None):  # proven again for the vehicle found (PendingSafe)
         from mbpf_uav.made_safe import PendingSafe, make_safe_files, warn
 
@@ -161,7 +159,9 @@ def add_parser(subparsers: Any) -> None:
                    help="upload even when the mission's home is farther than --max-home-distance from the"
                         " vehicle's (with a warning)")
     add_link_options(p)
-    p.set_defaults(run=run)
+    from mbpf_uav.made_safe import check_usage
+
+    p.set_defaults(run=run, check_usage=check_usage)  # MISSION / --from / --world, when the line is read
 
 
 def emit(args: argparse.Namespace, payload: dict[str, Any], human: str) -> None:
