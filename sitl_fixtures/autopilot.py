@@ -249,7 +249,7 @@ class Autopilot:
             self._text("Mission: no mission" if self.ap == "ardupilot" else "Mission rejected: no mission", 2)
             return self._reject()
         if self.ap == "ardupilot" and self.armed and not self.airborne:
-            nav = [it for it in items[first:] if it["command"] in R.LOCATED or
+            nav = [it for it in items[first:] if it["command"] in R.FLOWN or
                    it["command"] in (R.NAV_RETURN_TO_LAUNCH,)]
             if not nav or nav[0]["command"] != R.NAV_TAKEOFF:
                 self._text("Auto: Missing Takeoff Cmd", 4)
@@ -509,7 +509,7 @@ class Autopilot:
                     self._do_disarm("Disarming motors" if self.ap == "ardupilot" else "Disarmed by landing")
                     return (0.0, 0.0, 0.0)
                 return self._rtl_velocity()
-            if cmd in R.LOCATED:
+            if cmd in R.FLOWN:
                 return self._fly_item(it, sim_t)
             self._advance()  # DO_* commands take effect at once
         return self._hold_velocity(self.pos)

@@ -58,14 +58,34 @@ NAV_LOITER_TIME = 19
 NAV_RETURN_TO_LAUNCH = 20
 NAV_LAND = 21
 NAV_TAKEOFF = 22
+NAV_LOITER_TO_ALT = 31
 NAV_SPLINE_WAYPOINT = 82
 NAV_DELAY = 93
 CONDITION_DELAY = 112
+CONDITION_DISTANCE = 114
 CONDITION_YAW = 115
 DO_JUMP = 177
 DO_CHANGE_SPEED = 178
+DO_SET_HOME = 179
+DO_SET_RELAY = 181
+DO_REPEAT_RELAY = 182
 DO_SET_SERVO = 183
+DO_REPEAT_SERVO = 184
+DO_LAND_START = 189
 DO_SET_ROI = 201
+DO_DIGICAM_CONFIGURE = 202
+DO_DIGICAM_CONTROL = 203
+DO_MOUNT_CONTROL = 205
+DO_SET_CAM_TRIGG_DIST = 206
+DO_FENCE_ENABLE = 207
+DO_GRIPPER = 211
+DO_AUTOTUNE_ENABLE = 212
+DO_SET_CAM_TRIGG_INTERVAL = 214
+DO_GIMBAL_MANAGER_PITCHYAW = 1000
+IMAGE_START_CAPTURE = 2000
+IMAGE_STOP_CAPTURE = 2001
+REQUEST_CAMERA_INFORMATION = 2003
+DO_VTOL_TRANSITION = 3000
 FENCE_RETURN_POINT = 5000
 FENCE_POLYGON_INCLUSION = 5001
 FENCE_POLYGON_EXCLUSION = 5002
@@ -76,17 +96,99 @@ RALLY_POINT = 5100
 # Commands whose x/y/z are a position.
 LOCATED = frozenset({
     NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME, NAV_LAND,
-    NAV_TAKEOFF, NAV_SPLINE_WAYPOINT, DO_SET_ROI, FENCE_RETURN_POINT,
-    FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION, FENCE_CIRCLE_INCLUSION,
+    NAV_TAKEOFF, NAV_LOITER_TO_ALT, NAV_SPLINE_WAYPOINT, DO_SET_HOME, DO_LAND_START, DO_SET_ROI,
+    FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION, FENCE_CIRCLE_INCLUSION,
     FENCE_CIRCLE_EXCLUSION, RALLY_POINT,
 })
+# Of those, the ones the vehicle flies to (NAV_*); a DO_* with a position (ROI, home) takes effect at once.
+FLOWN = frozenset(c for c in LOCATED if c < 100)
 
+# ArduCopter's read-back of each mission command: what becomes of param1..param4 and, for commands
+# without a position, of z (param7). KEEP: as sent; a number: always that; a function: of the sent
+# value. Recorded from the real ArduCopter SITL (4.7.0-dev 90700977c553) by uploading each command
+# with params 1, 2, 3, 4 and z 7 (and 0 for the flags) and downloading it again; the same script
+# runs against both in tests/test_readback_sim_vs_real.py. The flag rules are the simplest that
+# fit those values (ArduPilot stores those params as bits or signs).
+KEEP = "keep"
+
+
+def _flag(v: float) -> float:
+    return 1.0 if v > 0 else 0.0
+
+
+def _sign(v: float) -> float:
+    return -1.0 if v < 0 else 1.0
+
+
+_0 = 0.0
+ARDUPILOT_PARAMS = {
+    NAV_WAYPOINT: (KEEP, _0, _0, _0),
+    NAV_LOITER_UNLIM: (_0, _0, KEEP, _0),
+    NAV_LOITER_TURNS: (KEEP, _0, KEEP, _flag),
+    NAV_LOITER_TIME: (KEEP, _0, _sign, _flag),
+    NAV_RETURN_TO_LAUNCH: (_0, _0, _0, _0),
+    NAV_LAND: (KEEP, _0, _0, 1.0),
+    NAV_TAKEOFF: (KEEP, _0, _0, _0),
+    NAV_LOITER_TO_ALT: (_0, KEEP, _0, _flag),
+    NAV_SPLINE_WAYPOINT: (KEEP, _0, _0, _0),
+    NAV_DELAY: (KEEP, KEEP, KEEP, KEEP),
+    CONDITION_DELAY: (KEEP, _0, _0, _0),
+    CONDITION_DISTANCE: (KEEP, _0, _0, _0),
+    CONDITION_YAW: (KEEP, KEEP, KEEP, KEEP),
+    DO_JUMP: (KEEP, KEEP, _0, _0),
+    DO_CHANGE_SPEED: (KEEP, KEEP, KEEP, _0),
+    DO_SET_HOME: (KEEP, _0, _0, _0),
+    DO_SET_RELAY: (KEEP, KEEP, _0, _0),
+    DO_REPEAT_RELAY: (KEEP, KEEP, KEEP, _0),
+    DO_SET_SERVO: (KEEP, KEEP, _0, _0),
+    DO_REPEAT_SERVO: (KEEP, KEEP, KEEP, KEEP),
+    DO_LAND_START: (_0, _0, _0, _0),
+    DO_SET_ROI: (KEEP, _0, _0, _0),
+    DO_DIGICAM_CONFIGURE: (KEEP, KEEP, KEEP, KEEP),
+    DO_DIGICAM_CONTROL: (KEEP, KEEP, KEEP, KEEP),
+    DO_MOUNT_CONTROL: (KEEP, KEEP, KEEP, _0),
+    DO_SET_CAM_TRIGG_DIST: (KEEP, _0, KEEP, _0),
+    DO_FENCE_ENABLE: (KEEP, _0, _0, _0),
+    DO_GRIPPER: (KEEP, KEEP, _0, _0),
+    DO_AUTOTUNE_ENABLE: (KEEP, _0, _0, _0),
+    DO_GIMBAL_MANAGER_PITCHYAW: (KEEP, KEEP, KEEP, KEEP),
+    IMAGE_START_CAPTURE: (KEEP, KEEP, KEEP, KEEP),
+    IMAGE_STOP_CAPTURE: (KEEP, _0, _0, _0),
+    DO_VTOL_TRANSITION: (KEEP, _0, _0, _0),
+}
+# z of the commands without a position: dropped (0) but for these
+ARDUPILOT_Z = {DO_DIGICAM_CONFIGURE: KEEP, DO_GIMBAL_MANAGER_PITCHYAW: KEEP, DO_MOUNT_CONTROL: 2.0}
+
+# PX4's (v1.16.0 SIH, recorded the same way): it keeps z of every command, and refuses the
+# commands not listed (UNSUPPORTED), NAV_LOITER_TURNS, NAV_SPLINE_WAYPOINT and CONDITION_YAW
+# included. DO_SET_ROI only with param1 0 (none) or 3 (location): anything else INVALID_PARAM1.
+_ALL = (KEEP, KEEP, KEEP, KEEP)
+PX4_PARAMS = {
+    NAV_WAYPOINT: (KEEP, KEEP, _0, KEEP),
+    NAV_LOITER_UNLIM: (_0, _0, KEEP, KEEP),
+    NAV_LOITER_TIME: (KEEP, _flag, KEEP, _flag),
+    NAV_RETURN_TO_LAUNCH: _ALL,
+    NAV_LAND: (_0, KEEP, _0, KEEP),
+    NAV_TAKEOFF: (_0, _0, _0, KEEP),
+    NAV_LOITER_TO_ALT: (KEEP, KEEP, _0, _flag),
+    DO_SET_ROI: (_0, _0, _0, _0),
+    **{c: _ALL for c in (NAV_DELAY, CONDITION_DELAY, CONDITION_DISTANCE, DO_JUMP, DO_CHANGE_SPEED,
+                         DO_DIGICAM_CONTROL, DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST, DO_GRIPPER,
+                         DO_SET_CAM_TRIGG_INTERVAL, DO_GIMBAL_MANAGER_PITCHYAW, IMAGE_START_CAPTURE,
+                         IMAGE_STOP_CAPTURE, REQUEST_CAMERA_INFORMATION, DO_VTOL_TRANSITION)},
+}
+PX4_ROI_MODES = (0.0, 3.0)  # MAV_ROI_NONE, MAV_ROI_LOCATION
+
+
+def _held(rule, sent: float) -> float:
+    if rule == KEEP:
+        return sent
+    return float(rule(sent)) if callable(rule) else float(rule)
+
+
+SUPPORTED_MISSION = {"ardupilot": frozenset(ARDUPILOT_PARAMS), "px4": frozenset(PX4_PARAMS)}
 SUPPORTED = {
-    MISSION: frozenset({
-        NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME,
-        NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, NAV_SPLINE_WAYPOINT, NAV_DELAY,
-        CONDITION_DELAY, CONDITION_YAW, DO_JUMP, DO_CHANGE_SPEED, DO_SET_SERVO, DO_SET_ROI,
-    }),
+    MISSION: frozenset(ARDUPILOT_PARAMS) | frozenset(PX4_PARAMS),
     FENCE: frozenset({
         FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION,
         FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION,
@@ -146,7 +248,8 @@ def check_item(item: dict, *, autopilot: str) -> int:
     """The MAV_MISSION_RESULT the autopilot answers for this item."""
     mission_type = item["mission_type"]
     command = item["command"]
-    if command not in SUPPORTED.get(mission_type, frozenset()):
+    supported = SUPPORTED_MISSION.get(autopilot) if mission_type == MISSION else SUPPORTED.get(mission_type)
+    if command not in (supported or frozenset()):
         return UNSUPPORTED
     located = command in LOCATED
     frame = item["frame"]
@@ -168,6 +271,8 @@ def check_item(item: dict, *, autopilot: str) -> int:
                 return INVALID_PARAM7
         return ACCEPTED
     # PX4: position commands in global frames, the others in MAV_FRAME_MISSION only
+    if command == DO_SET_ROI and item["param1"] not in PX4_ROI_MODES:
+        return INVALID_PARAM1
     if frame in GLOBAL_FRAMES_PX4:
         return ACCEPTED if located else UNSUPPORTED
     if frame == FRAME_MISSION:
@@ -196,20 +301,24 @@ def stored_form(item: dict, *, autopilot: str) -> dict:
             out.update(frame=FRAME_GLOBAL, autocontinue=0, z=0.0)
         elif mission_type == RALLY:
             out.update(frame=STRIP_INT.get(out["frame"], out["frame"]), autocontinue=0, z=_cut(out["z"], 1.0))
-        elif command in LOCATED:
-            frame = FRAME_GLOBAL if out["frame"] == FRAME_MISSION else STRIP_INT.get(out["frame"], out["frame"])
-            out.update(frame=frame, autocontinue=1, z=_cut(out["z"], 100.0))
-            if command == NAV_WAYPOINT:
-                out.update(param1=float(max(0, min(65535, round(out["param1"])))), param2=0.0, param3=0.0)
-            if command == NAV_LAND and out["param4"] == 0.0:
-                out["param4"] = 1.0
         else:
-            out.update(frame=FRAME_GLOBAL, autocontinue=1)
+            if command in LOCATED:
+                frame = FRAME_GLOBAL if out["frame"] == FRAME_MISSION else STRIP_INT.get(out["frame"], out["frame"])
+                out.update(frame=frame, z=_cut(out["z"], 100.0))
+            else:
+                out.update(frame=FRAME_GLOBAL, z=_held(ARDUPILOT_Z.get(command, _0), out["z"]))
+            out["autocontinue"] = 1
+            rules = ARDUPILOT_PARAMS.get(command, (KEEP,) * 4)
+            for i, rule in enumerate(rules):
+                out[f"param{i + 1}"] = _held(rule, out[f"param{i + 1}"])
+            if command == NAV_WAYPOINT:  # the hold, in whole seconds
+                out["param1"] = float(max(0, min(65535, round(out["param1"]))))
         return out
     if mission_type == FENCE:
         out.update(frame=FRAME_GLOBAL_INT, autocontinue=0)
-    elif command == NAV_WAYPOINT:
-        out["param3"] = 0.0
+    elif mission_type == MISSION:
+        for i, rule in enumerate(PX4_PARAMS.get(command, _ALL)):
+            out[f"param{i + 1}"] = _held(rule, out[f"param{i + 1}"])
     return out
 
 

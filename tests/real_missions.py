@@ -193,3 +193,48 @@ def fly_auto(url: str, *, timeout_s: float) -> np.ndarray:
                                  f" mode {tel.mode_name}, said: {tel.texts[-3:]}")
     lat, lon, alt = (np.array(c) for c in zip(*track, strict=True))
     return geodetic_to_enu(HOME, lat, lon, alt)
+
+
+# Every mission command a survey or inspection file may carry (and a few ArduPilot refuses: 113, 214,
+# 2003, 2004), each uploaded on its own after a takeoff with params 1, 2, 3, 4 and (without a
+# position) z 7, then downloaded: what the vehicle keeps of each.
+PROBED_COMMANDS = (16, 17, 18, 19, 20, 21, 22, 31, 82, 93, 112, 113, 114, 115, 177, 178, 179, 181, 182, 183,
+                   184, 189, 201, 202, 203, 205, 206, 207, 211, 212, 214, 1000, 2000, 2001, 2003, 2004, 3000)
+
+
+def _probe_items(autopilot: str, command: int) -> list[MissionItemInt]:
+    from mbpf_uav.formats.mavcmd import has_location
+
+    x, y = _ll(0, 0)
+    located = has_location(command)
+    rows = [MissionItemInt(seq=0, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_TAKEOFF, x=x, y=y, z=20.0)]
+    if autopilot == "ardupilot":
+        rows.insert(0, MissionItemInt(seq=0, frame=Frame.GLOBAL_INT, command=Cmd.NAV_WAYPOINT, x=x, y=y,
+                                      z=HOME.alt_amsl_m))
+    px, py = _ll(1, 1)
+    rows.append(MissionItemInt(seq=0, frame=Frame.GLOBAL_RELATIVE_ALT_INT if located else Frame.MISSION,
+                               command=command, param1=1.0, param2=2.0, param3=3.0, param4=4.0,
+                               x=px if located else 0, y=py if located else 0, z=25.0 if located else 7.0))
+    from dataclasses import replace
+
+    return [replace(it, seq=i) for i, it in enumerate(rows)]
+
+
+def commands_round_trip(url: str, *, timeout_s: float = 15.0) -> tuple[str, dict[int, list]]:
+    """Each of :data:`PROBED_COMMANDS` up and down again: (autopilot, {command: the MAV_MISSION_RESULT
+    name of a refusal, or [frame, param1..4, x, y, z, autocontinue] as held})."""
+    from mbpf_uav.errors import MissionRejected
+
+    out: dict[int, list] = {}
+    with open_link(url) as link:
+        for command in PROBED_COMMANDS:
+            try:
+                _upload_when_ready(link, _probe_items(link.autopilot, command), MissionType.MISSION,
+                                   timeout_s=timeout_s)
+            except MissionRejected as exc:
+                out[command] = [f"rejected {exc.result}"]
+                continue
+            it = mp.download(link, MissionType.MISSION)[-1]
+            out[command] = [int(it.frame), round(it.param1, 4), round(it.param2, 4), round(it.param3, 4),
+                            round(it.param4, 4), it.x, it.y, round(it.z, 3), it.autocontinue]
+        return link.autopilot, out

@@ -9,7 +9,10 @@ simulated side is still checked against the read-back recorded from the real one
 from __future__ import annotations
 
 import pytest
-from real_missions import comparable, round_trip
+import json
+from pathlib import Path
+
+from real_missions import commands_round_trip, comparable, round_trip
 
 from mbpf_uav.mavlink.verify import verify
 
@@ -55,3 +58,37 @@ def test_same_script_same_read_back_on_the_simulated_and_the_real_vehicle(autopi
     for mt in held_real:
         assert verify(sent_real[mt], held_real[mt], autopilot) == [], mt
         assert comparable(held_sim[mt], autopilot) == comparable(held_real[mt], autopilot), mt
+
+
+# What the real autopilots keep of every mission command a survey or inspection file may carry
+# (real_missions.commands_round_trip against the real SITLs; each file says which build).
+RECORDED_COMMANDS = Path(__file__).parent / "fixtures" / "readback"
+
+
+def _recorded_commands(autopilot: str) -> dict:
+    return json.loads((RECORDED_COMMANDS / f"{autopilot}.json").read_text())["commands"]
+
+
+def _by_name(held: dict[int, list]) -> dict[str, list]:
+    return {str(k): v for k, v in held.items()}
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_simulated_vehicle_keeps_of_every_command_what_the_real_one_keeps(autopilot):
+    with sitl.SimVehicle(autopilot=autopilot, port=0) as sim:
+        ap, held = commands_round_trip(f"udpout:127.0.0.1:{sim.port}")
+    assert ap == autopilot
+    recorded = _recorded_commands(autopilot)
+    differ = {k: (v, recorded.get(k)) for k, v in _by_name(held).items() if v != recorded.get(k)}
+    assert differ == {}, "command: (simulated, real)"
+
+
+@pytest.mark.parametrize("autopilot", [pytest.param("ardupilot", marks=pytest.mark.ardupilot_sitl),
+                                       pytest.param("px4", marks=pytest.mark.px4_sitl)])
+def test_the_real_vehicle_still_keeps_what_was_recorded(autopilot, request):
+    """The recording is the simulated vehicle's reference: the real SITL must still answer it."""
+    real = _real(request, autopilot)
+    ap, held = commands_round_trip(real.connect, timeout_s=30.0)
+    assert ap == autopilot
+    recorded = _recorded_commands(autopilot)
+    assert {k: v for k, v in _by_name(held).items() if v != recorded.get(k)} == {}
