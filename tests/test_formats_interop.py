@@ -308,3 +308,28 @@ def test_verify_ignores_the_frame_only_where_arducopter_keeps_none():
     assert [m.field for m in compare_item(speed, replace(speed, frame=0), "px4")] == ["frame"]
     wp = MissionItemInt(seq=2, frame=Frame.GLOBAL_RELATIVE_ALT_INT, command=Cmd.NAV_WAYPOINT, x=1, y=2, z=10.0)
     assert [m.field for m in compare_item(wp, replace(wp, frame=0), "ardupilot")] == ["frame"]  # AMSL != relative
+
+
+@pytest.mark.parametrize("suffix", [".plan", ".waypoints"])
+def test_params_5_and_6_of_a_command_without_a_position_are_plain_numbers(tmp_path, suffix):
+    """DO_DIGICAM_CONTROL's shoot command (param5) 1 is x = 1 on the wire, as QGroundControl sends it
+    and ArduPilot stores it, not 1e7 as if it were a latitude; and it reads back as 1 from the file."""
+    shoot = MissionItemInt(seq=2, frame=2, command=203, param1=0.0, x=1, y=0, z=0.0)
+    items = (*_pass_through_items()[:2], shoot)
+    p = tmp_path / f"cam{suffix}"
+    p.write_text(plan_text(mission=items, autopilot="ardupilot") if suffix == ".plan"
+                 else waypoints_text(items, autopilot="ardupilot"))
+    if suffix == ".plan":
+        assert json.loads(p.read_text())["mission"]["items"][-1]["params"][4] == 1.0
+    else:
+        assert p.read_text().splitlines()[-1].split("\t")[8] == "1.0000000"
+    loaded = read_plan(p) if suffix == ".plan" else read_waypoints(p)
+    assert loaded.mission[-1].x == 1 and loaded.mission[-1].y == 0
+
+
+def test_a_fraction_in_param5_of_a_command_without_a_position_is_refused(tmp_path):
+    p = tmp_path / "frac.waypoints"
+    p.write_text("QGC WPL 110\n0\t0\t0\t16\t0\t0\t0\t0\t-35.3632617\t149.1652374\t584\t1\n"
+                 "1\t0\t2\t203\t0\t0\t0\t0\t0.5\t0\t0\t1\n")
+    with pytest.raises(FormatError, match=r"frac.waypoints: line 3: param5 of DO_DIGICAM_CONTROL must be a whole number"):
+        read_waypoints(p)

@@ -20,6 +20,7 @@ import math
 from pathlib import Path
 
 from mbpf_uav.errors import FormatError
+from mbpf_uav.geo import deg_to_e7
 from mbpf_uav.items import Cmd, Frame, MissionLists
 
 # record (MISSION_ITEM_INT) frame -> file frame, and back. 2 is MAV_FRAME_MISSION (no position).
@@ -77,6 +78,32 @@ def check_position(lat: float, lon: float, alt: float, where: str) -> None:
         raise FormatError(f"{where}: longitude {lon} out of range [-180, 180]")
     if not math.isfinite(alt):
         raise FormatError(f"{where}: altitude {alt} is not finite")
+
+
+def item_xy(command: int, p5: float, p6: float, where: str) -> tuple[int, int]:
+    """MISSION_ITEM_INT's ``x, y`` for a file's param5 and param6.
+
+    Latitude and longitude in degE7 for a command with a position; for one
+    without, the plain numbers (DO_DIGICAM_CONTROL's shoot command, ...), as
+    QGroundControl sends them and ArduPilot stores them: the fields are
+    int32, so a fraction is refused rather than cut.
+    """
+    if has_position(command):
+        return deg_to_e7(p5), deg_to_e7(p6)
+    out = []
+    for k, v in ((5, p5), (6, p6)):
+        if not (math.isfinite(v) and float(v).is_integer() and -2**31 <= v < 2**31):
+            raise FormatError(f"{where}: param{k} of {command_name(command)} must be a whole number (got {v}):"
+                              " MISSION_ITEM_INT carries it as a 32-bit integer")
+        out.append(int(v))
+    return out[0], out[1]
+
+
+def file_params_5_6(command: int, x: int, y: int) -> tuple[float, float]:
+    """The file's param5 and param6 for ``x, y`` (:func:`item_xy` the other way)."""
+    if has_position(command):
+        return x / 1e7, y / 1e7
+    return float(x), float(y)
 
 
 def has_position(command: int) -> bool:

@@ -32,7 +32,9 @@ from mbpf_uav.formats import (
     check_params,
     check_position,
     file_frame,
+    file_params_5_6,
     has_position,
+    item_xy,
     read_text,
     record_frame,
 )
@@ -70,7 +72,7 @@ def _simple_item(it: MissionItemInt, jump_id: int) -> dict[str, Any]:
         "doJumpId": jump_id,
         "frame": frame,
         "params": [_param(it.param1), _param(it.param2), _param(it.param3), _param(it.param4),
-                   it.x / 1e7, it.y / 1e7, float(it.z)],
+                   *file_params_5_6(it.command, it.x, it.y), float(it.z)],
         "type": "SimpleItem",
     })
     return out
@@ -274,11 +276,15 @@ def _read_item(r: _R, raw: Any, where: str, *, seq: int) -> MissionItemInt:
     if not has_position(command):  # plain numbers: QGC writes null for unused ones
         params[4:] = [0.0 if math.isnan(p) else p for p in params[4:]]
     check_params(command, params[:4], full)
-    check_position(params[4], params[5], params[6], full)
+    if has_position(command):
+        check_position(params[4], params[5], params[6], full)
+    elif not math.isfinite(params[6]):
+        raise FormatError(f"{full}: param7 is not finite ({params[6]})")
+    x, y = item_xy(command, params[4], params[5], full)
     auto = r.get(raw, "autoContinue", where, bool, required=False, default=True)
     return MissionItemInt(seq=seq, frame=frame, command=command, current=int(seq == 0), autocontinue=int(auto),
                           param1=params[0], param2=params[1], param3=params[2], param4=params[3],
-                          x=deg_to_e7(params[4]), y=deg_to_e7(params[5]), z=params[6])
+                          x=x, y=y, z=params[6])
 
 
 def _fields(it: MissionItemInt) -> dict[str, Any]:

@@ -38,10 +38,13 @@ from mbpf_uav.formats import (
     check_params,
     check_position,
     file_frame,
+    file_params_5_6,
+    has_position,
+    item_xy,
     read_text,
     record_frame,
 )
-from mbpf_uav.geo import GeoOrigin, deg_to_e7
+from mbpf_uav.geo import GeoOrigin
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionLists
 
 HEADER = "QGC WPL 110"
@@ -54,6 +57,13 @@ def _num(v: float) -> str:
     if math.isnan(v):
         return "NaN"
     return repr(v)
+
+
+def _params_5_6(it: MissionItemInt) -> list[str]:
+    """Columns 9 and 10: latitude and longitude (7 decimals), or the plain numbers of a command without a position."""
+    if has_position(it.command):
+        return [_deg(it.x), _deg(it.y)]
+    return [f"{v:.7f}" for v in file_params_5_6(it.command, it.x, it.y)]  # whole numbers, same columns
 
 
 def _deg(e7: int) -> str:
@@ -88,7 +98,7 @@ def waypoints_text(mission: Sequence[MissionItemInt], *, autopilot: str | None,
     for it in _with_home(mission, autopilot, home):
         fields = [str(int(it.seq)), str(int(it.current)), str(file_frame(it.frame)), str(int(it.command)),
                   _num(it.param1), _num(it.param2), _num(it.param3), _num(it.param4),
-                  _deg(it.x), _deg(it.y), _num(it.z), str(int(it.autocontinue))]
+                  *_params_5_6(it), _num(it.z), str(int(it.autocontinue))]
         lines.append("\t".join(fields))
     return "\n".join(lines) + "\n"  # LF: MAVSDK 4.1's importer fails on CRLF
 
@@ -158,17 +168,21 @@ def read_waypoints(path) -> MissionLists:
         params = [_float(parts[4 + k], f"param{k + 1}", where) for k in range(4)]
         check_params(command, params, where)
         lat, lon, alt = (_float(parts[8 + k], _FIELDS[8 + k], where) for k in range(3))
-        check_position(lat, lon, alt, where)  # positionless items carry 0, 0: also in range
+        if has_position(command):
+            check_position(lat, lon, alt, where)
+        elif not math.isfinite(alt):
+            raise FormatError(f"{where}: altitude (param7) is not finite ({alt})")
         autocontinue = _int(parts[11], "autocontinue", where)
         if autocontinue not in (0, 1):
             raise FormatError(f"{where}: autocontinue must be 0 or 1 (got {autocontinue})")
+        x, y = item_xy(command, lat, lon, where)
         if is_home:
             home = GeoOrigin(lat_deg=lat, lon_deg=lon, alt_amsl_m=alt)
             current = 0  # the mission's current item is after home
             frame = int(Frame.GLOBAL_INT)
         items.append(MissionItemInt(seq=index, frame=frame, command=command, current=current,
                                     autocontinue=autocontinue, param1=params[0], param2=params[1],
-                                    param3=params[2], param4=params[3], x=deg_to_e7(lat), y=deg_to_e7(lon),
+                                    param3=params[2], param4=params[3], x=x, y=y,
                                     z=alt))
     if home is not None and len(items) > 1 and current_line is None:
         from dataclasses import replace
