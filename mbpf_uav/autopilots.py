@@ -44,7 +44,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
-from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+from mbpf_uav.items import Frame, MissionItemInt, MissionType
 
 POSITION, COMMAND, FENCE, RALLY = "position", "command", "fence", "rally"
 
@@ -54,6 +54,23 @@ _INT_PARAM_FORMATS = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
 
 def _frozen(d: Mapping) -> Mapping:
     return MappingProxyType(dict(d))
+
+
+# What a vehicle keeps of one param: "keep" (as sent), "flag" (1 when above 0, else 0),
+# "sign" (-1 when below 0, else 1), or a number it always holds (0.0: it drops the param).
+Held = str | float
+KEEP = "keep"
+
+
+def held_value(rule: Held, sent: float) -> float:
+    """``sent`` as a vehicle with ``rule`` holds it."""
+    if rule == KEEP:
+        return sent
+    if rule == "flag":
+        return 1.0 if sent > 0 else 0.0
+    if rule == "sign":
+        return -1.0 if sent < 0 else 1.0
+    return float(rule)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -66,8 +83,13 @@ class ReadBack:
         Frames not listed read back as sent.
     autocontinue : mapping kind -> held value
         Kinds not listed read ``autocontinue`` back as sent.
-    zeroed : mapping command -> param names read back as 0
-    replaced : mapping (command, param name) -> (sent value, held value)
+    params : mapping command -> (param1, param2, param3, param4) rules
+        What the vehicle keeps of each param (:data:`KEEP`, ``"flag"`` 0/1,
+        ``"sign"`` -1/1, or a number it always holds); commands not listed
+        keep them all.
+    command_z, z : rule, mapping command -> rule
+        The same for z (param7) of commands without a position: ``z`` per
+        command, ``command_z`` for the others.
     alt_step_m : mapping kind -> step
         The altitude is cut toward zero to a multiple of this step; kinds not
         listed keep it (float32).
@@ -77,10 +99,20 @@ class ReadBack:
 
     frames: Mapping[str, Mapping[int, int] | int] = field(default_factory=lambda: _frozen({}))
     autocontinue: Mapping[str, int] = field(default_factory=lambda: _frozen({}))
-    zeroed: Mapping[int, frozenset[str]] = field(default_factory=lambda: _frozen({}))
-    replaced: Mapping[tuple[int, str], tuple[float, float]] = field(default_factory=lambda: _frozen({}))
+    params: Mapping[int, tuple[Held, Held, Held, Held]] = field(default_factory=lambda: _frozen({}))
+    command_z: Held = KEEP
+    z: Mapping[int, Held] = field(default_factory=lambda: _frozen({}))
     alt_step_m: Mapping[str, float] = field(default_factory=lambda: _frozen({}))
     hold_step_s: float = 0.0
+
+    def held_param(self, command: int, index: int, sent: float) -> float:
+        """What the vehicle keeps of param ``index`` (1..4) of ``command`` when ``sent`` was sent."""
+        rules = self.params.get(int(command))
+        return held_value(rules[index - 1] if rules else KEEP, sent)
+
+    def held_z(self, command: int, sent: float) -> float:
+        """What it keeps of z (param7) of a command without a position."""
+        return held_value(self.z.get(int(command), self.command_z), sent)
 
     def held_frame(self, kind: str, sent: int) -> int:
         rule = self.frames.get(kind)
@@ -223,8 +255,36 @@ ARDUPILOT = AutopilotProfile(
             RALLY: {Frame.GLOBAL_INT: Frame.GLOBAL, Frame.GLOBAL_RELATIVE_ALT_INT: Frame.GLOBAL_RELATIVE_ALT},
         }),
         autocontinue=_frozen({POSITION: 1, COMMAND: 1, FENCE: 0, RALLY: 0}),
-        zeroed=_frozen({Cmd.NAV_WAYPOINT: frozenset({"param2", "param3"})}),
-        replaced=_frozen({(Cmd.NAV_LAND, "param4"): (0.0, 1.0)}),
+        params=_frozen({
+            16: (KEEP, 0.0, 0.0, 0.0),  # NAV_WAYPOINT: hold only (Copter keeps no radius or yaw)
+            17: (0.0, 0.0, KEEP, 0.0),  # NAV_LOITER_UNLIM
+            18: (KEEP, 0.0, KEEP, "flag"),  # NAV_LOITER_TURNS
+            19: (KEEP, 0.0, "sign", "flag"),  # NAV_LOITER_TIME
+            20: (0.0, 0.0, 0.0, 0.0),  # NAV_RETURN_TO_LAUNCH
+            21: (KEEP, 0.0, 0.0, 1.0),  # NAV_LAND
+            22: (KEEP, 0.0, 0.0, 0.0),  # NAV_TAKEOFF
+            31: (0.0, KEEP, 0.0, "flag"),  # NAV_LOITER_TO_ALT
+            82: (KEEP, 0.0, 0.0, 0.0),  # NAV_SPLINE_WAYPOINT
+            112: (KEEP, 0.0, 0.0, 0.0),  # CONDITION_DELAY
+            114: (KEEP, 0.0, 0.0, 0.0),  # CONDITION_DISTANCE
+            177: (KEEP, KEEP, 0.0, 0.0),  # DO_JUMP
+            178: (KEEP, KEEP, KEEP, 0.0),  # DO_CHANGE_SPEED
+            179: (KEEP, 0.0, 0.0, 0.0),  # DO_SET_HOME
+            181: (KEEP, KEEP, 0.0, 0.0),  # DO_SET_RELAY
+            182: (KEEP, KEEP, KEEP, 0.0),  # DO_REPEAT_RELAY
+            183: (KEEP, KEEP, 0.0, 0.0),  # DO_SET_SERVO
+            189: (0.0, 0.0, 0.0, 0.0),  # DO_LAND_START
+            201: (KEEP, 0.0, 0.0, 0.0),  # DO_SET_ROI
+            205: (KEEP, KEEP, KEEP, 0.0),  # DO_MOUNT_CONTROL
+            206: (KEEP, 0.0, KEEP, 0.0),  # DO_SET_CAM_TRIGG_DIST
+            207: (KEEP, 0.0, 0.0, 0.0),  # DO_FENCE_ENABLE
+            211: (KEEP, KEEP, 0.0, 0.0),  # DO_GRIPPER
+            212: (KEEP, 0.0, 0.0, 0.0),  # DO_AUTOTUNE_ENABLE
+            2001: (KEEP, 0.0, 0.0, 0.0),  # IMAGE_STOP_CAPTURE
+            3000: (KEEP, 0.0, 0.0, 0.0),  # DO_VTOL_TRANSITION
+        }),
+        command_z=0.0,  # z of a command without a position is not stored, but for:
+        z=_frozen({202: KEEP, 1000: KEEP, 205: 2.0}),  # DIGICAM_CONFIGURE, GIMBAL_MANAGER_PITCHYAW; MOUNT_CONTROL's mode
         alt_step_m=_frozen({POSITION: 0.01, RALLY: 1.0}),
         hold_step_s=1.0,
     ),
@@ -249,7 +309,15 @@ PX4 = AutopilotProfile(
     read_back=ReadBack(
         frames=_frozen({FENCE: int(Frame.GLOBAL_INT)}),
         autocontinue=_frozen({FENCE: 0}),
-        zeroed=_frozen({Cmd.NAV_WAYPOINT: frozenset({"param3"})}),
+        params=_frozen({
+            16: (KEEP, KEEP, 0.0, KEEP),  # NAV_WAYPOINT
+            17: (0.0, 0.0, KEEP, KEEP),  # NAV_LOITER_UNLIM
+            19: (KEEP, "flag", KEEP, "flag"),  # NAV_LOITER_TIME
+            21: (0.0, KEEP, 0.0, KEEP),  # NAV_LAND
+            22: (0.0, 0.0, 0.0, KEEP),  # NAV_TAKEOFF
+            31: (KEEP, KEEP, 0.0, "flag"),  # NAV_LOITER_TO_ALT
+            201: (0.0, 0.0, 0.0, 0.0),  # DO_SET_ROI (modes 0 and 3 only)
+        }),
     ),
     rtl_alt_param="RTL_RETURN_ALT",
     int_params_bytewise=True,

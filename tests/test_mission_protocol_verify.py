@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from mbpf_uav.autopilots import item_kind
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
 from mbpf_uav.mavlink.verify import matching_prefix, verify
 
@@ -178,5 +180,40 @@ def test_real_differences_beyond_the_truncation_are_mismatches():
     assert [m.field for m in compare(rally, replace(rally, frame=3, autocontinue=0, z=24.0), "ardupilot")] == ["z"]
     assert [m.field for m in compare(rally, replace(rally, z=25.0), "px4")] == ["z"]  # PX4 keeps float32
     land = k["land"]
-    assert [m.field for m in compare(replace(land, param4=2.0), replace(land, frame=3, param4=1.0),
-                                     "ardupilot")] == ["param4"]  # only 0 -> 1 is ArduPilot's
+    # ArduCopter holds NAV_LAND's param4 as 1 whatever was sent (recorded: 0 -> 1, 4 -> 1), never 0
+    assert [m.field for m in compare(replace(land, param4=2.0), replace(land, frame=3, param4=0.0),
+                                     "ardupilot")] == ["param4"]
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_every_command_the_real_vehicle_took_verifies_and_its_changes_are_named(autopilot):
+    """Against the read-backs recorded from the real SITLs (tests/fixtures/readback): every command
+    the vehicle took verifies with the client's profile, and what it keeps differently from what was
+    sent (ArduCopter's dropped yaw, PX4's takeoff pitch...) is listed by vehicle_changes, nothing else."""
+    import json
+    from pathlib import Path
+
+    from real_missions import _probe_items
+
+    from mbpf_uav.mavlink.verify import vehicle_changes
+
+    rows = json.loads((Path(__file__).parent / "fixtures" / "readback" / f"{autopilot}.json").read_text())
+    taken = 0
+    for command, row in rows["commands"].items():
+        if isinstance(row[0], str):  # refused by the vehicle
+            continue
+        sent = _probe_items(autopilot, int(command))[-1]
+        frame, p1, p2, p3, p4, x, y, z, auto = row
+        held = replace(sent, frame=frame, param1=p1, param2=p2, param3=p3, param4=p4, x=x, y=y, z=z,
+                       autocontinue=auto)
+        assert compare(sent, held, autopilot) == [], command
+        changed = vehicle_changes([sent], [held], autopilot)
+        sent_values = (1.0, 2.0, 3.0, 4.0)
+        expect = {f"param{k}" for k, (a, b) in enumerate(zip(sent_values, (p1, p2, p3, p4)), start=1) if a != b}
+        if item_kind(sent) != "position" and z != sent.z:
+            expect.add("param7")
+        if int(command) == 16:
+            expect.discard("param1")
+        assert {c.split(": ")[1].split(" ")[0] for c in changed} == expect, (command, changed)
+        taken += 1
+    assert taken >= 20

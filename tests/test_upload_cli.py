@@ -138,3 +138,24 @@ def test_px4_download_asks_the_vehicle_for_its_home(tmp_path, capsys, suffix):
         assert (loaded.home.lat_deg, loaded.home.lon_deg, loaded.home.alt_amsl_m) == pytest.approx(home, abs=1e-6)
         # what the vehicle holds comes back unchanged for PX4 (the .waypoints home line is dropped again)
         assert len(loaded.mission_for("px4")) == len(sim.stored_items(mission_type=0))
+
+
+def test_params_the_autopilot_does_not_keep_verify_and_are_named(tmp_path, capsys):
+    """A Mission Planner file with a waypoint yaw and a camera trigger's shutter time: ArduCopter keeps
+    neither (recorded from the real one). The upload verifies, and says so rather than failing or
+    staying silent: the vehicle will not turn to that yaw."""
+    p = tmp_path / "mp.waypoints"
+    p.write_text("QGC WPL 110\n"
+                 "0\t1\t0\t16\t0\t0\t0\t0\t-35.363261\t149.165230\t584\t1\n"
+                 "1\t0\t3\t22\t0\t0\t0\t0\t-35.363261\t149.165230\t20\t1\n"
+                 "2\t0\t3\t16\t0\t0\t0\t90\t-35.362261\t149.165230\t20\t1\n"
+                 "3\t0\t2\t206\t25\t50\t1\t0\t0\t0\t0\t1\n")
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        code = main(["upload", "--from", str(p), "--connect", url(sim.port)])
+        out = capsys.readouterr().out
+        assert code == 0, out
+        assert "the vehicle holds 2 mission field(s) as its ardupilot does, not as sent" in out
+        assert "item 2 NAV_WAYPOINT: param4 90 -> 0" in out and "item 3 DO_SET_CAM_TRIGG_DIST: param2 50 -> 0" in out
+        code, payload, err = run_json(["upload", "--from", str(p), "--connect", url(sim.port), "--json"], capsys)
+    assert code == 0, err
+    assert payload["transfers"][0]["verified"] and len(payload["transfers"][0]["vehicle_changed"]) == 2

@@ -198,6 +198,11 @@ def run(args: argparse.Namespace) -> int:
     payload.update(ok=True, error=None, transfers=[t.as_json() for t in report.transfers])
     lines = [f"{TYPE_NAMES[t.mission_type]}: {t.count} items uploaded and verified"
              f" in {t.elapsed_s:.2f} s" for t in report.transfers]
+    for t in report.transfers:  # the autopilot's own way of holding some params: not a failure, but say it
+        if t.changed:
+            shown = "; ".join(t.changed[:6]) + (f" (+{len(t.changed) - 6} more)" if len(t.changed) > 6 else "")
+            notes.append(f"note: the vehicle holds {len(t.changed)} {TYPE_NAMES[t.mission_type]} field(s) as its"
+                         f" {payload.get('autopilot')} does, not as sent: {shown}")
     emit(args, payload, "\n".join([f"{args.connect} ({payload.get('autopilot')}): " + "; ".join(lines),
                                     *[n for n in notes if n]]))
     warning = payload.get("fence_check", {}).get("warning")

@@ -185,11 +185,12 @@ class Transfer:
     verified: bool = False
     mismatches: tuple[str, ...] = ()
     note: str = ""
+    changed: tuple[str, ...] = ()  # what the vehicle keeps differently, as its autopilot does (verify.vehicle_changes)
 
     def as_json(self) -> dict[str, Any]:
         return {"mission_type": TYPE_NAMES[self.mission_type], "count": self.count,
                 "elapsed_s": round(self.elapsed_s, 3), "verified": self.verified,
-                "mismatches": list(self.mismatches), "note": self.note}
+                "mismatches": list(self.mismatches), "note": self.note, "vehicle_changed": list(self.changed)}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -301,7 +302,7 @@ def deliver(
 def _deliver(session: Session, lists: MissionLists, transfers: list[Transfer], progress: ProgressFor,
              on_event: Callable[[str], None]) -> None:
     from mbpf_uav.mavlink.mission_protocol import check_items
-    from mbpf_uav.mavlink.verify import verify
+    from mbpf_uav.mavlink.verify import vehicle_changes, verify
 
     todo = [(MissionType.MISSION, shaped_mission(lists, session.autopilot))]
     todo += [(MissionType.FENCE, lists.fence)] if lists.fence else []
@@ -328,8 +329,10 @@ def _deliver(session: Session, lists: MissionLists, transfers: list[Transfer], p
             raise with_note(err, note) from exc
         elapsed_s = time.monotonic() - start
         bad = verify(items, held, session.autopilot)
+        changed = () if bad else tuple(vehicle_changes(items, held, session.autopilot))
         transfers.append(Transfer(mission_type=int(mtype), count=len(items), elapsed_s=elapsed_s,
-                                  verified=not bad, mismatches=tuple(str(m) for m in bad), note=note))
+                                  verified=not bad, mismatches=tuple(str(m) for m in bad), note=note,
+                                  changed=changed))
         if bad:
             shown = "; ".join(str(m) for m in bad[:5])
             more = f" (+{len(bad) - 5} more)" if len(bad) > 5 else ""

@@ -18,7 +18,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from mbpf_uav.autopilots import alt_cut_ok, item_kind, profile_for
+from mbpf_uav.autopilots import COMMAND, alt_cut_ok, item_kind, profile_for
 from mbpf_uav.items import Cmd, MissionItemInt, MissionType
 
 _LATLON_TOL_E7 = 1  # one unit of degE7 (1.1 cm): float round-trips of lat/lon
@@ -77,15 +77,9 @@ def compare_item(
     want_ac = rb.autocontinue.get(kind, int(sent.autocontinue))
     if int(got.autocontinue) not in (int(sent.autocontinue), want_ac):
         bad("autocontinue", int(sent.autocontinue), int(got.autocontinue))
-    zeroed = rb.zeroed.get(cmd, frozenset())
-    for name in ("param1", "param2", "param3", "param4"):
+    for k, name in enumerate(("param1", "param2", "param3", "param4"), start=1):
         a, b = float(getattr(sent, name)), float(getattr(got, name))
-        want, tol = a, _PARAM_ABS_TOL
-        if name in zeroed:
-            want = 0.0
-        swap = rb.replaced.get((cmd, name))
-        if swap is not None and _same_float(a, swap[0], _PARAM_ABS_TOL):
-            want = swap[1]
+        want, tol = rb.held_param(cmd, k, a), _PARAM_ABS_TOL
         if name == "param1" and cmd == Cmd.NAV_WAYPOINT and rb.hold_step_s > 0:
             tol = rb.hold_step_s / 2.0
         if prof.yaw_nan_any and name == "param4" and cmd in _YAW_NAN_OK and math.isnan(a):
@@ -99,9 +93,38 @@ def compare_item(
     step = rb.alt_step_m.get(kind, 0.0)
     za, zb = float(sent.z), float(got.z)
     z_ok = _same_float(za, zb, _FLOAT32_ALT_TOL_M) or (
-        step > 0 and alt_cut_ok(za, zb, step, eps_m=_ALT_CUT_EPS_M + _PARAM_REL_TOL * abs(za)))
+        step > 0 and alt_cut_ok(za, zb, step, eps_m=_ALT_CUT_EPS_M + _PARAM_REL_TOL * abs(za))) or (
+        kind == COMMAND and _same_float(rb.held_z(cmd, za), zb, _PARAM_ABS_TOL))
     if not z_ok:
         bad("z", za, zb)
+    return out
+
+
+def vehicle_changes(
+    sent: Sequence[MissionItemInt], received: Sequence[MissionItemInt], autopilot: str
+) -> list[str]:
+    """The params (and z) the vehicle holds differently from what was sent, as its profile says it
+    does (ArduCopter keeps no NAV_WAYPOINT yaw; DO_MOUNT_CONTROL's mode is always 2...): not
+    mismatches, but worth telling the operator, since the vehicle will not do what the file says.
+    """
+    from mbpf_uav.formats.mavcmd import name as command_name
+
+    rb = profile_for(autopilot).read_back
+    out = []
+    skip_home = profile_for(autopilot).home_at_seq0
+    for s, g in zip(sent, received):
+        if int(s.command) != int(g.command) or (skip_home and s.seq == 0 and int(s.mission_type) == 0):
+            continue
+        fields = [(f"param{k}", float(getattr(s, f"param{k}")), float(getattr(g, f"param{k}")),
+                   rb.held_param(int(s.command), k, float(getattr(s, f"param{k}")))) for k in range(1, 5)]
+        if item_kind(s) == COMMAND:
+            fields.append(("param7", float(s.z), float(g.z), rb.held_z(int(s.command), float(s.z))))
+        for name, a, b, want in fields:
+            if math.isnan(a) or _same_float(a, b, _PARAM_ABS_TOL) or _same_float(a, want, _PARAM_ABS_TOL):
+                continue
+            if name == "param1" and int(s.command) == Cmd.NAV_WAYPOINT:
+                continue  # the hold, rounded to the second: not a change of meaning
+            out.append(f"item {s.seq} {command_name(int(s.command))}: {name} {a:g} -> {b:g}")
     return out
 
 
