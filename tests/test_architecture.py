@@ -96,7 +96,7 @@ def test_all_if_defined_is_sorted_unique_and_resolves(pkg) -> None:
 _NOT_API = {"annotations", "TYPE_CHECKING", "Any"}
 # The formats package also keeps helpers its format modules share; they are not for users.
 _FORMAT_HELPERS = {"FILE_FRAME", "NAN_PARAM4_OK", "RECORD_FRAME", "check_command", "check_params",
-                   "check_position", "command_name", "file_frame", "has_position", "read_text",
+                   "check_position", "command_name", "file_frame", "file_params_5_6", "has_position", "item_xy", "read_text",
                    "record_frame"}
 
 
