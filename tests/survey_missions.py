@@ -45,8 +45,12 @@ def line_points(i: int) -> list[tuple[float, float]]:
     return [(x, y) for x in xs]
 
 
-def survey_items() -> list[dict]:
-    """The mission body (no home), each item {command, frame, params (7; lat/lon/alt for positions)}."""
+def survey_items(*, px4: bool = False) -> list[dict]:
+    """The mission body (no home), each item {command, frame, params (7; lat/lon/alt for positions)}.
+
+    ``px4``: PX4 refuses CONDITION_YAW in a mission (MAV_MISSION_UNSUPPORTED, seen on the real one),
+    so each line turns the gimbal's yaw instead (DO_MOUNT_CONTROL), one item for one: the same seqs.
+    """
     def at(x: float, y: float, z: float = ALT_M) -> list[float]:
         lat, lon, _ = enu_to_geodetic(HOME, np.array([[x, y, z]]))
         return [round(float(lat[0]), 8), round(float(lon[0]), 8), z]
@@ -63,7 +67,10 @@ def survey_items() -> list[dict]:
     # 2 MAVLINK_TARGETING (ArduCopter stores mode 0 as 2, so a read-back of 0 would differ)
     for i in range(LINES):
         (x0, y0), (x1, y1), (x2, y2) = line_points(i)
-        items += [cmd(CONDITION_YAW, 90.0 if i % 2 == 0 else 270.0, 20.0, 1.0, 0.0), wp(x0, y0),
+        heading = 90.0 if i % 2 == 0 else 270.0
+        turn = ({**cmd(DO_MOUNT_CONTROL, -90.0, 0.0, heading), "params": [-90.0, 0.0, heading, 0.0, 0.0, 0.0, 2.0]}
+                if px4 else cmd(CONDITION_YAW, heading, 20.0, 1.0, 0.0))
+        items += [turn, wp(x0, y0),
                   cmd(DO_SET_CAM_TRIGG_DIST, 15.0, 0.0, 1.0), cmd(DO_DIGICAM_CONTROL),
                   wp(x1, y1), wp(x2, y2), cmd(DO_SET_CAM_TRIGG_DIST, 0.0)]
     items += [cmd(DO_JUMP, JUMP_SEQ, 1.0),  # line 4's CONDITION_YAW: fly lines 4 to 13 once more

@@ -302,10 +302,12 @@ def test_an_rtl_return_through_an_obstacle_is_unsafe(files, tmp_path) -> None:
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_upload_from_world_to_the_simulated_vehicle_reads_back_equal(files, autopilot, capsys) -> None:
     sitl = pytest.importorskip("sitl_fixtures")
-    loaded = read_mission_file(files["plan"])
+    plan = files["plan"] if autopilot == "ardupilot" else sv.write_qgc_plan(
+        files["dir"] / "survey-px4.plan", sv.survey_items(px4=True), firmware="px4")
+    loaded = read_mission_file(plan)
     expected = make_safe(loaded, load_world(files["world"])).lists.mission_for(autopilot)
     with sitl.SimVehicle(autopilot=autopilot, port=0) as sim:
-        code = main(["upload", "--from", str(files["plan"]), "--world", str(files["world"]),
+        code = main(["upload", "--from", str(plan), "--world", str(files["world"]),
                      "--connect", f"udpout:127.0.0.1:{sim.port}", "--json"])
         out = capsys.readouterr()
         assert code == 0, out.err
@@ -317,7 +319,8 @@ def test_upload_from_world_to_the_simulated_vehicle_reads_back_equal(files, auto
     assert [s["command"] for s in stored[first:]] == [int(it.command) for it in expected[first:]]
     assert [(s["x"], s["y"]) for s in stored[first:]] == [(it.x, it.y) for it in expected[first:]]
     jump = next(s for s in stored if s["command"] == Cmd.DO_JUMP)
-    assert stored[int(jump["param1"])]["command"] == sv.CONDITION_YAW
+    assert stored[int(jump["param1"])]["command"] == (sv.CONDITION_YAW if autopilot == "ardupilot"
+                                                       else sv.DO_MOUNT_CONTROL)  # line 4's turn
 
 
 @pytest.mark.slow
