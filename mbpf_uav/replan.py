@@ -259,14 +259,17 @@ class Decision:
     go_s: float  # when it sets off again after the hover (its own time); inf: nothing to brake into
     candidates: int  # checked
     elapsed_s: float  # wall time spent
+    detour: str = ""  # a detour off the curve (replan_detour.py): what it does; "" for a re-timing
 
 
 def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *, clearance_m: float,
-           horizon_s: float, hold_s: float | None = None, rest_only: bool = False) -> Decision:
+           horizon_s: float, hold_s: float | None = None, rest_only: bool = False, world=None) -> Decision:
     """The earliest-arriving retiming of ``traj`` (from ``tau0_s``; switched ``switch_s`` later) that is clear.
 
     ``movers`` have their t = 0 at ``tau0_s``. ``rest_only``: the vehicle is
-    holding; only wait-then-go candidates (no delay) are considered.
+    holding; only wait-then-go candidates (no delay) are considered. With
+    the static ``world``, when no re-timing is clear, detours that step
+    aside and rejoin the curve are tried next (``replan_detour.py``).
     """
     t_start = time.perf_counter()
     accel = float(traj.limits.accel_m_s2)
@@ -287,6 +290,7 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
     grid = np.arange(int(math.ceil(longest / h)) + 1) * h
     mover_pos = np.stack([m.positions_at(grid) for m in movers]) if movers else np.zeros((0, len(grid), 3))
     base = {d: (c.positions_enu(grid), cache[round(switch_s + d, 9)][1]) for d, c in built.items()}
+    rest_at = {d: c.positions_enu([base[d][1]])[0] for d, c in built.items()}  # where each comes to rest
     checked = 0
     doomed: set[float] = set()
     for _, d, w in order:
@@ -299,7 +303,7 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
         src = np.where(grid[:n] < t_rest, idx, np.where(grid[:n] < t_rest + w - 1e-9, -1, idx - shift))
         pos = p0[np.maximum(src, 0)]
         if shift:
-            pos[src < 0] = built[d].positions_enu([t_rest])[0]
+            pos[src < 0] = rest_at[d]
         checked += 1
         if d in doomed:
             continue
@@ -317,6 +321,15 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
                                                    cache=cache)
             return Decision(traj=cand, safe=True, delay_s=d, wait_s=w, go_s=t_rest + w, candidates=checked,
                             elapsed_s=time.perf_counter() - t_start)
+    if world is not None:
+        from mbpf_uav.replan_detour import detour
+
+        way = detour(traj, ah, switch_s, movers, world, clearance_m=clearance_m, horizon_s=horizon_s,
+                     accel_m_s2=accel)
+        if way is not None:
+            return Decision(traj=way.traj, safe=True, delay_s=0.0, wait_s=0.0, go_s=switch_s,
+                            candidates=checked + way.candidates, elapsed_s=time.perf_counter() - t_start,
+                            detour=way.describe())
     wait = hold_s if hold_s is not None else horizon_s
     hold = build(traj, tau0_s, switch_s, 0.0, wait, accel_m_s2=accel, ahead=ah, cache=cache)
     pieces = cache.get(round(switch_s, 9))
