@@ -15,7 +15,11 @@
    it occupies while the vehicle passes* that part of the path, added as
    temporary static obstacles, so the points there are pushed by the field of
    the obstacle where it is when the vehicle passes them (docs/method.md,
-   "Moving obstacles"). Of the candidates that pass, the earliest arrival
+   "Moving obstacles"), or **sidestep**: offset the path smoothly left, right,
+   up or down (``dodge.py``) beside the encounter with the conflicting
+   intruder, far enough to clear its shape there, and back (for a head-on
+   intruder flying down the path, which neither a hold nor a frozen-copy
+   detour gets past). Of the candidates that pass, the earliest arrival
    wins; when none passes, the one whose first conflict comes latest is
    mended further.
 4. ``no_safe_path`` (reason ``moving_obstacle``) with the obstacle, the time,
@@ -191,7 +195,8 @@ def plan_in_time(scenario):
                    f"flight against the moving obstacles; set planner.time_limit_s to allow more")
             break
         rounds += 1
-        options = _holds(scenario, best, limits, deadline) + _detours(scenario, best, limits)
+        options = (_holds(scenario, best, limits, deadline) + _detours(scenario, best, limits)
+                   + _sidesteps(scenario, best, limits))
         passing = [o for o in options if o.check.ok]
         if passing:
             best = min(passing, key=lambda o: o.traj.duration_s)
@@ -199,7 +204,7 @@ def plan_in_time(scenario):
         later = [o for o in options if o.conflict_t > best.conflict_t + 1e-6]
         if not later:
             break
-        best = max(later, key=lambda o: (o.conflict_t, -o.traj.duration_s))
+        best = max(later, key=_progress)
     elapsed = time.perf_counter() - t_start
     if best is None or not best.check.ok:
         reason = why or _refusal(scenario, best, limits)
@@ -309,6 +314,84 @@ def _detours(scenario, cur: _Candidate, limits) -> list[_Candidate]:
     if not res.ok:
         return []
     return [_candidate(scenario, res.stages[-1].points, (), limits, frozen)]
+
+
+SIDESTEP_STEP_M = 2.0  # the sidestep's bump is sampled this finely into the path
+SIDESTEP_HOLD = (1.0, 2.5)  # keep the offset this many (intruder radius + clearance + margin) beyond the encounter
+
+
+def _sidesteps(scenario, cur: _Candidate, limits) -> list[_Candidate]:
+    """Step aside: the path offset left, right, up or down (``dodge.py``) where it meets the first conflict's intruder.
+
+    The offset is sized from every sample of the flight that comes within the
+    clearance (plus a margin) of that intruder, held beyond the encounter
+    and brought back; only offsets whose whole path is free in the static
+    world (the exact segment test) are timed and judged.
+    """
+    from mbpf_uav.dodge import arc_lengths, bump, offsets, ramp_for
+    from mbpf_uav.motion import shape_distance
+
+    conflict = cur.check.conflict
+    assert conflict is not None  # only a failed check is mended
+    if not math.isfinite(conflict.t_s) or conflict.t_s >= cur.traj.duration_s or conflict.t_s <= 0.0:
+        return []  # at the goal, or before t = 0: no sidestep helps
+    m = scenario.moving[conflict.obstacle]
+    c = scenario.world.clearance_m
+    t = np.arange(0.0, cur.traj.duration_s, CHECK_STEP_S)
+    p = cur.traj.positions_enu(t)
+    mp = m.positions_at(t)
+    near = np.flatnonzero(shape_distance(m, p - mp) <= c + 1.0)
+    if len(near) == 0:
+        near = np.array([int(np.argmin(np.abs(t - conflict.t_s)))])
+    path = cur.path
+    s_path = arc_lengths(path)
+    arcs = np.array([_arc_on(path, s_path, q) for q in p[near]])
+    k0 = near[int(np.argmin(np.abs(t[near] - conflict.t_s)))]
+    g = cur.traj.states_enu(np.array([t[k0]]))[1][0]
+    n = len(near)
+    ways = offsets(p[near], g, mp[near], kinds=[m.kind] * n, radius_m=np.full(n, m.radius_m),
+                   half_height_m=np.full(n, m.half_height_m), clearance_m=c)
+    reach = m.radius_m + c + 1.0
+    out = []
+    for way in ways:
+        ramp = ramp_for(way.size_m, limits.speed_m_s, limits.accel_m_s2)
+        for f in SIDESTEP_HOLD:
+            start = max(float(arcs.min()) - f * reach - ramp, 0.0)
+            end = min(float(arcs.max()) + f * reach + ramp, float(s_path[-1]))
+            made = bump(path, s_path, start_m=start, end_m=end, ramp_m=ramp, offset_m=way.vector_m,
+                        step_m=SIDESTEP_STEP_M)
+            if made is None or not scenario.world.path_free(made[0]):
+                continue
+            out.append(_candidate(scenario, made[0], (), limits, cur.frozen))
+    return out
+
+
+def _progress(o: _Candidate) -> tuple[float, float, float]:
+    """How far along its path a candidate gets before its first conflict (then how late, then how short).
+
+    Mended further is the one that gets farthest: a long hover whose
+    conflict comes late but where it hovers (an intruder flying down the path
+    into the hold) is a dead end that the latest conflict alone would pick.
+    """
+    conflict = o.check.conflict
+    assert conflict is not None  # only failed candidates are ranked
+    flown = o.flown
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(flown, axis=0), axis=1))])
+    if conflict.t_s >= o.traj.duration_s:
+        arc = float(s[-1])
+    else:
+        arc = _arc_on(flown, s, np.asarray(conflict.point_m, float))
+    return round(arc, 0), o.conflict_t, -o.traj.duration_s
+
+
+def _arc_on(poly: np.ndarray, s: np.ndarray, q: np.ndarray) -> float:
+    """Arc length along ``poly`` of the point nearest ``q``."""
+    a, b = poly[:-1], poly[1:]
+    d = b - a
+    dd = np.maximum(np.sum(d * d, axis=1), 1e-18)
+    u = np.clip(np.sum((q - a) * d, axis=1) / dd, 0.0, 1.0)
+    k = int(np.argmin(np.linalg.norm(a + u[:, None] * d - q, axis=1)))
+    return float(s[k] + u[k] * math.sqrt(dd[k]))
 
 
 def _copy_distance(m, p: np.ndarray, points: np.ndarray) -> np.ndarray:
