@@ -124,8 +124,11 @@ def run_one(seed: int, kind: str, n_intruders: int, n_static: int) -> dict:
     return row
 
 
-def replan_latency(cases: int, seed: int) -> dict:
-    """Latency (ms) of the TrafficGuard's decision: the conflict check, and the retiming when it conflicts."""
+def replan_latency(cases: int, seed: int, *, retime_only: bool = False) -> dict:
+    """Latency (ms) of the TrafficGuard's decision: the conflict check, and the replan when it conflicts.
+
+    ``retime_only``: without the static world, so no detour is tried (the re-timing alone, as before detours).
+    """
     from mbpf_uav.flight import airborne_points
     from mbpf_uav.planner import plan_scenario
     from mbpf_uav.replan import conflict, replan
@@ -133,7 +136,7 @@ def replan_latency(cases: int, seed: int) -> dict:
     from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
 
     opts = TrafficOptions()
-    check_ms, replan_ms, safe, held = [], [], 0, 0
+    check_ms, replan_ms, safe, held, detours, extra_s = [], [], 0, 0, 0, []
     for i in range(cases):
         mission = encounter(seed + i, KINDS[i % 3], 5, 300)
         scn = scenario_from_mapping(mission, source=mission["name"])
@@ -152,11 +155,16 @@ def replan_latency(cases: int, seed: int) -> dict:
             if chk.ok:
                 continue
             t0 = time.perf_counter()
-            dec = replan(traj, tau0, 1.5, movers, clearance_m=scn.world.clearance_m, horizon_s=opts.horizon_s)
+            dec = replan(traj, tau0, 1.5, movers, clearance_m=scn.world.clearance_m, horizon_s=opts.horizon_s,
+                         world=None if retime_only else scn.world)
             replan_ms.append((time.perf_counter() - t0) * 1e3 + check_ms[-1])
-            safe += dec.safe
+            safe += dec.safe and not dec.detour
+            detours += bool(dec.detour)
             held += not dec.safe
-    return {"check_ms": np.array(check_ms), "replan_ms": np.array(replan_ms), "safe": safe, "held": held}
+            if dec.detour:
+                extra_s.append(dec.traj.duration_s - (traj.duration_s - tau0))
+    return {"check_ms": np.array(check_ms), "replan_ms": np.array(replan_ms), "safe": safe, "held": held,
+            "detours": detours, "extra_s": np.array(extra_s)}
 
 
 def replan_table(r: dict) -> str:
@@ -167,7 +175,11 @@ def replan_table(r: dict) -> str:
     if len(p):
         out.append(f"| check + replan | {len(p)} | {np.percentile(p, 50):.1f} | {np.percentile(p, 99):.1f} |"
                    f" {p.max():.1f} |")
-    out.append(f"\nreplans: {r['safe']} found a clear retiming, {r['held']} braked to hold (no clear timing)")
+    out.append(f"\nreplans: {r['safe']} found a clear retiming, {r['detours']} a clear detour, {r['held']} braked to "
+               "hold (no clear way)")
+    if len(r["extra_s"]):
+        e = r["extra_s"]
+        out.append(f"detours: extra flight time against the plan flown on mean {e.mean():.1f} s, max {e.max():.1f} s")
     return "\n".join(out)
 
 
@@ -199,11 +211,13 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=None, help="number of encounters (default 100)")
     ap.add_argument("--seed", type=int, default=1, help="first seed")
     ap.add_argument("--replan", action="store_true", help="only the in-flight replanning latency")
+    ap.add_argument("--retime-only", action="store_true",
+                    help="replanning in flight without detours (re-timing along the curve only)")
     args = ap.parse_args(argv)
     cases = 6 if args.quick else 20
     if args.replan:
         print("## Replanning in flight: 300 static obstacles, 5 ADS-B intruders\n")
-        print(replan_table(replan_latency(cases, args.seed)))
+        print(replan_table(replan_latency(cases, args.seed, retime_only=args.retime_only)))
         return 0
     n = args.n or (15 if args.quick else 100)
     rows = []

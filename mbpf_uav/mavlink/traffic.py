@@ -13,10 +13,17 @@ receive. It keeps the :class:`~mbpf_uav.traffic.TrafficPicture`, and at most
 every ``min_interval_s`` (wall) while the path is flown it checks the
 trajectory being flown against the predictions over ``horizon_s``; when it
 comes within the clearance it asks :func:`mbpf_uav.replan.replan` for a new
-timing and switches the stream to it (continuously: the new trajectory is
-the current one until ``switch_margin_s`` after the decision). Every replan
-is logged (time, cause, action, new length) to ``on_event`` and
-:attr:`replans`.
+timing, or when no timing is clear for a detour off the curve that the
+flight's static world proves clear (``replan_detour.py``), and switches the
+stream to it (continuously: the new trajectory is the current one until
+``switch_margin_s`` after the decision). Every replan is logged (time,
+cause, action, new length) to ``on_event`` and :attr:`replans`.
+
+An autopilot passes on what its ADS-B receiver hears only as a stream the
+ground station asks for: ArduCopter sends no ADSB_VEHICLE on a link until
+MAV_CMD_SET_MESSAGE_INTERVAL names it (seen with the real ArduCopter's
+simulated receiver, ``SIM_ADSB_COUNT``), so the guard asks for it
+(:data:`ADSB_INTERVAL_US`) on its first step.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import time
 from dataclasses import dataclass
 
 from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
+from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.dialect import mavlink
 from mbpf_uav.replan import conflict, replan, shifted
 from mbpf_uav.traffic import Report, TrafficOptions, TrafficPicture
@@ -35,6 +43,9 @@ VALID_ALTITUDE = mavlink.ADSB_FLAGS_VALID_ALTITUDE
 VALID_HEADING = mavlink.ADSB_FLAGS_VALID_HEADING
 VALID_VELOCITY = mavlink.ADSB_FLAGS_VALID_VELOCITY
 VERTICAL_VELOCITY_VALID = mavlink.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
+MSG_ADSB_VEHICLE = mavlink.MAVLINK_MSG_ID_ADSB_VEHICLE
+MAV_CMD_SET_MESSAGE_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+ADSB_INTERVAL_US = 100_000  # ask for ADSB_VEHICLE at 10 Hz: ArduPilot sends one aircraft of its list per message
 
 
 def report_from_adsb(msg, origin: GeoOrigin, now_s: float) -> Report | None:
@@ -62,7 +73,7 @@ class ReplanEvent:
 
     t_s: float  # trajectory seconds since the path started
     cause: str
-    action: str  # "retimed" | "hold" | "go on"
+    action: str  # "retimed" | "detour" | "hold" | "go on"
     length_m: float  # the new trajectory's length, from the switch to its end
     duration_s: float  # its duration from the switch
     latency_ms: float  # wall time the decision took
@@ -84,11 +95,16 @@ class TrafficGuard:
         self._path_t0: float | None = None
         self._go_at_s = math.inf  # clock time the current hold would set off again
         self._events_said = 0
+        self._asked = False  # for the ADSB_VEHICLE stream
 
     # ---- called by the flight
 
     def step(self, flight, msg, source):
         """After each receive: record traffic; maybe switch the stream. Returns the source now watched."""
+        if not self._asked:
+            self._asked = True
+            send.command_long(flight.link, command=MAV_CMD_SET_MESSAGE_INTERVAL,
+                              params=(MSG_ADSB_VEHICLE, ADSB_INTERVAL_US))
         clock = flight.clock
         if clock is None:
             return source
@@ -120,9 +136,10 @@ class TrafficGuard:
         scale = flight.opts.time_scale
         margin = self.switch_margin_s * scale
         t_start = time.perf_counter()
+        world = getattr(flight, "world", None)
         if self.holding:
             dec = replan(path.traj, tau0, margin, movers, clearance_m=self.clearance_m, horizon_s=opts.horizon_s,
-                         rest_only=True)
+                         rest_only=True, world=world)
             if not dec.safe:
                 if t_clock < self._go_at_s - opts.horizon_s / 2:
                     return path  # keep holding
@@ -139,7 +156,8 @@ class TrafficGuard:
             m = movers[c.obstacle]
             cause = (f"{f'aircraft {m.index:06X}' if c.obstacle < len(aircraft) else m.label} within {max(c.distance_m, 0):.1f} m "
                      f"in {c.t_s:.1f} s")
-            dec = replan(path.traj, tau0, margin, movers, clearance_m=self.clearance_m, horizon_s=opts.horizon_s)
+            dec = replan(path.traj, tau0, margin, movers, clearance_m=self.clearance_m, horizon_s=opts.horizon_s,
+                         world=world)
         if dec.traj is None:
             return path
         if clock.now(time.monotonic()) - (path.t0 + tau0) >= margin:  # too late to splice continuously
@@ -151,7 +169,8 @@ class TrafficGuard:
         flight.streamer.switch(new)
         flight.path = new
         flight.deadline_extra_s += max(dec.traj.duration_s - (path.traj.duration_s - tau0), 0.0) / scale
-        action = "go on" if self.holding and dec.safe else ("retimed" if dec.safe else "hold")
+        action = "go on" if self.holding and dec.safe else ("detour" if dec.detour else "retimed" if dec.safe
+                                                            else "hold")
         self.holding = not dec.safe
         self._go_at_s = new.t0 + dec.go_s
         ev = ReplanEvent(t_s=t_clock - self._path_t0, cause=cause, action=action,
@@ -159,8 +178,9 @@ class TrafficGuard:
                          latency_ms=(time.perf_counter() - t_start) * 1e3)
         self.replans.append(ev)
         what = {"retimed": f"replanned: brake after {dec.delay_s:g} s, hover {dec.wait_s:g} s, go on",
+                "detour": f"replanned: {dec.detour}",
                 "hold": "no safe trajectory: braking to hold",
-                "go on": "going on"}[action]
+                "go on": f"going on ({dec.detour})" if dec.detour else "going on"}[action]
         flight.say(f"traffic at t = {ev.t_s:.1f} s: {cause}; {what} ({ev.length_m:.1f} m, {ev.duration_s:.1f} s "
                    f"left; decided in {ev.latency_ms:.0f} ms)")
         return new
