@@ -104,3 +104,47 @@ def test_upload_refuses_moving_obstacles_unless_ignored(mission, capsys):
                      "--ignore-moving"])
         assert code == 0, capsys.readouterr().err
         assert len(sim.stored_items(mission_type=0)) > len(before)
+
+
+# A static obstacle before the moving one and one after it: the static world numbers the last one 1,
+# the file 2. Its sphere sits under the start, so the climb to the start passes through it.
+NUMBERED = dict(MISSION, obstacles=[
+    {"type": "box", "min": [20, 15, 0], "max": [30, 25, 30]},
+    {"type": "sphere", "center": [50, -42, 10], "radius_m": 3, "velocity_m_s": [0, 4, 0]},
+    {"type": "sphere", "center": [0, 0, 4], "radius_m": 2.5},
+])
+
+
+@pytest.fixture
+def numbered(tmp_path):
+    p = tmp_path / "numbered.yaml"
+    p.write_text(yaml.safe_dump(NUMBERED, sort_keys=False), encoding="utf-8")
+    return p
+
+
+def test_upload_ignore_moving_names_the_files_obstacle(numbered, capsys):
+    with sitl.SimVehicle(autopilot="ardupilot", port=0) as sim:
+        before = sim.stored_items(mission_type=0)
+        code = main(["upload", str(numbered), "--connect", f"udpout:127.0.0.1:{sim.port}", "--quiet",
+                     "--ignore-moving"])
+        err = capsys.readouterr().err
+        assert code == 2, err
+        assert "obstacles[2]" in err and "obstacles[1]" not in err, err
+        assert sim.stored_items(mission_type=0) == before
+
+
+def test_export_refuses_moving_obstacles_unless_ignored(mission, numbered, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["export", str(mission), "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "obstacles[1] moves" in err and "--ignore-moving" in err and "nothing written" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not out.exists() or not any(out.iterdir())
+    assert main(["export", str(mission), "-o", str(out), "--quiet", "--ignore-moving"]) == 0
+    plan = json.loads((out / "crossing.plan").read_text())
+    assert len(plan["mission"]["items"]) >= 2
+    # the static plan's messages name the file's obstacles
+    assert main(["export", str(numbered), "-o", str(tmp_path / "out2"), "--quiet", "--ignore-moving"]) == 2
+    err = capsys.readouterr().err
+    assert "obstacles[2]" in err and "obstacles[1]" not in err, err

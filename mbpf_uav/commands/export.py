@@ -36,6 +36,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--name", default=None, help="file name stem (default: the scenario's name)")
     p.add_argument("--force", action="store_true", help="replace existing files")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing on success")
+    p.add_argument("--ignore-moving", action="store_true",
+                   help="with moving obstacles in MISSION: write the path planned round the static ones only "
+                        "(a mission file has no timing, so it cannot keep clear of obstacles that move)")
     p.set_defaults(run=run)
 
 
@@ -71,7 +74,14 @@ def run(args: argparse.Namespace) -> int:
         raise FormatError(f"{out_dir}: not a directory")
     if out_dir.is_dir():
         check_targets(files.values(), force=args.force)
-    result = _plan(scenario)
+    if scenario.moving:  # as upload: a mission has no timing
+        from mbpf_uav.commands.upload import refuse_moving
+        from mbpf_uav.planner.spacetime import plan_ignoring_moving
+
+        refuse_moving(scenario, str(args.mission), args.ignore_moving, what="export", nothing="nothing written")
+        result = plan_ignoring_moving(scenario)
+    else:
+        result = _plan(scenario)
     if not result.ok:
         print(f"mbpf-uav: no safe path for {scenario.source} ({result.status.value}): {result.message}; "
               "nothing written", file=sys.stderr)

@@ -138,32 +138,39 @@ def load_lists(args: argparse.Namespace) -> MissionLists | PendingRtl:
         raise MbpfError("give a mission file, or --from FILE.plan|FILE.waypoints")
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.planner import plan_scenario
+    from mbpf_uav.planner.spacetime import plan_ignoring_moving
     from mbpf_uav.scenario import load_scenario
 
     scenario = load_scenario(Path(args.mission))
+    planner = plan_scenario
     if scenario.moving:
-        if not getattr(args, "ignore_moving", False):
-            from mbpf_uav.errors import ScenarioError
-
-            raise ScenarioError(
-                f"{args.mission}: obstacles[{scenario.moving[0].index}] moves, and a mission has no timing: the "
-                f"vehicle would fly it whenever it gets there; fly it with `mbpf-uav offboard` (timed), or give "
-                f"--ignore-moving to upload the path planned round the static obstacles only; nothing was sent")
-        from dataclasses import replace
-
-        scenario = replace(scenario, moving=())  # planned as if the movers were not there
+        refuse_moving(scenario, args.mission, getattr(args, "ignore_moving", False), what="upload",
+                      nothing="nothing was sent")
+        planner = plan_ignoring_moving  # round the static obstacles; messages in the file's numbering
     if scenario.vehicle.end == "rtl":
         # The path does not depend on the end action; the RTL leg is proved once the vehicle's
         # own RTL altitude is known (mavlink.vehicle_checks.check_rtl), so plan it as if it ended in a hold.
         from dataclasses import replace
 
         held = replace(scenario, vehicle=replace(scenario.vehicle, end="loiter"))
-        result = plan_scenario(held)
+        result = planner(held)
         plan = mission_for_scenario(held, result.final)  # UnsafePathError (exit 2) when not ok
         return PendingRtl(scenario=scenario, path=result.final)
-    result = plan_scenario(scenario)
+    result = planner(scenario)
     plan = mission_for_scenario(scenario, result.final)  # UnsafePathError (exit 2) when not ok
     return plan.lists
+
+
+def refuse_moving(scenario, mission: str, ignore: bool, *, what: str, nothing: str) -> None:
+    """Unless ``ignore`` (``--ignore-moving``): a mission has no timing, so one with moving obstacles is refused."""
+    if ignore:
+        return
+    from mbpf_uav.errors import ScenarioError
+
+    raise ScenarioError(
+        f"{mission}: obstacles[{scenario.moving[0].index}] moves, and a mission has no timing: the vehicle would "
+        f"fly it whenever it gets there; fly it with `mbpf-uav offboard` (timed), or give --ignore-moving to "
+        f"{what} the path planned round the static obstacles only; {nothing}")
 
 
 def add_parser(subparsers: Any) -> None:

@@ -438,6 +438,17 @@ def _refusal(scenario, best: _Candidate | None, limits) -> str:
             f"(no hover of up to {MAX_HOLD_S:g} s and no detour within {MAX_ROUNDS} mending rounds avoids it)")
 
 
+def plan_ignoring_moving(scenario):
+    """The plan round the static obstacles only (``upload`` / ``export --ignore-moving``).
+
+    Its messages name the mission file's obstacles (``obstacles[i]`` as in
+    the file, the moving ones counted), not the static world's own numbering.
+    """
+    from mbpf_uav.planner.pipeline import plan_scenario
+
+    return _renamed(plan_scenario(replace(scenario, moving=(), static_index=())), scenario)
+
+
 def _renamed(result, scenario):
     """Static messages name world.obstacles[i]; the user knows the file's obstacles[...]."""
     fl = result.flight
