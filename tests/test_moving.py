@@ -129,10 +129,11 @@ def test_several_intruders_at_once():
 
 
 def test_a_crossing_can_be_waited_out_with_a_hover():
-    # a wall of an intruder sweeping across the whole corridor: no way round, only waiting
+    # a wall of an intruder sweeping across the whole (narrow) corridor: no way round, only waiting
+    # (in the wide world a sidestep passes in front of it, sooner: test_a_sidestep_passes_a_crossing_wall)
     wall = {"type": "cylinder", "center": [50, -50], "radius_m": 15, "z_min_m": 0, "z_max_m": 40,
             "velocity_m_s": [0, 3, 0]}
-    scn, res = _plans_clear(wall)
+    scn, res = _plans_clear(wall, bounds={"min": [-20, -8, 0], "max": [120, 8, 40]})
     assert res.spacetime.holds, "a hover was expected"
     assert res.spacetime.extra_time_s > 0.4
     t, w, at = res.spacetime.holds[0]
