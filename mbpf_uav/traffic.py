@@ -70,12 +70,28 @@ class TrafficPicture:
     events: list[tuple[float, str]] = field(default_factory=list)  # (t_s, "new ..." / "lost ...")
 
     def update(self, rep: Report) -> None:
+        """Record a report. A moving aircraft's report that repeats the last position is not news.
+
+        An autopilot passes on its list of aircraft faster than the receiver
+        updates it, and keeps repeating the last one heard of an aircraft
+        that has gone quiet until its own timeout, with the same ``tslc``
+        (the real ArduCopter does both): taken as new, such a repeat would
+        date an old position now and put the prediction behind the aircraft,
+        and keep a lost track alive. So the track keeps the time the
+        position was first heard, and expires ``timeout_s`` after that.
+        """
         old = self.tracks.get(rep.icao)
         if old is None:
             self.tracks[rep.icao] = Track(report=rep, first_s=rep.t_s)
             self.events.append((rep.t_s, f"new track {rep.icao:06X} {rep.callsign}".rstrip()))
-        else:
-            old.report, old.messages = rep, old.messages + 1
+            return
+        old.messages += 1
+        prev = old.report
+        moving = any(v != 0.0 for v in rep.velocity_m_s)
+        if moving and np.allclose(prev.position_m, rep.position_m, rtol=0.0, atol=1e-3, equal_nan=True) \
+                and np.allclose(prev.velocity_m_s, rep.velocity_m_s, rtol=0.0, atol=1e-3):
+            return  # the same position again: keep when it was first heard
+        old.report = rep
 
     def expire(self, now_s: float) -> list[int]:
         """Drop the tracks silent for more than ``timeout_s``; returns their addresses."""

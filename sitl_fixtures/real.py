@@ -200,25 +200,61 @@ def _wait_tcp(port: int, sitl: RealSitl) -> None:
 
 
 def start_arducopter(run_dir: Path, *, home: tuple[float, float, float] | None = None,
-                     speedup: float = 1.0, instance: int = 0) -> RealSitl:
+                     speedup: float = 1.0, instance: int = 0, adsb: dict[str, float] | None = None) -> RealSitl:
     """Start ArduCopter (a fresh vehicle: stored parameters and missions wiped).
 
     ``home`` is (lat_deg, lon_deg, alt_amsl_m); ``speedup`` runs its clock
     faster (on 2 cores, up to about 5 is comfortable). Raises
     :class:`SitlError` when it is missing, its ports are taken or it does not
     come up.
+
+    ``adsb``: simulated ADS-B traffic. ArduPilot's traffic simulator is a
+    serial device (a uAvionix-style MAVLink receiver, ``--serial3 sim:adsb``)
+    that only exists when the vehicle starts with it, and ``start.sh`` takes
+    no serial options, so the binary is started here with ``start.sh``'s own
+    arguments plus that port and a second defaults file holding
+    ``SERIAL3_PROTOCOL 2`` (MAVLink 2: the receiver's messages reach the
+    autopilot, which passes ADSB_VEHICLE on to the ground station),
+    ``ADSB_TYPE 1`` and the given ``SIM_ADSB_*`` values (e.g.
+    ``{"SIM_ADSB_COUNT": 3, "SIM_ADSB_RADIUS": 1000, "SIM_ADSB_ALT": 60}``).
+    Nothing is changed on a running vehicle and nothing persists: the
+    parameters are defaults of this start only (``-w`` wipes the rest).
     """
     top = _check("arducopter", instance)
     script = top / "arducopter-sitl" / "start.sh"
-    args = ["--speedup", f"{speedup:g}", "--instance", str(instance)]
-    if home is not None:
-        args += ["--home", f"{home[0]:.7f},{home[1]:.7f},{home[2]:g},0"]
-    pid = _start(script, run_dir, args)
+    home_arg = "-35.363261,149.165230,584,0" if home is None else f"{home[0]:.7f},{home[1]:.7f},{home[2]:g},0"
+    if adsb is None:
+        pid = _start(script, run_dir, ["--speedup", f"{speedup:g}", "--instance", str(instance), "--home", home_arg])
+    else:
+        pid = _start_with_adsb(top / "arducopter-sitl", run_dir, home_arg, speedup, instance, adsb)
     port = 5760 + 10 * instance
     sitl = RealSitl(kind="arducopter", pid=pid, run_dir=run_dir, connect=f"tcp:127.0.0.1:{port}",
                     api_connect=f"tcp:127.0.0.1:{port + 2}", instance=instance, speedup=speedup)
     _wait_tcp(port, sitl)
     return sitl
+
+
+def _start_with_adsb(here: Path, run_dir: Path, home_arg: str, speedup: float, instance: int,
+                     adsb: dict[str, float]) -> int:
+    for key in adsb:
+        if not key.startswith("SIM_ADSB_"):
+            raise ValueError(f"adsb takes SIM_ADSB_* parameters only (got {key!r})")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    parm = run_dir / "adsb.parm"
+    lines = ["ADSB_TYPE 1", *(f"{k} {v:g}" for k, v in adsb.items())]
+    parm.write_text("\n".join(lines) + "\n")
+    log = open(run_dir / "sitl.log", "wb")  # noqa: SIM115 - handed to the child, closed below
+    try:
+        proc = subprocess.Popen(
+            [str(here / "arducopter"), "--model", "+", "--speedup", f"{speedup:g}",
+             "--defaults", f"{here / 'copter.parm'},{parm}", "--home", home_arg, "-w", "-I", str(instance),
+             "--serial0", "tcp:0", "--serial1", "tcp:2"],
+            cwd=run_dir, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    finally:
+        log.close()
+    _CHILDREN[proc.pid] = proc  # held, so it is not collected while it runs; reaped by RealSitl.stop()
+    (run_dir / "sitl.pid").write_text(f"{proc.pid}\n")
+    return proc.pid
 
 
 def _px4_command_links(tools: Path, into: Path) -> Path:

@@ -6,8 +6,18 @@ sim seconds since the vehicle first left the ground (``clock="airborne"``,
 the default, so a mission's "t = 0 when the vehicle leaves" roughly holds),
 or since the simulator started (``clock="start"``). Between ``appear_s`` and
 ``silent_after_s`` it is reported at ``rate_hz`` (sim time, 1-5 Hz, as a
-receiver passes them on) with every field valid, as ArduPilot passes on
-what its ADS-B receiver hears. Its true position is recorded every physics
+receiver passes them on) with the fields the real ArduCopter sends for its
+own simulated traffic (``SIM_ADSB_COUNT``; read from a real SITL's
+messages): every validity flag but ``SOURCE_UAT`` (511: coordinates,
+altitude, heading, velocity, callsign, squawk, simulated, vertical
+velocity, baro), ``altitude_type`` pressure QNH with the altitude above
+mean sea level in mm, squawk 1200 (VFR), a callsign. Two differences are
+kept on purpose: ``tslc`` is 0 (our positions are the intruder's at the
+moment of the report; ArduPilot's simulator sends a constant 1 with
+positions updated once a second), and the emitter type is UAV (ArduPilot's
+simulator draws one at random), and the messages come unasked (ArduCopter
+sends ADSB_VEHICLE on a link only once it is asked for with
+MAV_CMD_SET_MESSAGE_INTERVAL, which the ground station's guard does). Its true position is recorded every physics
 step (:attr:`TrafficScript.truth`) whether it is reported or not, so tests
 judge separation against the truth, not against what was said.
 """
@@ -21,9 +31,11 @@ import numpy as np
 
 from sitl_fixtures import geo
 
-ALL_VALID = 1 | 2 | 4 | 8 | 16 | 64 | 128  # coords, altitude, heading, velocity, callsign, simulated, vertical velocity
-ALTITUDE_GEOMETRIC = 1
+# coords, altitude, heading, velocity, callsign, squawk, simulated, vertical velocity, baro: what ArduCopter sends
+ALL_VALID = 1 | 2 | 4 | 8 | 16 | 32 | 64 | 128 | 256
+ALTITUDE_PRESSURE_QNH = 0  # as ArduCopter reports its simulated traffic (the altitude: metres AMSL, in mm)
 EMITTER_UAV = 14
+SQUAWK_VFR = 1200
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -101,9 +113,9 @@ class TrafficScript:
         heading = int(round(math.degrees(math.atan2(v[0], v[1])) % 360.0 * 100)) % 36000
         sign = it.callsign.encode()[:8].ljust(9, b"\0")
         return codec.adsb_vehicle_encode(
-            it.icao, geo.to_deg_e7(lat), geo.to_deg_e7(lon), ALTITUDE_GEOMETRIC, int(round(alt * 1000)), heading,
+            it.icao, geo.to_deg_e7(lat), geo.to_deg_e7(lon), ALTITUDE_PRESSURE_QNH, int(round(alt * 1000)), heading,
             min(int(round(speed * 100)), 65535), max(-32768, min(32767, int(round(v[2] * 100)))), sign,
-            EMITTER_UAV, 0, it.flags, 0)
+            EMITTER_UAV, 0, it.flags, SQUAWK_VFR)
 
     def truth_of(self, icao: int) -> np.ndarray:
         """(M, 4): sim_t, east, north, up of one intruder's true positions."""
