@@ -208,17 +208,18 @@ def start_arducopter(run_dir: Path, *, home: tuple[float, float, float] | None =
     :class:`SitlError` when it is missing, its ports are taken or it does not
     come up.
 
-    ``adsb``: simulated ADS-B traffic. ArduPilot's traffic simulator is a
-    serial device (a uAvionix-style MAVLink receiver, ``--serial3 sim:adsb``)
-    that only exists when the vehicle starts with it, and ``start.sh`` takes
-    no serial options, so the binary is started here with ``start.sh``'s own
-    arguments plus that port and a second defaults file holding
-    ``SERIAL3_PROTOCOL 2`` (MAVLink 2: the receiver's messages reach the
-    autopilot, which passes ADSB_VEHICLE on to the ground station),
-    ``ADSB_TYPE 1`` and the given ``SIM_ADSB_*`` values (e.g.
-    ``{"SIM_ADSB_COUNT": 3, "SIM_ADSB_RADIUS": 1000, "SIM_ADSB_ALT": 60}``).
-    Nothing is changed on a running vehicle and nothing persists: the
-    parameters are defaults of this start only (``-w`` wipes the rest).
+    ``adsb``: simulated ADS-B traffic, ``SIM_ADSB_*`` parameters (e.g.
+    ``{"SIM_ADSB_COUNT": 3, "SIM_ADSB_RADIUS": 1500, "SIM_ADSB_ALT": 600}``;
+    the altitude is above mean sea level). ArduCopter's traffic simulator is
+    a MAVLink ADS-B receiver that this build wires to SERIAL1 by itself when
+    ``SIM_ADSB_COUNT`` is set at boot ("SIM-ADSB connection on SERIAL1" in
+    its log; SERIAL1's TCP port is then not there), and ``ADSB_TYPE 1``
+    makes the autopilot keep the aircraft it hears and pass them on as
+    ADSB_VEHICLE to a ground station that asks for them. Both have to hold
+    from boot and ``start.sh`` takes no parameters, so the binary is started
+    here with ``start.sh``'s own arguments and a second defaults file
+    (``RUN_DIR/adsb.parm``): nothing is changed on a running vehicle and
+    nothing persists (``-w`` wipes the rest at every start).
     """
     top = _check("arducopter", instance)
     script = top / "arducopter-sitl" / "start.sh"
@@ -229,7 +230,8 @@ def start_arducopter(run_dir: Path, *, home: tuple[float, float, float] | None =
         pid = _start_with_adsb(top / "arducopter-sitl", run_dir, home_arg, speedup, instance, adsb)
     port = 5760 + 10 * instance
     sitl = RealSitl(kind="arducopter", pid=pid, run_dir=run_dir, connect=f"tcp:127.0.0.1:{port}",
-                    api_connect=f"tcp:127.0.0.1:{port + 2}", instance=instance, speedup=speedup)
+                    api_connect=None if adsb is not None else f"tcp:127.0.0.1:{port + 2}", instance=instance,
+                    speedup=speedup)
     _wait_tcp(port, sitl)
     return sitl
 
