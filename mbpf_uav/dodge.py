@@ -68,21 +68,23 @@ def arc_lengths(points: np.ndarray) -> np.ndarray:
 
 
 def bump(points: np.ndarray, s_m: np.ndarray, *, start_m: float, end_m: float, ramp_m: float,
-         offset_m: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray] | None:
+         offset_m: np.ndarray, step_m: float, keep_vertices: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
     """The polyline ``points`` (arc lengths ``s_m``) with the offset ``w(s) offset_m`` on [start_m, end_m].
 
     Returns ``(new points, their arc along the original)``: the original
     vertices before ``start_m`` and after ``end_m`` unchanged, and in
-    between samples every ``step_m`` (and every original vertex) moved by
-    the offset, full on [start_m + ramp_m, end_m - ramp_m]. None when the
-    span is too short for two ramps or leaves the polyline.
+    between samples every ``step_m`` (and, with ``keep_vertices``, every
+    original vertex: corners stay corners) moved by the offset, full on
+    [start_m + ramp_m, end_m - ramp_m]. None when the span is too short for
+    two ramps or leaves the polyline.
     """
     total = float(s_m[-1])
     if start_m < -1e-9 or end_m > total + 1e-9 or end_m - start_m < 2.0 * ramp_m - 1e-9:
         return None
     n = max(int(math.ceil((end_m - start_m) / step_m)), 2)
-    inner = s_m[(s_m > start_m + 1e-9) & (s_m < end_m - 1e-9)]
-    mid = np.unique(np.concatenate([np.linspace(start_m, end_m, n + 1), inner]))
+    mid = np.linspace(start_m, end_m, n + 1)
+    if keep_vertices:
+        mid = np.unique(np.concatenate([mid, s_m[(s_m > start_m + 1e-9) & (s_m < end_m - 1e-9)]]))
     pts = np.column_stack([np.interp(mid, s_m, points[:, i]) for i in range(3)])
     w = smoothstep((mid - start_m) / ramp_m) * smoothstep((end_m - mid) / ramp_m)
     pts = pts + w[:, None] * np.asarray(offset_m, float)[None]

@@ -42,6 +42,7 @@ ARC_STEP_M = 0.05  # grid of the new speed profile along the curve
 BRAKE_DELAYS_S = (0.0, 1.0, 2.0, 4.0, 6.0, 8.0, 12.0)  # keep the current timing this long, then brake
 WAITS_S = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 10.0, 13.0, 16.0, 20.0, 25.0, 30.0)
 CHECK_STEP_S = 0.1  # sample step of the check (bound between samples: a_max h^2 / 8)
+DECISION_BUDGET_S = 0.07  # wall time after which no more detour candidates are tried (then: hold)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -325,7 +326,7 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
         from mbpf_uav.replan_detour import detour
 
         way = detour(traj, ah, switch_s, movers, world, clearance_m=clearance_m, horizon_s=horizon_s,
-                     accel_m_s2=accel)
+                     accel_m_s2=accel, deadline_s=t_start + DECISION_BUDGET_S)
         if way is not None:
             return Decision(traj=way.traj, safe=True, delay_s=0.0, wait_s=0.0, go_s=switch_s,
                             candidates=checked + way.candidates, elapsed_s=time.perf_counter() - t_start,

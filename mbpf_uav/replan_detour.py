@@ -19,13 +19,16 @@ predicted traffic and the mission's own moving obstacles with the same
 bounded check as every re-timing (``replan._first_bad``: a proved lower
 bound between samples 0.1 s apart), over the horizon and the whole rest of
 the flight. Of those that pass, the earliest arrival wins. The candidate set
-is bounded (4 directions x 2 ramp lengths x 2 rejoin points = 16), so the
-latency stays within the replan budget.
+is bounded (4 directions x 2 ramp lengths x 2 rejoin points = 16; about
+1-2 ms each to build, less to check) and so is the time: nothing is built or
+checked past the decision's deadline (``replan.DECISION_BUDGET_S`` after it
+started), so the latency stays within the replan budget.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +37,7 @@ from mbpf_uav.dodge import Offset, arc_lengths, bump, offsets, ramp_for
 from mbpf_uav.replan import ARC_STEP_M, CHECK_STEP_S, ArcTimed, _Ahead, _first_bad
 
 DETOUR_STEP_M = 0.5  # the bump's polyline is sampled this finely (what the setpoints follow)
+PROFILE_STEP_M = 0.1  # grid of the detour's speed profile along its curve
 RAMP_FACTORS = (1.0, 0.5)  # the ramp that turns at cruise speed within the limit, and a sharper one (slower)
 REJOIN_FACTORS = (1.0, 2.5)  # hold the offset this many (intruder radius + clearance + margin) past the conflict
 
@@ -51,8 +55,12 @@ class Detour:
 
 
 def detour(traj, ah: _Ahead, switch_s: float, movers, world, *, clearance_m: float, horizon_s: float,
-           accel_m_s2: float) -> Detour | None:
-    """The earliest-arriving clear detour from ``switch_s`` (time since ``ah``'s start), or None."""
+           accel_m_s2: float, deadline_s: float = math.inf) -> Detour | None:
+    """The earliest-arriving clear detour from ``switch_s`` (time since ``ah``'s start), or None.
+
+    ``deadline_s`` (``time.perf_counter``): no candidate is built or checked
+    after it (the decision's latency budget); None then if none passed yet.
+    """
     if not movers or world is None or ah.s[-1] < 1.0:
         return None
     h = CHECK_STEP_S
@@ -85,6 +93,8 @@ def detour(traj, ah: _Ahead, switch_s: float, movers, world, *, clearance_m: flo
         for rf in RAMP_FACTORS:
             ramp = ramp_for(way.size_m, max(speed, 0.5), accel_m_s2) * rf
             for jf in REJOIN_FACTORS:
+                if time.perf_counter() > deadline_s:
+                    break
                 end = float(np.max(s_at)) + jf * reach + ramp
                 made = _build(traj, ah, switch_s, s_sw, u_sw, way, ramp, end, accel_m_s2)
                 if made is not None:
@@ -94,6 +104,8 @@ def detour(traj, ah: _Ahead, switch_s: float, movers, world, *, clearance_m: flo
     grid = np.arange(int(math.ceil(longest / h)) + 1) * h
     mover_pos = np.stack([m.positions_at(grid) for m in movers])
     for count, (dur, cand, way, ramp, end, poly) in enumerate(built, start=1):
+        if time.perf_counter() > deadline_s:
+            return None
         n = int(math.ceil(max(horizon_s, dur) / h)) + 1
         pos = cand.positions_enu(grid[:n])
         stages = sorted({min(n, 40), min(n, n_h), n})
@@ -110,7 +122,7 @@ def _build(traj, ah: _Ahead, switch_s: float, s_sw: float, u_sw: float, way: Off
            accel: float):
     """The detour trajectory and the polyline to prove against the world; None when it cannot be flown."""
     made = bump(ah.curve_p, ah.curve_s, start_m=s_sw, end_m=end, ramp_m=ramp, offset_m=way.vector_m,
-                step_m=DETOUR_STEP_M)
+                step_m=DETOUR_STEP_M, keep_vertices=False)  # the curve ahead is sampled finely already
     if made is None:
         return None
     pts, arc = made
@@ -138,10 +150,11 @@ def _build(traj, ah: _Ahead, switch_s: float, s_sw: float, u_sw: float, way: Off
     s_sig_sw = float(np.interp(s_sw, arc, sig))
     stops = ah.cap_s[(ah.cap < 1e-9) & (ah.cap_s > s_sw + ARC_STEP_M) & (ah.cap_s < ah.cap_s[-1] - 1e-9)]
     stops_sig = np.interp(stops, arc, sig)
-    grid = np.unique(np.concatenate([np.arange(s_sig_sw, sig[-1], ARC_STEP_M), stops_sig, [sig[-1]]]))
+    grid = np.unique(np.concatenate([np.arange(s_sig_sw, sig[-1], PROFILE_STEP_M), stops_sig, [sig[-1]]]))
     lim = np.interp(np.interp(grid, sig, arc), ah.cap_s, ah.cap)
     lim = np.minimum(lim, np.interp(grid, sig, np.minimum(geo, 1e6)))
-    lim[np.isin(grid, stops_sig)] = 0.0
+    if len(stops_sig):
+        lim[np.clip(np.searchsorted(grid, stops_sig), 0, len(grid) - 1)] = 0.0
     prof = _profile_from(grid, lim, u_sw, accel)
     if prof is None:
         return None
