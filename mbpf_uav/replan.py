@@ -264,13 +264,17 @@ class Decision:
 
 
 def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *, clearance_m: float,
-           horizon_s: float, hold_s: float | None = None, rest_only: bool = False, world=None) -> Decision:
+           horizon_s: float, hold_s: float | None = None, rest_only: bool = False, world=None,
+           budget_s: float = DECISION_BUDGET_S) -> Decision:
     """The earliest-arriving retiming of ``traj`` (from ``tau0_s``; switched ``switch_s`` later) that is clear.
 
     ``movers`` have their t = 0 at ``tau0_s``. ``rest_only``: the vehicle is
     holding; only wait-then-go candidates (no delay) are considered. With
     the static ``world``, when no re-timing is clear, detours that step
-    aside and rejoin the curve are tried next (``replan_detour.py``).
+    aside and rejoin the curve are tried next (``replan_detour.py``), none
+    after ``budget_s`` of wall time since the call (the latency bound in
+    flight; tests pass ``math.inf`` so that what they check does not depend
+    on the machine's load).
     """
     t_start = time.perf_counter()
     accel = float(traj.limits.accel_m_s2)
@@ -326,7 +330,7 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
         from mbpf_uav.replan_detour import detour
 
         way = detour(traj, ah, switch_s, movers, world, clearance_m=clearance_m, horizon_s=horizon_s,
-                     accel_m_s2=accel, deadline_s=t_start + DECISION_BUDGET_S)
+                     accel_m_s2=accel, deadline_s=t_start + budget_s)
         if way is not None:
             return Decision(traj=way.traj, safe=True, delay_s=0.0, wait_s=0.0, go_s=switch_s,
                             candidates=checked + way.candidates, elapsed_s=time.perf_counter() - t_start,

@@ -8,6 +8,7 @@ flown positions; continuity at the switch is checked on the trajectories.
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -92,7 +93,7 @@ def test_a_head_on_aircraft_is_passed_beside_when_no_retiming_is_clear(world):
     m = _head_on(tau0)
     retime = replan(traj, tau0, switch, [m], clearance_m=CLEAR, horizon_s=HORIZON)
     assert not retime.safe  # the control: along the curve there is no timing that keeps clear
-    dec = replan(traj, tau0, switch, [m], clearance_m=CLEAR, horizon_s=HORIZON, world=world)
+    dec = replan(traj, tau0, switch, [m], clearance_m=CLEAR, horizon_s=HORIZON, world=world, budget_s=math.inf)
     assert dec.safe and dec.detour, dec
     new = dec.traj
     # the same as the current trajectory until the switch: no jump in position or velocity there
@@ -119,7 +120,7 @@ def test_a_detour_the_world_does_not_allow_is_not_taken():
     m = _head_on(4.0)
     tunnel = World(obstacles=[], bounds=Bounds(min_m=(-10.0, -3.0, 12.0), max_m=(210.0, 3.0, 18.0)),
                    clearance_m=CLEAR)
-    dec = replan(traj, 4.0, 0.3, [m], clearance_m=CLEAR, horizon_s=HORIZON, world=tunnel)
+    dec = replan(traj, 4.0, 0.3, [m], clearance_m=CLEAR, horizon_s=HORIZON, world=tunnel, budget_s=math.inf)
     assert not dec.safe and not dec.detour  # no room beside, above or below: brake and hold
 
 
@@ -130,7 +131,7 @@ def test_a_detour_from_a_hold_sets_off_from_rest(world):
     tau = 12.0  # at rest by then
     assert np.linalg.norm(held.states_enu([tau])[1][0]) < 1e-6
     m = _head_on(4.0 + tau, at_x=150.0 - 3.0 * tau)
-    dec = replan(held, tau, 0.3, [m], clearance_m=CLEAR, horizon_s=HORIZON, rest_only=True, world=world)
+    dec = replan(held, tau, 0.3, [m], clearance_m=CLEAR, horizon_s=HORIZON, rest_only=True, world=world, budget_s=math.inf)
     assert dec.safe and dec.detour
     assert np.linalg.norm(dec.traj.states_enu([0.3])[1][0]) < 1e-6
     assert _dense_gap(dec.traj, m, dec.traj.duration_s + 20.0) > CLEAR
