@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,6 +26,7 @@ from mbpf_uav.motion import CYLINDER, MovingObstacle
 from mbpf_uav.planner import plan_scenario
 from mbpf_uav.scenario import scenario_from_mapping
 from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
+from mbpf_uav.world import Bounds, World
 from sitl_fixtures import SimVehicle
 from sitl_fixtures.traffic import Intruder, TrafficScript
 
@@ -74,7 +76,9 @@ class _Recording:
 
 
 def _fly(scenario, traj, script, *, guard=True):
-    tg = TrafficGuard(scenario.traffic, scenario.origin, scenario.world.clearance_m) if guard else None
+    # a detour search may use most of the 0.3 s switch margin here (the default 70 ms is the latency
+    # target's; the test machine may be loaded, and what is checked is the flight, not the latency)
+    tg = TrafficGuard(scenario.traffic, scenario.origin, scenario.world.clearance_m, budget_s=0.25) if guard else None
     events: list[str] = []
     opts = OffboardOptions(time_scale=SPEEDUP, max_tracking_error_m=3.0, hold_timeout_s=10.0, end="loiter")
     with SimVehicle(autopilot="ardupilot", speedup=SPEEDUP, traffic=script) as sim, \
@@ -165,15 +169,37 @@ def test_a_track_whose_messages_stop_expires_after_the_timeout(planned):
     assert not tg.picture.tracks
 
 
-def test_an_aircraft_parked_on_the_path_makes_it_brake_and_hold_then_go_on_when_it_leaves(planned):
-    scenario, traj = planned
-    # hovers on the path at x = 100 until traffic time 25 s, then leaves sideways at 6 m/s
+def _parked(*, leaves: bool = True):
+    # hovers on the path at x = 100 until traffic time 25 s, then (``leaves``) goes sideways at 6 m/s
+    end = [100.0, 60.0, 10.0] if leaves else [100.0, 0.0, 10.0]
     parked = MovingObstacle(kind=CYLINDER, radius_m=1.0, half_height_m=0.5, start_m=np.array([100.0, 0.0, 10.0]),
                             track_t_s=np.array([0.0, 25.0, 35.0]),
-                            track_m=np.array([[100.0, 0.0, 10.0], [100.0, 0.0, 10.0], [100.0, 60.0, 10.0]]))
-    script = TrafficScript(intruders=(Intruder(icao=0xABC004, obstacle=parked, rate_hz=4.0),),
-                           origin=tuple(HOME.values()))
+                            track_m=np.array([[100.0, 0.0, 10.0], [100.0, 0.0, 10.0], end]))
+    return TrafficScript(intruders=(Intruder(icao=0xABC004, obstacle=parked, rate_hz=4.0),),
+                         origin=tuple(HOME.values()))
+
+
+def test_an_aircraft_parked_on_the_path_is_passed_beside(planned):
+    """It stays (one that sets off toward the side the vehicle passes on cannot be foreseen: it is held against)."""
+    scenario, traj = planned
+    script = _parked(leaves=False)
     report, track, events, _ = _fly(scenario, traj, script)
+    assert report.outcome is Outcome.COMPLETED, report.summary()
+    assert [ev.action for ev in report.replans][:1] == ["detour"], report.replans
+    assert any("replanned: detour" in e for e in events), events
+    assert min(_separation(scenario, track, script).values()) > scenario.world.clearance_m
+    # it left the path (north 0, up 10) sideways or vertically, round the cylinder kept round the aircraft
+    off = np.hypot(track[:, 1], -track[:, 3] - 10.0)
+    assert off.max() > scenario.traffic.half_height_m + scenario.world.clearance_m
+
+
+def test_an_aircraft_parked_in_a_corridor_makes_it_brake_and_hold_then_go_on_when_it_leaves(planned):
+    """No room beside, above or below (the corridor's bounds): only holding is left."""
+    scenario, traj = planned
+    corridor = World(obstacles=scenario.world.obstacles, clearance_m=scenario.world.clearance_m,
+                     bounds=Bounds(min_m=(-20.0, -5.0, 4.0), max_m=(180.0, 5.0, 16.0)))
+    script = _parked()
+    report, track, events, _ = _fly(replace(scenario, world=corridor), traj, script)
     assert report.outcome is Outcome.COMPLETED, report.summary()
     actions = [ev.action for ev in report.replans]
     assert "hold" in actions and actions[-1] in ("go on", "retimed"), report.replans

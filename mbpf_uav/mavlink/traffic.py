@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from mbpf_uav.geo import GeoOrigin, geodetic_to_enu
 from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.dialect import mavlink
-from mbpf_uav.replan import conflict, replan, shifted
+from mbpf_uav.replan import DECISION_BUDGET_S, conflict, replan, shifted
 from mbpf_uav.traffic import Report, TrafficOptions, TrafficPicture
 
 VALID_COORDS = mavlink.ADSB_FLAGS_VALID_COORDS
@@ -83,11 +83,13 @@ class TrafficGuard:
     """Tracks from ADSB_VEHICLE, and replanning of the flown trajectory against them."""
 
     def __init__(self, options: TrafficOptions, origin: GeoOrigin, clearance_m: float, *, movers=(),
-                 min_interval_s: float = 0.2, switch_margin_s: float = 0.3) -> None:
+                 min_interval_s: float = 0.2, switch_margin_s: float = 0.3,
+                 budget_s: float = DECISION_BUDGET_S) -> None:
         self.options, self.origin, self.clearance_m = options, origin, float(clearance_m)
         self.picture = TrafficPicture(options=options)
         self.movers = tuple(movers)  # the mission's own moving obstacles (their t = 0: the path's start)
         self.min_interval_s, self.switch_margin_s = min_interval_s, switch_margin_s
+        self.budget_s = budget_s  # wall s after which a decision tries no more detours (under switch_margin_s)
         self.replans: list[ReplanEvent] = []
         self.holding = False
         self.stale = 0  # decisions that took longer than the switch margin (dropped, retried)
@@ -139,7 +141,7 @@ class TrafficGuard:
         world = getattr(flight, "world", None)
         if self.holding:
             dec = replan(path.traj, tau0, margin, movers, clearance_m=self.clearance_m, horizon_s=opts.horizon_s,
-                         rest_only=True, world=world)
+                         rest_only=True, world=world, budget_s=self.budget_s)
             if not dec.safe:
                 if t_clock < self._go_at_s - opts.horizon_s / 2:
                     return path  # keep holding
@@ -157,7 +159,7 @@ class TrafficGuard:
             cause = (f"{f'aircraft {m.index:06X}' if c.obstacle < len(aircraft) else m.label} within {max(c.distance_m, 0):.1f} m "
                      f"in {c.t_s:.1f} s")
             dec = replan(path.traj, tau0, margin, movers, clearance_m=self.clearance_m, horizon_s=opts.horizon_s,
-                         world=world)
+                         world=world, budget_s=self.budget_s)
         if dec.traj is None:
             return path
         if clock.now(time.monotonic()) - (path.t0 + tau0) >= margin:  # too late to splice continuously
