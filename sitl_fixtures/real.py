@@ -222,27 +222,53 @@ def _wait_tcp(port: int, sitl: RealSitl) -> None:
 
 
 def start_arducopter(run_dir: Path, *, home: tuple[float, float, float] | None = None,
-                     speedup: float = 1.0, instance: int = 0) -> RealSitl:
+                     speedup: float = 1.0, instance: int = 0, adsb: dict[str, float] | None = None) -> RealSitl:
     """Start ArduCopter (a fresh vehicle: stored parameters and missions wiped).
 
     ``home`` is (lat_deg, lon_deg, alt_amsl_m); ``speedup`` runs its clock
     faster (on 2 cores, up to about 5 is comfortable). Raises
     :class:`SitlError` when it is missing, its ports are taken or it does not
     come up.
+
+    ``adsb``: simulated ADS-B traffic, ``SIM_ADSB_*`` parameters (e.g.
+    ``{"SIM_ADSB_COUNT": 3, "SIM_ADSB_RADIUS": 1500, "SIM_ADSB_ALT": 600}``;
+    the altitude is above mean sea level). ArduCopter's traffic simulator is
+    a MAVLink ADS-B receiver that this build wires to SERIAL1 by itself when
+    ``SIM_ADSB_COUNT`` is set at boot ("SIM-ADSB connection on SERIAL1" in
+    its log; SERIAL1's TCP port is then not there), and ``ADSB_TYPE 1``
+    makes the autopilot keep the aircraft it hears and pass them on as
+    ADSB_VEHICLE to a ground station that asks for them. Both have to hold
+    from boot, so they go in a second defaults file (``RUN_DIR/adsb.parm``):
+    nothing is changed on a running vehicle and nothing persists (``-w``
+    wipes the rest at every start).
     """
     top = _check("arducopter", instance)
     here = top / "arducopter-sitl"
+    defaults = str(here / "copter.parm")
+    if adsb is not None:
+        defaults += f",{_adsb_defaults(run_dir, adsb)}"
     # What start.sh runs; "-w" wipes stored parameters and missions (a fresh vehicle).
-    argv = [str(here / "arducopter"), "--model", "+", "--speedup", f"{speedup:g}",
-            "--defaults", str(here / "copter.parm"),
+    argv = [str(here / "arducopter"), "--model", "+", "--speedup", f"{speedup:g}", "--defaults", defaults,
             "--home", f"{home[0]:.7f},{home[1]:.7f},{home[2]:g},0" if home is not None else DEFAULT_HOME,
             "-w", "-I", str(instance), "--serial0", "tcp:0", "--serial1", "tcp:2"]
     proc = _spawn(argv, run_dir, "sitl.log", "sitl.pid")
     port = 5760 + 10 * instance
     sitl = RealSitl(kind="arducopter", pid=proc.pid, run_dir=run_dir, connect=f"tcp:127.0.0.1:{port}",
-                    api_connect=f"tcp:127.0.0.1:{port + 2}", instance=instance, speedup=speedup, process=proc)
+                    api_connect=None if adsb is not None else f"tcp:127.0.0.1:{port + 2}", instance=instance,
+                    speedup=speedup, process=proc)
     _wait_tcp(port, sitl)
     return sitl
+
+
+def _adsb_defaults(run_dir: Path, adsb: dict[str, float]) -> Path:
+    """A second defaults file, ``RUN_DIR/adsb.parm``: ``ADSB_TYPE 1`` and the ``SIM_ADSB_*`` values."""
+    for key in adsb:
+        if not key.startswith("SIM_ADSB_"):
+            raise ValueError(f"adsb takes SIM_ADSB_* parameters only (got {key!r})")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    parm = run_dir / "adsb.parm"
+    parm.write_text("\n".join(["ADSB_TYPE 1", *(f"{k} {v:g}" for k, v in adsb.items())]) + "\n")
+    return parm
 
 
 def _px4_command_links(tools: Path, into: Path) -> Path:
