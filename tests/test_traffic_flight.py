@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import copy
 import math
-import time
 from dataclasses import replace
+from unittest import mock
 
 import numpy as np
 import pytest
 
 from mbpf_uav.flight import airborne_points
+from mbpf_uav.mavlink import offboard
 from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome, fly_offboard
 from mbpf_uav.mavlink.traffic import TrafficGuard
@@ -30,7 +31,7 @@ from mbpf_uav.world import Bounds, World
 from sitl_fixtures import SimVehicle
 from sitl_fixtures.traffic import Intruder, TrafficScript
 
-SPEEDUP = 10.0
+SPEEDUP = 6.0  # the simulated vehicle x wall time: 10 lost the path on a loaded 2-core machine (lag > 3 m)
 HOME = {"lat_deg": -35.363261, "lon_deg": 149.16523, "alt_amsl_m": 584.0}
 MISSION = {
     "name": "traffic", "home": HOME, "start": [0, 0, 10], "goal": [160, 0, 10],
@@ -61,18 +62,30 @@ def crossing(icao: int, x_m: float, t_cross_s: float, speed_m_s: float, sign: fl
 
 
 class _Recording:
-    """The link, recording every SET_POSITION_TARGET_LOCAL_NED it sends (the bytes still go out)."""
+    """The link, recording every SET_POSITION_TARGET_LOCAL_NED it sends (the bytes still go out), each
+    with the vehicle-clock time the streamer sampled its trajectory at (``clock_s``; the stream runs on
+    the vehicle's clock, so on a loaded machine wall time between two setpoints is not trajectory time)."""
 
     def __init__(self, link) -> None:
         self.link, self.setpoints = link, []
+        self.clock_s = float("nan")
 
     def __getattr__(self, name):
         return getattr(self.link, name)
 
     def send(self, name, *args):
         if name == "set_position_target_local_ned":
-            self.setpoints.append((time.monotonic(), args))
+            self.setpoints.append((self.clock_s, args))
+            self.clock_s = float("nan")  # a hold sends without reading the clock
         return self.link.send(name, *args)
+
+    def sampled(self, at):
+        """Wrap a trajectory source's ``at`` so that the clock it reads is noted for the next send."""
+        def wrapped(source, wall_s):
+            self.clock_s = source.clock.now(wall_s)
+            return at(source, wall_s)
+
+        return wrapped
 
 
 def _fly(scenario, traj, script, *, guard=True):
@@ -84,7 +97,8 @@ def _fly(scenario, traj, script, *, guard=True):
     with SimVehicle(autopilot="ardupilot", speedup=SPEEDUP, traffic=script) as sim, \
             connect(f"udpout:127.0.0.1:{sim.port}") as link:
         rec = _Recording(link)
-        report = fly_offboard(rec, traj, opts, world=scenario.world, on_event=events.append, traffic=tg)
+        with mock.patch.object(offboard._Timed, "at", rec.sampled(offboard._Timed.at)):
+            report = fly_offboard(rec, traj, opts, world=scenario.world, on_event=events.append, traffic=tg)
         track = np.array(sim.track)
     _fly.setpoints = rec.setpoints
     return report, track, events, tg
@@ -126,10 +140,16 @@ def test_two_intruders_one_appearing_mid_flight_are_kept_clear_by_replanning(pla
     assert all(ev.latency_ms >= 0 and ev.length_m > 0 for ev in report.replans)
     # the streamed setpoints (position + velocity + acceleration targets) have no jump across a replan:
     # between two, the position moves as the mean velocity says, the velocity within the acceleration limit
-    wall = np.array([w for w, a in _fly.setpoints if a[4] == 0x800])
-    pos = np.array([a[5:8] for w, a in _fly.setpoints if a[4] == 0x800])
-    vel = np.array([a[8:11] for w, a in _fly.setpoints if a[4] == 0x800])
-    dtau = np.diff(wall) * SPEEDUP  # trajectory seconds between two setpoints (the stream is on wall time)
+    timed = [(c, a) for c, a in _fly.setpoints if a[4] == 0x800 and math.isfinite(c)]  # the trajectories'
+    clock = np.array([c for c, a in timed])
+    pos = np.array([a[5:8] for c, a in timed])
+    vel = np.array([a[8:11] for c, a in timed])
+    dtau = np.diff(clock)  # trajectory seconds between two setpoints (the vehicle's clock)
+    assert len(timed) > 20 and np.all(dtau >= 0), "the vehicle's clock, as the stream reads it, never goes back"
+    moved = dtau > 0  # it may stand still for a tick, waiting for a vehicle slower than its speed-up
+    assert np.allclose(np.diff(pos, axis=0)[~moved], 0.0, atol=1e-6), "the same vehicle time, the same setpoint"
+    keep = np.concatenate([[True], moved])
+    pos, vel, dtau = pos[keep], vel[keep], dtau[moved]
     step = np.linalg.norm(np.diff(pos, axis=0) - 0.5 * (vel[1:] + vel[:-1]) * dtau[:, None], axis=1)
     assert step.max() < 0.3, step.max()
     assert np.max(np.linalg.norm(np.diff(vel, axis=0), axis=1) / dtau) < 1.5 * traj.limits.accel_m_s2

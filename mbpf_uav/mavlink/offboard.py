@@ -225,12 +225,22 @@ class _Clock:
         p = tel.position
         self.tel, self.scale = tel, opts.time_scale
         self.vehicle = opts.clock == "vehicle" and p is not None and p.boot_s is not None
+        self._latest = -math.inf
+        self._lock = threading.Lock()
 
     def now(self, wall_s: float) -> float:
+        """Never earlier than a time it gave before: between two position reports the vehicle's
+        clock is extrapolated at ``time_scale``, and a vehicle that runs slower (a loaded SITL) would
+        otherwise make the next report step the trajectory back, and the setpoint with it."""
         p = self.tel.position
-        if self.vehicle and p is not None and p.boot_s is not None:
-            return p.boot_s + (wall_s - p.received_s) * self.scale
-        return wall_s * self.scale
+        if not (self.vehicle and p is not None and p.boot_s is not None):
+            return wall_s * self.scale
+        t = p.boot_s + (wall_s - p.received_s) * self.scale
+        with self._lock:
+            if t < self._latest:
+                return self._latest
+            self._latest = t
+        return t
 
     def of_sample(self, p: C.PositionSample) -> float:
         """The trajectory-clock time at which the vehicle was at ``p``."""
