@@ -83,12 +83,9 @@ def heading(text: str) -> str | float:
     if text == "path":
         return "path"
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'path' or a heading in degrees (got {text!r})") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"'path' or a finite heading in degrees (got {text!r})")
-    return value
+        return finite_float(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"'path' or a finite heading in degrees (got {text!r})") from None
 
 
 def signing_key(text: str) -> str:
