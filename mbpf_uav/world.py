@@ -42,6 +42,11 @@ _BIG = 1.0e4  # metres an obstacle is extended through a bounds face it touches
 # pad of the bounds: for a point inside the bounds, the nearest point of a piece
 # extended through a bounds face lies in that part (the extension is straight out).
 _COLUMN_PAD_M = 1.0
+# m: candidate filters keep a pair this much beyond the reach, so rounding never drops a needed one
+_FILTER_SLACK_M = 1e-6
+# The sampling pre-filter of segments_free: (step as a multiple of the base step, most samples per
+# segment) per pass, coarse first; a pass looks only at segments longer than two of its steps.
+_SAMPLE_PASSES = ((4.0, 16), (1.0, 64))
 
 
 # --------------------------------------------------------------------------- shapes
@@ -386,6 +391,27 @@ class _PieceSet:
                 inside[sel] = ins
         return out, inside
 
+    def columns_within(self, a: np.ndarray, b: np.ndarray, piece: np.ndarray, reach_m: float) -> np.ndarray:
+        """False where segment a[i]-b[i] is provably farther than ``reach_m`` from the column of ``piece[i]``.
+
+        The candidate filter before the exact search: the ball round a long
+        segment's midpoint holds many columns the segment passes far from.
+        A lower bound of the distance from the segment to the column is the
+        larger of two: the smallest horizontal distance from the segment's
+        footprint to the column's disc, and the smallest vertical gap between
+        the segment's and the column's z ranges (each is at most the full
+        distance at every point of the segment). So a pair dropped here is
+        farther than ``reach_m``: never a pair that the exact test needs.
+        """
+        pa, d = a[:, :2], b[:, :2] - a[:, :2]
+        axis = self.axis_xy[piece]
+        dd = np.einsum("ij,ij->i", d, d)
+        t = np.clip(np.einsum("ij,ij->i", axis - pa, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+        across = np.linalg.norm(pa + t[:, None] * d - axis, axis=1) - self.radius_xy[piece]
+        z_lo, z_hi = np.minimum(a[:, 2], b[:, 2]), np.maximum(a[:, 2], b[:, 2])
+        up = np.maximum(self.z_lo[piece] - z_hi, z_lo - self.z_hi[piece])
+        return np.maximum(across, up) <= reach_m + _FILTER_SLACK_M
+
     def pairs_near(self, pts: np.ndarray, reach: np.ndarray | float):
         """(point index, piece index) pairs whose bounding column is within ``reach`` of the point."""
         empty = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
@@ -709,18 +735,29 @@ class World:
         """True where a point sampled on a long segment is within ``c`` of an obstacle.
 
         A pre-filter only: a hit found here is a real hit; segments without one
-        still go through the exact search.
+        still go through the exact search. Coarse first: a long segment that
+        plainly runs through obstacles is caught by a few samples, and only the
+        others get the finer ones.
         """
         hits = np.zeros(len(a), dtype=bool)
         # Sparse on purpose: the exact search is cheap now, the samples only spare it the
         # long segments that plainly run through an obstacle.
         step = 3.0 * max(c, 1.0)
         length = np.linalg.norm(b - a, axis=1)
-        long = np.flatnonzero(length > 2.0 * step)
-        if len(long) == 0 or not self._solid.trees:
+        if not self._solid.trees:
             return hits
-        k = np.minimum(np.ceil(length[long] / step).astype(int), 64)
-        seg = np.repeat(long, k)
+        for factor, most in _SAMPLE_PASSES:
+            long = np.flatnonzero((length > 2.0 * step * factor) & ~hits)
+            if len(long):
+                hits[long] = self._samples_hit(a[long], b[long], length[long], step * factor, most, c)
+        return hits
+
+    def _samples_hit(self, a: np.ndarray, b: np.ndarray, length: np.ndarray, step: float, most: int,
+                     c: float) -> np.ndarray:
+        """True where one of about ``length / step`` (at most ``most``) points on a segment is within ``c``."""
+        hits = np.zeros(len(a), dtype=bool)
+        k = np.minimum(np.ceil(length / step).astype(int), most)
+        seg = np.repeat(np.arange(len(a)), k)
         first = np.repeat(np.cumsum(k) - k, k)
         t = (np.arange(len(seg)) - first + 0.5) / np.repeat(k, k)
         samples = a[seg] + t[:, None] * (b[seg] - a[seg])
@@ -732,9 +769,14 @@ class World:
         return hits
 
     def _segment_pairs(self, a: np.ndarray, b: np.ndarray, reach_m: float):
+        """(segment index, convex piece index) pairs whose bounding column may lie within ``reach_m``."""
         mid = (a + b) / 2.0
         half = np.linalg.norm(b - a, axis=1) / 2.0
-        return self._convex.pairs_near(mid, half + reach_m)
+        si, oi = self._convex.pairs_near(mid, half + reach_m)
+        if len(si):
+            keep = self._convex.columns_within(a[si], b[si], oi, reach_m)
+            si, oi = si[keep], oi[keep]
+        return si, oi
 
     def path_free(self, points: np.ndarray, clearance_m: float | None = None) -> bool:
         """Every segment of the polyline is free (a single point must itself be free)."""

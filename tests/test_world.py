@@ -588,3 +588,22 @@ def test_random_worlds_agree_with_references(seed: int) -> None:
     path = rng.uniform(lo, hi, (5, 3))
     assert world.path_min_clearance(path) == pytest.approx(
         max(world.segment_distances(path[:-1], path[1:], 1e5).min(), 0.0), abs=1e-9)
+
+
+@pytest.mark.parametrize("reach", [0.0, 2.0, 9.0])
+def test_the_segment_candidate_filter_drops_only_pieces_out_of_reach(reach: float) -> None:
+    """The column filter before the exact search: every (segment, piece) pair it drops is farther than reach."""
+    from mbpf_uav.line_search import segment_minima
+
+    rng = np.random.default_rng(17)
+    world, _ = _random_world(rng, 0.0)
+    lo, hi = np.array(_RB.min_m), np.array(_RB.max_m)
+    a = rng.uniform(lo, hi, (300, 3))
+    b = np.clip(a + rng.normal(size=(300, 3)) * rng.choice([1.0, 10.0, 60.0], (300, 1)), lo, hi)
+    ps = world._convex
+    si, oi = ps.pairs_near((a + b) / 2, np.linalg.norm(b - a, axis=1) / 2 + reach)
+    keep = ps.columns_within(a[si], b[si], oi, reach)
+    assert keep.any() and (~keep).any()  # not vacuous: the ball round the midpoint holds pieces it drops
+    dropped = ~keep
+    d = segment_minima(ps.closest, oi[dropped], a[si[dropped]], b[si[dropped]] - a[si[dropped]])
+    assert np.all(d > reach)

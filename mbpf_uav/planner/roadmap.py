@@ -18,6 +18,7 @@ and the search runs again. Each node's edges are tested at most once.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -51,6 +52,7 @@ def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: n
     """
     lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
     out: list[np.ndarray] = []
+    outlines = _OUTLINES.setdefault(world, {})
     for i in obstacles:
         ob = world.solids[i]
         if isinstance(ob, Sphere) and planar_z_m is None:
@@ -73,13 +75,14 @@ def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: n
             xy = np.asarray(ob.center_m[:2]) + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         else:
             assert isinstance(ob, (Box, YawedBox, Prism))
-            poly = ob.footprint()
-            keep = convex_vertices(poly)
-            xy = offset_vertices(poly, delta_m)[keep]
+            key = (i, delta_m)
+            if key not in outlines:
+                outlines[key] = _outline(ob, delta_m)
+            xy, grown = outlines[key]
             z0, z1 = ob.z_range_m
             z0, z1 = z0 - delta_m, z1 + delta_m
             if roof_spacing_m is not None and planar_z_m is None and z1 < hi[2] - ROOF_CLEAR_M:
-                roof = _edge_points(offset_vertices(poly, delta_m), roof_spacing_m, z1)
+                roof = _edge_points(grown, roof_spacing_m, z1)
         if planar_z_m is not None:
             if not z0 <= planar_z_m <= z1:
                 continue
@@ -94,6 +97,20 @@ def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: n
     nodes = np.vstack(out)
     inside = np.all((nodes > lo + 1e-6) & (nodes < hi - 1e-6), axis=1)
     return nodes[inside]
+
+
+# Per world, per (obstacle index, offset m): a box's or prism's node footprint (convex corners at the
+# miter points) and its whole grown outline; the detour search asks for the same obstacles again
+# and again as its regions grow and overlap.
+_OUTLINES: weakref.WeakKeyDictionary[World, dict[tuple[int, float], tuple[np.ndarray, np.ndarray]]] = (
+    weakref.WeakKeyDictionary())
+
+
+def _outline(ob, delta_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(node footprint (K, 2), grown outline (V, 2))`` of a box, yawed box or prism."""
+    poly = ob.footprint()
+    grown = offset_vertices(poly, delta_m)
+    return grown[convex_vertices(poly)], grown
 
 
 def _edge_points(poly: np.ndarray, spacing_m: float, z_m: float) -> np.ndarray:
