@@ -1,5 +1,7 @@
 """``planner.chains``: both MBPF chains (coherent exits, the paper's plain chain) are post-processed and
-the shorter final path that passes the exact gate is kept; each result is checked exactly."""
+the shorter final path that passes the exact gate is kept, the cheaper chain first and the other only
+while the kept path is more than ``chain_slack`` longer than the straight line; each result is checked
+exactly."""
 
 from __future__ import annotations
 
@@ -39,7 +41,10 @@ def _slalom() -> tuple[World, np.ndarray, np.ndarray]:
     return world, np.array([5.0, 0.0, 10.0]), np.array([81.0, 0.0, 10.0])
 
 
-def _each_and_both(world, start, goal, cfg: PlannerConfig = PlannerConfig()):
+EVERY_CHAIN = PlannerConfig(chain_slack=0.0)  # both chains post-processed unless one is the straight line
+
+
+def _each_and_both(world, start, goal, cfg: PlannerConfig = EVERY_CHAIN):
     """The plan with each chain alone, then with both."""
     one = {k: plan(world, start, goal, replace(cfg, chains=(k,))) for k in ("exits", "plain")}
     return one, plan(world, start, goal, cfg)
@@ -60,15 +65,69 @@ def test_the_shorter_chain_is_kept_and_exactly_safe(world_of, winner):
     assert dict(both.chains_tried) == pytest.approx({k: one[k].final.length_m for k in one})
 
 
-def test_a_chain_as_short_as_the_straight_line_stops_the_search():
+@pytest.mark.parametrize("cfg", [PlannerConfig(), EVERY_CHAIN], ids=["default_slack", "no_slack"])
+def test_a_chain_as_short_as_the_straight_line_stops_the_search(cfg):
     world = World(obstacles=[Box(min_m=(20, 20, 0), max_m=(25, 25, 10))],
                   bounds=Bounds(min_m=(0, -10, 0), max_m=(40, 30, 30)), clearance_m=2.0)
     start, goal = np.array([2.0, 0.0, 10.0]), np.array([38.0, 0.0, 10.0])
-    res = plan(world, start, goal)
-    assert res.ok and res.chain == "exits"
-    assert [k for k, _ in res.chains_tried] == ["exits"]  # the plain chain was not post-processed
+    res = plan(world, start, goal, cfg)
+    assert res.ok and res.chain == "plain"  # few colliding segments: the cheap plain chain goes first
+    assert [k for k, _ in res.chains_tried] == ["plain"]  # the exits chain was not post-processed
     assert res.final.length_m == pytest.approx(np.linalg.norm(goal - start))
     _exactly_safe(world, res.final.points, start, goal)
+
+
+def test_a_path_within_the_slack_of_the_straight_line_stops_the_search():
+    """random_world(10, 0): the plain chain's path is 1.2 % over the straight line, under the 5 % slack."""
+    world, start, goal = random_world(10, 0)
+    res = plan(world, start, goal)
+    every = plan(world, start, goal, EVERY_CHAIN)
+    assert res.ok and [k for k, _ in res.chains_tried] == ["plain"]
+    assert len(every.chains_tried) == 2  # without the slack the other chain is post-processed too
+    straight = float(np.linalg.norm(goal - start))
+    assert res.final.length_m <= (1.0 + PlannerConfig().chain_slack) * straight
+    # what stopping cost is bounded by the slack: no path is shorter than the straight line
+    assert res.final.length_m <= (1.0 + PlannerConfig().chain_slack) * every.final.length_m
+    _exactly_safe(world, res.final.points, start, goal)
+
+
+def test_a_path_beyond_the_slack_tries_the_other_chain():
+    """The three-box slalom: the plain chain's path is far over the straight line, so exits runs and wins."""
+    world, start, goal = _slalom()
+    res = plan(world, start, goal)
+    assert [k for k, _ in res.chains_tried] == ["plain", "exits"]
+    assert res.ok and res.chain == "exits"
+    assert dict(res.chains_tried)["plain"] > (1.0 + PlannerConfig().chain_slack) * np.linalg.norm(goal - start)
+    _exactly_safe(world, res.final.points, start, goal)
+
+
+def test_a_plain_chain_that_collides_often_goes_second():
+    """Six walls across the line: the settled plain chain cuts them in many segments, so exits goes first."""
+    from mbpf_uav.planner.clearance import planning_limits
+    from mbpf_uav.planner.pipeline import PLAIN_FIRST_MOST_COLLIDING
+
+    world = World(obstacles=[Box(min_m=(10 + 10 * k, -30, 0), max_m=(14 + 10 * k, 30, 20)) for k in range(6)],
+                  bounds=Bounds(min_m=(0, -40, 0), max_m=(80, 40, 40)), clearance_m=2.0)
+    start, goal = np.array([3.0, 0.0, 10.0]), np.array([77.0, 0.0, 10.0])
+    plain = plan(world, start, goal, PlannerConfig(chains=("plain",), post=())).stage("mbpf").points
+    c, band = planning_limits(world, start, goal, PlannerConfig().margin_m)
+    assert np.count_nonzero(~world.segments_free(plain[:-1], plain[1:], c, band_m=band)) > PLAIN_FIRST_MOST_COLLIDING
+    res = plan(world, start, goal)
+    assert res.ok and res.chains_tried[0][0] == "exits"
+    _exactly_safe(world, res.final.points, start, goal)
+
+
+@pytest.mark.parametrize("value", [-0.1, "x", 2.0, True])
+def test_bad_chain_slack_is_one_line_naming_the_key(value):
+    with pytest.raises(ScenarioError) as exc:
+        scenario_from_mapping(_mission({"chain_slack": value}), source="m.yaml")
+    msg = str(exc.value)
+    assert msg.startswith("m.yaml: planner.chain_slack:"), msg
+    assert "\n" not in msg
+
+
+def test_chain_slack_is_read():
+    assert scenario_from_mapping(_mission({"chain_slack": 0})).planner.chain_slack == 0.0
 
 
 def test_exits_false_is_the_plain_chain_alone():

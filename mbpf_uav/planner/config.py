@@ -57,6 +57,9 @@ class PlannerConfig:
     max_iterations: int = 60  # MBPF iterations per point (converging points need ~20 at most)
     exits: bool = True  # points inside one obstacle leave it together by the shortest side (our addition)
     chains: tuple[str, ...] = CHAINS  # MBPF chains post-processed in turn; the shortest that passes the gate is kept
+    # a later chain is post-processed only while the shortest final path so far is more than this fraction
+    # longer than the straight line (no path is shorter, so stopping costs at most this); 0: every chain
+    chain_slack: float = 0.05
     mend_rounds: int = 3  # rounds of densifying MBPF segments that still cut a corner
     densify: DensifyConfig | None = field(default_factory=DensifyConfig)  # None: plain MBPF
     shortcut: bool = True  # Visibility-Maps shortcutting

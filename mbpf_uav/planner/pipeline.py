@@ -43,6 +43,9 @@ REASON_TIME = "time_limit"  # planner.time_limit_s was reached first
 REASON_GATE = "gate_failed"  # a path was built but the exact final gate refused it
 REASON_FLIGHT = "flight_unsafe"  # the path passed, the whole flight (climb, end action) did not
 STRAIGHT_REL_TOL = 1e-6  # a chain whose final path is this close (relative) to the straight line stops the others
+# segments: a plain chain whose settled points leave more segments than this colliding goes second (each
+# such segment costs the shortcut a detour search; coherent exits leave few), otherwise it goes first
+PLAIN_FIRST_MOST_COLLIDING = 12
 
 
 class PlanStatus(Enum):
@@ -121,9 +124,13 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     post-processed; the shortest final path that passes the exact gate is
     kept (``PlanResult.chain`` names its chain). The margins are tried in
     turn, the preferred first: a chain that finds a path with a larger margin
-    beats a shorter one that needs a smaller margin. A chain whose final path
-    is as short as the straight line (``STRAIGHT_REL_TOL``) ends the search,
-    and a chain equal to one already post-processed is not processed again.
+    beats a shorter one that needs a smaller margin. The chains go cheapest
+    first (``_chain_order``), and a later chain is post-processed only while
+    the shortest final path so far is more than ``config.chain_slack`` longer
+    than the straight line, which no path beats: stopping there costs at
+    most that fraction (``chain_slack: 0``: every chain, stopping only at the
+    straight line itself, ``STRAIGHT_REL_TOL``). A chain equal to one already
+    post-processed is not processed again.
     """
     cfg = config or PlannerConfig()
     deadline = Deadline(cfg.time_limit_s)
@@ -151,9 +158,11 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     built: dict[str, _Chain] = {}  # each MBPF chain once, reused at every margin
     first: _Candidate | None = None  # the first chain's outcome at the margin that found a path
     margin = cfg.margin_m
+    good_enough_m = straight_m * (1.0 + max(cfg.chain_slack, STRAIGHT_REL_TOL)) + 1e-9
+    order = _chain_order(cfg.chain_kinds, built, pts, fld, cfg, c_mend, band)
     for margin in margins_to_try(cfg.margin_m):
         found: list[_Candidate] = []
-        for kind in cfg.chain_kinds:
+        for kind in order:
             try:
                 chain = built.get(kind) or _build_chain(kind, pts, fld, cfg, c_mend, band)
                 built[kind] = chain
@@ -170,13 +179,13 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
             if cand is None:
                 continue
             found.append(cand)
-            if cand.why is None and cand.length_m <= straight_m * (1.0 + STRAIGHT_REL_TOL) + 1e-9:
-                break  # as short as the straight line: no other chain can do better
+            if cand.why is None and cand.length_m <= good_enough_m:
+                break  # within chain_slack of the straight line: no other chain can gain more than that
         if found:
             first = found[0]
             break
     else:
-        chain = built[cfg.chain_kinds[0]]
+        chain = built[order[0]]
         return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=(*stages, chain.mbpf), mbpf=chain.report,
                           margin_m=0.0, reason=REASON_NO_PATH, chain=chain.kind,
                           message="no collision-free path joins the start to the goal (the detour search "
@@ -217,6 +226,26 @@ class _Candidate:
     @property
     def length_m(self) -> float:
         return self.final.length_m
+
+
+def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain], pts: np.ndarray, fld: Field,
+                 cfg: PlannerConfig, c_mend: float, band: float) -> tuple[str, ...]:
+    """The chains of ``kinds``, cheapest to post-process first.
+
+    The plain chain is cheap to build, and cheap to post-process unless many
+    of its segments still collide (each one a detour search for the shortcut):
+    then coherent exits, which leave few, go first. The plain chain built to
+    decide is kept in ``built``.
+    """
+    if len(kinds) < 2 or "plain" not in kinds:
+        return kinds
+    chain = _build_chain("plain", pts, fld, cfg, c_mend, band)
+    built["plain"] = chain
+    q = chain.mbpf.points
+    colliding = int(np.count_nonzero(~fld.world.segments_free(q[:-1], q[1:], c_mend, band_m=band)))
+    plain_first = colliding <= PLAIN_FIRST_MOST_COLLIDING
+    rest = tuple(k for k in kinds if k != "plain")
+    return ("plain", *rest) if plain_first else (*rest, "plain")
 
 
 def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_mend: float,
