@@ -59,8 +59,10 @@ def segment_minima(closest: Closest, piece: np.ndarray, pa: np.ndarray, d: np.nd
     n = len(piece)
     if n == 0:
         return np.zeros(0, dtype=bool) if threshold is not None else np.zeros(0)
-    f0, g0 = _value_and_slope(closest, piece, pa, d, np.zeros(n))
-    f1, g1 = _value_and_slope(closest, piece, pa, d, np.ones(n))
+    # both ends in one evaluation (one call of ``closest`` instead of two: small batches are call-bound)
+    f01, g01 = _value_and_slope(closest, np.concatenate([piece, piece]), np.vstack([pa, pa]), np.vstack([d, d]),
+                                np.repeat([0.0, 1.0], n))
+    f0, f1, g0, g1 = f01[:n], f01[n:], g01[:n], g01[n:]
     lo, hi = np.zeros(n), np.ones(n)
     flo, glo, fhi, ghi = f0, g0, f1, g1
     best = np.minimum(f0, f1)

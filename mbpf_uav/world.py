@@ -47,6 +47,12 @@ _FILTER_SLACK_M = 1e-6
 # The sampling pre-filter of segments_free: (step as a multiple of the base step, most samples per
 # segment) per pass, coarse first; a pass looks only at segments longer than two of its steps.
 _SAMPLE_PASSES = ((4.0, 16), (1.0, 64))
+# Points above which the spatial index answers with one tree-against-tree query (building a tree of the
+# points first) rather than a ball query per point; measured crossover on 1000 obstacles: about 250
+_TREE_QUERY_POINTS = 256
+# m: the spatial index's smallest size class holds every column up to this radius (one tree query per
+# class and call: the calls are many and small, so fewer classes save more than tighter widening costs)
+_SMALLEST_CLASS_M = 16.0
 
 
 # --------------------------------------------------------------------------- shapes
@@ -374,7 +380,7 @@ class _PieceSet:
     z_hi: np.ndarray  # (P,) bounding-column tops
     kind_of: np.ndarray  # (P,) index into kinds
     local: np.ndarray  # (P,) index within its kind
-    # One 2-D KD-tree over the axes per size class (column radius up to 8, 16, 32 ... m),
+    # One 2-D KD-tree over the axes per size class (column radius up to _SMALLEST_CLASS_M, then doubling),
     # so that a query widens its radius by its class's widest piece, not the world's.
     trees: list = field(default_factory=list, repr=False)
 
@@ -421,7 +427,7 @@ class _PieceSet:
         out_p, out_o = [], []
         uniform = float(reach.max()) <= 1.5 * float(reach.min()) + 1.0
         xy = pts[:, :2]
-        query = cKDTree(xy) if uniform and len(pts) > 32 else None
+        query = cKDTree(xy) if uniform and len(pts) > _TREE_QUERY_POINTS else None
         for tree, members, rmax in self.trees:
             if query is not None:
                 # one vectorised tree-against-tree query when every point asks about as far
@@ -486,7 +492,7 @@ def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
         local=np.array(local, dtype=int),
     )
     if len(ps.radius_xy):
-        size_class = np.ceil(np.log2(np.maximum(ps.radius_xy, 8.0))).astype(int)
+        size_class = np.ceil(np.log2(np.maximum(ps.radius_xy, _SMALLEST_CLASS_M))).astype(int)
         for cls in np.unique(size_class):
             members = np.flatnonzero(size_class == cls)
             ps.trees.append((cKDTree(ps.axis_xy[members]), members, float(ps.radius_xy[members].max())))
