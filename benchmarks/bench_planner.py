@@ -1,7 +1,7 @@
 """Planner benchmark: our pipeline vs OMPL RRTConnect and RRT*, against a near-shortest reference.
 
     python -m benchmarks.bench_planner [--quick] [--seeds N] [--seeds-1000 N] [--json FILE]
-                                       [--family-seeds N] [--families NAME ...]
+                                       [--family-seeds N] [--families NAME ...] [--reuse-refs FILE]
 
 First the hard families of ``benchmarks.worlds.family_world`` (slalom, cup
 with its mouth away from the goal, narrow slot, wide low blocks, 2-D slab),
@@ -17,8 +17,11 @@ and a custom MotionValidator that calls the exact ``World.segments_free``, so
 OMPL's edges are decided exactly like ours. RRTConnect stops at its first
 solution; RRT* minimises path length and runs its full budget; both paths are
 then simplified (``SimpleSetup.simplifySolution``) and the time reported is
-solve + simplify wall time. Every output, ours and OMPL's, is re-checked with
-``World.path_free``; "success" means OK *and* exactly collision-free.
+solve + simplify wall time. Every run also reports its process CPU time:
+on a shared machine other jobs stretch wall times (ours and RRTConnect's,
+but not RRT*'s fixed budget), so the CPU ratio is the steadier comparison.
+Every output, ours and OMPL's, is re-checked with ``World.path_free``;
+"success" means OK *and* exactly collision-free.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ BUDGETS_S = (0.1, 0.5, 2.0)
 
 
 def ompl_plan(world, start, goal, planner: str, budget_s: float):
-    """``(ok, points or None, wall_s)`` for OMPL ``planner`` ("RRTConnect" or "RRTstar")."""
+    """``(ok, points or None, wall_s, cpu_s)`` for OMPL ``planner`` ("RRTConnect" or "RRTstar")."""
     from ompl import base as ob
     from ompl import geometric as og
 
@@ -78,7 +81,7 @@ def ompl_plan(world, start, goal, planner: str, budget_s: float):
         ss.setPlanner(og.RRTstar(si))
     else:
         ss.setPlanner(og.RRTConnect(si))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     solved = ss.solve(budget_s)
     exact = bool(solved) and ss.haveExactSolutionPath()
     pts = None
@@ -86,34 +89,58 @@ def ompl_plan(world, start, goal, planner: str, budget_s: float):
         ss.simplifySolution(budget_s)
         path = ss.getSolutionPath()
         pts = np.array([[path.getState(i)[j] for j in range(3)] for i in range(path.getStateCount())])
-    wall = time.perf_counter() - t0
-    return exact, pts, wall
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return exact, pts, wall, cpu
 
 
 # --------------------------------------------------------------------------- runs
 
 
-def run_world(n: int, seed: int, budgets=BUDGETS_S, planners=("RRTConnect", "RRTstar")) -> dict:
-    """Every method on one world; lengths are absolute (m), the reference is kept alongside."""
-    world, start, goal = random_world(n, seed)
+def _reference(world, start, goal, known: tuple | None) -> tuple[float | None, float]:
+    """``(reference length m or None, seconds it took)``: computed, or ``known`` from an earlier run's file."""
+    if known is not None:
+        return known
     t0 = time.perf_counter()
     ref = reference_length(world, start, goal)
-    row = {"n": n, "seed": seed, "ref_m": None if ref is None else ref[0], "ref_s": time.perf_counter() - t0,
-           "runs": []}
-    t0 = time.perf_counter()
+    return (None if ref is None else ref[0]), time.perf_counter() - t0
+
+
+def known_references(path: str | None) -> dict:
+    """Reference lengths of an earlier ``--json`` file, by ("n", count, seed) and ("family", name, seed).
+
+    The worlds are seeded and the reference is deterministic, so a rerun of the
+    planner side need not wait for the references again (they take most of a
+    run: 20-140 s per world at 300-1000 obstacles on the shared machine).
+    """
+    if not path:
+        return {}
+    with open(path) as fh:
+        doc = json.load(fh)
+    out = {("n", r["n"], r["seed"]): (r["ref_m"], r["ref_s"]) for r in doc.get("rows", [])}
+    out.update({("family", r["family"], r["seed"]): (r["ref_m"], r["ref_s"]) for r in doc.get("families", [])})
+    return out
+
+
+def run_world(n: int, seed: int, budgets=BUDGETS_S, planners=("RRTConnect", "RRTstar"),
+              known: tuple | None = None) -> dict:
+    """Every method on one world; lengths are absolute (m), the reference is kept alongside."""
+    world, start, goal = random_world(n, seed)
+    ref_m, ref_s = _reference(world, start, goal, known)
+    row = {"n": n, "seed": seed, "ref_m": ref_m, "ref_s": ref_s, "runs": []}
+    t0, c0 = time.perf_counter(), time.process_time()
     res = plan(world, start, goal)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     ok = res.ok and world.path_free(res.final.points)
     row["runs"].append({"method": "ours", "ok": bool(ok), "length_m": res.final.length_m if ok else None,
-                        "time_s": wall, "stages": {p.stage: [p.length_m, p.time_s] for p in res.stages},
+                        "time_s": wall, "cpu_s": cpu, "stages": {p.stage: [p.length_m, p.time_s] for p in res.stages},
                         "chain": res.chain})
     for planner in planners:
         for b in budgets:
-            exact, pts, wall = ompl_plan(world, start, goal, planner, b)
+            exact, pts, wall, cpu = ompl_plan(world, start, goal, planner, b)
             free = exact and world.path_free(pts)
             length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if free else None
             row["runs"].append({"method": f"{planner}@{b:g}s", "ok": bool(free), "exact_solution": exact,
-                                "length_m": length, "time_s": wall})
+                                "length_m": length, "time_s": wall, "cpu_s": cpu})
     return row
 
 
@@ -121,7 +148,9 @@ def _stats(rows: list[dict], method: str) -> dict:
     runs = [(r, x) for r in rows for x in r["runs"] if x["method"] == method]
     ratios = [x["length_m"] / r["ref_m"] for r, x in runs if x["ok"] and r["ref_m"]]
     times = [x["time_s"] for _, x in runs]
+    cpus = [x["cpu_s"] for _, x in runs if "cpu_s" in x]
     return {
+        "cpu_med": float(np.median(cpus)) if cpus else float("nan"),
         "n": len(runs),
         "success": sum(x["ok"] for _, x in runs) / max(len(runs), 1),
         "len_med": float(np.median(ratios)) if ratios else float("nan"),
@@ -165,14 +194,16 @@ def table(rows: list[dict]) -> str:
     """The markdown table: one line per obstacle count and method."""
     summ = summarise(rows)
     lines = ["| obstacles | method | worlds | success | length/ref median | length/ref p90 | time median (s) "
-             "| ours time / its time |", "|---|---|---|---|---|---|---|---|"]
+             "| ours time / its time | CPU median (s) | ours CPU / its CPU |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for n, s in summ.items():
-        ours_t = s["stats"]["ours"]["time_med"]
+        ours_t, ours_c = s["stats"]["ours"]["time_med"], s["stats"]["ours"]["cpu_med"]
         for m, st in s["stats"].items():
             mark = " (best RRT*)" if m == s["rrtstar_best"] else ""
             ratio = "" if m == "ours" else f"{ours_t / st['time_med']:.2f}"
+            cratio = "" if m == "ours" else f"{ours_c / st['cpu_med']:.2f}"
             lines.append(f"| {n} | {m}{mark} | {st['n']} | {100 * st['success']:.0f} % | {st['len_med']:.4f} "
-                         f"| {st['len_p90']:.4f} | {st['time_med']:.3f} | {ratio} |")
+                         f"| {st['len_p90']:.4f} | {st['time_med']:.3f} | {ratio} | {st['cpu_med']:.3f} | {cratio} |")
     lines.append("")
     for n, s in summ.items():
         t = s["targets"]
@@ -218,40 +249,39 @@ FAMILY_OMPL = (("RRTConnect", 0.5), ("RRTstar", 2.0))  # OMPL beside ours on the
 
 
 def _ours(world, start, goal, config: PlannerConfig) -> dict:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = plan(world, start, goal, config)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     ok = res.ok and world.path_free(res.final.points)
     mbpf = res.stage("mbpf") if any(p.stage == "mbpf" for p in res.stages) else None
     short = next((p for p in res.stages if p.stage == "shortcut"), None)
     return {"ok": bool(ok), "answered": bool(res.ok), "length_m": res.final.length_m if ok else None, "time_s": wall,
+            "cpu_s": cpu,
             "reason": res.reason, "mbpf_free": bool(mbpf is not None and mbpf.collision_free),
             "bridges": None if short is None else short.bridges, "chain": res.chain}
 
 
-def run_family_world(family: str, seed: int, ompl: bool = True) -> dict:
+def run_family_world(family: str, seed: int, ompl: bool = True, known: tuple | None = None) -> dict:
     """Ours (both chains, the shorter kept), the paper's plain MBPF chain + our post-processing, OMPL; one world."""
     world, start, goal = family_world(family, seed)
-    t0 = time.perf_counter()
-    ref = reference_length(world, start, goal)
-    row = {"family": family, "seed": seed, "ref_m": None if ref is None else ref[0],
-           "ref_s": time.perf_counter() - t0, "runs": {}}
+    ref_m, ref_s = _reference(world, start, goal, known)
+    row = {"family": family, "seed": seed, "ref_m": ref_m, "ref_s": ref_s, "runs": {}}
     row["runs"]["ours"] = _ours(world, start, goal, PlannerConfig())
     row["runs"]["plain MBPF"] = _ours(world, start, goal, PlannerConfig(exits=False))
     for planner, budget in (FAMILY_OMPL if ompl else ()):
-        exact, pts, wall = ompl_plan(world, start, goal, planner, budget)
+        exact, pts, wall, cpu = ompl_plan(world, start, goal, planner, budget)
         free = exact and world.path_free(pts)
         length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if free else None
         row["runs"][f"{planner}@{budget:g}s"] = {"ok": bool(free), "answered": bool(exact), "length_m": length,
-                                                 "time_s": wall}
+                                                 "time_s": wall, "cpu_s": cpu}
     return row
 
 
 def family_table(rows: list[dict]) -> str:
     """Per family and method: success, exactly safe, length / reference, detour needed, MBPF chain free, time."""
     lines = ["| family | method | worlds | success | exactly safe | length/ref median | length/ref worst "
-             "| detour needed | MBPF chain free | plain chain kept | time median (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| detour needed | MBPF chain free | plain chain kept | time median (s) | CPU median (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for fam in dict.fromkeys(r["family"] for r in rows):
         sub = [r for r in rows if r["family"] == fam]
         for m in sub[0]["runs"]:
@@ -270,7 +300,8 @@ def family_table(rows: list[dict]) -> str:
                 f"| {'-' if not detour else f'{sum(d > 0 for d in detour)}/{len(detour)}'} "
                 f"| {'-' if not mfree else f'{sum(mfree)}/{len(mfree)}'} "
                 f"| {plain_kept} "
-                f"| {np.median([x['time_s'] for _, x in runs]):.3f} |")
+                f"| {np.median([x['time_s'] for _, x in runs]):.3f} "
+                f"| {np.median([x.get('cpu_s', np.nan) for _, x in runs]):.3f} |")
     return "\n".join(lines)
 
 
@@ -287,6 +318,8 @@ def main(argv=None) -> int:
     ap.add_argument("--counts", type=int, nargs="+", default=None)
     ap.add_argument("--budgets", type=float, nargs="+", default=list(BUDGETS_S))
     ap.add_argument("--json", default=None, help="write every run to this file")
+    ap.add_argument("--reuse-refs", default=None, metavar="JSON",
+                    help="take the reference lengths from an earlier --json file (same worlds, same seeds)")
     ap.add_argument("--family-seeds", type=int, default=None, help="seeds per hard family (default 10, quick 3; 0: none)")
     ap.add_argument("--families", nargs="*", default=None, choices=FAMILIES,
                     help="only these hard families, and no random worlds")
@@ -301,12 +334,13 @@ def main(argv=None) -> int:
     counts = args.counts or (QUICK_COUNTS if args.quick else COUNTS)
     seeds = args.seeds or (3 if args.quick else 10)
     rows = []
+    known = known_references(args.reuse_refs)
     t_all = time.perf_counter()
     fam_rows = []
     fam_seeds = args.family_seeds if args.family_seeds is not None else (3 if args.quick else 10)
     for fam in (args.families or FAMILIES):
         for seed in range(fam_seeds):
-            row = run_family_world(fam, seed)
+            row = run_family_world(fam, seed, known=known.get(("family", fam, seed)))
             fam_rows.append(row)
             print(f"# {fam} seed {seed}: ours {row['runs']['ours']['time_s']:.2f} s "
                   f"{'ok' if row['runs']['ours']['ok'] else 'FAILED'}", file=sys.stderr, flush=True)
@@ -321,12 +355,15 @@ def main(argv=None) -> int:
     for n in counts:
         k = min(seeds, args.seeds_1000) if n >= 1000 else seeds
         for seed in range(k):
-            row = run_world(n, seed, tuple(args.budgets))
+            row = run_world(n, seed, tuple(args.budgets), known=known.get(("n", n, seed)))
             rows.append(row)
             ours = row["runs"][0]
             print(f"# {n} obstacles seed {seed}: ours {ours['time_s']:.2f} s "
                   f"{'ok' if ours['ok'] else 'FAILED'}, reference {row['ref_s']:.1f} s", file=sys.stderr, flush=True)
     if not rows:
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump({"rows": [], "families": fam_rows, "summary": {}}, fh, indent=1, default=str)
         return 0 if all(r["runs"]["ours"]["ok"] for r in fam_rows) else 1
     print(f"## Planner: ours vs OMPL (counts {list(counts)}, {seeds} seeds"
           f"{f', {args.seeds_1000} at 1000' if 1000 in counts else ''}; budgets {args.budgets} s; "
