@@ -195,13 +195,22 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
     t_idx = np.arange(first_target, n)
     t_w = np.asarray(target_cost, dtype=float) + 1e-9
     tested = np.zeros(n, dtype=bool)
+    # The graph is built once; a blocked edge gets an infinite weight in place (Dijkstra never takes it).
+    rows = np.concatenate([src, t_idx])
+    cols = np.concatenate([dst, np.full(len(t_idx), sink)])
+    w = np.concatenate([np.maximum(length[undirected], 1e-9), t_w])
+    order = np.lexsort((cols, rows))  # CSR order; the directed edges are distinct, so nothing is summed
+    graph = csr_matrix((w[order], cols[order], np.searchsorted(rows[order], np.arange(n + 2))),
+                       shape=(n + 1, n + 1))
+    slot = np.empty(len(order), dtype=np.int64)
+    slot[order] = np.arange(len(order))  # directed edge k sits at graph.data[slot[k]]
+    n_fwd = int(np.count_nonzero(fwd))
+    pair_slots = np.full((len(pairs), 2), -1, dtype=np.int64)  # each pair's directed edges (-1: none)
+    pair_slots[undirected[:n_fwd], 0] = slot[:n_fwd]
+    pair_slots[undirected[n_fwd:], 1] = slot[n_fwd : len(src)]
+    in_path = np.zeros(n, dtype=bool)
     for _ in range(max_batches):
         deadline.check()
-        ok = state[undirected] >= 0
-        rows = np.concatenate([src[ok], t_idx])
-        cols = np.concatenate([dst[ok], np.full(len(t_idx), sink)])
-        w = np.concatenate([np.maximum(length[undirected][ok], 1e-9), t_w])
-        graph = csr_matrix((w, (rows, cols)), shape=(n + 1, n + 1))
         dist, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
         if not np.isfinite(dist[sink]):
             return None
@@ -218,10 +227,13 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
         # every unknown edge of every node that the tentative path leaves through untested edges,
         # decided in one exact batch
         nodes_x = np.unique(x[unknown & ~tested[x]])
-        mine = np.flatnonzero(np.isin(pairs[:, 0], nodes_x) | np.isin(pairs[:, 1], nodes_x))
-        mine = mine[state[mine] == 0]
+        in_path[:] = False
+        in_path[nodes_x] = True
+        mine = np.flatnonzero((in_path[pairs[:, 0]] | in_path[pairs[:, 1]]) & (state == 0))
         if len(mine):
             free = world.segments_free(pts[pairs[mine, 0]], pts[pairs[mine, 1]], clearance_m, band_m=band_m)
             state[mine] = np.where(free, 1, -1)
+            blocked = pair_slots[mine[~free]].ravel()
+            graph.data[blocked[blocked >= 0]] = np.inf
         tested[nodes_x] = True
     return None
