@@ -133,7 +133,7 @@ def run_world(n: int, seed: int, budgets=BUDGETS_S, planners=("RRTConnect", "RRT
     ok = res.ok and world.path_free(res.final.points)
     row["runs"].append({"method": "ours", "ok": bool(ok), "length_m": res.final.length_m if ok else None,
                         "time_s": wall, "cpu_s": cpu, "stages": {p.stage: [p.length_m, p.time_s] for p in res.stages},
-                        "chain": res.chain})
+                        "chain": res.chain, "tried": [k for k, _ in res.chains_tried]})
     for planner in planners:
         for b in budgets:
             exact, pts, wall, cpu = ompl_plan(world, start, goal, planner, b)
@@ -258,7 +258,8 @@ def _ours(world, start, goal, config: PlannerConfig) -> dict:
     return {"ok": bool(ok), "answered": bool(res.ok), "length_m": res.final.length_m if ok else None, "time_s": wall,
             "cpu_s": cpu,
             "reason": res.reason, "mbpf_free": bool(mbpf is not None and mbpf.collision_free),
-            "bridges": None if short is None else short.bridges, "chain": res.chain}
+            "bridges": None if short is None else short.bridges, "chain": res.chain,
+            "tried": [k for k, _ in res.chains_tried]}
 
 
 def run_family_world(family: str, seed: int, ompl: bool = True, known: tuple | None = None) -> dict:
@@ -305,6 +306,20 @@ def family_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def ours_table(rows: list[dict]) -> str:
+    """``--ours-only``: per obstacle count, our success, wall and CPU medians and how the chains went."""
+    lines = ["| obstacles | worlds | success | time median (s) | CPU median (s) | CPU max (s) | plain chain kept "
+             "| second chain post-processed |", "|---|---|---|---|---|---|---|---|"]
+    for n in sorted({r["n"] for r in rows}):
+        runs = [x for r in rows if r["n"] == n for x in r["runs"] if x["method"] == "ours"]
+        cpu = [x["cpu_s"] for x in runs]
+        lines.append(f"| {n} | {len(runs)} | {sum(x['ok'] for x in runs)}/{len(runs)} "
+                     f"| {np.median([x['time_s'] for x in runs]):.3f} | {np.median(cpu):.3f} | {max(cpu):.3f} "
+                     f"| {sum(x['chain'] == 'plain' for x in runs)}/{len(runs)} "
+                     f"| {sum(len(x['tried']) > 1 for x in runs)}/{len(runs)} |")
+    return "\n".join(lines)
+
+
 def _yes(flag: bool) -> str:
     return "met" if flag else "**missed**"
 
@@ -318,6 +333,8 @@ def main(argv=None) -> int:
     ap.add_argument("--counts", type=int, nargs="+", default=None)
     ap.add_argument("--budgets", type=float, nargs="+", default=list(BUDGETS_S))
     ap.add_argument("--json", default=None, help="write every run to this file")
+    ap.add_argument("--ours-only", action="store_true",
+                    help="our planner alone: no reference, no OMPL (planning time on the same worlds)")
     ap.add_argument("--reuse-refs", default=None, metavar="JSON",
                     help="take the reference lengths from an earlier --json file (same worlds, same seeds)")
     ap.add_argument("--family-seeds", type=int, default=None, help="seeds per hard family (default 10, quick 3; 0: none)")
@@ -340,7 +357,8 @@ def main(argv=None) -> int:
     fam_seeds = args.family_seeds if args.family_seeds is not None else (3 if args.quick else 10)
     for fam in (args.families or FAMILIES):
         for seed in range(fam_seeds):
-            row = run_family_world(fam, seed, known=known.get(("family", fam, seed)))
+            row = run_family_world(fam, seed, ompl=not args.ours_only,
+                                   known=(None, 0.0) if args.ours_only else known.get(("family", fam, seed)))
             fam_rows.append(row)
             print(f"# {fam} seed {seed}: ours {row['runs']['ours']['time_s']:.2f} s "
                   f"{'ok' if row['runs']['ours']['ok'] else 'FAILED'}", file=sys.stderr, flush=True)
@@ -355,7 +373,8 @@ def main(argv=None) -> int:
     for n in counts:
         k = min(seeds, args.seeds_1000) if n >= 1000 else seeds
         for seed in range(k):
-            row = run_world(n, seed, tuple(args.budgets), known=known.get(("n", n, seed)))
+            row = run_world(n, seed, tuple(args.budgets), planners=() if args.ours_only else ("RRTConnect", "RRTstar"),
+                            known=(None, 0.0) if args.ours_only else known.get(("n", n, seed)))
             rows.append(row)
             ours = row["runs"][0]
             print(f"# {n} obstacles seed {seed}: ours {ours['time_s']:.2f} s "
@@ -368,7 +387,7 @@ def main(argv=None) -> int:
     print(f"## Planner: ours vs OMPL (counts {list(counts)}, {seeds} seeds"
           f"{f', {args.seeds_1000} at 1000' if 1000 in counts else ''}; budgets {args.budgets} s; "
           f"total {time.perf_counter() - t_all:.0f} s)\n")
-    print(table(rows))
+    print(ours_table(rows) if args.ours_only else table(rows))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"rows": rows, "families": fam_rows,
