@@ -18,6 +18,7 @@ and the search runs again. Each node's edges are tested at most once.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -51,6 +52,7 @@ def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: n
     """
     lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
     out: list[np.ndarray] = []
+    outlines = _OUTLINES.setdefault(world, {})
     for i in obstacles:
         ob = world.solids[i]
         if isinstance(ob, Sphere) and planar_z_m is None:
@@ -73,13 +75,14 @@ def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: n
             xy = np.asarray(ob.center_m[:2]) + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         else:
             assert isinstance(ob, (Box, YawedBox, Prism))
-            poly = ob.footprint()
-            keep = convex_vertices(poly)
-            xy = offset_vertices(poly, delta_m)[keep]
+            key = (i, delta_m)
+            if key not in outlines:
+                outlines[key] = _outline(ob, delta_m)
+            xy, grown = outlines[key]
             z0, z1 = ob.z_range_m
             z0, z1 = z0 - delta_m, z1 + delta_m
             if roof_spacing_m is not None and planar_z_m is None and z1 < hi[2] - ROOF_CLEAR_M:
-                roof = _edge_points(offset_vertices(poly, delta_m), roof_spacing_m, z1)
+                roof = _edge_points(grown, roof_spacing_m, z1)
         if planar_z_m is not None:
             if not z0 <= planar_z_m <= z1:
                 continue
@@ -94,6 +97,20 @@ def detour_nodes(world: World, obstacles: list[int], delta_m: float, z_levels: n
     nodes = np.vstack(out)
     inside = np.all((nodes > lo + 1e-6) & (nodes < hi - 1e-6), axis=1)
     return nodes[inside]
+
+
+# Per world, per (obstacle index, offset m): a box's or prism's node footprint (convex corners at the
+# miter points) and its whole grown outline; the detour search asks for the same obstacles again
+# and again as its regions grow and overlap.
+_OUTLINES: weakref.WeakKeyDictionary[World, dict[tuple[int, float], tuple[np.ndarray, np.ndarray]]] = (
+    weakref.WeakKeyDictionary())
+
+
+def _outline(ob, delta_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(node footprint (K, 2), grown outline (V, 2))`` of a box, yawed box or prism."""
+    poly = ob.footprint()
+    grown = offset_vertices(poly, delta_m)
+    return grown[convex_vertices(poly)], grown
 
 
 def _edge_points(poly: np.ndarray, spacing_m: float, z_m: float) -> np.ndarray:
@@ -178,13 +195,22 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
     t_idx = np.arange(first_target, n)
     t_w = np.asarray(target_cost, dtype=float) + 1e-9
     tested = np.zeros(n, dtype=bool)
+    # The graph is built once; a blocked edge gets an infinite weight in place (Dijkstra never takes it).
+    rows = np.concatenate([src, t_idx])
+    cols = np.concatenate([dst, np.full(len(t_idx), sink)])
+    w = np.concatenate([np.maximum(length[undirected], 1e-9), t_w])
+    order = np.lexsort((cols, rows))  # CSR order; the directed edges are distinct, so nothing is summed
+    graph = csr_matrix((w[order], cols[order], np.searchsorted(rows[order], np.arange(n + 2))),
+                       shape=(n + 1, n + 1))
+    slot = np.empty(len(order), dtype=np.int64)
+    slot[order] = np.arange(len(order))  # directed edge k sits at graph.data[slot[k]]
+    n_fwd = int(np.count_nonzero(fwd))
+    pair_slots = np.full((len(pairs), 2), -1, dtype=np.int64)  # each pair's directed edges (-1: none)
+    pair_slots[undirected[:n_fwd], 0] = slot[:n_fwd]
+    pair_slots[undirected[n_fwd:], 1] = slot[n_fwd : len(src)]
+    in_path = np.zeros(n, dtype=bool)
     for _ in range(max_batches):
         deadline.check()
-        ok = state[undirected] >= 0
-        rows = np.concatenate([src[ok], t_idx])
-        cols = np.concatenate([dst[ok], np.full(len(t_idx), sink)])
-        w = np.concatenate([np.maximum(length[undirected][ok], 1e-9), t_w])
-        graph = csr_matrix((w, (rows, cols)), shape=(n + 1, n + 1))
         dist, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
         if not np.isfinite(dist[sink]):
             return None
@@ -201,10 +227,13 @@ def shortest_detour(world: World, source: np.ndarray, targets: np.ndarray, targe
         # every unknown edge of every node that the tentative path leaves through untested edges,
         # decided in one exact batch
         nodes_x = np.unique(x[unknown & ~tested[x]])
-        mine = np.flatnonzero(np.isin(pairs[:, 0], nodes_x) | np.isin(pairs[:, 1], nodes_x))
-        mine = mine[state[mine] == 0]
+        in_path[:] = False
+        in_path[nodes_x] = True
+        mine = np.flatnonzero((in_path[pairs[:, 0]] | in_path[pairs[:, 1]]) & (state == 0))
         if len(mine):
             free = world.segments_free(pts[pairs[mine, 0]], pts[pairs[mine, 1]], clearance_m, band_m=band_m)
             state[mine] = np.where(free, 1, -1)
+            blocked = pair_slots[mine[~free]].ravel()
+            graph.data[blocked[blocked >= 0]] = np.inf
         tested[nodes_x] = True
     return None
