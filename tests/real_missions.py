@@ -235,6 +235,10 @@ def commands_round_trip(url: str, *, timeout_s: float = 15.0) -> tuple[str, dict
                 out[command] = [f"rejected {exc.result}"]
                 continue
             it = mp.download(link, MissionType.MISSION)[-1]
+            for _ in range(2):  # seen once on the real PX4 at 3x under a loaded suite: the download right
+                if int(it.command) == command:  # after the upload gave the previous list; read it again
+                    break
+                it = mp.download(link, MissionType.MISSION)[-1]
             out[command] = [int(it.frame), round(it.param1, 4), round(it.param2, 4), round(it.param3, 4),
                             round(it.param4, 4), it.x, it.y, round(it.z, 3), it.autocontinue]
         return link.autopilot, out
