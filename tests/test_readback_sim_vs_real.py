@@ -8,10 +8,10 @@ simulated side is still checked against the read-back recorded from the real one
 
 from __future__ import annotations
 
-import pytest
 import json
 from pathlib import Path
 
+import pytest
 from real_missions import commands_round_trip, comparable, round_trip
 
 from mbpf_uav.mavlink.verify import verify
