@@ -9,7 +9,12 @@ they ask otherwise.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 from sitl_fixtures import real
 from sitl_fixtures.real import (  # noqa: F401 - the tests' API
@@ -31,3 +36,17 @@ def start_px4(run_dir: Path, *, home: tuple[float, float, float] | None = None,
               instance: int = 0, speedup: float = PX4_SPEEDUP) -> RealSitl:
     """:func:`sitl_fixtures.real.start_px4`, at the tests' speed-up by default."""
     return real.start_px4(run_dir, home=home, instance=instance, speedup=speedup)
+
+
+@contextmanager
+def arducopter_or_skip(run_dir: Path, **kwargs: Any) -> Iterator[RealSitl]:
+    """A started ArduCopter SITL (:func:`start_arducopter` with ``kwargs``), stopped on the way out;
+    the test is skipped, with the reason, when there is none to start."""
+    why = missing_reason("arducopter")
+    if why:
+        pytest.skip(why)
+    sitl = start_arducopter(run_dir, **kwargs)
+    try:
+        yield sitl
+    finally:
+        sitl.stop()

@@ -22,14 +22,8 @@ INSTANCE = 5  # our own vehicle: tcp 127.0.0.1:5810 (instance 0 is the session f
 
 @pytest.fixture(scope="module")
 def copter(tmp_path_factory: pytest.TempPathFactory) -> Iterator[real_sitl.RealSitl]:
-    why = real_sitl.missing_reason("arducopter")
-    if why:
-        pytest.skip(why)
-    sitl = real_sitl.start_arducopter(tmp_path_factory.mktemp("copter_interop"), speedup=5, instance=INSTANCE)
-    try:
+    with real_sitl.arducopter_or_skip(tmp_path_factory.mktemp("copter_interop"), speedup=5, instance=INSTANCE) as sitl:
         yield sitl
-    finally:
-        sitl.stop()
 
 
 def _wait_mission_storage(sitl, timeout_s: float = 60.0) -> None:

@@ -20,14 +20,8 @@ INSTANCE = 11  # our own vehicle: tcp 127.0.0.1:5870 (the suite's fixtures use 0
 
 @pytest.fixture(scope="module")
 def copter(tmp_path_factory: pytest.TempPathFactory) -> Iterator[real_sitl.RealSitl]:
-    why = real_sitl.missing_reason("arducopter")
-    if why:
-        pytest.skip(why)
-    sitl = real_sitl.start_arducopter(tmp_path_factory.mktemp("copter_remission"), speedup=5, instance=INSTANCE)
-    try:
+    with real_sitl.arducopter_or_skip(tmp_path_factory.mktemp("copter_remission"), speedup=5, instance=INSTANCE) as sitl:
         yield sitl
-    finally:
-        sitl.stop()
 
 
 def test_the_made_safe_survey_uploads_and_verifies_on_arducopter(copter, tmp_path, capsys) -> None:
