@@ -62,6 +62,13 @@ REAL_LINK_CHECK_S = 3.0  # wall; a real SITL heartbeats at 1 Hz of its clock
 REAL_HEARTBEAT_TIMEOUT_S = 30.0  # PX4 needs a few seconds from start to its first heartbeat
 
 
+def _mode(mode: str | None, step: str) -> str:
+    """A flight mode of the autopilot's profile; every autopilot the demo flies has one."""
+    if mode is None:
+        raise DemoFailed(step, "this autopilot has no mode for it (the demo flies ArduPilot and PX4)")
+    return mode
+
+
 class DemoFailed(MbpfError):
     """One step of the demo failed; ``step`` names it."""
 
@@ -536,7 +543,7 @@ def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
     reached: list[int] = []
     prof = profile_for(link.autopilot)
     if prof.mission_start == "command":
-        C.set_mode(tel, prof.offboard_mode)
+        C.set_mode(tel, _mode(prof.offboard_mode, "auto"))
         C.arm(tel, timeout_s=arm_timeout_s)
         C.request_streams(tel)  # ArduCopter sets home where it armed: ask HOME_POSITION again
         result = C.command_long(tel, C.MAV_CMD_MISSION_START, (0, 0), what="mission start")
@@ -550,7 +557,7 @@ def _fly_auto(link, vehicle, plan, timeout_s: float, end_timeout_s: float, *,
         # MISSION first, then arm, as a ground station's "start mission" does: armed first and
         # then switched, the real PX4 has climbed to the takeoff height and said "No valid
         # mission available, loitering" (seen once in three runs)
-        want = prof.mission_mode
+        want = _mode(prof.mission_mode, "auto")
         C.set_mode(tel, want)
         C.arm(tel, timeout_s=arm_timeout_s)
         C.request_streams(tel)
@@ -659,7 +666,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
         ts, enu = cut_at_goal(t_all, enu_all, goal, t_goal)
         after = dedupe(enu_all[len(ts) - 1:])
         end_clear = float(world.path_min_clearance(after)) if len(after) >= 2 else None
-        mode = profile_for(autopilot).mission_mode
+        mode = _mode(profile_for(autopilot).mission_mode, "auto")
         auto = replace(judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=end),
                        end_min_clearance_m=end_clear)
         clock.done("auto", t, f"{mode}: goal after {auto.flight_time_s:.1f} s vehicle time; {end}")
@@ -683,7 +690,7 @@ def run_demo(options: DemoOptions, say: Callable[[str], None] = lambda _line: No
             ts, enu = cut_at_goal(*from_liftoff(*track_enu(track)), goal, math.inf)
         else:
             ts, enu = cut_at_goal(*track_enu(veh.track_ned(None)), goal, veh.now_s(None))
-        mode = profile_for(autopilot).offboard_mode
+        mode = _mode(profile_for(autopilot).offboard_mode, "offboard")
         off = judge(mode, world, reference, ts, enu, wall_s=time.monotonic() - t, end=rep.action)
         clock.done("offboard", t, f"{mode}: {traj.duration_s:.1f} s trajectory, goal after "
                                   f"{off.flight_time_s:.1f} s vehicle time; off-path max "

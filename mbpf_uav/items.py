@@ -8,9 +8,10 @@ does not import pymavlink.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 if TYPE_CHECKING:  # geo loads numpy and pymap3d: not needed to hold lists
     from mbpf_uav.geo import GeoOrigin
@@ -135,5 +136,5 @@ def _origin(home: object) -> GeoOrigin | None:
         return home  # type: ignore[return-value]
     from mbpf_uav.geo import GeoOrigin
 
-    h = tuple(home)  # type: ignore[call-overload]
+    h = tuple(cast("Iterable[float]", home))
     return GeoOrigin(lat_deg=float(h[0]), lon_deg=float(h[1]), alt_amsl_m=float(h[2]) if len(h) > 2 else 0.0)

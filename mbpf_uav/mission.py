@@ -265,7 +265,7 @@ def mission_from_path(path, origin: GeoOrigin, options: VehicleOptions, *, world
     body = _body_items(origin, options, takeoff, kept[0 if not first_is_takeoff else 1 :], kept[-1])
     items = shape_for(body, options.autopilot, origin)
     limit = options.item_limit
-    if len(items) > limit:
+    if limit is not None and len(items) > limit:
         raise MissionBuildError(
             f"the mission needs {len(items)} items ({len(kept)} waypoints after decimation with "
             f"tolerance {options.decimation_tolerance_m:g} m) but vehicle.max_items allows {limit} for "

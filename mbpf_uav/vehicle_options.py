@@ -35,13 +35,18 @@ class VehicleOptions:
     launch: tuple[float, float] | None = None  # ENU m where the vehicle stands before the climb; None: below the start
 
     @property
-    def item_limit(self) -> int:
+    def item_limit(self) -> int | None:
         return self.max_items if self.max_items is not None else profile_for(self.autopilot).max_items
 
     @property
     def rtl_altitude_m(self) -> float:
         """Height above home at which ``end: rtl`` flies straight home (must match the vehicle's parameter)."""
-        return self.rtl_alt_m if self.rtl_alt_m is not None else profile_for(self.autopilot).default_rtl_alt_m
+        if self.rtl_alt_m is not None:
+            return self.rtl_alt_m
+        default = profile_for(self.autopilot).default_rtl_alt_m
+        if default is None:  # an autopilot we do not plan for: the reader refuses `end: rtl` without rtl_alt_m
+            raise ValueError(f"no RTL altitude known for autopilot {self.autopilot!r}: give vehicle.rtl_alt_m")
+        return default
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any] | None, *, where: str = "vehicle", reader: Reader | None = None,

@@ -10,7 +10,7 @@ each sender's fields against the generated message.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 from mbpf_uav.items import MissionItemInt
@@ -68,9 +68,9 @@ def set_position_target_local_ned(
     time_boot_ms: int,
     frame: int,
     type_mask: int,
-    pos_ned_m: Sequence[float],
-    vel_ned_m_s: Sequence[float],
-    acc_ned_m_s2: Sequence[float],
+    pos_ned_m: Iterable[float],
+    vel_ned_m_s: Iterable[float],
+    acc_ned_m_s2: Iterable[float],
     yaw_rad: float,
     yaw_rate_rad_s: float = 0.0,
 ) -> None:

@@ -442,8 +442,8 @@ def _fetch_items(
         while next_seq < count and len(sent_at) < window:
             request(next_seq)
             next_seq += 1
-        for seq, at in sorted(sent_at.items()):
-            if now - at >= rtt.resend_s:
+        for seq, sent_t in sorted(sent_at.items()):
+            if now - sent_t >= rtt.resend_s:
                 request(seq)
         wake = min(sent_at.values()) + rtt.resend_s
         if refused is not None:

@@ -622,7 +622,7 @@ class _Flight:
         limit_s = self.opts.takeoff_timeout_s
         if np.linalg.norm(start_enu - here_enu) > 0.05:
             climb = climb_trajectory(here_enu, start_enu, self.opts.climb_limits or self.traj.limits, yaw=self.yaw)
-            src: _Source = _Timed(climb, self.clock, self.home)
+            src: _Source = _Timed(climb, self._clock(), self.home)
             limit_s += climb.duration_s / self.opts.time_scale
         else:
             src = _Hold(self.start_local, self.yaw)
@@ -631,6 +631,12 @@ class _Flight:
         self.watch(src, lambda: done(time.monotonic()) and self._near(self.start_local) and self._slow(),
                    limit_s, track=False, what="the climb to the path start")
         self.say(f"at the path start, {float(self.home[2] - self.start_local[2]):.1f} m up")
+
+    def _clock(self) -> _Clock:
+        """The trajectory clock, set once the vehicle's telemetry is in (before any trajectory starts)."""
+        if self.clock is None:
+            raise RuntimeError("offboard: a trajectory was started before the telemetry clock was set")
+        return self.clock
 
     def _slow(self, speed_m_s: float = 0.3) -> bool:
         p = self.tel.position
@@ -650,7 +656,7 @@ class _Flight:
 
     def follow(self) -> None:
         opts = self.opts
-        path = _Timed(self.traj, self.clock, self.home)
+        path = _Timed(self.traj, self._clock(), self.home)
         self.path = path
         self._stream(path)
         self.phase = "path"
@@ -745,9 +751,9 @@ class _Flight:
             max_tracking_error_m=float(err.max()), rms_tracking_error_m=float(np.sqrt(np.mean(err**2))),
             max_setpoint_error_m=float(lag.max()),
             min_obstacle_distance_m=None if self.world is None else float(self.min_dist),
-            position_ned_m=None if p is None else tuple(float(x) for x in (self.local(p) - self.home)),
+            position_ned_m=None if p is None else _xyz(self.local(p) - self.home),
             mode=tel.mode_name, action=action, arm_attempts=self.arm_attempts,
-            home_offset_ned_m=tuple(float(x) for x in self.home),
+            home_offset_ned_m=_xyz(self.home),
             track_ned_m=_track(tel.positions, self.t_begin, self.home),
             link_lost_after_s=self.streamer.lost_after_s,
             replans=() if self.traffic is None else tuple(self.traffic.replans),
@@ -822,6 +828,10 @@ def fly_offboard(
     wall = time.monotonic() - fl.t_begin
     action = fl.finish(outcome, message)
     return fl.report(outcome, message, action, wall)
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
 
 
 def _track(samples: list[C.PositionSample], t0: float, home: np.ndarray) -> np.ndarray:

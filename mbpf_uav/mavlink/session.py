@@ -127,7 +127,7 @@ def connect(
         require("mavsdk", "--backend mavsdk")
         from mbpf_uav.mavlink import mavsdk_backend as mb
 
-        link = mb.connect(url, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s,
+        link: Any = mb.connect(url, sysid=sysid, compid=compid, heartbeat_timeout_s=heartbeat_timeout_s,
                           target_system=target_system)
         session = Session(link=link, backend="mavsdk", upload=mb.upload, download=mb.download, clear=mb.clear,
                           read_param=mb.read_param, read_home=mb.read_home)
