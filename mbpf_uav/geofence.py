@@ -192,7 +192,9 @@ def fence_crossings(points_enu, zones: Sequence[FenceZone]) -> list[tuple[int, F
             poly = np.asarray(z.polygon_m, dtype=float)
             ins_a, ins_b = _inside_polygon(a, poly), _inside_polygon(b, poly)
             cross = _segments_intersect(a, b, poly, np.roll(poly, -1, axis=0)).any(axis=1)
-            bad = (~ins_a | ~ins_b) if z.inclusion else (ins_a | ins_b | cross)
+            # inclusion: both ends inside and no edge crossed (a concave fence can be left and
+            # re-entered between two points inside it); exclusion: an end inside or an edge crossed
+            bad = (~ins_a | ~ins_b | cross) if z.inclusion else (ins_a | ins_b | cross)
         else:
             c = np.broadcast_to(np.asarray(z.center_m, dtype=float), a.shape)
             if z.inclusion:

@@ -332,6 +332,18 @@ def test_fence_crossings_in_plan_view():
     assert [(k, z.source) for k, z in fence_crossings(out, zones)] == [(0, "bounds")]
 
 
+def test_a_leg_across_the_notch_of_a_concave_inclusion_fence_leaves_it():
+    """Both ends inside a U-shaped inclusion fence, the leg between them across the notch: outside."""
+    from mbpf_uav.geofence import FenceZone
+
+    u = FenceZone(inclusion=True, polygon_m=np.array([[0, 0], [30, 0], [30, 30], [20, 30], [20, 10], [10, 10],
+                                                      [10, 30], [0, 30]], dtype=float), source="its fence item 0")
+    across = np.array([[5.0, 25.0, 10.0], [25.0, 25.0, 10.0]])  # from the left arm to the right one
+    along = np.array([[5.0, 25.0, 10.0], [5.0, 5.0, 10.0], [25.0, 5.0, 10.0], [25.0, 25.0, 10.0]])
+    assert [(k, z.source) for k, z in fence_crossings(across, [u])] == [(0, "its fence item 0")]
+    assert fence_crossings(along, [u]) == []
+
+
 # --------------------------------------------------------------------------- scenario
 
 
