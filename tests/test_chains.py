@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mission_files import assert_planner_refused, box_mission
 
-from mbpf_uav.errors import ScenarioError
 from mbpf_uav.planner import PlannerConfig, gate, plan
 from mbpf_uav.scenario import scenario_from_mapping
 from mbpf_uav.world import Bounds, Box, World
@@ -23,8 +23,6 @@ from mbpf_uav.world import Bounds, Box, World
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from benchmarks.worlds import random_world  # noqa: E402
-
-HOME = {"lat_deg": -35.363261, "lon_deg": 149.165230, "alt_amsl_m": 584.0}
 
 
 def _exactly_safe(world: World, pts: np.ndarray, start, goal) -> None:
@@ -119,15 +117,11 @@ def test_a_plain_chain_that_collides_often_goes_second():
 
 @pytest.mark.parametrize("value", [-0.1, "x", 2.0, True])
 def test_bad_chain_slack_is_one_line_naming_the_key(value):
-    with pytest.raises(ScenarioError) as exc:
-        scenario_from_mapping(_mission({"chain_slack": value}), source="m.yaml")
-    msg = str(exc.value)
-    assert msg.startswith("m.yaml: planner.chain_slack:"), msg
-    assert "\n" not in msg
+    assert_planner_refused({"chain_slack": value}, "planner.chain_slack")
 
 
 def test_chain_slack_is_read():
-    assert scenario_from_mapping(_mission({"chain_slack": 0})).planner.chain_slack == 0.0
+    assert scenario_from_mapping(box_mission({"chain_slack": 0})).planner.chain_slack == 0.0
 
 
 def test_exits_false_is_the_plain_chain_alone():
@@ -149,18 +143,9 @@ def test_a_chain_that_fails_the_gate_loses_to_one_that_passes():
     _exactly_safe(world, res.final.points, start, goal)
 
 
-def _mission(planner: dict) -> dict:
-    return {
-        "name": "m", "home": dict(HOME), "start": [0, 0, 10], "goal": [60, 0, 10],
-        "bounds": {"min": [-10, -30, 0], "max": [70, 30, 40]}, "clearance_m": 2.0,
-        "obstacles": [{"type": "box", "min": [20, -8, 0], "max": [30, 8, 30]}],
-        "planner": planner,
-    }
-
-
 @pytest.mark.parametrize("chains", [["exits"], ["plain"], ["plain", "exits"]])
 def test_chains_key_is_read(chains):
-    sc = scenario_from_mapping(_mission({"chains": chains}))
+    sc = scenario_from_mapping(box_mission({"chains": chains}))
     assert sc.planner.chains == tuple(chains)
 
 
@@ -173,16 +158,12 @@ def test_chains_key_is_read(chains):
     ({"chains": ["exits"], "exits": False}, "planner.chains"),
 ], ids=lambda v: str(v))
 def test_bad_chains_are_one_line_naming_the_key(planner, key):
-    with pytest.raises(ScenarioError) as exc:
-        scenario_from_mapping(_mission(planner), source="m.yaml")
-    msg = str(exc.value)
-    assert msg.startswith(f"m.yaml: {key}:"), msg
-    assert "\n" not in msg
+    assert_planner_refused(planner, key)
 
 
 def test_plan_json_and_text_name_the_chain_kept(tmp_path):
     path = tmp_path / "m.json"
-    path.write_text(json.dumps(_mission({})), encoding="utf-8")
+    path.write_text(json.dumps(box_mission({})), encoding="utf-8")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(path), "--json"], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=120)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mission_files import assert_planner_refused, box_mission
 
 from mbpf_uav.errors import ScenarioError
 from mbpf_uav.field import Field
@@ -21,7 +22,6 @@ from mbpf_uav.scenario import load_scenario, scenario_from_mapping
 from mbpf_uav.world import Bounds, Box, World
 
 ROOT = Path(__file__).resolve().parents[1]
-HOME = {"lat_deg": -35.363261, "lon_deg": 149.165230, "alt_amsl_m": 584.0}
 
 
 def _exactly_safe(world: World, pts: np.ndarray, start, goal) -> None:
@@ -95,7 +95,7 @@ def test_case2_snake_alone_is_collision_free_and_shorter_than_mbpf():
                                          (["snake"], ["mbpf", "snake"]),
                                          (["shortcut", "snake"], ["mbpf", "shortcut", "snake"])])
 def test_post_selects_the_stages(post, stages):
-    sc = scenario_from_mapping(_mission({"post": post, "densify": False}))
+    sc = scenario_from_mapping(box_mission({"post": post, "densify": False}))
     res = plan_scenario(sc)
     assert res.ok, res.message
     assert [s.stage for s in res.stages] == stages
@@ -116,11 +116,7 @@ def test_post_selects_the_stages(post, stages):
     ({"window": 0}, "planner.window"),
 ], ids=lambda v: str(v))
 def test_bad_new_planner_keys_are_one_line_naming_the_key(planner, key):
-    with pytest.raises(ScenarioError) as exc:
-        scenario_from_mapping(_mission(planner), source="m.yaml")
-    msg = str(exc.value)
-    assert msg.startswith(f"m.yaml: {key}:"), msg
-    assert "\n" not in msg
+    assert_planner_refused(planner, key)
 
 
 def test_compare_prints_the_four_table_1_rows(tmp_path):
@@ -144,14 +140,14 @@ def test_compare_prints_the_four_table_1_rows(tmp_path):
 
 
 def test_time_limit_is_its_own_reason():
-    sc = scenario_from_mapping(_mission({"time_limit_s": 1e-9}))
+    sc = scenario_from_mapping(box_mission({"time_limit_s": 1e-9}))
     res = plan_scenario(sc)
     assert res.status is PlanStatus.NO_SAFE_PATH and res.reason == "time_limit"
     assert "planner.time_limit_s" in res.message
 
 
 def test_gate_failure_is_its_own_reason():
-    sc = scenario_from_mapping(_mission({"post": [], "exits": False, "densify": False}))
+    sc = scenario_from_mapping(box_mission({"post": [], "exits": False, "densify": False}))
     res = plan_scenario(sc)  # the paper's plain MBPF chain alone, through the block: the gate refuses it
     assert not res.stage("mbpf").collision_free
     assert res.status is PlanStatus.NO_SAFE_PATH and res.reason == "gate_failed"
@@ -159,7 +155,7 @@ def test_gate_failure_is_its_own_reason():
 
 def test_json_has_reason_margin_and_bridges(tmp_path):
     path = tmp_path / "m.json"
-    path.write_text(json.dumps(_mission({"exits": False})), encoding="utf-8")
+    path.write_text(json.dumps(box_mission({"exits": False})), encoding="utf-8")
     proc = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(path), "--json"], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     doc = json.loads(proc.stdout)
@@ -173,7 +169,7 @@ def test_json_has_reason_margin_and_bridges(tmp_path):
 
 
 def test_2d_mode_plans_at_one_height_around_what_reaches_it():
-    data = _mission({"mode": "2d", "altitude_m": 12})
+    data = box_mission({"mode": "2d", "altitude_m": 12})
     data["obstacles"].append({"type": "box", "min": [34, -25, 0], "max": [38, 25, 6]})  # low wall: flown over
     sc = scenario_from_mapping(data)
     assert sc.start_m[2] == 12 and sc.goal_m[2] == 12
@@ -194,7 +190,7 @@ def test_2d_mode_plans_at_one_height_around_what_reaches_it():
 
 
 def test_2d_altitude_inside_an_obstacle_at_the_start_is_refused():
-    data = _mission({"mode": "2d", "altitude_m": 3})
+    data = box_mission({"mode": "2d", "altitude_m": 3})
     data["obstacles"].append({"type": "box", "min": [-5, -5, 0], "max": [5, 5, 5]})
     data["start"] = [0, 0, 10]  # fine in 3-D, inside the box's clearance at 3 m
     with pytest.raises(ScenarioError, match="planner.altitude_m: at 3 m: start"):
@@ -233,15 +229,6 @@ def test_leave_together_moves_a_run_through_a_thin_wall_to_one_side():
     # one side: all the run's points share the face they were moved to
     assert np.ptp(side[:, 1]) < 1e-9 and np.ptp(side[:, 2]) < 1e-9 or np.ptp(side[:, 2]) < 1e-9
     assert np.all(fld.is_safe(out[1:-1]))
-
-
-def _mission(planner: dict) -> dict:
-    return {
-        "name": "m", "home": dict(HOME), "start": [0, 0, 10], "goal": [60, 0, 10],
-        "bounds": {"min": [-10, -30, 0], "max": [70, 30, 40]}, "clearance_m": 2.0,
-        "obstacles": [{"type": "box", "min": [20, -8, 0], "max": [30, 8, 30]}],
-        "planner": planner,
-    }
 
 
 def test_three_box_slalom_goes_over_the_row_within_3_percent_of_the_reference():
