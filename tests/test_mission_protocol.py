@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 
 import pytest
@@ -323,33 +325,44 @@ def _vehicle_ack(link, code: int, mission_type: int = 0) -> bytes:
     return mav.mission_ack_encode(link.sysid, link.compid, code, mission_type).pack(mav)
 
 
+@contextmanager
+def _ack_before_first(link, request: str, code: int, *, lose_request: bool = False) -> Iterator[list[str]]:
+    """A vehicle MISSION_ACK with ``code`` reaches us just before our first ``request`` goes out
+    (and that request is lost on the way when ``lose_request``). Yields the list of requests it met."""
+    import socket
+
+    ours = link._conn.port.getsockname()  # noqa: SLF001  (where the vehicle's answers come to)
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    real_send = link.send
+    met: list[str] = []
+
+    def send(name, *fields):
+        if name == request and not met:
+            raw.sendto(_vehicle_ack(link, code), ours)  # on the wire before our request
+            met.append(name)
+            if lose_request:
+                return
+        real_send(name, *fields)
+
+    link.send = send
+    try:
+        yield met
+    finally:
+        link.send = real_send
+        raw.close()
+
+
 @pytest.mark.parametrize("autopilot", FLAVOURS)
 @pytest.mark.parametrize("code", [mp.MAV_MISSION_OPERATION_CANCELLED, 4])  # and NO_SPACE
 def test_stale_ack_reaching_the_download_request_never_fails_it(autopilot, code):
     # ArduPilot's 8 s upload timeout fires after we gave up and sends OPERATION_CANCELLED;
     # a NO_SPACE answers a MISSION_COUNT. Injected so that it is the first thing the
     # download's MISSION_REQUEST_LIST meets, it is stale: the download goes on.
-    import socket
-
     with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
         items = mission(30, autopilot)
         mp.upload(link, items)
-        ours = link._conn.port.getsockname()  # noqa: SLF001  (where the vehicle's answers come to)
-        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        real_send = link.send
-        injected = []
-
-        def send(name, *fields):
-            if name == "mission_request_list" and not injected:
-                raw.sendto(_vehicle_ack(link, code), ours)  # on the wire before our request
-                injected.append(name)
-            real_send(name, *fields)
-
-        link.send = send
-        try:
+        with _ack_before_first(link, "mission_request_list", code) as injected:
             held = mp.download(link, MissionType.MISSION)
-        finally:
-            raw.close()
         assert injected and verify(items, held, autopilot) == []
 
 
@@ -358,28 +371,12 @@ def test_a_stale_accepted_never_makes_a_clear_look_done(autopilot):
     # A late ACCEPTED of the transfer before (PX4 answers a resent last item with its final ACK
     # again) is met by the clear; the clear itself is lost on the way. Taking that ACK as the
     # answer would report an empty vehicle that still holds the mission (seen on the real PX4).
-    import socket
-
     with SimVehicle(autopilot=autopilot, port=0) as sim, connect(url(sim.port), heartbeat_timeout_s=5) as link:
         items = mission(12, autopilot)
         mp.upload(link, items)
-        ours = link._conn.port.getsockname()  # noqa: SLF001  (where the vehicle's answers come to)
-        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        real_send = link.send
-        dropped = []
-
-        def send(name, *fields):
-            if name == "mission_clear_all" and not dropped:
-                raw.sendto(_vehicle_ack(link, mp.MAV_MISSION_ACCEPTED), ours)  # the stale ACK arrives...
-                dropped.append(name)  # ...and this clear never reaches the vehicle
-                return
-            real_send(name, *fields)
-
-        link.send = send
-        try:
+        # the stale ACK arrives, and the clear it meets never reaches the vehicle
+        with _ack_before_first(link, "mission_clear_all", mp.MAV_MISSION_ACCEPTED, lose_request=True) as dropped:
             mp.clear(link, MissionType.MISSION)
-        finally:
-            raw.close()
         keeps = 1 if autopilot == "ardupilot" else 0  # ArduPilot's home at seq 0
         assert dropped and len(sim.stored_items(mission_type=0)) <= keeps
 
