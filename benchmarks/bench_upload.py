@@ -344,9 +344,13 @@ def _run_all(tasks: list[tuple[str, int, float, int, float]], jobs: int) -> dict
 
 def _progress(k: int, total: int, task: tuple, run: Run) -> None:
     client, n, loss, i, _ = task
+    _said(f"{k}/{total}", f"{client} {n} items {loss:.0%} run {i}", run)
+
+
+def _said(tag: str, what: str, run: Run) -> None:
+    """One progress line on stderr: ``[tag] what: seconds ok|FAILED why``."""
     state = "ok" if run.ok else f"FAILED {run.why}"
-    print(f"[{k}/{total}] {client} {n} items {loss:.0%} run {i}: {run.elapsed_s:.2f} s {state}",
-          file=sys.stderr, flush=True)
+    print(f"[{tag}] {what}: {run.elapsed_s:.2f} s {state}", file=sys.stderr, flush=True)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -470,8 +474,7 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
                                         listen_port=14540 + instance) as _proxy, \
                                 connect(f"udpin:127.0.0.1:{ours}", sysid=250, heartbeat_timeout_s=30) as link:
                             cell.append(_timed_round_trip(link, items, budget_s))
-                        print(f"[real PX4] {n} items {loss:.0%} run {i}: {cell[-1].elapsed_s:.2f} s "
-                              f"{'ok' if cell[-1].ok else 'FAILED ' + cell[-1].why}", file=sys.stderr, flush=True)
+                        _said("real PX4", f"{n} items {loss:.0%} run {i}", cell[-1])
         finally:
             sitl.stop()
     return out
@@ -526,8 +529,7 @@ def real_arducopter_runs(sizes: Sequence[int], runs: int, instance: int,
                     cell = out.setdefault((n, 0.0), [])
                     for i in range(runs):
                         cell.append(_timed_round_trip(link, items, budget_s))
-                        print(f"[real ArduCopter] {n} items run {i}: {cell[-1].elapsed_s:.2f} s "
-                              f"{'ok' if cell[-1].ok else 'FAILED ' + cell[-1].why}", file=sys.stderr, flush=True)
+                        _said("real ArduCopter", f"{n} items run {i}", cell[-1])
         finally:
             sitl.stop()
     return out
