@@ -449,7 +449,7 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
                   budget_s: float) -> dict[tuple[int, float], list[Run]]:
     """mbpf-uav against the real PX4 SITL, through the fault proxy on its UDP API link.
 
-    PX4 sends its API link to 127.0.0.1:14540+instance: the proxy listens
+    PX4 sends its API link to 127.0.0.1:14540+instance (14549 above 9): the proxy listens
     there and forwards to our ``udpin`` port, and our answers go back through
     it to PX4's own socket (14580+instance), so every datagram each way
     crosses the proxy. One PX4 for every run (a fresh run directory, stopped
@@ -458,7 +458,7 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
     """
     from mbpf_uav.mavlink.link import connect
     from sitl_fixtures import FaultProxy
-    from sitl_fixtures.real import start_px4
+    from sitl_fixtures.real import px4_api_port, start_px4
 
     out: dict[tuple[int, float], list[Run]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-px4-") as tmp:
@@ -471,7 +471,7 @@ def real_px4_runs(sizes: Sequence[int], losses: Sequence[float], runs: int, inst
                     for i in range(runs):
                         ours = _free_udp_port()
                         with FaultProxy(target_port=ours, loss=loss, seed=2000 + i,
-                                        listen_port=14540 + instance) as _proxy, \
+                                        listen_port=px4_api_port(instance)) as _proxy, \
                                 connect(f"udpin:127.0.0.1:{ours}", sysid=250, heartbeat_timeout_s=30) as link:
                             cell.append(_timed_round_trip(link, items, budget_s))
                         _said("real PX4", f"{n} items {loss:.0%} run {i}", cell[-1])
