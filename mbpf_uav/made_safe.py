@@ -54,13 +54,13 @@ class MadeSafe:
 
 def make_safe_files(from_file: str, world_path: str, *, autopilot: str | None = None) -> MadeSafe:
     """Read ``from_file`` and ``world_path`` and make the mission safe (errors name the file, key or seq)."""
-    from mbpf_uav.formats import command_name, read_mission_file
+    from mbpf_uav.formats import read_mission_file
     from mbpf_uav.remission import make_safe, mission_latlon
     from mbpf_uav.scenario import load_world
 
     loaded = read_mission_file(Path(from_file))
     world = load_world(world_path, span_latlon=mission_latlon(loaded))
-    safe = make_safe(loaded, world, autopilot=autopilot, command_name=command_name)
+    safe = make_safe(loaded, world, autopilot=autopilot)
     return MadeSafe(source=str(from_file), world_path=str(world_path), loaded=loaded, world=world, safe=safe)
 
 

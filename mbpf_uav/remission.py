@@ -58,9 +58,6 @@ AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
 TERRAIN_FRAMES = frozenset({Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT})
 HOME_ALT_WARN_M = 1.0  # say so when the mission's home and the world's differ by more than this in altitude
 _SAME_POINT_M = 1e-6
-_NAMES = {16: "NAV_WAYPOINT", 17: "NAV_LOITER_UNLIM", 18: "NAV_LOITER_TURNS", 19: "NAV_LOITER_TIME",
-          20: "NAV_RETURN_TO_LAUNCH", 21: "NAV_LAND", 22: "NAV_TAKEOFF", 82: "NAV_SPLINE_WAYPOINT",
-          177: "DO_JUMP", 179: "DO_SET_HOME", 601: "DO_JUMP_TAG"}
 _WHY_NOT = {
     Cmd.NAV_SPLINE_WAYPOINT: "the autopilot flies a curve through it whose shape depends on its neighbours and "
                              "its own parameters, so its legs cannot be proven here: make it a NAV_WAYPOINT",
@@ -339,8 +336,8 @@ def mission_latlon(loaded: MissionLists) -> list[tuple[float, float]]:
     return out
 
 
-def make_safe(loaded: MissionLists, world_file, *, autopilot: str | None = None, rtl_alt_m: float | None = None,
-              command_name: Callable[[int], str] | None = None) -> SafeMission:
+def make_safe(loaded: MissionLists, world_file, *, autopilot: str | None = None,
+              rtl_alt_m: float | None = None) -> SafeMission:
     """Plan every blocked leg of ``loaded``'s mission round ``world_file``'s obstacles; prove the whole flight.
 
     Parameters
@@ -354,8 +351,6 @@ def make_safe(loaded: MissionLists, world_file, *, autopilot: str | None = None,
         else the input's.
     rtl_alt_m : float, optional
         The vehicle's RTL altitude above home; default ``vehicle.rtl_alt_m``, else the autopilot's default.
-    command_name : callable, optional
-        ``command -> name`` for messages (the dialect's; default a small table and the number).
 
     Raises
     ------
@@ -369,7 +364,6 @@ def make_safe(loaded: MissionLists, world_file, *, autopilot: str | None = None,
     """
     from mbpf_uav.mission import decimate, shape_for
 
-    name = command_name or (lambda c: _NAMES.get(int(c), f"command {int(c)}"))
     world: World = world_file.world
     origin: GeoOrigin = world_file.origin
     if world_file.moving:
@@ -396,7 +390,7 @@ def make_safe(loaded: MissionLists, world_file, *, autopilot: str | None = None,
     first_seq = 1 if has_home else 0
 
     def label(k: int) -> str:
-        return _item_label(body[k], name, has_home)
+        return _item_label(body[k], has_home)
 
     legs = flight_legs(body, origin=origin, launch_xy=launch_xy, rtl_alt_m=rtl, autopilot=flavour, label=label)
     _check_points(world_file, body, legs, label)
@@ -441,7 +435,7 @@ def make_safe(loaded: MissionLists, world_file, *, autopilot: str | None = None,
     shift = (1 if out_home else 0) - first_seq
     final_seq = {old: new + shift for old, new in new_seq.items()}
     out = replace(loaded, mission=tuple(shaped), autopilot=flavour, home=home, warnings=())
-    clearance = gate(out, world_file, launch_xy=launch_xy, rtl_alt_m=rtl, command_name=name,
+    clearance = gate(out, world_file, launch_xy=launch_xy, rtl_alt_m=rtl,
                      origin_of=origin_of, input_has_home=has_home)
     reports = _reports(body, legs, inserts)
     return SafeMission(lists=out, legs=reports, new_seq=final_seq, min_clearance_m=clearance, launch_xy=launch_xy,
@@ -449,14 +443,12 @@ def make_safe(loaded: MissionLists, world_file, *, autopilot: str | None = None,
 
 
 def gate(lists: MissionLists, world_file, *, launch_xy: tuple[float, float], rtl_alt_m: float,
-         command_name: Callable[[int], str] | None = None, origin_of: Sequence[int] | None = None,
-         input_has_home: bool = False) -> float:
+         origin_of: Sequence[int] | None = None, input_has_home: bool = False) -> float:
     """The exact gate on a whole mission: every leg of its flight clear of the world. Returns its clearance.
 
     ``origin_of[k]``: for the k-th body item, its input seq (>= 0) or ``-1 - s`` for a waypoint inserted
     before input seq s (for messages). Raises UnsafePathError naming every leg that fails.
     """
-    name = command_name or (lambda c: _NAMES.get(int(c), f"command {int(c)}"))
     prof = profile_for(lists.autopilot)
     body = list(prof.body(lists.mission))
 
@@ -465,8 +457,8 @@ def gate(lists: MissionLists, world_file, *, launch_xy: tuple[float, float], rtl
             s = origin_of[k]
             if s < 0:
                 return f"the waypoint inserted before seq {-1 - s}"
-            return _item_label(replace(body[k], seq=s), name, input_has_home)
-        return _item_label(body[k], name, prof.home_at_seq0)
+            return _item_label(replace(body[k], seq=s), input_has_home)
+        return _item_label(body[k], prof.home_at_seq0)
 
     legs = flight_legs(body, origin=world_file.origin, launch_xy=launch_xy, rtl_alt_m=rtl_alt_m,
                        autopilot=lists.autopilot, label=label)
@@ -476,10 +468,14 @@ def gate(lists: MissionLists, world_file, *, launch_xy: tuple[float, float], rtl
     return _min_clearance(world_file.world, legs)
 
 
-def _item_label(it: MissionItemInt, name, has_home: bool) -> str:
+def _item_label(it: MissionItemInt, has_home: bool) -> str:
     """``seq 12 (NAV_WAYPOINT, QGroundControl item 12)``: the seq as the file numbers it, and QGC's number."""
     qgc = int(it.seq) + (0 if has_home else 1)
-    return f"seq {int(it.seq)} ({name(int(it.command))}, QGroundControl item {qgc})"
+    from mbpf_uav.formats import (
+        command_name,  # the dialect's name (pymavlink's table, read when first asked)
+    )
+
+    return f"seq {int(it.seq)} ({command_name(int(it.command))}, QGroundControl item {qgc})"
 
 
 def _launch_xy(launch, home: GeoOrigin | None, origin: GeoOrigin) -> tuple[float, float]:

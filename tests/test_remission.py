@@ -14,7 +14,6 @@ import yaml
 from mbpf_uav.cli import main
 from mbpf_uav.errors import FormatError, UnsafePathError
 from mbpf_uav.formats import (
-    command_name,
     plan_text,
     read_mission_file,
     read_plan,
@@ -42,7 +41,7 @@ def files(tmp_path_factory) -> dict[str, Path]:
 def made(request, files):
     loaded = read_mission_file(files[request.param])
     world = load_world(files["world"], span_latlon=mission_latlon(loaded))
-    return loaded, world, make_safe(loaded, world, command_name=command_name)
+    return loaded, world, make_safe(loaded, world)
 
 
 def _enu(world, it) -> np.ndarray:
