@@ -155,11 +155,22 @@ def _go_profile(ah: _Ahead, s_from: float, accel: float):
     lim[-1] = 0.0
     inner = lim[1:-1]
     inner[inner < 1e-6] = 0.0  # a stop corner: pass it at rest, accelerate again after it
+    out = speed_profile(s, lim, 0.0, accel)
+    assert out is not None  # from rest it can always stop in time
+    return out
+
+
+def speed_profile(s: np.ndarray, lim: np.ndarray, u0: float, accel: float):
+    """The fastest profile from speed ``u0`` at ``s[0]`` to rest at ``s[-1]`` under the ceiling ``lim``
+    and the acceleration limit, in closed form (backward and forward passes with cumulative minima):
+    times, arcs, speeds, accelerations; None when it cannot brake from ``u0`` in time."""
     two_a = 2.0 * accel
     back = np.minimum.accumulate((lim**2 + two_a * s)[::-1])[::-1] - two_a * s
+    if back[0] < u0 * u0 - 1e-6:
+        return None
     fwd = np.minimum.accumulate(lim**2 - two_a * s) + two_a * s
     v = np.sqrt(np.maximum(np.minimum(np.minimum(back, fwd), lim**2), 0.0))
-    v[0] = 0.0
+    v[0] = u0
     ds = np.diff(s)
     both = v[:-1] + v[1:]
     dt = np.where(both > 1e-6, 2.0 * ds / np.maximum(both, 1e-6), np.sqrt(4.0 * ds / accel))  # from rest and back

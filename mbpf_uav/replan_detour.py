@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mbpf_uav.dodge import Offset, arc_lengths, bump, offsets, ramp_for
-from mbpf_uav.replan import ARC_STEP_M, CHECK_STEP_S, ArcTimed, _Ahead, _first_bad
+from mbpf_uav.dodge import Offset, arc_lengths, bump, offsets, ramp_for, smoothstep
+from mbpf_uav.replan import ARC_STEP_M, CHECK_STEP_S, ArcTimed, _Ahead, _first_bad, speed_profile
 
 DETOUR_STEP_M = 0.5  # the bump's polyline is sampled this finely (what the setpoints follow)
 PROFILE_STEP_M = 0.1  # grid of the detour's speed profile along its curve
@@ -178,29 +178,15 @@ def _slope(s: np.ndarray, start: float, end: float, ramp: float) -> np.ndarray:
     """d/ds of the bump's weight w(s) = S((s - start)/L) S((end - s)/L) (S the quintic smoothstep)."""
     x1 = np.clip((s - start) / ramp, 0.0, 1.0)
     x2 = np.clip((end - s) / ramp, 0.0, 1.0)
-    s1 = x1**3 * (10 - 15 * x1 + 6 * x1**2)
-    s2 = x2**3 * (10 - 15 * x2 + 6 * x2**2)
+    s1, s2 = smoothstep(x1), smoothstep(x2)
     d1 = 30 * x1**2 * (1 - x1) ** 2 / ramp
     d2 = 30 * x2**2 * (1 - x2) ** 2 / ramp
     return d1 * s2 - s1 * d2
 
 
 def _profile_from(s: np.ndarray, lim: np.ndarray, u0: float, accel: float):
-    """From speed ``u0`` at ``s[0]`` to rest at the end under the ceiling ``lim`` (closed form); None if it cannot brake in time."""
+    """From speed ``u0`` at ``s[0]`` to rest at the end under the ceiling ``lim``; None if it cannot brake in time."""
     lim = lim.copy()
     lim[0] = max(lim[0], u0)
     lim[-1] = 0.0
-    two_a = 2.0 * accel
-    back = np.minimum.accumulate((lim**2 + two_a * s)[::-1])[::-1] - two_a * s
-    if back[0] < u0 * u0 - 1e-6:
-        return None
-    fwd = np.minimum.accumulate(lim**2 - two_a * s) + two_a * s
-    v = np.sqrt(np.maximum(np.minimum(np.minimum(back, fwd), lim**2), 0.0))
-    v[0] = u0
-    ds = np.diff(s)
-    both = v[:-1] + v[1:]
-    dt = np.where(both > 1e-6, 2.0 * ds / np.maximum(both, 1e-6), np.sqrt(4.0 * ds / accel))
-    t = np.concatenate([[0.0], np.cumsum(dt)])
-    acc = np.zeros(len(s))
-    acc[:-1] = np.where(dt > 0, np.diff(v) / np.maximum(dt, 1e-12), 0.0)
-    return t, s, v, acc
+    return speed_profile(s, lim, u0, accel)
