@@ -11,12 +11,16 @@ input too: one argparse-style line and exit 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import logging
+import os
+import signal
 import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from mbpf_uav.errors import MbpfError
+from mbpf_uav.errors import EXIT_INTERRUPTED, MbpfError
 
 # One entry per subcommand module, in the order `--help` lists them.
 COMMANDS = ("plan", "export", "upload", "download", "clear", "offboard", "sim", "demo")
@@ -65,12 +69,59 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_ctrl_c_seen = 0  # SIGINTs received since run() started the command
+
+
+def _on_ctrl_c(_signum: int, _frame: object) -> None:
+    """Python's own Ctrl-C (KeyboardInterrupt), counted."""
+    global _ctrl_c_seen
+    _ctrl_c_seen += 1
+    raise KeyboardInterrupt
+
+
+def _interrupted_by(exc: BaseException) -> bool:
+    """Whether ``exc`` is a Ctrl-C, or a failure one caused.
+
+    A library's C code that a KeyboardInterrupt strikes while it loads turns
+    it into its own error (numpy: an ImportError "PyCapsule_Import could not
+    import module 'datetime'"); after a Ctrl-C, any failure is the Ctrl-C's.
+    """
+    return isinstance(exc, KeyboardInterrupt) or _ctrl_c_seen > 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _main(argv)
-    except KeyboardInterrupt:  # Ctrl-C at any point, while starting up and reading the command line too
+    except (Exception, KeyboardInterrupt) as exc:  # Ctrl-C at any point, reading the command line too
+        if not _interrupted_by(exc):
+            raise
         print("mbpf-uav: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+
+
+def run() -> NoReturn:
+    """The ``mbpf-uav`` command: :func:`main`, exiting with its code, 130 after a Ctrl-C included.
+
+    A Ctrl-C that lands while a library is being imported (seen in scipy's,
+    which runs code through ``exec``) can leave CPython's "unhandled
+    Ctrl-C" mark set although :func:`main` caught it; the
+    interpreter would then end by killing itself with SIGINT instead of
+    returning 130. Ctrl-Cs are counted (:func:`_on_ctrl_c`) so that an error
+    one caused in a library still reads as the interrupt. After an
+    interrupt, everything of ours is already closed,
+    so the process ends at once with the code it reported. A Ctrl-C that
+    comes once :func:`main` has returned (its output written) is ignored.
+    """
+    signal.signal(signal.SIGINT, _on_ctrl_c)
+    code = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the work is done: a late Ctrl-C changes nothing now
+    if code == EXIT_INTERRUPTED:
+        logging.shutdown()
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):
+                stream.flush()
+        os._exit(code)
+    raise SystemExit(code)
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -92,13 +143,15 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
         _json_error(args, f"{type(exc).__name__}: {exc}")
         return exc.exit_code
-    except KeyboardInterrupt:  # one not turned into a command's own report (upload's MissionCancelled)
-        print("mbpf-uav: interrupted", file=sys.stderr)
-        _json_error(args, "interrupted (Ctrl-C)")
-        return 130
     except BrokenPipeError:  # e.g. `mbpf-uav plan x.yaml --json | head`
         sys.stderr.close()
         return 141
+    except (Exception, KeyboardInterrupt) as exc:  # one not turned into a command's own report
+        if not _interrupted_by(exc):
+            raise
+        print("mbpf-uav: interrupted", file=sys.stderr)
+        _json_error(args, "interrupted (Ctrl-C)")
+        return EXIT_INTERRUPTED
 
 
 def _json_error(args: argparse.Namespace, error: str) -> None:
@@ -117,4 +170,4 @@ def _json_error(args: argparse.Namespace, error: str) -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    run()

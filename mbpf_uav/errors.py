@@ -25,6 +25,8 @@ file, the field or the peer, so the CLI can print it on one line.
 
 from __future__ import annotations
 
+EXIT_INTERRUPTED = 130  # Ctrl-C, as a shell reports a process it interrupted (128 + SIGINT)
+
 
 class MbpfError(Exception):
     """Base of every error this package raises on purpose.

@@ -12,7 +12,7 @@ from mbpf_uav.commands.upload import (
     TYPE_NAMES,
     emit,
 )
-from mbpf_uav.errors import MbpfError, MissionCancelled
+from mbpf_uav.errors import EXIT_INTERRUPTED, MbpfError, MissionCancelled
 from mbpf_uav.link_options import add_link_options, open_session
 
 _WHICH = {"mission": (0,), "fence": (1,), "rally": (2,), "all": (0, 1, 2)}
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(payload, sort_keys=True))
         print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except MbpfError as exc:  # no link: nothing was cleared
         payload.update(ok=False, cleared=cleared, failed=failed, error=f"{type(exc).__name__}: {exc}")
         if args.json:

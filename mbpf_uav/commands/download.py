@@ -14,7 +14,7 @@ from mbpf_uav.commands.upload import (
     ProgressBar,
     emit,
 )
-from mbpf_uav.errors import FormatError, MbpfError, MissionCancelled
+from mbpf_uav.errors import EXIT_INTERRUPTED, FormatError, MbpfError, MissionCancelled
 from mbpf_uav.items import MissionType
 from mbpf_uav.link_options import add_link_options, open_session
 
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     except MissionCancelled as exc:
         bar.close()
         print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except MbpfError:
         bar.close()
         raise

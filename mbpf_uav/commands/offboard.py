@@ -18,7 +18,7 @@ import sys
 from typing import Any
 
 from mbpf_uav.argtypes import heading, positive_float
-from mbpf_uav.errors import FormatError
+from mbpf_uav.errors import EXIT_INTERRUPTED, FormatError
 from mbpf_uav.link_options import CONNECT_HELP, add_link_options, check_link_options
 
 EXIT_CODES_HELP = """exit codes:
@@ -212,7 +212,7 @@ def run(args) -> int:
         print(report.summary())
     if report.outcome is Outcome.COMPLETED:
         return 0
-    return 130 if report.outcome is Outcome.INTERRUPTED else 3
+    return EXIT_INTERRUPTED if report.outcome is Outcome.INTERRUPTED else 3
 
 
 def report_dict(report) -> dict:

@@ -18,7 +18,7 @@ from typing import Any
 
 from mbpf_uav.argtypes import positive_float
 from mbpf_uav.autopilots import profile_for
-from mbpf_uav.errors import MbpfError, MissionCancelled
+from mbpf_uav.errors import EXIT_INTERRUPTED, MbpfError, MissionCancelled
 from mbpf_uav.items import MissionLists
 from mbpf_uav.link_options import add_link_options, open_session
 
@@ -210,10 +210,10 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(payload, sort_keys=True))
             args.json_printed = True
             print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 130 if isinstance(exc, MissionCancelled) else exc.exit_code
+            return EXIT_INTERRUPTED if isinstance(exc, MissionCancelled) else exc.exit_code
         if isinstance(exc, MissionCancelled):
             print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 130
+            return EXIT_INTERRUPTED
         raise
     payload.update(ok=True, error=None, transfers=[t.as_json() for t in report.transfers])
     lines = [f"{TYPE_NAMES[t.mission_type]}: {t.count} items uploaded and verified"
