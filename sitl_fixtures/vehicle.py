@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from sitl_fixtures import item_rules as R
+from sitl_fixtures import modes as M
 from sitl_fixtures import telemetry as T
 from sitl_fixtures.autopilot import ACCEPTED, UNSUPPORTED, Autopilot
 from sitl_fixtures.config import SimConfig
@@ -86,6 +87,7 @@ class SimVehicle:
         self._link: UdpLink | None = None
         self._track: list[tuple[float, float, float, float]] = []
         self._texts: list[str] = []
+        self._text_id = 0  # the id of the last long (chunked) STATUSTEXT
         self._reached: list[int] = []
         self._sim_t = 0.0
         self._wall0 = 0.0
@@ -161,6 +163,16 @@ class SimVehicle:
             prof = self.config.profile
             if name == prof.rtl_alt_param:
                 self.autopilot.rtl_alt_m = float(value) * prof.rtl_alt_param_scale_m
+
+    def fail_safe(self, mode: str, *texts: str) -> None:
+        """A failsafe of the vehicle's own: say ``texts`` (STATUSTEXT, severity warning), then
+        switch to ``mode`` and hold there, as PX4 does when its position estimate goes ("Failsafe
+        activated: Autopilot disengaged, switching to Altitude mode")."""
+        with self._lock:
+            for text in texts:
+                self._statustext(text, 4)
+            self.autopilot.mode = M.by_name(self.config.autopilot, mode)
+            self.autopilot.hold_point = self.autopilot.pos
 
     def stored_items(self, mission_type: int = 0) -> list[dict]:
         with self._lock:
@@ -340,7 +352,14 @@ class SimVehicle:
         if len(self._texts) < MAX_TEXTS:
             self._texts.append(text)
         if self._link is not None:
-            self._send(self._link.codec.statustext_encode(severity, text.encode()[:50]))
+            raw = text.encode()
+            if len(raw) < 50:
+                self._send(self._link.codec.statustext_encode(severity, raw))
+                return
+            # a longer text in 50-byte chunks under one id, as PX4 sends them (the last chunk is short)
+            self._text_id = self._text_id % 0xFFFF + 1
+            for seq, k in enumerate(range(0, len(raw) + 1, 50)):
+                self._send(self._link.codec.statustext_encode(severity, raw[k:k + 50], self._text_id, seq))
 
     def _on_reached(self, seq: int) -> None:
         self._reached.append(seq)

@@ -316,3 +316,21 @@ def test_refuses_before_arming_when_far_from_the_path_start():
         with pytest.raises(OffboardError, match="from the path start"):
             fly_offboard(link, far, _options())
         assert not sim.armed
+
+
+def test_a_failsafe_of_the_vehicle_is_a_mode_change_that_gives_its_reason(example):
+    """PX4 leaving OFFBOARD by itself (here: its position estimate lost) ends the flight as
+    mode_changed; the report quotes what the vehicle said, and we command nothing over its choice."""
+    _, traj = example
+    with SimVehicle(autopilot="px4", speedup=SPEEDUP) as sim, connect(f"udpout:127.0.0.1:{sim.port}") as link:
+
+        def on_event(msg: str) -> None:
+            if msg == FOLLOWING:
+                sim.fail_safe("ALTCTL", "Preflight Fail: No valid data from Baro 0",
+                              "Failsafe activated: Autopilot disengaged, switching to Altitude mode")
+
+        report = fly_offboard(link, traj, _options(), on_event=on_event)
+        assert report.outcome is Outcome.MODE_CHANGED and report.phase == "path", report.summary()
+        assert "the vehicle left OFFBOARD (now ALTCTL)" in report.message, report.message
+        assert "No valid data from Baro 0" in report.message and "switching to Altitude mode" in report.message
+        assert "nothing commanded" in report.summary() and sim.mode_name == "ALTCTL"

@@ -21,6 +21,7 @@ from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import CommandError
 from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.dialect import mavlink
+from mbpf_uav.mavlink.statustext import StatusTexts
 
 MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
 MAV_CMD_DO_SET_MODE = mavlink.MAV_CMD_DO_SET_MODE
@@ -49,6 +50,15 @@ def mode_name_of(autopilot: str, custom_mode: int) -> str:
     name = prof.mode_name(custom_mode)
     if name is not None:
         return name
+    # a mode we never command (a pilot's or a failsafe's choice): pymavlink's names, as MAVProxy shows them
+    from pymavlink import mavutil
+
+    if prof.name == "px4":
+        name = mavutil.interpret_px4_mode(0, int(custom_mode))
+        if name != "UNKNOWN":
+            return name
+    elif prof.name == "ardupilot" and int(custom_mode) in mavutil.mode_mapping_acm:
+        return str(mavutil.mode_mapping_acm[int(custom_mode)])
     if len(prof.mode_shifts) > 1:  # packed numbers (PX4: main, sub)
         return f"{prof.name.upper()}({','.join(str(custom_mode >> s & 0xFF) for s in prof.mode_shifts)})"
     return f"MODE{custom_mode}"
@@ -80,6 +90,7 @@ class Telemetry:
         self.home_ned_m: tuple[float, float, float] | None = None
         self.acks: dict[int, tuple[int, float]] = {}  # command -> (result, received_s)
         self.texts: list[str] = []
+        self._statustext = StatusTexts()
         self.positions: list[PositionSample] = []  # recorded while ``recording``
         self.recording = False
 
@@ -120,8 +131,10 @@ class Telemetry:
         elif kind == "HOME_POSITION":
             self.home_ned_m = (float(msg.x), float(msg.y), float(msg.z))
         elif kind == "STATUSTEXT":
-            self.texts.append(str(msg.text))
-            del self.texts[:-20]
+            text = self._statustext.add(msg)
+            if text is not None:
+                self.texts.append(text)
+                del self.texts[:-20]
         return msg
 
     def pump_until(self, predicate, timeout_s: float) -> bool:
@@ -275,5 +288,7 @@ def wait_ready(tel: Telemetry, *, timeout_s: float = 60.0, home_timeout_s: float
     tel.pump_until(lambda: tel.home_ned_m is not None, home_timeout_s)
 
 
-def _said(tel: Telemetry) -> str:
-    return f" (vehicle said: {tel.texts[-1]!r})" if tel.texts else ""
+def _said(tel: Telemetry, last: int = 1) -> str:
+    """What the vehicle said last (its STATUSTEXT), to end a message with: often the reason."""
+    texts = list(tel.texts)[-last:]
+    return f" (vehicle said: {'; '.join(repr(t) for t in texts)})" if texts else ""

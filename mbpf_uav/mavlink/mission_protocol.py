@@ -35,6 +35,7 @@ from mbpf_uav.items import Cmd, MissionItemInt, MissionType
 from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.dialect import enum_name, mavlink
 from mbpf_uav.mavlink.link import Link
+from mbpf_uav.mavlink.statustext import StatusTexts
 
 Progress = Callable[[int, int], None]  # (items done, total)
 
@@ -189,6 +190,7 @@ class _Upload:
         self.proactive = 0
         self.count_sends = 0
         self.texts: list[str] = []
+        self._statustext = StatusTexts()
         self.name = TYPE_NAMES.get(mtype, str(mtype))
 
     def _send_count(self) -> None:
@@ -281,7 +283,8 @@ class _Upload:
                 continue
             kind = msg.get_type()
             if kind == "STATUSTEXT":
-                self.texts.append(str(msg.text))
+                if (text := self._statustext.add(msg)) is not None:
+                    self.texts.append(text)
                 continue
             if kind in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
                 if _msg_mission_type(msg) != self.mtype:
@@ -566,12 +569,12 @@ def _ask(link: Link, mtype: int, request: str, t: TransferTuning, *, what: str, 
 
 def _drain(link: Link, seconds: float) -> list[str]:
     """Wait ``seconds`` reading (and dropping) what arrives; return any STATUSTEXT said meanwhile."""
-    texts = []
+    texts, reader = [], StatusTexts()
     deadline = time.monotonic() + seconds
     while (remaining := deadline - time.monotonic()) > 0:
         msg = link.recv(remaining)
-        if msg is not None and msg.get_type() == "STATUSTEXT":
-            texts.append(str(msg.text))
+        if msg is not None and msg.get_type() == "STATUSTEXT" and (text := reader.add(msg)) is not None:
+            texts.append(text)
     return texts
 
 

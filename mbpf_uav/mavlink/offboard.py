@@ -519,7 +519,9 @@ class _Flight:
             if tel.heartbeat_age_s() > opts.heartbeat_timeout_s:
                 raise _Abort(Outcome.LINK_LOST, f"no heartbeat for {tel.heartbeat_age_s():.1f} s")
             if self.wanted_mode and tel.custom_mode is not None and tel.mode_name != self.wanted_mode:
-                raise _Abort(Outcome.MODE_CHANGED, f"the vehicle left {self.wanted_mode} (now {tel.mode_name})")
+                # its last words give the reason of a failsafe ("Failsafe activated: ...", a sensor lost)
+                raise _Abort(Outcome.MODE_CHANGED,
+                             f"the vehicle left {self.wanted_mode} (now {tel.mode_name}){C._said(tel, last=3)}")  # noqa: SLF001
             pos = tel.position
             if pos is None or pos is last_checked:
                 continue
