@@ -9,9 +9,9 @@ asked (MAV_CMD_SET_MESSAGE_INTERVAL). The vehicle here is our own (instance
 
 What is checked is our decoding (``mavlink/traffic.py: report_from_adsb``):
 the units (lat/lon degE7, altitude mm, speeds cm/s, heading cdeg) and the
-flags, by the aircraft's own kinematics: between two reports a few seconds
-apart, each aircraft moved as its reported velocity says (horizontally and
-vertically), and every one is where the simulator keeps them (within the
+flags, by the aircraft's own kinematics: over a run of reports at one
+velocity, the straight line fitted to the positions moves as the reported
+velocity says (horizontally and vertically), and every one is where the simulator keeps them (within the
 radius of home). The simulator's own truth is not published on any link, so
 its messages, read against each other, are the reference.
 """
@@ -114,25 +114,25 @@ def test_simulated_traffic_is_heard_and_decoded_with_the_right_units(copter):
         assert math.isfinite(up) and up == pytest.approx(msg.altitude / 1000.0 - HOME[2], abs=1e-6)
         picture.update(rep)
         by_icao.setdefault(rep.icao, []).append(rep)
-    # kinematics: the simulator moves its aircraft once a second and the autopilot repeats its list
-    # faster, so each position is taken when first heard (as TrafficPicture does); between two such
-    # reports 3-8 s apart the aircraft moved as its velocity says
-    pairs = 0
+    # kinematics: the simulator moves its aircraft about once a second and the autopilot repeats its
+    # list faster, so each position is taken when first heard (as TrafficPicture does). When a change
+    # is first heard lags by a varying fraction of a second (the repeat period, a loaded machine), so
+    # pairs of reports are noisy; a straight-line fit over a run of constant velocity is not: its
+    # slope is the aircraft's velocity, whatever constant lag there is. A unit or heading error
+    # (cm/s for m/s, cdeg for deg, north for east) is off by ten times the slack or more.
+    runs, worst = 0, 0.0
     for reps in by_icao.values():
         fresh = [r for k, r in enumerate(reps) if k == 0 or r.position_m != reps[k - 1].position_m]
-        for a in fresh:
-            for b in fresh:
-                dt = b.t_s - a.t_s
-                if not 3.0 <= dt <= 8.0:
-                    continue
-                va = np.array(a.velocity_m_s)
-                if np.linalg.norm(va - np.array(b.velocity_m_s)) > 1e-3:
-                    continue  # a restart with a new velocity (the same address drawn again)
-                moved = np.array(b.position_m) - np.array(a.position_m)
-                slack = 0.6 * np.abs(va) + 3.0  # per axis: when each was first heard is known to a few tenths
-                assert np.all(np.abs(moved - va * dt) <= slack), (a, b)
-                pairs += 1
-    assert pairs >= 3, {k: len(v) for k, v in by_icao.items()}
+        for run in _constant_velocity_runs(fresh):
+            t = np.array([r.t_s for r in run])
+            if len(run) < 5 or t[-1] - t[0] < 8.0:
+                continue
+            v = np.array(run[0].velocity_m_s)
+            fitted = np.polyfit(t - t[0], np.array([r.position_m for r in run]), 1)[0]  # slope per axis
+            assert np.linalg.norm(fitted - v) <= 0.15 * np.linalg.norm(v) + 0.5, (fitted, v, len(run))
+            runs, worst = runs + 1, max(worst, float(np.linalg.norm(fitted - v) / max(np.linalg.norm(v), 1e-9)))
+    print(f"{runs} constant-velocity runs; worst fitted velocity off by {worst:.1%} of the reported one")
+    assert runs >= 2, {k: len(v) for k, v in by_icao.items()}
     movers = picture.movers(heard[-1][0])
     assert len(movers) == len(picture.tracks) >= 1
     assert all(m.kind == "cylinder" and m.radius_m == 30.0 for m in movers)
@@ -142,3 +142,15 @@ def test_simulated_traffic_is_heard_and_decoded_with_the_right_units(copter):
             continue  # one standing still (the simulator's point obstacles): a repeat is as good as new
         first = next(r for r in by_icao[icao] if r.position_m == tr.report.position_m)
         assert tr.report.t_s == first.t_s
+
+
+def _constant_velocity_runs(reports: list) -> Iterator[list]:
+    """Consecutive reports with one velocity: the simulator draws a new one when it restarts an aircraft."""
+    run: list = []
+    for r in reports:
+        if run and np.linalg.norm(np.array(r.velocity_m_s) - np.array(run[0].velocity_m_s)) > 1e-3:
+            yield run
+            run = []
+        run.append(r)
+    if run:
+        yield run
