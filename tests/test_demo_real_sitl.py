@@ -87,17 +87,35 @@ def test_demo_on_the_real_arducopter(tmp_path: Path, monkeypatch, capsys) -> Non
     _check(rc, reports, handles, mission, capsys, "ardupilot")
 
 
+def _sih_sensors_lost(err: str) -> bool:
+    """Whether the PX4 SITL the demo kept (its log named in ``err``) lost its simulated sensors."""
+    import re
+
+    kept = re.search(r"kept in (\S+)", err)
+    log = Path(kept.group(1)) / "px4.log" if kept else None
+    return log is not None and log.exists() and "No valid data from Baro" in log.read_text(errors="replace")
+
+
 @pytest.mark.px4_sitl
 def test_demo_on_the_real_px4(tmp_path: Path, monkeypatch, capsys) -> None:
     why = real_sitl.missing_reason("px4")
     if why:
         pytest.skip(why)
-    rc, reports, handles, mission = _run(tmp_path, monkeypatch, "px4-sitl", "--speedup", "3")
+    work = tmp_path
+    rc, reports, handles, mission = _run(work, monkeypatch, "px4-sitl", "--speedup", "3")
+    if rc != 0 and _sih_sensors_lost(said := capsys.readouterr().err):
+        # PX4's own simulation stopped its barometer, compass and GPS (seen once in a loaded clean
+        # run, right at arming): PX4 lost its position and failed safe, and the demo reported just
+        # that. No flight can be judged on it: one fresh SITL, said in the output, then no excuse.
+        print(f"the real PX4's simulated sensors stopped; demo run again. It said: {said.strip()[-400:]}")
+        work = tmp_path / "again"
+        work.mkdir()
+        rc, reports, handles, mission = _run(work, monkeypatch, "px4-sitl", "--speedup", "3")
     _check(rc, reports, handles, mission, capsys, "px4")
     from mbpf_uav.formats import read_mission_file
 
     # the file says ardupilot; the demo planned, exported and flew a PX4 mission (no home item)
-    exported = read_mission_file(tmp_path / "out" / "short.plan")
+    exported = read_mission_file(work / "out" / "short.plan")
     assert exported.autopilot == "px4" and len(exported.mission) == reports[0].mission_items
 
 
