@@ -215,6 +215,20 @@ class AutopilotProfile:
                 return name
         return None
 
+    def other_mode_name(self, custom_mode: int) -> str | None:
+        """The name of a mode we never command (a pilot's or a failsafe's choice: PX4's ALTCTL when
+        its position is lost), as pymavlink and MAVProxy name it; None when no such mode exists."""
+        if not self.known:
+            return None
+        from pymavlink import mavutil  # only a vehicle's HEARTBEAT asks: the MAVLink side is loaded
+
+        mode = int(custom_mode)
+        if self.name == "ardupilot":
+            return mavutil.mode_mapping_acm.get(mode)
+        packed = tuple(mode >> s & 0xFF for s in self.mode_shifts)  # PX4: (main, sub)
+        return next((name for name, (_base, *numbers) in mavutil.px4_map.items() if tuple(numbers) == packed),
+                    None)
+
     def body(self, items: Sequence[MissionItemInt], mission_type: int = MissionType.MISSION
              ) -> Sequence[MissionItemInt]:
         """The operator's items of a list as the vehicle holds it (without ArduPilot's home at seq 0)."""

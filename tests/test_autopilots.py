@@ -90,3 +90,12 @@ def test_unknown_mode_names_say_their_numbers():
     assert mode_name_of("px4", (7 << 16) | (1 << 24)) == "PX4(7,1)"
     assert mode_name_of("ardupilot", 99) == "MODE99"
     assert mode_name_of("ardupilot", 4) == "GUIDED" and mode_name_of("px4", 6 << 16) == "OFFBOARD"
+
+
+def test_modes_we_never_command_have_their_names():
+    """A failsafe's or a pilot's choice reads as a ground station shows it, not as numbers."""
+    from mbpf_uav.mavlink.control import mode_name_of
+
+    assert mode_name_of("px4", 2 << 16) == "ALTCTL" and mode_name_of("px4", 3 << 16) == "POSCTL"
+    assert mode_name_of("px4", (4 << 16) | (4 << 24)) == "MISSION"
+    assert mode_name_of("ardupilot", 2) == "ALT_HOLD" and mode_name_of("ardupilot", 21) == "SMART_RTL"

@@ -50,15 +50,9 @@ def mode_name_of(autopilot: str, custom_mode: int) -> str:
     name = prof.mode_name(custom_mode)
     if name is not None:
         return name
-    # a mode we never command (a pilot's or a failsafe's choice): pymavlink's names, as MAVProxy shows them
-    from pymavlink import mavutil
-
-    if prof.name == "px4":
-        name = mavutil.interpret_px4_mode(0, int(custom_mode))
-        if name != "UNKNOWN":
-            return name
-    elif prof.name == "ardupilot" and int(custom_mode) in mavutil.mode_mapping_acm:
-        return str(mavutil.mode_mapping_acm[int(custom_mode)])
+    name = prof.other_mode_name(custom_mode)  # a pilot's or a failsafe's choice
+    if name is not None:
+        return name
     if len(prof.mode_shifts) > 1:  # packed numbers (PX4: main, sub)
         return f"{prof.name.upper()}({','.join(str(custom_mode >> s & 0xFF) for s in prof.mode_shifts)})"
     return f"MODE{custom_mode}"
