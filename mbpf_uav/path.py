@@ -6,7 +6,9 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +28,11 @@ class PlannedPath:
         heading change at an interior vertex.
     collision_free : bool
         The exact segment test with the world's clearance, bounds included.
+
+    ``min_clearance_m`` and ``collision_free`` are measured against the world
+    when first read, not when the stage ends: they report on a stage, the
+    planner itself never needs them (its gate runs its own exact test), so
+    the planning time does not include them.
     time_s : float
         Wall time the stage took.
     bridges : int or None
@@ -35,11 +42,20 @@ class PlannedPath:
     stage: str
     points: np.ndarray
     length_m: float
-    min_clearance_m: float
     max_turn_deg: float
-    collision_free: bool
     time_s: float
     bridges: int | None = None  # shortcut stage: gaps of the chain the detour search bridged
+    world: Any = field(default=None, repr=False, compare=False)  # what the lazy metrics are measured against
+    clearance_cap_m: float = math.inf  # a lower minimum found otherwise (moving obstacles, space-time)
+
+    @cached_property
+    def min_clearance_m(self) -> float:
+        static = float(self.world.path_min_clearance(self.points)) if self.world is not None else math.nan
+        return min(static, self.clearance_cap_m)
+
+    @cached_property
+    def collision_free(self) -> bool:
+        return bool(self.world.path_free(self.points)) if self.world is not None else False
 
     @property
     def n_points(self) -> int:
@@ -88,9 +104,8 @@ def make_path(stage: str, points: np.ndarray, world, time_s: float, *, bridges: 
         stage=stage,
         points=pts,
         length_m=polyline_length(pts),
-        min_clearance_m=world.path_min_clearance(pts),
         max_turn_deg=float(turns.max()) if len(turns) else 0.0,
-        collision_free=world.path_free(pts),
         time_s=float(time_s),
         bridges=bridges,
+        world=world,
     )

@@ -218,7 +218,7 @@ def plan_in_time(scenario):
         return replace(base, status=PlanStatus.NO_SAFE_PATH, flight=flight, reason="flight_unsafe",
                        message=f"the flight is not safe: {flight.reason}")
     stage = make_path("spacetime", best.path, scenario.world, elapsed)
-    stage = replace(stage, min_clearance_m=min(stage.min_clearance_m, best.check.min_clearance_m))
+    stage = replace(stage, clearance_cap_m=best.check.min_clearance_m)
     report = SpaceTimeReport(
         min_clearance_m=best.check.min_clearance_m, flight_time_s=best.traj.duration_s,
         ignoring_time_s=ignoring, holds=tuple((t, w, tuple(map(float, p))) for t, w, p in best.traj.holds),
