@@ -28,7 +28,7 @@ class SnakeConfig:
     final_value: float = 0.05  # m, stop when proximity falls below this
     spacing_m: float = 2.0  # resample the path to about this spacing before the snake
     max_sweeps: int = 400  # bound on sweeps over all points, all proximities together
-    sweeps_per_level: int = 40  # bound on sweeps at one proximity before it shrinks anyway
+    sweeps_per_level: int = 10  # bound on sweeps at one proximity before it shrinks anyway
 
 
 @dataclass(frozen=True, kw_only=True)
