@@ -94,7 +94,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sitl_fixtures",
                                      description="Simulated ArduPilot/PX4 quadrotor on MAVLink 2 UDP.")
     add_arguments(parser)
-    return serve(parser.parse_args(argv))
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0); a bad value is bad input, exit 1 as for mbpf-uav (argparse says 2)
+        return 0 if exc.code in (0, None) else 1
+    return serve(args)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -330,3 +330,11 @@ def test_mbpf_uav_sim_subcommand_parses() -> None:
     sim_cmd.add_parser(sub)
     args = parser.parse_args(["sim", "--autopilot", "px4", "--port", "14999", "--speedup", "3"])
     assert (args.autopilot, args.port, args.speedup, args.run) == ("px4", 14999, 3.0, sim_cmd.run)
+
+
+@pytest.mark.parametrize("entry", [["-m", "sitl_fixtures"], ["-m", "mbpf_uav", "sim"]])
+def test_cli_bad_value_is_one_line_and_exit_1(entry: list[str]) -> None:
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.run([PY, *entry, "--speedup", "nan"], capture_output=True, text=True, env=env, timeout=60)
+    assert proc.returncode == 1, proc.stderr
+    assert "--speedup" in proc.stderr and "Traceback" not in proc.stderr
