@@ -236,25 +236,18 @@ def _blend_gaps(pts: np.ndarray, moved: np.ndarray, spans: list[tuple[int, int]]
     return q
 
 
-def mend_corners(points: np.ndarray, world: World, clearance_m: float, *, band_m: float = 0.0):
-    """Indices of the segments that still collide with ``clearance_m``, and the chain with points inserted on them.
+def mend_corners(points: np.ndarray, colliding: np.ndarray):
+    """The chain with ``MEND_POINTS`` evenly spaced points inserted on every segment ``colliding`` marks.
 
-    Returns ``(points, inserted mask)``: ``MEND_POINTS`` evenly spaced points on
-    every colliding segment, marked so the caller lets only them descend.
+    Returns ``(points, inserted mask)``, the mask marking the new points so the
+    caller lets only them descend.
     """
     pts = np.asarray(points, dtype=float)
-    free = world.segments_free(pts[:-1], pts[1:], clearance_m, band_m=band_m)
-    if np.all(free):
-        return pts, np.zeros(len(pts), dtype=bool)
-    t = np.arange(1, MEND_POINTS + 1)[:, None] / (MEND_POINTS + 1)
-    rows, new = [pts[:1]], [np.zeros(1, dtype=bool)]
-    for k in range(len(pts) - 1):
-        if not free[k]:
-            rows.append(pts[k] + t * (pts[k + 1] - pts[k]))
-            new.append(np.ones(MEND_POINTS, dtype=bool))
-        rows.append(pts[k + 1 : k + 2])
-        new.append(np.zeros(1, dtype=bool))
-    return np.vstack(rows), np.concatenate(new)
+    k = np.flatnonzero(colliding)
+    t = np.arange(1, MEND_POINTS + 1) / (MEND_POINTS + 1)
+    inserted = pts[k][:, None, :] + t[None, :, None] * (pts[k + 1] - pts[k])[:, None, :]  # (K, MEND_POINTS, 3)
+    at = np.repeat(k + 1, MEND_POINTS)  # before the segment's end, in order
+    return np.insert(pts, at, inserted.reshape(-1, 3), axis=0), np.insert(np.zeros(len(pts), dtype=bool), at, True)
 
 
 def sight_length(points: np.ndarray, world: World, clearance_m: float, *, band_m: float = 0.0,

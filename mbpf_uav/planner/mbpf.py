@@ -112,7 +112,9 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
         pts[idx] = np.clip(pts[idx] + step[:, None] * g, lo, hi)
         iters[idx] += 1
     converged = np.ones(n, dtype=bool)
-    converged[1:-1] = field.is_safe(pts[1:-1]) if n > 2 else converged[1:-1]
+    judged = interior if movable is None else interior & movable  # the others did not move
+    if np.any(judged):
+        converged[judged] = field.is_safe(pts[judged])
     return pts, MbpfReport(converged=converged, iterations=iters)
 
 
@@ -179,18 +181,24 @@ def _settle_and_mend(pts: np.ndarray, field: Field, config: PlannerConfig, mend_
     """
     from mbpf_uav.planner.exits import mend_corners
 
+    world = field.world
     pts, report = settle(pts, field, config)
-    hits = int(np.count_nonzero(~field.world.segments_free(pts[:-1], pts[1:], mend_clearance_m, band_m=band_m)))
+    free = world.segments_free(pts[:-1], pts[1:], mend_clearance_m, band_m=band_m)
+    hits = int(np.count_nonzero(~free))
     if most_hits is not None and hits > most_hits:
         return None
     conv, iters = report.converged, report.iterations
     for _ in range(config.mend_rounds):
-        grown, new = mend_corners(pts, field.world, mend_clearance_m, band_m=band_m)
-        if not new.any():
+        if np.all(free):
             break
+        grown, new = mend_corners(pts, ~free)
         old_conv, old_iters = np.zeros(len(grown), dtype=bool), np.zeros(len(grown), dtype=int)
         old_conv[~new], old_iters[~new] = conv, iters
         pts, rep = settle(grown, field, config, movable=new)
         conv = np.where(new, rep.converged, old_conv)
         iters = old_iters + rep.iterations
+        # only the segments with a new point changed; a segment between two old points was free
+        touched = new[:-1] | new[1:]
+        free = np.ones(len(pts) - 1, dtype=bool)
+        free[touched] = world.segments_free(pts[:-1][touched], pts[1:][touched], mend_clearance_m, band_m=band_m)
     return pts, MbpfReport(converged=conv, iterations=iters), hits
