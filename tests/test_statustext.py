@@ -39,3 +39,11 @@ def test_a_lost_chunk_is_marked_and_stale_texts_are_bounded():
     for ident in range(10, 30):  # first chunks whose last chunk never comes
         assert reader.add(_wire("y" * 50, ident=ident, seq=0)) is None
     assert len(reader._pending) <= 8  # noqa: SLF001
+
+
+def test_px4s_short_texts_with_an_id_and_a_tab_come_out_whole_and_clean():
+    """As the real PX4 v1.16 sends them: a non-zero id, chunk 0, a tab at the end."""
+    reader = StatusTexts()
+    assert reader.add(_wire("Switching to Offboard is currently not available\t", ident=1)) == (
+        "Switching to Offboard is currently not available")
+    assert reader.add(_wire("Armed by external command\t", ident=2)) == "Armed by external command"

@@ -5,7 +5,9 @@ a non-zero ``id`` and sends it in chunks (``chunk_seq`` 0, 1, ...); the chunk
 with fewer than 50 characters (the rest of its field is NUL) is the last.
 PX4 does this for its longer messages ("Failsafe activated: Autopilot
 disengaged, switching to Altitude mode" is two chunks); ``id`` 0 is a text
-of one message, as ArduPilot sends them.
+of one message, as ArduPilot sends them. PX4 gives every text its own id,
+one chunk when it is short, and ends each with a tab (its events' end
+mark: "Armed by external command\t"); the text is returned without it.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ class StatusTexts:
         text = str(msg.text).split("\0", 1)[0]
         ident = int(getattr(msg, "id", 0) or 0)
         if ident == 0:
-            return text
+            return text.rstrip()
         parts = self._pending.setdefault(ident, {})
         parts[int(getattr(msg, "chunk_seq", 0) or 0)] = text
         if len(text) >= CHUNK_CHARS:
@@ -36,8 +38,8 @@ class StatusTexts:
             return None
         del self._pending[ident]
         if sorted(parts) != list(range(len(parts))):
-            return "…".join(parts[k] for k in sorted(parts))  # a chunk lost: what came, the gap marked
-        return "".join(parts[k] for k in sorted(parts))
+            return "…".join(parts[k] for k in sorted(parts)).rstrip()  # a chunk lost: what came, the gap marked
+        return "".join(parts[k] for k in sorted(parts)).rstrip()
 
 
 def chunks(text: str) -> list[str]:
