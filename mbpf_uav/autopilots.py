@@ -197,6 +197,9 @@ class AutopilotProfile:
     int_params_bytewise: bool = False
     fence_needs_enable: bool = False
     modes: Mapping[str, tuple[int, ...]] = field(default_factory=lambda: _frozen({}))
+    # every mode the autopilot has, for naming what a vehicle reports (pymavlink's names and numbers,
+    # which MAVProxy shows; tests/test_autopilots.py checks them against pymavlink's tables)
+    other_modes: Mapping[str, tuple[int, ...]] = field(default_factory=lambda: _frozen({}))
     mode_shifts: tuple[int, ...] = (0,)
     mission_mode: str | None = None
     mission_start: str | None = None
@@ -217,17 +220,11 @@ class AutopilotProfile:
 
     def other_mode_name(self, custom_mode: int) -> str | None:
         """The name of a mode we never command (a pilot's or a failsafe's choice: PX4's ALTCTL when
-        its position is lost), as pymavlink and MAVProxy name it; None when no such mode exists."""
-        if not self.known:
-            return None
-        from pymavlink import mavutil  # only a vehicle's HEARTBEAT asks: the MAVLink side is loaded
-
-        mode = int(custom_mode)
-        if self.name == "ardupilot":
-            return mavutil.mode_mapping_acm.get(mode)
-        packed = tuple(mode >> s & 0xFF for s in self.mode_shifts)  # PX4: (main, sub)
-        return next((name for name, (_base, *numbers) in mavutil.px4_map.items() if tuple(numbers) == packed),
-                    None)
+        its position is lost), from :attr:`other_modes`; None when no such mode exists."""
+        packed = tuple(int(custom_mode) >> s & 0xFF for s in self.mode_shifts)
+        if len(self.mode_shifts) == 1:
+            packed = (int(custom_mode),)
+        return next((name for name, numbers in self.other_modes.items() if tuple(numbers) == packed), None)
 
     def body(self, items: Sequence[MissionItemInt], mission_type: int = MissionType.MISSION
              ) -> Sequence[MissionItemInt]:
@@ -254,6 +251,11 @@ ARDUPILOT = AutopilotProfile(
     default_rtl_alt_m=15.0,
     fence_needs_enable=True,
     modes=_frozen({"GUIDED": (4,), "LOITER": (5,), "RTL": (6,), "LAND": (9,), "BRAKE": (17,), "AUTO": (3,)}),
+    other_modes=_frozen({name: (number,) for number, name in enumerate(
+        ("STABILIZE", "ACRO", "ALT_HOLD", "AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "POSITION", "LAND",
+         "OF_LOITER", "DRIFT", None, "SPORT", "FLIP", "AUTOTUNE", "POSHOLD", "BRAKE", "THROW", "AVOID_ADSB",
+         "GUIDED_NOGPS", "SMART_RTL", "FLOWHOLD", "FOLLOW", "ZIGZAG", "SYSTEMID", "AUTOROTATE", "AUTO_RTL",
+         "TURTLE", "RATE_ACRO")) if name is not None}),
     mode_shifts=(0,),
     mission_mode="AUTO",
     mission_start="command",
@@ -312,6 +314,9 @@ PX4 = AutopilotProfile(
     max_items=500,
     # PX4's multicopter default (rc.mc_defaults), what the real PX4 SITL answers
     default_rtl_alt_m=30.0,
+    other_modes=_frozen({"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ACRO": (5, 0), "OFFBOARD": (6, 0),
+                         "STABILIZED": (7, 0), "RATTITUDE": (8, 0), "TAKEOFF": (4, 2), "LOITER": (4, 3),
+                         "MISSION": (4, 4), "RTL": (4, 5), "LAND": (4, 6), "RTGS": (4, 7), "FOLLOWME": (4, 8)}),
     modes=_frozen({"OFFBOARD": (6, 0), "LOITER": (4, 3), "RTL": (4, 5), "LAND": (4, 6), "TAKEOFF": (4, 2),
                    "MISSION": (4, 4), "POSCTL": (3, 0)}),
     mode_shifts=(16, 24),

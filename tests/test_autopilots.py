@@ -99,3 +99,12 @@ def test_modes_we_never_command_have_their_names():
     assert mode_name_of("px4", 2 << 16) == "ALTCTL" and mode_name_of("px4", 3 << 16) == "POSCTL"
     assert mode_name_of("px4", (4 << 16) | (4 << 24)) == "MISSION"
     assert mode_name_of("ardupilot", 2) == "ALT_HOLD" and mode_name_of("ardupilot", 21) == "SMART_RTL"
+
+
+def test_the_other_mode_names_are_pymavlinks():
+    from mbpf_uav.mavlink.link import mavutil  # MAVLINK20 set before pymavlink loads
+
+    assert {name: n for name, (n,) in ARDUPILOT.other_modes.items()} == {
+        name: n for n, name in mavutil.mode_mapping_acm.items()}
+    assert {name: tuple(v) for name, v in PX4.other_modes.items()} == {
+        name: (main, sub) for name, (_base, main, sub) in mavutil.px4_map.items()}
