@@ -221,9 +221,8 @@ class AutopilotProfile:
     def other_mode_name(self, custom_mode: int) -> str | None:
         """The name of a mode we never command (a pilot's or a failsafe's choice: PX4's ALTCTL when
         its position is lost), from :attr:`other_modes`; None when no such mode exists."""
-        packed = tuple(int(custom_mode) >> s & 0xFF for s in self.mode_shifts)
-        if len(self.mode_shifts) == 1:
-            packed = (int(custom_mode),)
+        mode = int(custom_mode)
+        packed = (mode,) if len(self.mode_shifts) == 1 else tuple(mode >> s & 0xFF for s in self.mode_shifts)
         return next((name for name, numbers in self.other_modes.items() if tuple(numbers) == packed), None)
 
     def body(self, items: Sequence[MissionItemInt], mission_type: int = MissionType.MISSION

@@ -28,15 +28,18 @@ class PlannedPath:
         heading change at an interior vertex.
     collision_free : bool
         The exact segment test with the world's clearance, bounds included.
-
-    ``min_clearance_m`` and ``collision_free`` are measured against the world
-    when first read, not when the stage ends: they report on a stage, the
-    planner itself never needs them (its gate runs its own exact test), so
-    the planning time does not include them.
     time_s : float
         Wall time the stage took.
     bridges : int or None
         The shortcut stage only: how many gaps of the chain the detour search bridged.
+    world : World
+        What ``min_clearance_m`` and ``collision_free`` are measured against.
+        They are measured when first read, not when the stage ends: they
+        report on a stage, the planner itself never needs them (its gate runs
+        its own exact test), so the planning time does not include them.
+    clearance_cap_m : float
+        A lower minimum clearance found otherwise (moving obstacles: the
+        space-time check); ``min_clearance_m`` is the smaller of the two.
     """
 
     stage: str
