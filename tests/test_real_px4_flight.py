@@ -1,4 +1,5 @@
-"""Offboard flights on the real PX4 SITL (SIH quadrotor): case 2 and a slalom to the end, and Hold.
+"""Offboard flights on the real PX4 SITL (SIH quadrotor): case 2 and a slalom to the end, Hold,
+and PX4's own failsafe mid-path.
 
 Each test starts its own PX4 (instance 3, API link udp 14543), so the session
 fixture's vehicle is left as the other tests expect it. PX4 runs at 2x here, and the
@@ -65,3 +66,29 @@ def test_abort_mid_flight_holds_altitude_in_hold(px4):
         heights = altitude_after(link, 5.0)
     assert len(heights) > 5
     assert max(heights) - min(heights) < 0.5 and min(heights) > 10.0, heights
+
+
+@pytest.mark.parametrize("px4", [CASE2], indirect=True, ids=["case2"])
+def test_a_failsafe_of_px4_mid_flight_is_a_mode_change_in_its_own_words(px4):
+    """PX4's own failsafe, made to happen: its simulated GPS loses every satellite
+    (``SIM_GPS_USED`` 0, the SIH's parameter), the position estimate goes and PX4 leaves OFFBOARD
+    for Altitude mode. The flight ends as ``mode_changed``, names the mode PX4 chose, quotes
+    what PX4 said, and commands nothing over PX4's choice."""
+    sitl, scenario, traj = px4
+
+    def lose_gps() -> None:
+        with open_link(sitl.connect) as link:  # the ground-station link, beside the flight's own
+            for _ in range(3):  # PARAM_SET is not acknowledged but by PARAM_VALUE; sent a few times
+                link.send("param_set", link.target_system, link.target_component, b"SIM_GPS_USED", 0.0,
+                          6)  # MAV_PARAM_TYPE_INT32
+                link.recv(0.2)
+
+    def on_event(msg: str) -> None:
+        if msg == "following the path":
+            threading.Thread(target=lose_gps, daemon=True).start()
+
+    report, _ = fly(sitl.api_connect, scenario, traj, _opts(), on_event=on_event)
+    assert report.outcome is Outcome.MODE_CHANGED and report.phase == "path", report.summary()
+    assert "the vehicle left OFFBOARD (now " in report.message and "PX4(" not in report.message, report.message
+    assert "Failsafe" in report.message, report.message  # PX4's STATUSTEXT: "Failsafe activated"
+    assert "nothing commanded" in report.action, report.summary()
