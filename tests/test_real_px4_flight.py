@@ -16,7 +16,9 @@ import pytest
 import real_sitl
 from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, open_link, planned
 
+from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
+from mbpf_uav.mavlink.params import ParamError, read_param
 
 pytestmark = pytest.mark.px4_sitl
 
@@ -76,18 +78,30 @@ def test_a_failsafe_of_px4_mid_flight_is_a_mode_change_in_its_own_words(px4):
     what PX4 said, and commands nothing over PX4's choice."""
     sitl, scenario, traj = px4
 
+    lost = threading.Event()
+
     def lose_gps() -> None:
-        with open_link(sitl.connect) as link:  # the ground-station link, beside the flight's own
-            for _ in range(3):  # PARAM_SET is not acknowledged but by PARAM_VALUE; sent a few times
-                link.send("param_set", link.target_system, link.target_component, b"SIM_GPS_USED", 0.0,
+        # On the ground-station port (udp 14550) every PX4 SITL on the machine talks, the session's
+        # vehicle too: PARAM_SET is addressed to this one by its system id (MAV_SYS_ID is instance
+        # + 1), so any other PX4 ignores it, and it is sent until this one reads it back.
+        target = sitl.instance + 1
+        with connect(sitl.connect, target_system=target, heartbeat_timeout_s=20.0) as link:
+            for _ in range(20):  # bounded
+                link.send("param_set", target, link.target_component, b"SIM_GPS_USED", 0.0,
                           6)  # MAV_PARAM_TYPE_INT32
-                link.recv(0.2)
+                try:
+                    if read_param(link, "SIM_GPS_USED", tries=1) == 0.0:
+                        lost.set()
+                        return
+                except ParamError:
+                    continue
 
     def on_event(msg: str) -> None:
         if msg == "following the path":
             threading.Thread(target=lose_gps, daemon=True).start()
 
     report, _ = fly(sitl.api_connect, scenario, traj, _opts(), on_event=on_event)
+    assert lost.is_set(), "PX4 did not take SIM_GPS_USED 0"
     assert report.outcome is Outcome.MODE_CHANGED and report.phase == "path", report.summary()
     assert "the vehicle left OFFBOARD (now " in report.message and "PX4(" not in report.message, report.message
     assert "Failsafe" in report.message, report.message  # PX4's STATUSTEXT: "Failsafe activated"
