@@ -131,13 +131,14 @@ def cli(*args: str, timeout_s: float = CLI_TIMEOUT_S) -> tuple[int, dict | None,
     return proc.returncode, (json.loads(lines[-1]) if lines else None), proc.stderr
 
 
-def open_link(url: str):
-    """connect(), retried over the ArduCopter SITL's TCP re-listen moment (see ``cli``)."""
+def open_link(url: str, target_system: int | None = None):
+    """connect(), retried over the ArduCopter SITL's TCP re-listen moment (see ``cli``); to
+    ``target_system`` alone when given (on PX4's udp 14550 every PX4 SITL on the machine talks)."""
     from mbpf_uav.errors import ConnectError
 
     for attempt in range(TCP_RETRIES):
         try:
-            return connect(url, sysid=245, compid=190, heartbeat_timeout_s=15)
+            return connect(url, sysid=245, compid=190, heartbeat_timeout_s=15, target_system=target_system)
         except (ConnectError, ConnectionError):
             if attempt == TCP_RETRIES - 1:
                 raise
@@ -150,16 +151,23 @@ def held_counts(url: str) -> list[int]:
         return [len(mp.download(link, t)) for t in MissionType]
 
 
-def set_param(url: str, name: str, value: float, param_type: int) -> None:
-    """PARAM_SET and wait (bounded) until the vehicle answers with the new value."""
-    from mbpf_uav.mavlink.params import read_param
+def set_param(url: str, name: str, value: float, param_type: int, *, target_system: int | None = None) -> None:
+    """PARAM_SET and wait (bounded) until the vehicle answers with the new value.
 
-    with open_link(url) as link:
+    ``target_system``: the one vehicle to set it on where several share the link's port (PX4's
+    udp 14550); any other ignores a PARAM_SET addressed to another system.
+    """
+    from mbpf_uav.mavlink.params import ParamError, read_param
+
+    with open_link(url, target_system=target_system) as link:
         for _ in range(5):
             link.send("param_set", link.target_system, link.target_component, name.encode(), float(value),
                       param_type)
-            if abs(read_param(link, name) - value) < 1e-3:
-                return
+            try:
+                if abs(read_param(link, name) - value) < 1e-3:
+                    return
+            except ParamError:  # the request went to another vehicle on the shared port: again
+                continue
         raise AssertionError(f"{name} did not become {value}")
 
 

@@ -14,13 +14,13 @@ import threading
 
 import pytest
 import real_sitl
+from real_missions import set_param
 from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, open_link, planned
 
-from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
-from mbpf_uav.mavlink.params import ParamError, read_param
 
 pytestmark = pytest.mark.px4_sitl
+MAV_PARAM_TYPE_INT32 = 6
 
 
 @pytest.fixture()
@@ -81,20 +81,10 @@ def test_a_failsafe_of_px4_mid_flight_is_a_mode_change_in_its_own_words(px4):
     lost = threading.Event()
 
     def lose_gps() -> None:
-        # On the ground-station port (udp 14550) every PX4 SITL on the machine talks, the session's
-        # vehicle too: PARAM_SET is addressed to this one by its system id (MAV_SYS_ID is instance
-        # + 1), so any other PX4 ignores it, and it is sent until this one reads it back.
-        target = sitl.instance + 1
-        with connect(sitl.connect, target_system=target, heartbeat_timeout_s=20.0) as link:
-            for _ in range(20):  # bounded
-                link.send("param_set", target, link.target_component, b"SIM_GPS_USED", 0.0,
-                          6)  # MAV_PARAM_TYPE_INT32
-                try:
-                    if read_param(link, "SIM_GPS_USED", tries=1) == 0.0:
-                        lost.set()
-                        return
-                except ParamError:
-                    continue
+        # addressed to this PX4 by its system id (MAV_SYS_ID is instance + 1): on the ground-station
+        # port every PX4 SITL on the machine talks, the session's vehicle too
+        set_param(sitl.connect, "SIM_GPS_USED", 0.0, MAV_PARAM_TYPE_INT32, target_system=sitl.instance + 1)
+        lost.set()
 
     def on_event(msg: str) -> None:
         if msg == "following the path":
