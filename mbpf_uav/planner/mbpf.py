@@ -109,8 +109,11 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
         step = np.clip((1.0 + config.step_overshoot) * (field.e_safe - e) + config.step_min_m, config.step_min_m,
                        config.step_max_m)
         # the bounds stop the descent (a point pushed up against the ceiling stays inside, unsettled)
-        pts[idx] = np.clip(pts[idx] + step[:, None] * g, lo, hi)
+        moved = np.clip(pts[idx] + step[:, None] * g, lo, hi)
         iters[idx] += 1
+        # a point the bounds held exactly where it was would take the same step again: it stays unsettled
+        active[idx[np.all(moved == pts[idx], axis=1)]] = False
+        pts[idx] = moved
     converged = np.ones(n, dtype=bool)
     judged = interior if movable is None else interior & movable  # the others did not move
     if np.any(judged):
@@ -159,7 +162,7 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
     if len(cands) == 1:
         return out, report, cands[0][1]
     best = (sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window), out, report, cands[0][1])
-    rest = sorted(cands[1:], key=lambda c: polyline_length(c[0]))[:ALTERNATIVES]
+    rest = _distinct(sorted(cands[1:], key=lambda c: polyline_length(c[0]))[:ALTERNATIVES], cands[0][0])
     for cand, moved, _label in rest:
         found = _settle_and_mend(cand, field, config, mend_clearance_m, band_m, most_hits=own_hits)
         if found is None:
@@ -169,6 +172,16 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
         if key < best[0]:
             best = (key, out, report, moved)
     return best[1], best[2], best[3]
+
+
+def _distinct(cands: list, first: np.ndarray) -> list:
+    """The candidates whose points differ from ``first``'s and from every earlier one's (the same
+    points would descend to the same chain)."""
+    out: list = []
+    for c in cands:
+        if not np.array_equal(c[0], first) and not any(np.array_equal(c[0], o[0]) for o in out):
+            out.append(c)
+    return out
 
 
 def _settle_and_mend(pts: np.ndarray, field: Field, config: PlannerConfig, mend_clearance_m: float,
