@@ -451,7 +451,6 @@ def _size(r: Reader, value: Any, where: str, limits: MissionLimits) -> float:
 
 MAX_MEND_ROUNDS = 10  # planner.mend_rounds
 MAX_TIME_LIMIT_S = 3600.0  # planner.time_limit_s
-MAX_CHAIN_SLACK = 1.0  # planner.chain_slack (a fraction of the straight line)
 
 
 def _at_height(r: Reader, world: World, start: np.ndarray, goal: np.ndarray, altitude_m: float):
@@ -611,8 +610,8 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
             out[key] = r.integer(value, where, minimum=0, maximum=MAX_MEND_ROUNDS)
         elif key == "window":
             out[key] = r.integer(value, where, minimum=1, maximum=limits.planner_points)
-        elif key == "chain_slack":
-            out[key] = r.number(value, where, nonneg=True, maximum=MAX_CHAIN_SLACK)
+        elif key in ("chain_slack", "snake_gain_bound"):
+            out[key] = r.number(value, where, nonneg=True, maximum=1.0)
         elif key == "step_overshoot":
             out[key] = r.number(value, where, nonneg=True, maximum=1.0)
         elif key == "time_limit_s":

@@ -39,7 +39,8 @@ def _slalom() -> tuple[World, np.ndarray, np.ndarray]:
     return world, np.array([5.0, 0.0, 10.0]), np.array([81.0, 0.0, 10.0])
 
 
-EVERY_CHAIN = PlannerConfig(chain_slack=0.0)  # both chains post-processed unless one is the straight line
+# both chains post-processed in full unless one is the straight line
+EVERY_CHAIN = PlannerConfig(chain_slack=0.0, snake_gain_bound=1.0)
 
 
 def _each_and_both(world, start, goal, cfg: PlannerConfig = EVERY_CHAIN):
@@ -61,6 +62,20 @@ def test_the_shorter_chain_is_kept_and_exactly_safe(world_of, winner):
     np.testing.assert_allclose(both.final.points, one[winner].final.points)  # the winner's own final path
     assert both.stage("mbpf").length_m == pytest.approx(one[winner].stage("mbpf").length_m)
     assert dict(both.chains_tried) == pytest.approx({k: one[k].final.length_m for k in one})
+
+
+def test_a_chain_whose_shortcut_is_far_longer_is_not_smoothed_and_the_same_path_is_kept():
+    """The three-box slalom: the plain chain's shortcut path is over 15 % longer than the exits chain's
+    final path, so the snake (which never gains that much) is not run on it; the result is the same."""
+    world, start, goal = _slalom()
+    full = plan(world, start, goal, EVERY_CHAIN)
+    pruned = plan(world, start, goal, replace(EVERY_CHAIN, snake_gain_bound=PlannerConfig().snake_gain_bound))
+    assert full.ok and pruned.ok and full.chain == pruned.chain == "exits"
+    lengths = dict(full.chains_tried)
+    assert lengths["plain"] * (1 - PlannerConfig().snake_gain_bound) > lengths["exits"]  # the world separates them
+    assert [k for k, _ in pruned.chains_tried] == ["exits"]  # the plain chain was shortcut, not smoothed
+    np.testing.assert_allclose(pruned.final.points, full.final.points)
+    _exactly_safe(world, pruned.final.points, start, goal)
 
 
 @pytest.mark.parametrize("cfg", [PlannerConfig(), EVERY_CHAIN], ids=["default_slack", "no_slack"])
@@ -90,9 +105,10 @@ def test_a_path_within_the_slack_of_the_straight_line_stops_the_search():
 
 
 def test_a_path_beyond_the_slack_tries_the_other_chain():
-    """The three-box slalom: the plain chain's path is far over the straight line, so exits runs and wins."""
+    """The three-box slalom: the plain chain's path is far over the straight line, so exits runs and wins
+    (each chain smoothed, so that both are listed in the order they ran)."""
     world, start, goal = _slalom()
-    res = plan(world, start, goal)
+    res = plan(world, start, goal, PlannerConfig(snake_gain_bound=1.0))
     assert [k for k, _ in res.chains_tried] == ["plain", "exits"]
     assert res.ok and res.chain == "exits"
     assert dict(res.chains_tried)["plain"] > (1.0 + PlannerConfig().chain_slack) * np.linalg.norm(goal - start)
@@ -110,7 +126,7 @@ def test_a_plain_chain_that_collides_often_goes_second():
     plain = plan(world, start, goal, PlannerConfig(chains=("plain",), post=())).stage("mbpf").points
     c, band = planning_limits(world, start, goal, PlannerConfig().margin_m)
     assert np.count_nonzero(~world.segments_free(plain[:-1], plain[1:], c, band_m=band)) > PLAIN_FIRST_MOST_COLLIDING
-    res = plan(world, start, goal)
+    res = plan(world, start, goal, PlannerConfig(snake_gain_bound=1.0))  # chains listed in the order they ran
     assert res.ok and res.chains_tried[0][0] == "exits"
     _exactly_safe(world, res.final.points, start, goal)
 
@@ -118,10 +134,12 @@ def test_a_plain_chain_that_collides_often_goes_second():
 @pytest.mark.parametrize("value", [-0.1, "x", 2.0, True])
 def test_bad_chain_slack_is_one_line_naming_the_key(value):
     assert_planner_refused({"chain_slack": value}, "planner.chain_slack")
+    assert_planner_refused({"snake_gain_bound": value}, "planner.snake_gain_bound")
 
 
 def test_chain_slack_is_read():
     assert scenario_from_mapping(box_mission({"chain_slack": 0})).planner.chain_slack == 0.0
+    assert scenario_from_mapping(box_mission({"snake_gain_bound": 1})).planner.snake_gain_bound == 1.0
 
 
 def test_exits_false_is_the_plain_chain_alone():

@@ -60,6 +60,10 @@ class PlannerConfig:
     # a later chain is post-processed only while the shortest final path so far is more than this fraction
     # longer than the straight line (no path is shorter, so stopping costs at most this); 0: every chain
     chain_slack: float = 0.05
+    # fraction: the most the snake is taken to shorten a shortcut path. With two chains, a chain whose
+    # shortcut path, shortened by this, is no shorter than the other's final path is not smoothed (the
+    # snake shortened the benchmark's paths by 12.4 % at most); 1: smooth every chain
+    snake_gain_bound: float = 0.15
     mend_rounds: int = 3  # rounds of densifying MBPF segments that still cut a corner
     densify: DensifyConfig | None = field(default_factory=DensifyConfig)  # None: plain MBPF
     shortcut: bool = True  # Visibility-Maps shortcutting

@@ -130,7 +130,11 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     than the straight line, which no path beats: stopping there costs at
     most that fraction (``chain_slack: 0``: every chain, stopping only at the
     straight line itself, ``STRAIGHT_REL_TOL``). A chain equal to one already
-    post-processed is not processed again.
+    post-processed is not processed again. The snake of a chain whose
+    shortcut path cannot end within that slack is deferred until the next
+    chain is shortcut; then the chains are smoothed shortest first, and one
+    whose shortcut path, less ``config.snake_gain_bound``, is no shorter than
+    a final path that passed is dropped unsmoothed (``_finish``).
     """
     cfg = config or PlannerConfig()
     deadline = Deadline(cfg.time_limit_s)
@@ -160,27 +164,34 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     margin = cfg.margin_m
     good_enough_m = straight_m * (1.0 + max(cfg.chain_slack, STRAIGHT_REL_TOL)) + 1e-9
     order = _chain_order(cfg.chain_kinds, built, pts, fld, cfg, c_mend, band)
+    first_part, rest = _split_post(cfg)
     for margin in margins_to_try(cfg.margin_m):
-        found: list[_Candidate] = []
-        for kind in order:
-            try:
+        found: list[_Candidate] = []  # finished: every post-processing stage run, and gated
+        waiting: list[_Candidate] = []  # shortcut done, the stages after it (the snake) not yet
+        kind = order[0]
+        try:
+            for kind in order:
                 chain = built.get(kind) or _build_chain(kind, pts, fld, cfg, c_mend, band)
                 built[kind] = chain
-                twin = next((c for c in found if np.array_equal(c.chain.mbpf.points, chain.mbpf.points)), None)
-                cand = (_Candidate(chain=chain, post=twin.post, why=twin.why) if twin is not None else
-                        _candidate(chain, world, cfg, margin, deadline, start, goal))
-            except TimeLimitReached as exc:
-                if any(c.why is None for c in found):
-                    break  # keep what passed; the later chains ran out of time
+                if any(np.array_equal(c.chain.mbpf.points, chain.mbpf.points) for c in (*found, *waiting)):
+                    continue  # the same chain as one already post-processed
+                cand = _candidate(chain, chain.mbpf.points, (), first_part, rest, world, cfg, margin, deadline,
+                                  start, goal)
+                if cand is None:
+                    continue
+                (waiting if cand.later else found).append(cand)
+                if cand.bound_m <= good_enough_m:  # it may end within the slack: finish what waits now
+                    _finish(waiting, found, world, cfg, margin, deadline, start, goal)
+                    if any(c.why is None and c.length_m <= good_enough_m for c in found):
+                        break  # within chain_slack of the straight line: no other chain can gain more than that
+            _finish(waiting, found, world, cfg, margin, deadline, start, goal)
+        except TimeLimitReached as exc:
+            if not any(c.why is None for c in found):
                 done = tuple(stages) + ((built[kind].mbpf,) if kind in built else ())
                 return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=done,
                                   mbpf=built[kind].report if kind in built else None, reason=REASON_TIME,
                                   message=f"{exc}; set planner.time_limit_s to allow more")
-            if cand is None:
-                continue
-            found.append(cand)
-            if cand.why is None and cand.length_m <= good_enough_m:
-                break  # within chain_slack of the straight line: no other chain can gain more than that
+            # keep what passed; the later chains ran out of time
         if found:
             first = found[0]
             break
@@ -213,11 +224,14 @@ class _Chain:
 
 @dataclass(frozen=True, kw_only=True)
 class _Candidate:
-    """One chain post-processed with one margin, and the gate's verdict (None: it passed)."""
+    """One chain post-processed with one margin: the stages run so far, those still to run and, once
+    every stage has run, the gate's verdict (None: it passed)."""
 
     chain: _Chain
     post: tuple[PlannedPath, ...]
+    later: tuple[str, ...]  # post-processing stages not run yet (the snake, deferred)
     why: str | None
+    snake_gain_bound: float = 0.0
 
     @property
     def final(self) -> PlannedPath:
@@ -226,6 +240,11 @@ class _Candidate:
     @property
     def length_m(self) -> float:
         return self.final.length_m
+
+    @property
+    def bound_m(self) -> float:
+        """The shortest its final path is taken to become: its length, less what the later stages may gain."""
+        return self.length_m * (1.0 - self.snake_gain_bound) if self.later else self.length_m
 
 
 def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain], pts: np.ndarray, fld: Field,
@@ -256,23 +275,57 @@ def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_m
     return _Chain(kind=kind, mbpf=make_path("mbpf", out, fld.world, time.perf_counter() - t0), report=report)
 
 
-def _candidate(chain: _Chain, world: World, cfg: PlannerConfig, margin_m: float, deadline: Deadline,
+def _split_post(cfg: PlannerConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The post-processing stages that run, split after the shortcut: ``(run at once, may be deferred)``.
+
+    The stages after the shortcut (the snake) are deferred only when ``snake_gain_bound`` is below 1
+    and a shortcut runs first (its length is what the bound applies to).
+    """
+    names = tuple(n for n in cfg.post if cfg.runs(n))
+    if "shortcut" in names and cfg.snake_gain_bound < 1.0:
+        k = names.index("shortcut") + 1
+        return names[:k], names[k:]
+    return names, ()
+
+
+def _candidate(chain: _Chain, pts: np.ndarray, done: tuple[PlannedPath, ...], names: tuple[str, ...],
+               later: tuple[str, ...], world: World, cfg: PlannerConfig, margin_m: float, deadline: Deadline,
                start: np.ndarray, goal: np.ndarray) -> _Candidate | None:
-    """``chain`` post-processed with ``margin_m`` and gated; None when the shortcut finds no path."""
-    post = _post_process(chain.mbpf.points, world, cfg, margin_m, deadline)
+    """``chain`` (at ``pts`` after the stages ``done``) post-processed by ``names`` with ``margin_m``,
+    ``later`` left to run; gated once nothing is left. None when the shortcut finds no path."""
+    post = _post_process(pts, world, cfg, names, margin_m, deadline)
     if post is None:
         return None
-    final = post[-1].points if post else chain.mbpf.points
-    return _Candidate(chain=chain, post=tuple(post), why=gate(world, final, start, goal))
+    out = (*done, *post)
+    final = out[-1].points if out else chain.mbpf.points
+    return _Candidate(chain=chain, post=out, later=later, snake_gain_bound=cfg.snake_gain_bound,
+                      why=None if later else gate(world, final, start, goal))
 
 
-def _post_process(pts: np.ndarray, world: World, cfg: PlannerConfig, margin_m: float,
-                  deadline: Deadline) -> list[PlannedPath] | None:
-    """The post-processing stages of ``cfg.post`` with one margin; None when the shortcut finds no path."""
-    out: list[PlannedPath] = []
-    for name in cfg.post:
-        if not cfg.runs(name):
+def _finish(waiting: list[_Candidate], found: list[_Candidate], world: World, cfg: PlannerConfig,
+            margin_m: float, deadline: Deadline, start: np.ndarray, goal: np.ndarray) -> None:
+    """Run the deferred stages of the ``waiting`` candidates, shortest first, into ``found``.
+
+    A candidate whose path, shortened by ``snake_gain_bound``, would still be no shorter than the
+    shortest finished path that passed the gate is dropped unsmoothed: it cannot be kept.
+    """
+    waiting.sort(key=lambda c: c.length_m)
+    while waiting:
+        c = waiting.pop(0)
+        best = min((f.length_m for f in found if f.why is None), default=np.inf)
+        if c.bound_m >= best:
             continue
+        done = _candidate(c.chain, c.final.points, c.post, c.later, (), world, cfg, margin_m, deadline, start, goal)
+        if done is not None:
+            found.append(done)
+
+
+def _post_process(pts: np.ndarray, world: World, cfg: PlannerConfig, names: tuple[str, ...], margin_m: float,
+                  deadline: Deadline) -> list[PlannedPath] | None:
+    """The post-processing stages ``names`` (of ``cfg.post``) with one margin; None when the shortcut finds
+    no path."""
+    out: list[PlannedPath] = []
+    for name in names:
         t0 = time.perf_counter()
         if name == "shortcut":
             found = shortcut(pts, world, cfg, margin_m=margin_m, deadline=deadline)
