@@ -23,10 +23,12 @@ browser:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) >/dev/null 2>&1; } || \
 	  echo "chromium not installed: the map page's browser test will skip"
 
-# Two workers (pytest-xdist): the real-SITL tests run one after another in one of them (their
-# fixed ports and instances; see tests/conftest.py), the rest of the suite in both.
+# Three workers (pytest-xdist) on two cores: the real-SITL tests run one after another in one of
+# them (their fixed ports and instances; see tests/conftest.py), the rest of the suite in the
+# others. Most tests wait on a vehicle's clock rather than compute, so the third worker pays: the
+# whole suite took 8.5 min with three and 10 min with two on the same 2-core machine.
 # `make test JOBS=0` runs everything in one process.
-JOBS ?= 2
+JOBS ?= 3
 XDIST = $(if $(filter 0,$(JOBS)),,-n $(JOBS) --dist loadgroup)
 
 test: $(STAMP) browser

@@ -610,9 +610,7 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
             out[key] = r.integer(value, where, minimum=0, maximum=MAX_MEND_ROUNDS)
         elif key == "window":
             out[key] = r.integer(value, where, minimum=1, maximum=limits.planner_points)
-        elif key in ("chain_slack", "snake_gain_bound"):
-            out[key] = r.number(value, where, nonneg=True, maximum=1.0)
-        elif key == "step_overshoot":
+        elif key in ("chain_slack", "snake_gain_bound", "step_overshoot"):  # fractions
             out[key] = r.number(value, where, nonneg=True, maximum=1.0)
         elif key == "time_limit_s":
             out[key] = r.number(value, where, positive=True, maximum=MAX_TIME_LIMIT_S)
