@@ -76,8 +76,10 @@ def test_case1_mbpf_converges_but_is_long_and_postprocessing_halves_it(planned):
 
 
 def test_case2_mbpf_collides_and_postprocessing_repairs_and_shortens(planned):
-    """Table 1, case 2: the paper's plain MBPF collides; ours (coherent exits) does not and is shorter;
-    shortcut and snake are free and >= 15 % shorter than our MBPF chain; the mission keeps the shorter."""
+    """Table 1, case 2: the paper's plain MBPF collides; ours (coherent exits) does not; shortcut and
+    snake are free and >= 15 % shorter than our MBPF chain; the mission keeps the shorter. (The plain
+    chain is not compared by length: its unsettled points stop where they got furthest out, so a
+    colliding chain may be the shorter.)"""
     sc, result = planned["case2"]
     assert sc.planner.points == 255 and sc.planner.safe_zone == 0.05
     plain = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, exits=False))
@@ -85,7 +87,6 @@ def test_case2_mbpf_collides_and_postprocessing_repairs_and_shortens(planned):
     ours = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, chains=("exits",)))
     mbpf = ours.stage("mbpf")
     assert mbpf.collision_free
-    assert mbpf.length_m < plain.stage("mbpf").length_m
     for name in ("shortcut", "snake"):
         stage = ours.stage(name)
         assert stage.collision_free

@@ -29,6 +29,8 @@ from mbpf_uav.planner.config import DensifyConfig, PlannerConfig
 
 ALTERNATIVES = 3  # consistent exit choices (beyond each run's own) that descend and are judged
 BOUNDS_PAD_M = 0.05  # m: the descent keeps points this far inside the bounds
+STALL_ITERATIONS = 10  # steps without getting STALL_GAIN_M further from the obstacles stop a point
+STALL_GAIN_M = 0.01  # m
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -91,6 +93,9 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
     active = interior.copy() if movable is None else interior & movable
     lo = np.asarray(field.world.bounds.min_m, float) + BOUNDS_PAD_M
     hi = np.asarray(field.world.bounds.max_m, float) - BOUNDS_PAD_M
+    best_e = np.full(n, -np.inf)  # the largest excess each point has reached, and where
+    best_at = pts.copy()
+    since_best = np.zeros(n, dtype=int)
     for _ in range(config.max_iterations):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -98,7 +103,16 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
         e, g = field.excess(pts[idx])
         safe = e > field.e_safe
         active[idx[safe]] = False
-        idx, e, g = idx[~safe], e[~safe], g[~safe]
+        gained = e > best_e[idx] + STALL_GAIN_M
+        best_e[idx[gained]], best_at[idx[gained]] = e[gained], pts[idx[gained]]
+        since_best[idx] = np.where(gained, 0, since_best[idx] + 1)
+        # a point that has not got further from the obstacles for STALL_ITERATIONS steps is bouncing
+        # between two of them (a gap narrower than the safe zone): it stops, unsettled, at its best
+        stalled = ~safe & (since_best[idx] >= STALL_ITERATIONS)
+        active[idx[stalled]] = False
+        pts[idx[stalled]] = best_at[idx[stalled]]
+        keep = ~safe & ~stalled
+        idx, e, g = idx[keep], e[keep], g[keep]
         if len(idx) == 0:
             break
         if config.planar:
