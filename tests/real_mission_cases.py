@@ -42,17 +42,24 @@ def upload_download_clear_shipped(url: str, autopilot: str, tmp: Path) -> None:
         assert left in ([0, 0, 0], [1, 0, 0]) if autopilot == "ardupilot" else left == [0, 0, 0], (src.name, left)
 
 
+def _beyond_home(counts: list[int], autopilot: str) -> list[int]:
+    """What the vehicle holds beyond ArduPilot's home item: a fresh ArduCopter may store its home at
+    seq 0 between two downloads (the test then failed when it ran first on its SITL), and that is
+    not something we sent."""
+    return [max(0, counts[0] - 1), *counts[1:]] if autopilot == "ardupilot" else counts
+
+
 def rtl_with_the_vehicles_altitude(url: str, autopilot: str, tmp: Path) -> None:
     """city ends in RTL (file: rtl_alt_m 80). At the vehicle's default altitude the straight return
     is unsafe: exit 2, nothing sent. With the vehicle's parameter at 80 m it uploads and says so."""
     name, per_m, ptype, default = (("RTL_ALT", 100.0, 6, 1500.0) if autopilot == "ardupilot"
                                    else ("RTL_RETURN_ALT", 1.0, 9, 30.0))
     city = with_fence_and_rally(ROOT / "missions" / "city.yaml", tmp, autopilot=autopilot, end="rtl")
-    before = held_counts(url)
+    before = _beyond_home(held_counts(url), autopilot)
     code, payload, err = cli("upload", str(city), "--connect", url, "--json")
     assert code == 2, err
     assert f"the vehicle's {name} is {default / per_m:g} m" in payload["error"] and payload["transfers"] == []
-    assert held_counts(url) == before
+    assert _beyond_home(held_counts(url), autopilot) == before  # nothing was sent
     set_param(url, name, 80.0 * per_m, ptype)
     try:
         code, payload, err = cli("upload", str(city), "--connect", url, "--json")
