@@ -183,6 +183,44 @@ def test_mbpf_points_settle_in_the_safe_zone_with_fixed_endpoints():
     assert np.all(~moved | ~fld.is_safe(pts))  # only points that were unsafe moved
 
 
+def _three(p) -> np.ndarray:
+    """A chain of one movable point between fixed ends far from it."""
+    return np.array([[-40.0, 0.0, 30.0], p, [40.0, 0.0, 30.0]])
+
+
+def test_a_point_bouncing_in_a_gap_narrower_than_the_safe_zone_stops_early_where_it_was_furthest_out(monkeypatch):
+    """Two tall walls 6 m apart (clearance 2 m, the safe zone needs 4.94 m): the point cannot settle and
+    bounces from wall to wall. It stops after STALL_ITERATIONS steps without progress, unsettled, no
+    closer to the walls than it began; without the rule it runs every iteration."""
+    import mbpf_uav.planner.mbpf as mbpf_module
+
+    world = World(obstacles=[Box(min_m=(-30, 3, 0), max_m=(30, 10, 60)), Box(min_m=(-30, -10, 0), max_m=(30, -3, 60))],
+                  bounds=Bounds(min_m=(-50, -20, 0), max_m=(50, 20, 60)), clearance_m=2.0)
+    fld = Field(world, safe_zone=0.05)
+    pts = _three([0.0, 0.3, 30.0])
+    out, report = settle(pts, fld, PlannerConfig())
+    assert not report.converged[1]
+    assert report.iterations[1] <= mbpf_module.STALL_ITERATIONS + 3
+    d0, d1 = world.signed_distance(np.vstack([pts[1], out[1]]), reach_m=20.0)
+    assert d1 >= d0 - 1e-9 and abs(out[1][1]) <= 3.0  # still in the gap, at least as far out as it began
+    monkeypatch.setattr(mbpf_module, "STALL_ITERATIONS", 10**6)
+    _, bouncing = settle(pts, fld, PlannerConfig())
+    assert not bouncing.converged[1] and bouncing.iterations[1] == PlannerConfig().max_iterations
+
+
+def test_a_point_the_ceiling_holds_stops_at_once_unsettled():
+    """A box reaching to 1 m under the ceiling: a point inside near its top is pushed up, the bounds hold
+    it just under the ceiling, and the next step would be the same: it stops there."""
+    from mbpf_uav.planner.mbpf import BOUNDS_PAD_M
+
+    world = World(obstacles=[Box(min_m=(-10, -10, 0), max_m=(10, 10, 39))],
+                  bounds=Bounds(min_m=(-50, -50, 0), max_m=(50, 50, 40)), clearance_m=2.0)
+    fld = Field(world, safe_zone=0.05)
+    out, report = settle(_three([0.0, 0.0, 38.5]), fld, PlannerConfig())
+    assert not report.converged[1] and report.iterations[1] <= 2
+    assert out[1][2] == pytest.approx(40.0 - BOUNDS_PAD_M)
+
+
 def test_shortcut_output_is_free_and_no_longer_than_a_free_input():
     world, s, g = random_world(20, 3)
     pts = plan(world, s, g).stage("snake").points
