@@ -78,6 +78,21 @@ def test_a_chain_whose_shortcut_is_far_longer_is_not_smoothed_and_the_same_path_
     _exactly_safe(world, pruned.final.points, start, goal)
 
 
+def test_two_chains_that_shortcut_to_the_same_path_are_smoothed_once():
+    """A walled yard with one gate facing away (the courtyard family, seed 0): both chains are far over
+    the straight line and their shortcut paths are the same, so the snake runs on one of them."""
+    from benchmarks.worlds import family_world
+
+    world, start, goal = family_world("courtyard", 0)[:3]
+    every = plan(world, start, goal, EVERY_CHAIN)
+    lengths = [m for _, m in every.chains_tried]
+    assert len(lengths) == 2 and lengths[0] == pytest.approx(lengths[1], abs=1e-9)  # the same path twice
+    once = plan(world, start, goal)
+    assert once.ok and len(once.chains_tried) == 1
+    np.testing.assert_allclose(once.final.points, every.final.points)
+    _exactly_safe(world, once.final.points, start, goal)
+
+
 @pytest.mark.parametrize("cfg", [PlannerConfig(), EVERY_CHAIN], ids=["default_slack", "no_slack"])
 def test_a_chain_as_short_as_the_straight_line_stops_the_search(cfg):
     world = World(obstacles=[Box(min_m=(20, 20, 0), max_m=(25, 25, 10))],

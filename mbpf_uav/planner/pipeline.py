@@ -307,7 +307,8 @@ def _finish(waiting: list[_Candidate], found: list[_Candidate], world: World, cf
     """Run the deferred stages of the ``waiting`` candidates, shortest first, into ``found``.
 
     A candidate whose path, shortened by ``snake_gain_bound``, would still be no shorter than the
-    shortest finished path that passed the gate is dropped unsmoothed: it cannot be kept.
+    shortest finished path that passed the gate is dropped unsmoothed: it cannot be kept. So is one
+    whose path is that of a finished candidate at the same stage: smoothing it again gives the same.
     """
     waiting.sort(key=lambda c: c.length_m)
     while waiting:
@@ -315,6 +316,9 @@ def _finish(waiting: list[_Candidate], found: list[_Candidate], world: World, cf
         best = min((f.length_m for f in found if f.why is None), default=np.inf)
         if c.bound_m >= best:
             continue
+        k = len(c.post) - 1  # the stage the deferred ones start from
+        if any(len(f.post) > k and np.array_equal(f.post[k].points, c.final.points) for f in found):
+            continue  # two chains shortcut to the same path (courtyard): it is smoothed once
         done = _candidate(c.chain, c.final.points, c.post, c.later, (), world, cfg, margin_m, deadline, start, goal)
         if done is not None:
             found.append(done)
