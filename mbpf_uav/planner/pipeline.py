@@ -45,7 +45,7 @@ REASON_FLIGHT = "flight_unsafe"  # the path passed, the whole flight (climb, end
 STRAIGHT_REL_TOL = 1e-6  # a chain whose final path is this close (relative) to the straight line stops the others
 # segments: a plain chain whose settled points leave more segments than this colliding goes second (each
 # such segment costs the shortcut a detour search; coherent exits leave few), otherwise it goes first
-PLAIN_FIRST_MOST_COLLIDING = 30
+PLAIN_FIRST_MOST_COLLIDING = 45
 
 
 class PlanStatus(Enum):
