@@ -21,7 +21,7 @@ class DensifyConfig:
 @dataclass(frozen=True, kw_only=True)
 class SnakeConfig:
     alpha: float = 1.0  # weight of the elastic term |v[i+1] - v[i]|^2
-    beta: float = 1.0  # weight of the bending term |v[i+1] - 2 v[i] + v[i-1]|^2
+    beta: float = 0.3  # weight of the bending term |v[i+1] - 2 v[i] + v[i-1]|^2
     gamma: float = 50.0  # m: weight of the external energy (m of penetration into the collision zone, docs/method.md)
     proximity: float = 1.0  # m, first neighbourhood step
     variation: float = 0.5  # proximity is multiplied by this when a sweep changes nothing
