@@ -26,7 +26,7 @@ browser:
 # Three workers (pytest-xdist) on two cores: the real-SITL tests run one after another in one of
 # them (their fixed ports and instances; see tests/conftest.py), the rest of the suite in the
 # others. Most tests wait on a vehicle's clock rather than compute, so the third worker pays: the
-# whole suite took 8.5 min with three and 10 min with two on the same 2-core machine.
+# whole suite took 7.5 min with three and 10 min with two on the same 2-core machine.
 # `make test JOBS=0` runs everything in one process.
 JOBS ?= 3
 XDIST = $(if $(filter 0,$(JOBS)),,-n $(JOBS) --dist loadgroup)

@@ -39,7 +39,7 @@ def px4_sitl(tmp_path_factory: pytest.TempPathFactory) -> Iterator[real_sitl.Rea
         sitl.stop()
 
 
-# ---- running in parallel (pytest-xdist, `make test` runs two workers) ---------------------------
+# ---- running in parallel (pytest-xdist, `make test` runs three workers) ---------------------------
 
 REAL_SITL_GROUP = "real_sitl"
 _REAL_MARKERS = ("ardupilot_sitl", "px4_sitl")
