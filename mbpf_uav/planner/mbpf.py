@@ -62,15 +62,14 @@ def densify(points: np.ndarray, field: Field, config: DensifyConfig) -> np.ndarr
     pts = np.asarray(points, dtype=float)
     unsafe = ~field.is_safe(pts)
     lam = np.arange(config.sensitivity, 1.0 - 1e-12, config.sensitivity)
-    rows = [pts[:1]]
-    for i in range(len(pts) - 1):
-        if i > 0:
-            rows.append(pts[i : i + 1])
-        if unsafe[i] and len(lam):
-            cand = pts[i] + lam[:, None] * (pts[i + 1] - pts[i])
-            rows.append(cand[~field.is_safe(cand)])
-    rows.append(pts[-1:])
-    return np.vstack(rows)
+    seg = np.flatnonzero(unsafe[:-1]) if len(lam) else np.zeros(0, dtype=int)  # segments after an unsafe point
+    if len(seg) == 0:
+        return pts.copy()
+    # every candidate of every such segment in one batch, judged at once, kept in chain order
+    cand = pts[seg][:, None, :] + lam[None, :, None] * (pts[seg + 1] - pts[seg])[:, None, :]
+    keep = ~field.is_safe(cand.reshape(-1, 3)).reshape(len(seg), len(lam))
+    after = np.repeat(seg + 1, keep.sum(axis=1))  # inserted before the segment's end point
+    return np.insert(pts, after, cand[keep], axis=0)
 
 
 def settle(points: np.ndarray, field: Field, config: PlannerConfig,
