@@ -3,7 +3,8 @@
 ``float("nan")``, ``inf``, ``0`` or ``-1`` as a timeout, a speed or a rate is
 refused here, when the command line is read, before any file is opened or
 any byte is sent: one argparse-style line and exit 1 on a bad value.
-:class:`HelpFormatter` shows each option's default in ``--help``.
+:class:`HelpFormatter` shows each option's default in ``--help``; :class:`Parser`
+makes a bad command line exit 1 with one line.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
+from typing import Any, NoReturn
 
 
 def positive_float(text: str) -> float:
@@ -116,6 +118,23 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
                 or default is argparse.SUPPRESS or not action.option_strings):
             return text
         return f"{text} (default: {show_default(default)})"
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a bad command line is bad input: one line on stderr and exit 1.
+
+    (argparse's own exit 2 would read as "no safe path" in the exit-code table.)
+    Every parser, subcommands included, shows the options' defaults in
+    ``--help`` (:class:`HelpFormatter`). ``mbpf-uav`` and ``python -m
+    sitl_fixtures`` both use it.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["formatter_class"] = HelpFormatter  # one look for every subcommand
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(1, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def show_default(value: object) -> str:

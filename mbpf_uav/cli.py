@@ -18,7 +18,7 @@ import os
 import signal
 import sys
 from collections.abc import Sequence
-from typing import Any, NoReturn
+from typing import NoReturn
 
 from mbpf_uav.errors import EXIT_INTERRUPTED, MbpfError
 
@@ -37,26 +37,9 @@ def _available_commands() -> list:
     return modules
 
 
-class Parser(argparse.ArgumentParser):
-    """argparse, but a bad command line is bad input: one line on stderr and exit 1.
-
-    (argparse's own exit 2 would read as "no safe path" in the exit-code table.)
-    Every parser, subcommands included, shows the options' defaults in
-    ``--help`` (:class:`mbpf_uav.argtypes.HelpFormatter`).
-    """
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        from mbpf_uav.argtypes import HelpFormatter
-
-        kwargs["formatter_class"] = HelpFormatter  # one look for every subcommand
-        super().__init__(*args, **kwargs)
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(1, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
     from mbpf_uav import __version__
+    from mbpf_uav.argtypes import Parser
 
     parser = Parser(
         prog="mbpf-uav",

@@ -8,7 +8,7 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from mbpf_uav.argtypes import finite_float, int_in, non_negative_float, positive_float
+from mbpf_uav.argtypes import Parser, finite_float, int_in, non_negative_float, positive_float
 
 
 def _key_hex(text: str) -> str:
@@ -91,13 +91,12 @@ def serve(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sitl_fixtures",
-                                     description="Simulated ArduPilot/PX4 quadrotor on MAVLink 2 UDP.")
+    parser = Parser(prog="python -m sitl_fixtures", description="Simulated ArduPilot/PX4 quadrotor on MAVLink 2 UDP.")
     add_arguments(parser)
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0); a bad value is bad input, exit 1 as for mbpf-uav (argparse says 2)
-        return 0 if exc.code in (0, None) else 1
+    except SystemExit as exc:  # --help (0) or a bad value (1, Parser): an exit code, as for mbpf-uav
+        return exc.code if isinstance(exc.code, int) else 1
     return serve(args)
 
 
