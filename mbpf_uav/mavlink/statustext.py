@@ -37,9 +37,8 @@ class StatusTexts:
                 del self._pending[next(iter(self._pending))]
             return None
         del self._pending[ident]
-        if sorted(parts) != list(range(len(parts))):
-            return "…".join(parts[k] for k in sorted(parts)).rstrip()  # a chunk lost: what came, the gap marked
-        return "".join(parts[k] for k in sorted(parts)).rstrip()
+        lost = sorted(parts) != list(range(len(parts)))
+        return ("…" if lost else "").join(parts[k] for k in sorted(parts)).rstrip()  # a chunk lost: the gap marked
 
 
 def chunks(text: str) -> list[str]:

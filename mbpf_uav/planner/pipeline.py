@@ -180,7 +180,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                 if cand is None:
                     continue
                 (waiting if cand.later else found).append(cand)
-                if cand.bound_m <= good_enough_m:  # it may end within the slack: finish what waits now
+                if cand.bound_m(cfg.snake_gain_bound) <= good_enough_m:  # it may end within the slack: finish now
                     _finish(waiting, found, world, cfg, margin, deadline, start, goal)
                     if any(c.why is None and c.length_m <= good_enough_m for c in found):
                         break  # within chain_slack of the straight line: no other chain can gain more than that
@@ -231,7 +231,6 @@ class _Candidate:
     post: tuple[PlannedPath, ...]
     later: tuple[str, ...]  # post-processing stages not run yet (the snake, deferred)
     why: str | None
-    snake_gain_bound: float = 0.0
 
     @property
     def final(self) -> PlannedPath:
@@ -241,10 +240,9 @@ class _Candidate:
     def length_m(self) -> float:
         return self.final.length_m
 
-    @property
-    def bound_m(self) -> float:
+    def bound_m(self, snake_gain_bound: float) -> float:
         """The shortest its final path is taken to become: its length, less what the later stages may gain."""
-        return self.length_m * (1.0 - self.snake_gain_bound) if self.later else self.length_m
+        return self.length_m * (1.0 - snake_gain_bound) if self.later else self.length_m
 
 
 def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain], pts: np.ndarray, fld: Field,
@@ -298,8 +296,7 @@ def _candidate(chain: _Chain, pts: np.ndarray, done: tuple[PlannedPath, ...], na
         return None
     out = (*done, *post)
     final = out[-1].points if out else chain.mbpf.points
-    return _Candidate(chain=chain, post=out, later=later, snake_gain_bound=cfg.snake_gain_bound,
-                      why=None if later else gate(world, final, start, goal))
+    return _Candidate(chain=chain, post=out, later=later, why=None if later else gate(world, final, start, goal))
 
 
 def _finish(waiting: list[_Candidate], found: list[_Candidate], world: World, cfg: PlannerConfig,
@@ -314,7 +311,7 @@ def _finish(waiting: list[_Candidate], found: list[_Candidate], world: World, cf
     while waiting:
         c = waiting.pop(0)
         best = min((f.length_m for f in found if f.why is None), default=np.inf)
-        if c.bound_m >= best:
+        if c.bound_m(cfg.snake_gain_bound) >= best:
             continue
         k = len(c.post) - 1  # the stage the deferred ones start from
         if any(len(f.post) > k and np.array_equal(f.post[k].points, c.final.points) for f in found):
