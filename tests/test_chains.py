@@ -22,7 +22,7 @@ from mbpf_uav.world import Bounds, Box, World
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from benchmarks.worlds import random_world  # noqa: E402
+from benchmarks.worlds import family_world, random_world  # noqa: E402
 
 
 def _exactly_safe(world: World, pts: np.ndarray, start, goal) -> None:
@@ -81,8 +81,6 @@ def test_a_chain_whose_shortcut_is_far_longer_is_not_smoothed_and_the_same_path_
 def test_two_chains_that_shortcut_to_the_same_path_are_smoothed_once():
     """A walled yard with one gate facing away (the courtyard family, seed 0): both chains are far over
     the straight line and their shortcut paths are the same, so the snake runs on one of them."""
-    from benchmarks.worlds import family_world
-
     world, start, goal = family_world("courtyard", 0)[:3]
     every = plan(world, start, goal, EVERY_CHAIN)
     lengths = [m for _, m in every.chains_tried]

@@ -23,7 +23,7 @@ from mbpf_uav.planner import (
     plan,
     plan_scenario,
 )
-from mbpf_uav.planner.mbpf import densify, initial_points, settle
+from mbpf_uav.planner.mbpf import BOUNDS_PAD_M, densify, initial_points, settle
 from mbpf_uav.planner.shortcut import shortcut
 from mbpf_uav.planner.snake import snake
 from mbpf_uav.scenario import load_scenario
@@ -211,8 +211,6 @@ def test_a_point_bouncing_in_a_gap_narrower_than_the_safe_zone_stops_early_where
 def test_a_point_the_ceiling_holds_stops_at_once_unsettled():
     """A box reaching to 1 m under the ceiling: a point inside near its top is pushed up, the bounds hold
     it just under the ceiling, and the next step would be the same: it stops there."""
-    from mbpf_uav.planner.mbpf import BOUNDS_PAD_M
-
     world = World(obstacles=[Box(min_m=(-10, -10, 0), max_m=(10, 10, 39))],
                   bounds=Bounds(min_m=(-50, -50, 0), max_m=(50, 50, 40)), clearance_m=2.0)
     fld = Field(world, safe_zone=0.05)
