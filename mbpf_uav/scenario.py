@@ -450,6 +450,7 @@ def _size(r: Reader, value: Any, where: str, limits: MissionLimits) -> float:
 
 
 MAX_MEND_ROUNDS = 10  # planner.mend_rounds
+MAX_CROSS_SPANS = 1000  # planner.cross_spans
 MAX_TIME_LIMIT_S = 3600.0  # planner.time_limit_s
 
 
@@ -608,6 +609,8 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
             out[key] = _chains(r, value, where)
         elif key == "mend_rounds":
             out[key] = r.integer(value, where, minimum=0, maximum=MAX_MEND_ROUNDS)
+        elif key == "cross_spans":
+            out[key] = r.integer(value, where, minimum=0, maximum=MAX_CROSS_SPANS)
         elif key == "window":
             out[key] = r.integer(value, where, minimum=1, maximum=limits.planner_points)
         elif key in ("chain_slack", "snake_gain_bound", "step_overshoot"):  # fractions

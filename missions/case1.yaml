@@ -20,5 +20,5 @@ obstacles:
   - {type: sphere, center: [72, 0, 21.5], radius_m: 1.5}
   - {type: sphere, center: [82, 0, 18.5], radius_m: 1.5}
   - {type: sphere, center: [92, 0, 21.5], radius_m: 1.5}
-planner: {points: 100, safe_zone: 0.0005, densify: false, exits: false}   # the paper's plain MBPF: a long, tangled chain
+planner: {points: 100, safe_zone: 0.0005, densify: false, exits: false, mend_rounds: 0, cross_spans: 0}   # the paper's plain MBPF: a long, tangled chain
 vehicle: {autopilot: ardupilot, cruise_speed_m_s: 5.0, end: land}

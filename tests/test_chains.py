@@ -166,9 +166,10 @@ def test_a_chain_that_fails_the_gate_loses_to_one_that_passes():
     world = World(obstacles=[Box(min_m=(20, -8, 0), max_m=(30, 8, 30))],
                   bounds=Bounds(min_m=(-10, -30, 0), max_m=(70, 30, 40)), clearance_m=2.0)
     start, goal = np.array([0.0, 0.0, 10.0]), np.array([60.0, 0.0, 10.0])
-    alone = plan(world, start, goal, PlannerConfig(post=(), densify=None, chains=("plain",)))
+    paper = {"mend_rounds": 0, "cross_spans": 0}  # the paper's plain MBPF: nothing mends its segments
+    alone = plan(world, start, goal, PlannerConfig(post=(), densify=None, chains=("plain",), **paper))
     assert not alone.ok and alone.reason == "gate_failed"
-    res = plan(world, start, goal, PlannerConfig(post=(), densify=None))
+    res = plan(world, start, goal, PlannerConfig(post=(), densify=None, **paper))
     assert res.ok and res.chain == "exits"
     assert dict(res.chains_tried)["plain"] is None
     _exactly_safe(world, res.final.points, start, goal)

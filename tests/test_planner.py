@@ -32,6 +32,8 @@ from mbpf_uav.world import Bounds, Box, Sphere, World
 sys.path.insert(0, os.path.dirname(os.path.dirname(__file__)))
 from benchmarks.worlds import random_world  # noqa: E402
 
+# the paper's plain MBPF: the points descend, nothing mends the segments between them
+PAPER_MBPF = {"exits": False, "mend_rounds": 0, "cross_spans": 0}
 MISSIONS = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "missions", "*.yaml")))
 
 
@@ -76,14 +78,17 @@ def test_case1_mbpf_converges_but_is_long_and_postprocessing_halves_it(planned):
 
 
 def test_case2_mbpf_collides_and_postprocessing_repairs_and_shortens(planned):
-    """Table 1, case 2: the paper's plain MBPF collides; ours (coherent exits) does not; shortcut and
+    """Table 1, case 2: the paper's plain MBPF collides; ours (coherent exits, or the plain chain with
+    its crossings mended) does not; shortcut and
     snake are free and >= 15 % shorter than our MBPF chain; the mission keeps the shorter. (The plain
     chain is not compared by length: its unsettled points stop where they got furthest out, so a
     colliding chain may be the shorter.)"""
     sc, result = planned["case2"]
     assert sc.planner.points == 255 and sc.planner.safe_zone == 0.05
+    paper = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, **PAPER_MBPF))
+    assert not paper.stage("mbpf").collision_free
     plain = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, exits=False))
-    assert not plain.stage("mbpf").collision_free
+    assert plain.stage("mbpf").collision_free  # our plain chain: its crossings mended
     ours = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, chains=("exits",)))
     mbpf = ours.stage("mbpf")
     assert mbpf.collision_free
@@ -115,9 +120,14 @@ def _wall_world() -> World:
 
 def test_thin_wall_across_the_line_is_passed_on_one_side():
     world = _wall_world()
+    paper = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, **PAPER_MBPF))
+    assert not paper.stage("mbpf").collision_free  # the paper's MBPF: points settle on both faces
+    assert paper.ok and world.path_free(paper.final.points)  # the detour search repairs it
+    assert paper.stage("shortcut").bridges >= 1
     plain = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, exits=False))
-    assert not plain.stage("mbpf").collision_free  # the paper's MBPF: points settle on both faces
-    assert plain.ok and world.path_free(plain.final.points)  # the detour search repairs it
+    assert plain.stage("mbpf").collision_free  # our plain chain: the crossing is taken round the wall
+    assert plain.stage("shortcut").bridges == 0
+    assert plain.ok and world.path_free(plain.final.points)
     ours = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, chains=("exits",)))
     assert ours.stage("mbpf").collision_free  # ours: the run leaves the wall by one side
     assert ours.ok and world.path_free(ours.final.points)
@@ -129,7 +139,7 @@ def test_thin_wall_across_the_line_is_passed_on_one_side():
 def test_each_improvement_can_be_switched_off():
     world = _wall_world()
     bare = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, shortcut=False, snake=None,
-                                                                 exits=False))
+                                                                 **PAPER_MBPF))
     assert [s.stage for s in bare.stages] == ["mbpf"]
     assert bare.status is PlanStatus.NO_SAFE_PATH  # plain MBPF collides, and the gate says so
     with pytest.raises(Exception, match="safety gate"):

@@ -114,6 +114,9 @@ def test_post_selects_the_stages(post, stages):
     ({"time_limit_s": 0}, "planner.time_limit_s"),
     ({"detour": {"growth": 1.0}}, "planner.detour.growth"),
     ({"window": 0}, "planner.window"),
+    ({"cross_spans": -1}, "planner.cross_spans"),
+    ({"cross_spans": 2.5}, "planner.cross_spans"),
+    ({"cross_spans": "all"}, "planner.cross_spans"),
 ], ids=lambda v: str(v))
 def test_bad_new_planner_keys_are_one_line_naming_the_key(planner, key):
     assert_planner_refused(planner, key)
@@ -147,7 +150,8 @@ def test_time_limit_is_its_own_reason():
 
 
 def test_gate_failure_is_its_own_reason():
-    sc = scenario_from_mapping(box_mission({"post": [], "exits": False, "densify": False}))
+    sc = scenario_from_mapping(box_mission({"post": [], "exits": False, "densify": False, "mend_rounds": 0,
+                                            "cross_spans": 0}))
     res = plan_scenario(sc)  # the paper's plain MBPF chain alone, through the block: the gate refuses it
     assert not res.stage("mbpf").collision_free
     assert res.status is PlanStatus.NO_SAFE_PATH and res.reason == "gate_failed"
@@ -155,7 +159,7 @@ def test_gate_failure_is_its_own_reason():
 
 def test_json_has_reason_margin_and_bridges(tmp_path):
     path = tmp_path / "m.json"
-    path.write_text(json.dumps(box_mission({"exits": False})), encoding="utf-8")
+    path.write_text(json.dumps(box_mission({"exits": False, "mend_rounds": 0, "cross_spans": 0})), encoding="utf-8")
     proc = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(path), "--json"], cwd=ROOT,
                           capture_output=True, text=True, timeout=120)
     doc = json.loads(proc.stdout)
@@ -229,6 +233,79 @@ def test_leave_together_moves_a_run_through_a_thin_wall_to_one_side():
     # one side: all the run's points share the face they were moved to
     assert np.ptp(side[:, 1]) < 1e-9 and np.ptp(side[:, 2]) < 1e-9 or np.ptp(side[:, 2]) < 1e-9
     assert np.all(fld.is_safe(out[1:-1]))
+
+
+def _settled_across(world: World, start, goal, config: PlannerConfig):
+    """The plain chain of ``config`` (descent and mending) and the planning clearance and band."""
+    from mbpf_uav.planner.clearance import planning_limits
+    from mbpf_uav.planner.mbpf import densify, initial_points, mbpf_chain
+
+    fld = Field(world, safe_zone=config.safe_zone, steepness_per_m=config.steepness_per_m)
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    pts = initial_points(start, goal, config.points)
+    pts = pts if config.densify is None else densify(pts, fld, config.densify)
+    c, band = planning_limits(world, start, goal, config.margin_m)
+    out, report, _ = mbpf_chain(pts, fld, replace(config, exits=False), mend_clearance_m=c, band_m=band)
+    return out, report, c, band
+
+
+def test_a_segment_still_crossing_a_block_is_taken_round_it_by_the_shorter_side():
+    """The plain chain's points settle on the block's front and back faces; the segment between them
+    crosses it. The crossing mend moves that span round the block, by the nearer side (the block
+    reaches 6 m past the line on one side, 14 m on the other), and the chain is collision-free."""
+    world = World(obstacles=[Box(min_m=(20, -14, 0), max_m=(28, 6, 50))],
+                  bounds=Bounds(min_m=(0, -40, 0), max_m=(50, 40, 60)), clearance_m=2.0)
+    start, goal = [2.0, 0.0, 10.0], [48.0, 0.0, 10.0]
+    cfg = PlannerConfig(points=30)
+    without, _, c, band = _settled_across(world, start, goal, replace(cfg, cross_spans=0))
+    assert not np.all(world.segments_free(without[:-1], without[1:], c, band_m=band))  # the mend rounds leave it
+    out, report, c, band = _settled_across(world, start, goal, cfg)
+    assert np.all(world.segments_free(out[:-1], out[1:], c, band_m=band))
+    assert report.all_converged
+    beside = (out[:, 0] > 20) & (out[:, 0] < 28)
+    assert np.all(out[beside, 1] > 6 + c)  # past the nearer end (+y), not the far one or over the roof
+    res = plan(world, start, goal, replace(cfg, exits=False))
+    assert res.ok and res.stage("mbpf").collision_free and res.stage("shortcut").bridges == 0
+    _exactly_safe(world, res.final.points, start, goal)
+
+
+def test_crossing_options_leave_out_the_faces_across_the_travel_and_come_shortest_first():
+    from mbpf_uav.planner.exits import crossing_options
+
+    world = World(obstacles=[Box(min_m=(20, -14, 0), max_m=(28, 6, 50))],
+                  bounds=Bounds(min_m=(0, -40, 0), max_m=(50, 40, 60)), clearance_m=2.0)
+    fld = Field(world, safe_zone=0.05)
+    span = np.array([[14.0, 0.0, 10.0], [34.0, 0.0, 10.0]])  # from the front face's zone to the back's
+    options = crossing_options(span, fld)
+    faces = [f for f, _ in options]
+    assert (0, -1) not in faces and (0, 1) not in faces  # moving along x leaves it crossing
+    assert faces[0] == (1, 1)  # +y, the nearer end, first
+    assert set(faces) == {(1, 1), (1, -1), (2, 1)}  # -z is the ground
+    lengths = [float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum()) for _, q in options]
+    assert lengths == sorted(lengths)
+    for _, q in options:
+        np.testing.assert_array_equal(q[0], span[0])
+        np.testing.assert_array_equal(q[-1], span[-1])
+
+
+def test_segments_between_points_that_did_not_settle_are_not_mended():
+    """A slot narrower than the safe zone: its points stop unsettled; inserting more there would not
+    settle either, so the mend rounds leave those segments to the shortcut (the chain does not grow)."""
+    world = _slot_world(1.2)
+    start, goal = [2.0, 0.0, 15.0], [38.0, 0.0, 15.0]
+    cfg = PlannerConfig(points=40, densify=None)
+    out, report, c, band = _settled_across(world, start, goal, cfg)
+    bare, bare_report, _, _ = _settled_across(world, start, goal, replace(cfg, mend_rounds=0, cross_spans=0))
+    stuck = ~bare_report.converged
+    pairs = np.flatnonzero(stuck[:-1] & stuck[1:])  # segments between two stalled points
+    assert len(pairs) > 0
+    # the old points stay where they descended to; between two stalled ones nothing is inserted
+    where = [int(np.flatnonzero(np.all(out == p, axis=1))[0]) for p in bare]
+    assert all(where[k + 1] == where[k] + 1 for k in pairs)
+    assert len(out) > len(bare)  # the mend rounds did run (on the segments into and out of the slot)
+    res = plan(world, start, goal, cfg)
+    assert res.ok, res.message
+    _exactly_safe(world, res.final.points, start, goal)
 
 
 def test_three_box_slalom_goes_over_the_row_within_3_percent_of_the_reference():

@@ -10,7 +10,10 @@ onto one face of the box that bounds those obstacles grown by the safe
 distance: the face (sides and roof included, never outside the bounds) that
 leaves the chain, entry point -> run -> exit point, with the fewest colliding
 segments and then the shortest. After the descent, ``mend_corners`` inserts
-points on every segment that still cuts a corner and lets them descend too.
+points on every segment that still cuts a corner and lets them descend too;
+a span of segments that still crosses an obstacle after that is resampled
+and offered every way round it (``crossing_options``), and the caller keeps
+the shortest that descends collision-free.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ from mbpf_uav.world import Box, Cylinder, Prism, Sphere, World, YawedBox
 EXIT_PAD_M = 0.05  # m beyond the safe distance where a run is placed on its face
 CLUSTER_GAP_SAFE = 4.0  # runs closer than this many safe distances along the chain form one cluster
 MEND_POINTS = 3  # points inserted on a segment that still cuts a corner, per round
+CROSS_SPACING_M = 1.0  # m: a span that still crosses an obstacle is resampled to about this spacing ...
+CROSS_MOST_POINTS = 60  # ... with at most this many points
+CROSS_ALONG = 0.9  # a face across a span whose direction is this close (cosine) to the face's axis is not tried
 
 
 def solid_box(ob) -> tuple[np.ndarray, np.ndarray]:
@@ -50,7 +56,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1))
 
 
-def _run_faces(pts: np.ndarray, field: Field, *, planar: bool, bounds_margin_m: float):
+def run_faces(pts: np.ndarray, field: Field, *, planar: bool, bounds_margin_m: float):
     """Every run of chain points in a collision zone and the faces it may move to.
 
     Returns a list, one entry per run: ``(i0, i1, faces)`` where ``faces`` maps
@@ -140,7 +146,7 @@ def exit_candidates(points: np.ndarray, field: Field, *, planar: bool = False,
     pts = np.array(points, dtype=float, copy=True)
     if len(pts) < 3 or not field.world.obstacles:
         return [(pts, 0, "own")]
-    runs = _run_faces(pts, field, planar=planar, bounds_margin_m=bounds_margin_m)
+    runs = run_faces(pts, field, planar=planar, bounds_margin_m=bounds_margin_m)
     own = {}
     for k, (_, _, faces) in enumerate(runs):
         if faces:
@@ -234,6 +240,42 @@ def _blend_gaps(pts: np.ndarray, moved: np.ndarray, spans: list[tuple[int, int]]
         t = np.cumsum(seg)[:-1] / max(seg.sum(), 1e-12)
         q[a1 + 1 : b0] = pts[a1 + 1 : b0] + (1 - t)[:, None] * shift[a1] + t[:, None] * shift[b0]
     return q
+
+
+def crossing_options(span: np.ndarray, field: Field, *, planar: bool = False,
+                     bounds_margin_m: float = 0.5) -> list[tuple[tuple[int, int] | None, np.ndarray]]:
+    """The ways round an obstacle for a span of the chain that still crosses it, shortest first.
+
+    ``span`` runs from a settled point to a settled point through segments
+    that collide. It is resampled every ``CROSS_SPACING_M`` (at most
+    ``CROSS_MOST_POINTS``), and the points in a collision zone move onto one
+    face, as coherent exits move a run (``run_faces``): with one run, each
+    face, except the two across the span's own direction (they leave the
+    crossing where it is); with several, the chains of ``exit_candidates``.
+    Returns ``[(face (axis, side) or None for a chain of several runs,
+    points), ...]`` by length before the descent; the ends are ``span``'s.
+    """
+    pts = np.asarray(span, dtype=float)
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    n = int(min(CROSS_MOST_POINTS, max(3, np.ceil(arc[-1] / CROSS_SPACING_M))))
+    at = np.linspace(0.0, arc[-1], n + 1)
+    sub = np.column_stack([np.interp(at, arc, pts[:, k]) for k in range(3)])
+    sub[0], sub[-1] = pts[0], pts[-1]
+    runs = run_faces(sub, field, planar=planar, bounds_margin_m=bounds_margin_m)
+    out: list[tuple[tuple[int, int] | None, np.ndarray]] = []
+    if len(runs) == 1:
+        i0, i1, faces = runs[0]
+        way = (sub[-1] - sub[0]) / max(float(arc[-1]), 1e-12)
+        for face, (_, moved) in faces.items():
+            if abs(way[face[0]]) >= CROSS_ALONG:
+                continue
+            q = sub.copy()
+            q[i0 : i1 + 1] = moved
+            out.append((face, q))
+    elif runs:
+        out = [(None, q) for q, _, _ in exit_candidates(sub, field, planar=planar, bounds_margin_m=bounds_margin_m)]
+    return sorted(out, key=lambda o: polyline_length(o[1]))
 
 
 def mend_corners(points: np.ndarray, colliding: np.ndarray):

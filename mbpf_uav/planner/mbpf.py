@@ -31,6 +31,7 @@ ALTERNATIVES = 3  # consistent exit choices (beyond each run's own) that descend
 BOUNDS_PAD_M = 0.05  # m: the descent keeps points this far inside the bounds
 STALL_ITERATIONS = 10  # steps without getting STALL_GAIN_M further from the obstacles stop a point
 STALL_GAIN_M = 0.01  # m
+CROSS_TIE = 0.05  # a crossing span keeps the previous span's face when that is at most this fraction longer
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -167,24 +168,29 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
 
     pts = np.asarray(points, dtype=float)
     if not config.exits:
-        out, report = settle(pts, field, config)
+        out, report, _ = _settle_and_mend(pts, field, config, mend_clearance_m, band_m)
         return out, report, 0
     cands = exit_candidates(pts, field, planar=config.planar)
     world = field.world
-    out, report, own_hits = _settle_and_mend(cands[0][0], field, config, mend_clearance_m, band_m)
+    out, report, own_hits = _settle_and_mend(cands[0][0], field, config, mend_clearance_m, band_m,
+                                             crossings=len(cands) == 1)
     if len(cands) == 1:
         return out, report, cands[0][1]
     best = (sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window), out, report, cands[0][1])
     rest = _distinct(sorted(cands[1:], key=lambda c: polyline_length(c[0]))[:ALTERNATIVES], cands[0][0])
     for cand, moved, _label in rest:
-        found = _settle_and_mend(cand, field, config, mend_clearance_m, band_m, most_hits=own_hits)
+        found = _settle_and_mend(cand, field, config, mend_clearance_m, band_m, most_hits=own_hits, crossings=False)
         if found is None:
             continue
         out, report, _ = found
         key = sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window)
         if key < best[0]:
             best = (key, out, report, moved)
-    return best[1], best[2], best[3]
+    _, out, report, moved = best
+    free = world.segments_free(out[:-1], out[1:], mend_clearance_m, band_m=band_m)
+    if not np.all(free):  # the chain kept: its spans still crossing an obstacle taken round it
+        out, report = _mend_crossings(out, report, free, field, config, mend_clearance_m, band_m)
+    return out, report, moved
 
 
 def _distinct(cands: list, first: np.ndarray) -> list:
@@ -198,33 +204,155 @@ def _distinct(cands: list, first: np.ndarray) -> list:
 
 
 def _settle_and_mend(pts: np.ndarray, field: Field, config: PlannerConfig, mend_clearance_m: float,
-                     band_m: float, most_hits: int | None = None):
-    """The descent, then up to ``config.mend_rounds`` rounds of corner mending.
+                     band_m: float, most_hits: int | None = None, crossings: bool = True):
+    """The descent, up to ``config.mend_rounds`` rounds of corner mending, then (``crossings``) the
+    spans still crossing an obstacle taken round it (``_mend_crossings``).
 
     Returns ``(points, report, segments colliding after the descent)``, or None
     when ``most_hits`` is given and more segments than that collide after the
     descent (not worth mending).
     """
-    from mbpf_uav.planner.exits import mend_corners
-
     world = field.world
     pts, report = settle(pts, field, config)
     free = world.segments_free(pts[:-1], pts[1:], mend_clearance_m, band_m=band_m)
     hits = int(np.count_nonzero(~free))
     if most_hits is not None and hits > most_hits:
         return None
+    pts, report, free, _ = _mend(pts, report, free, field, config, mend_clearance_m, band_m)
+    if crossings and not np.all(free):
+        pts, report = _mend_crossings(pts, report, free, field, config, mend_clearance_m, band_m)
+    return pts, report, hits
+
+
+def _mend(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field: Field, config: PlannerConfig,
+          mend_clearance_m: float, band_m: float, label: np.ndarray | None = None):
+    """Up to ``config.mend_rounds`` rounds of corner mending of descended points.
+
+    Each round inserts points on every segment that still collides (``free``
+    False) and has a settled end, and lets only them descend. A segment
+    between two points that did not settle (a gap narrower than the safe
+    zone) is left to the shortcut: points inserted there would not settle
+    either, and would grow the chain each round. ``label`` (N,) numbers
+    separate chains laid end to end (``_descend_all``): a segment between two
+    of them is neither mended nor judged. Returns ``(points, report, free,
+    label)``.
+    """
+    from mbpf_uav.planner.exits import mend_corners
+
+    world = field.world
+    label = np.zeros(len(pts), dtype=int) if label is None else label
+    joint = label[:-1] != label[1:]
+    free = free | joint
     conv, iters = report.converged, report.iterations
     for _ in range(config.mend_rounds):
-        if np.all(free):
+        mend = ~free & (conv[:-1] | conv[1:])
+        if not np.any(mend):
             break
-        grown, new = mend_corners(pts, ~free)
-        old_conv, old_iters = np.zeros(len(grown), dtype=bool), np.zeros(len(grown), dtype=int)
-        old_conv[~new], old_iters[~new] = conv, iters
+        grown, new = mend_corners(pts, mend)
+        old = np.flatnonzero(~new)
+        old_conv, old_iters, grown_label = (np.zeros(len(grown), dtype=bool), np.zeros(len(grown), dtype=int),
+                                            np.zeros(len(grown), dtype=int))
+        old_conv[old], old_iters[old], grown_label[old] = conv, iters, label
+        grown_label[new] = label[np.searchsorted(old, np.flatnonzero(new)) - 1]  # the point each follows
         pts, rep = settle(grown, field, config, movable=new)
         conv = np.where(new, rep.converged, old_conv)
         iters = old_iters + rep.iterations
-        # only the segments with a new point changed; a segment between two old points was free
+        label = grown_label
+        # a segment not mended is the same segment between the same two old points, and keeps its verdict
+        kept = np.ones(len(pts) - 1, dtype=bool)
+        kept[old[:-1][~mend]] = free[~mend]
         touched = new[:-1] | new[1:]
-        free = np.ones(len(pts) - 1, dtype=bool)
-        free[touched] = world.segments_free(pts[:-1][touched], pts[1:][touched], mend_clearance_m, band_m=band_m)
-    return pts, MbpfReport(converged=conv, iterations=iters), hits
+        kept[touched] = world.segments_free(pts[:-1][touched], pts[1:][touched], mend_clearance_m, band_m=band_m)
+        free = kept | (label[:-1] != label[1:])
+    return pts, MbpfReport(converged=conv, iterations=iters), free, label
+
+
+def _descend_all(chains: list[np.ndarray], field: Field, config: PlannerConfig, mend_clearance_m: float,
+                 band_m: float) -> list[tuple[tuple[int, float], np.ndarray, MbpfReport]]:
+    """Each of ``chains`` (its ends fixed) descended and mended, as ``_settle_and_mend`` without the
+    crossings would, all in one batch (one field evaluation per step for all of them).
+
+    Returns, per chain, ``((segments still colliding, length m), points, report)``.
+    """
+    world = field.world
+    sizes = [len(q) for q in chains]
+    label = np.repeat(np.arange(len(chains)), sizes)
+    pts = np.vstack(chains)
+    movable = np.ones(len(pts), dtype=bool)
+    ends = np.cumsum(sizes)
+    movable[ends - 1] = movable[ends - np.asarray(sizes)] = False
+    pts, report = settle(pts, field, config, movable=movable)
+    free = world.segments_free(pts[:-1], pts[1:], mend_clearance_m, band_m=band_m)
+    pts, report, free, label = _mend(pts, report, free, field, config, mend_clearance_m, band_m, label=label)
+    out = []
+    for k in range(len(chains)):
+        at = np.flatnonzero(label == k)
+        q = pts[at]
+        hits = int(np.count_nonzero(~free[at[:-1]]))
+        out.append(((hits, polyline_length(q)), q,
+                    MbpfReport(converged=report.converged[at], iterations=report.iterations[at])))
+    return out
+
+
+def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field: Field, config: PlannerConfig,
+                    mend_clearance_m: float, band_m: float) -> tuple[np.ndarray, MbpfReport]:
+    """Each span of segments that still crosses an obstacle, taken round it by the shortest way that
+    descends collision-free (MBPF picking the side; the detour search is then not needed there).
+
+    A span runs from a settled point to a settled point through colliding
+    segments (two points either side of a wall, on its two faces). Its ways
+    round (``exits.crossing_options``: each face of the obstacle's grown box,
+    roof included) descend and are mended in turn, shortest first, until one
+    is collision-free; where the previous span went by a face, that face is
+    kept if it is at most ``CROSS_TIE`` longer (a row of blocks passed on one
+    side, not alternately). A span no way clears keeps the way with the
+    fewest colliding segments, or stays. Spans between points that did not
+    settle (a gap narrower than the safe zone) stay, and a chain with more
+    than ``config.cross_spans`` spans is left as it is: the shortcut's detour
+    search bridges what is left.
+    """
+    from mbpf_uav.planner.exits import crossing_options
+
+    m = np.concatenate([[0], ~free, [0]]).astype(np.int8)
+    edges = np.diff(m)
+    conv = report.converged
+    spans = [(int(a), int(b)) for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))
+             if conv[a] and conv[b]]
+    if not spans or len(spans) > config.cross_spans:
+        return pts, report
+
+    options = [crossing_options(pts[a : b + 1], field, planar=config.planar) for a, b in spans]
+    best = [((b - a, polyline_length(pts[a : b + 1])), pts[a : b + 1],
+             MbpfReport(converged=conv[a : b + 1], iterations=report.iterations[a : b + 1])) for a, b in spans]
+    face: list = [None] * len(spans)
+    tried = [0] * len(spans)
+    # each round descends the next way round of every span not yet clear, all spans in one batch
+    while todo := [k for k in range(len(spans)) if best[k][0][0] > 0 and tried[k] < len(options[k])]:
+        for k, found in zip(todo, _descend_all([options[k][tried[k]][1] for k in todo], field, config,
+                                               mend_clearance_m, band_m)):
+            if found[0] < best[k][0]:
+                best[k], face[k] = found, options[k][tried[k]][0]
+            tried[k] += 1
+    # a span that went by another face than the span before it takes that face if it is about as short
+    ties = []
+    for k in range(1, len(spans)):
+        prev = face[k - 1]
+        if best[k][0][0] == 0 and prev is not None and face[k] != prev:
+            alt = next((n for n, (f, _) in enumerate(options[k]) if f == prev and n >= tried[k]), None)
+            if alt is not None and polyline_length(options[k][alt][1]) <= (1.0 + CROSS_TIE) * best[k][0][1]:
+                ties.append((k, alt))
+    if ties:
+        for (k, alt), found in zip(ties, _descend_all([options[k][alt][1] for k, alt in ties], field, config,
+                                                     mend_clearance_m, band_m)):
+            if found[0][0] == 0 and found[0][1] <= (1.0 + CROSS_TIE) * best[k][0][1]:
+                best[k], face[k] = found, options[k][alt][0]
+    pieces, convs, iters, last = [], [], [], 0
+    for (a, b), (_, q, rep) in zip(spans, best):
+        pieces += [pts[last : a + 1], q[1:-1]]
+        convs += [conv[last : a + 1], rep.converged[1:-1]]
+        iters += [report.iterations[last : a + 1], rep.iterations[1:-1]]
+        last = b
+    pieces.append(pts[last:])
+    convs.append(conv[last:])
+    iters.append(report.iterations[last:])
+    return np.vstack(pieces), MbpfReport(converged=np.concatenate(convs), iterations=np.concatenate(iters))
