@@ -263,7 +263,7 @@ def _ours(world, start, goal, config: PlannerConfig) -> dict:
 
 
 def run_family_world(family: str, seed: int, ompl: bool = True, known: tuple | None = None) -> dict:
-    """Ours (both chains, the shorter kept), the paper's plain MBPF chain + our post-processing, OMPL; one world."""
+    """Ours (both chains, the shorter kept), the plain chain alone (``exits: false``) + our post-processing, OMPL; one world."""
     world, start, goal = family_world(family, seed)
     ref_m, ref_s = _reference(world, start, goal, known)
     row = {"family": family, "seed": seed, "ref_m": ref_m, "ref_s": ref_s, "runs": {}}
