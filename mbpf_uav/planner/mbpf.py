@@ -161,8 +161,11 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
     others, the ``ALTERNATIVES`` shortest before the descent descend too;
     those that then collide no more than the first are mended. The chain kept
     is the one with the fewest segments still colliding, then the shortest
-    line of sight through it (``exits.sight_length``). Returns the chain, the
-    per-point report and how many runs were moved.
+    line of sight through it (``exits.sight_length``), and its spans that
+    still cross an obstacle are taken round it (``_mend_crossings``). Without
+    ``config.exits`` the plain chain descends, is mended and has its crossings
+    taken round the same way. Returns the chain, the per-point report and how
+    many runs were moved.
     """
     from mbpf_uav.planner.exits import exit_candidates, sight_length
 

@@ -267,7 +267,7 @@ def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain], pts: np.ndarr
 
 def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_mend: float,
                  band: float) -> _Chain:
-    """The MBPF stage from the (densified) points: coherent exits (``exits``) or the paper's plain chain."""
+    """The MBPF stage from the (densified) points: coherent exits (``exits``) or the plain chain."""
     t0 = time.perf_counter()
     out, report, _ = mbpf_chain(pts, fld, replace(cfg, exits=kind == "exits"), mend_clearance_m=c_mend, band_m=band)
     return _Chain(kind=kind, mbpf=make_path("mbpf", out, fld.world, time.perf_counter() - t0), report=report)
