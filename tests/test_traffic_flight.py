@@ -89,9 +89,12 @@ class _Recording:
 
 
 def _fly(scenario, traj, script, *, guard=True):
-    # a detour search may use most of the 0.3 s switch margin here (the default 70 ms is the latency
-    # target's; the test machine may be loaded, and what is checked is the flight, not the latency)
-    tg = TrafficGuard(scenario.traffic, scenario.origin, scenario.world.clearance_m, budget_s=0.25) if guard else None
+    # the decision may splice 1 s (wall) ahead and a detour search use most of that: the defaults (0.3 s,
+    # 70 ms) are the latency target's, measured by the benchmark; on the test machine, loaded by two other
+    # workers, a 0.25 s search ran out and the vehicle held where it should have gone round (and a late
+    # splice tripped the tracking limit). What these tests check is the flight, not the latency.
+    tg = (TrafficGuard(scenario.traffic, scenario.origin, scenario.world.clearance_m, switch_margin_s=1.0,
+                       budget_s=0.9) if guard else None)
     events: list[str] = []
     opts = OffboardOptions(time_scale=SPEEDUP, max_tracking_error_m=3.0, hold_timeout_s=10.0, end="loiter")
     with SimVehicle(autopilot="ardupilot", speedup=SPEEDUP, traffic=script) as sim, \
