@@ -269,6 +269,28 @@ def test_a_segment_still_crossing_a_block_is_taken_round_it_by_the_shorter_side(
     _exactly_safe(world, res.final.points, start, goal)
 
 
+def test_a_climb_over_a_roof_far_longer_than_the_way_beside_is_left_to_the_detour_search(monkeypatch):
+    """A tall wall across the line, each of its ends barred by a block: the ways beside it collide, and
+    the way over its roof is more than CROSS_STRETCH times the shortest way. MBPF leaves that crossing
+    to the detour search, which finds a shorter path than the climb."""
+    import mbpf_uav.planner.mbpf as mbpf_module
+
+    world = World(obstacles=[Box(min_m=(20, -10, 0), max_m=(22, 10, 50)),
+                             Box(min_m=(12, 12, 0), max_m=(30, 30, 50)), Box(min_m=(12, -30, 0), max_m=(30, -12, 50))],
+                  bounds=Bounds(min_m=(0, -40, 0), max_m=(45, 40, 60)), clearance_m=2.0)
+    start, goal = [2.0, 0.0, 10.0], [42.0, 0.0, 10.0]
+    cfg = PlannerConfig(exits=False, post=("shortcut",))
+    res = plan(world, start, goal, cfg)
+    assert res.ok and not res.stage("mbpf").collision_free and res.stage("shortcut").bridges >= 1
+    assert np.max(res.stage("mbpf").points[:, 2]) < 50  # no point climbed over the wall
+    _exactly_safe(world, res.final.points, start, goal)
+    monkeypatch.setattr(mbpf_module, "CROSS_STRETCH", float("inf"))
+    climb = plan(world, start, goal, cfg)
+    assert climb.ok and climb.stage("mbpf").collision_free  # every way tried: over the roof
+    assert np.max(climb.stage("mbpf").points[:, 2]) > 50 + 2
+    assert res.final.length_m < climb.final.length_m
+
+
 def test_crossing_options_leave_out_the_faces_across_the_travel_and_come_shortest_first():
     from mbpf_uav.planner.exits import crossing_options
 

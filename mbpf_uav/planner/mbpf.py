@@ -32,6 +32,9 @@ BOUNDS_PAD_M = 0.05  # m: the descent keeps points this far inside the bounds
 STALL_ITERATIONS = 10  # steps without getting STALL_GAIN_M further from the obstacles stop a point
 STALL_GAIN_M = 0.01  # m
 CROSS_TIE = 0.05  # a crossing span keeps the previous span's face when that is at most this fraction longer
+# a way round a crossing longer than this many times the shortest (before the descent) is left to the detour
+# search, which sees the gaps between obstacles (over a roof where both sides are barred by their neighbours)
+CROSS_STRETCH = 2.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -308,8 +311,11 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
     roof included) descend and are mended in turn, shortest first, until one
     is collision-free; where the previous span went by a face, that face is
     kept if it is at most ``CROSS_TIE`` longer (a row of blocks passed on one
-    side, not alternately). A span no way clears keeps the way with the
-    fewest colliding segments, or stays. Spans between points that did not
+    side, not alternately). Ways more than ``CROSS_STRETCH`` times the
+    shortest are not tried (on the random worlds, the climb over a roof
+    where both sides were barred by neighbours: up to 5 % longer paths than
+    the detour search's). A span no way clears keeps the way with the fewest
+    colliding segments, or stays. Spans between points that did not
     settle (a gap narrower than the safe zone) stay, and a chain with more
     than ``config.cross_spans`` spans is left as it is: the shortcut's detour
     search bridges what is left.
@@ -325,6 +331,9 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
         return pts, report
 
     options = [crossing_options(pts[a : b + 1], field, planar=config.planar) for a, b in spans]
+    # a way round much longer than the shortest is left to the detour search, which sees the gaps between
+    limit = [CROSS_STRETCH * polyline_length(o[0][1]) if o else 0.0 for o in options]
+    options = [[w for w in o if polyline_length(w[1]) <= lim] for o, lim in zip(options, limit)]
     best = [((b - a, polyline_length(pts[a : b + 1])), pts[a : b + 1],
              MbpfReport(converged=conv[a : b + 1], iterations=report.iterations[a : b + 1])) for a, b in spans]
     face: list = [None] * len(spans)
@@ -333,7 +342,7 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
     while todo := [k for k in range(len(spans)) if best[k][0][0] > 0 and tried[k] < len(options[k])]:
         for k, found in zip(todo, _descend_all([options[k][tried[k]][1] for k in todo], field, config,
                                                mend_clearance_m, band_m)):
-            if found[0] < best[k][0]:
+            if found[0] < best[k][0] and found[0][1] <= limit[k]:
                 best[k], face[k] = found, options[k][tried[k]][0]
             tried[k] += 1
     # a span that went by another face than the span before it takes that face if it is about as short
