@@ -291,6 +291,24 @@ def test_a_climb_over_a_roof_far_longer_than_the_way_beside_is_left_to_the_detou
     assert res.final.length_m < climb.final.length_m
 
 
+def test_ways_round_about_as_long_are_judged_by_the_line_of_sight_along_the_chain(monkeypatch):
+    """A street grid (the benchmark's city, seed 2): round one building the two ways are about as long
+    between the span's ends, but one is on the side the straight line passes. Judged by sight along the
+    chain (the default) the final path is shorter than judged by the span's own length alone."""
+    import mbpf_uav.planner.mbpf as mbpf_module
+    from benchmarks.worlds import family_world
+
+    world, start, goal = family_world("city", 2)
+    cfg = PlannerConfig(chains=("plain",))
+    sighted = plan(world, start, goal, cfg)
+    monkeypatch.setattr(mbpf_module, "_by_sight", lambda *args: None)  # the first clear way round, by its length
+    first = plan(world, start, goal, cfg)
+    assert sighted.ok and first.ok
+    assert sighted.stage("mbpf").collision_free and sighted.stage("shortcut").bridges == 0
+    _exactly_safe(world, sighted.final.points, start, goal)
+    assert sighted.final.length_m < 0.99 * first.final.length_m, (sighted.final.length_m, first.final.length_m)
+
+
 def test_crossing_options_leave_out_the_faces_across_the_travel_and_come_shortest_first():
     from mbpf_uav.planner.exits import crossing_options
 

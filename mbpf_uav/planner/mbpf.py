@@ -35,6 +35,8 @@ CROSS_TIE = 0.05  # a crossing span keeps the previous span's face when that is 
 # a way round a crossing longer than this many times the shortest (before the descent) is left to the detour
 # search, which sees the gaps between obstacles (over a roof where both sides are barred by their neighbours)
 CROSS_STRETCH = 2.0
+CROSS_NEAR = 0.25  # ways round at most this fraction longer than the first clear one are judged by sight too ...
+CROSS_SIGHT_M = 30.0  # ... along the chain with this many metres of it either side of the span
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -309,7 +311,9 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
     segments (two points either side of a wall, on its two faces). Its ways
     round (``exits.crossing_options``: each face of the obstacle's grown box,
     roof included) descend and are mended in turn, shortest first, until one
-    is collision-free; where the previous span went by a face, that face is
+    is collision-free; those not much longer than that one descend too, and
+    the one with the shortest line of sight wins (``_by_sight``); where the
+    previous span went by a face, that face is
     kept if it is at most ``CROSS_TIE`` longer (a row of blocks passed on one
     side, not alternately). Ways more than ``CROSS_STRETCH`` times the
     shortest are not tried (on the random worlds, the climb over a roof
@@ -345,6 +349,7 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
             if found[0] < best[k][0] and found[0][1] <= limit[k]:
                 best[k], face[k] = found, options[k][tried[k]][0]
             tried[k] += 1
+    _by_sight(pts, spans, options, best, face, tried, field, config, mend_clearance_m, band_m)
     # a span that went by another face than the span before it takes that face if it is about as short
     ties = []
     for k in range(1, len(spans)):
@@ -368,3 +373,44 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
     convs.append(conv[last:])
     iters.append(report.iterations[last:])
     return np.vstack(pieces), MbpfReport(converged=np.concatenate(convs), iterations=np.concatenate(iters))
+
+
+
+def _by_sight(pts: np.ndarray, spans: list[tuple[int, int]], options: list, best: list, face: list, tried: list,
+              field: Field, config: PlannerConfig, mend_clearance_m: float, band_m: float) -> None:
+    """Where a span found a clear way round, the ways not much longer (``CROSS_NEAR``) are descended
+    too, and the one the shortcut would make shortest is kept: the shortest line of sight
+    (``exits.sight_length``) over the way and ``CROSS_SIGHT_M`` of the chain either side.
+
+    Two ways round a block may be as long as each other between the span's
+    ends and still differ once the path is straightened: the side the line
+    passes next to, or the far side (a street grid: 1.040 -> 1.029 of the
+    reference in median). Updates ``best`` and ``face`` in place.
+    """
+    from mbpf_uav.planner.exits import sight_length
+
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    more = [(k, n) for k in range(len(spans)) if best[k][0][0] == 0
+            for n in range(tried[k], len(options[k]))
+            if polyline_length(options[k][n][1]) <= (1.0 + CROSS_NEAR) * best[k][0][1]]
+    if not more:
+        return
+    clear: dict[int, list] = {}
+    for (k, n), found in zip(more, _descend_all([options[k][n][1] for k, n in more], field, config,
+                                                mend_clearance_m, band_m)):
+        if found[0][0] == 0:
+            clear.setdefault(k, []).append((options[k][n][0], found))
+    for k, ways in clear.items():
+        a, b = spans[k]
+        lo = int(np.searchsorted(arc, arc[a] - CROSS_SIGHT_M))
+        hi = int(np.searchsorted(arc, arc[b] + CROSS_SIGHT_M, side="right"))
+
+        def sight(q: np.ndarray, a: int = a, b: int = b, lo: int = lo, hi: int = hi) -> tuple[int, float]:
+            local = np.vstack([pts[lo : a + 1], q[1:-1], pts[b:hi]])
+            return sight_length(local, field.world, mend_clearance_m, band_m=band_m, window=config.window)
+
+        shortest = sight(best[k][1])
+        for f, found in ways:
+            key = sight(found[1])
+            if key < shortest:
+                shortest, best[k], face[k] = key, found, f
