@@ -237,8 +237,9 @@ def test_leave_together_moves_a_run_through_a_thin_wall_to_one_side():
 
 def _settled_across(world: World, start, goal, config: PlannerConfig):
     """The plain chain of ``config`` (descent and mending) and the planning clearance and band."""
+    from mbpf_uav.planner.chain import mbpf_chain
     from mbpf_uav.planner.clearance import planning_limits
-    from mbpf_uav.planner.mbpf import densify, initial_points, mbpf_chain
+    from mbpf_uav.planner.mbpf import densify, initial_points
 
     fld = Field(world, safe_zone=config.safe_zone, steepness_per_m=config.steepness_per_m)
     start, goal = np.asarray(start, float), np.asarray(goal, float)
@@ -273,7 +274,7 @@ def test_a_climb_over_a_roof_far_longer_than_the_way_beside_is_left_to_the_detou
     """A tall wall across the line, each of its ends barred by a block: the ways beside it collide, and
     the way over its roof is more than CROSS_STRETCH times the shortest way. MBPF leaves that crossing
     to the detour search, which finds a shorter path than the climb."""
-    import mbpf_uav.planner.mbpf as mbpf_module
+    import mbpf_uav.planner.chain as chain_module
 
     world = World(obstacles=[Box(min_m=(20, -10, 0), max_m=(22, 10, 50)),
                              Box(min_m=(12, 12, 0), max_m=(30, 30, 50)), Box(min_m=(12, -30, 0), max_m=(30, -12, 50))],
@@ -284,7 +285,7 @@ def test_a_climb_over_a_roof_far_longer_than_the_way_beside_is_left_to_the_detou
     assert res.ok and not res.stage("mbpf").collision_free and res.stage("shortcut").bridges >= 1
     assert np.max(res.stage("mbpf").points[:, 2]) < 50  # no point climbed over the wall
     _exactly_safe(world, res.final.points, start, goal)
-    monkeypatch.setattr(mbpf_module, "CROSS_STRETCH", float("inf"))
+    monkeypatch.setattr(chain_module, "CROSS_STRETCH", float("inf"))
     climb = plan(world, start, goal, cfg)
     assert climb.ok and climb.stage("mbpf").collision_free  # every way tried: over the roof
     assert np.max(climb.stage("mbpf").points[:, 2]) > 50 + 2
@@ -295,13 +296,13 @@ def test_ways_round_about_as_long_are_judged_by_the_line_of_sight_along_the_chai
     """A street grid (the benchmark's city, seed 2): round one building the two ways are about as long
     between the span's ends, but one is on the side the straight line passes. Judged by sight along the
     chain (the default) the final path is shorter than judged by the span's own length alone."""
-    import mbpf_uav.planner.mbpf as mbpf_module
+    import mbpf_uav.planner.chain as chain_module
     from benchmarks.worlds import family_world
 
     world, start, goal = family_world("city", 2)
     cfg = PlannerConfig(chains=("plain",))
     sighted = plan(world, start, goal, cfg)
-    monkeypatch.setattr(mbpf_module, "_by_sight", lambda *args: None)  # the first clear way round, by its length
+    monkeypatch.setattr(chain_module, "_by_sight", lambda *args: None)  # the first clear way round, by its length
     first = plan(world, start, goal, cfg)
     assert sighted.ok and first.ok
     assert sighted.stage("mbpf").collision_free and sighted.stage("shortcut").bridges == 0

@@ -66,7 +66,7 @@ class PlannerConfig:
     snake_gain_bound: float = 0.15
     mend_rounds: int = 3  # rounds of densifying MBPF segments that still cut a corner
     # spans of segments still crossing an obstacle after the mend rounds, at most, that are taken round it
-    # coherently (``mbpf._mend_crossings``); a chain with more leaves them to the detour search; 0: none
+    # coherently (``chain._mend_crossings``); a chain with more leaves them to the detour search; 0: none
     cross_spans: int = 20
     densify: DensifyConfig | None = field(default_factory=DensifyConfig)  # None: plain MBPF
     shortcut: bool = True  # Visibility-Maps shortcutting

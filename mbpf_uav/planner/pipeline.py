@@ -25,10 +25,11 @@ from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
 from mbpf_uav.flight import FlightCheck, check_flight
 from mbpf_uav.path import PlannedPath, make_path
+from mbpf_uav.planner.chain import mbpf_chain
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.deadline import Deadline, TimeLimitReached
-from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points, mbpf_chain
+from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points
 from mbpf_uav.planner.shortcut import shortcut
 from mbpf_uav.planner.snake import snake
 from mbpf_uav.world import World
