@@ -31,7 +31,7 @@ CROSS_SIGHT_M = 30.0  # ... along the chain with this many metres of it either s
 
 def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_clearance_m: float,
                band_m: float = 0.0) -> tuple[np.ndarray, MbpfReport, int]:
-    """Our MBPF stage: coherent exits, the descent, then corner mending.
+    """Our MBPF stage: coherent exits, the descent, corner mending, then the crossings taken round.
 
     Runs of points in one obstacle's collision zone first move together onto
     one face (``exits.exit_candidates``, when ``config.exits``): each run its
