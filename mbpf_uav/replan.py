@@ -341,7 +341,7 @@ def replan(traj, tau0_s: float, switch_s: float, movers: list[MovingObstacle], *
         from mbpf_uav.replan_detour import detour
 
         way = detour(traj, ah, switch_s, movers, world, clearance_m=clearance_m, horizon_s=horizon_s,
-                     accel_m_s2=accel, deadline_s=t_start + budget_s)
+                     accel_m_s2=accel, deadline_s=t_start + budget_s, whole_flight=rest_only)
         if way is not None:
             return Decision(traj=way.traj, safe=True, delay_s=0.0, wait_s=0.0, go_s=switch_s,
                             candidates=checked + way.candidates, elapsed_s=time.perf_counter() - t_start,

@@ -55,16 +55,21 @@ class Detour:
 
 
 def detour(traj, ah: _Ahead, switch_s: float, movers, world, *, clearance_m: float, horizon_s: float,
-           accel_m_s2: float, deadline_s: float = math.inf) -> Detour | None:
+           accel_m_s2: float, deadline_s: float = math.inf, whole_flight: bool = False) -> Detour | None:
     """The earliest-arriving clear detour from ``switch_s`` (time since ``ah``'s start), or None.
 
     ``deadline_s`` (``time.perf_counter``): no candidate is built or checked
     after it (the decision's latency budget); None then if none passed yet.
+    The conflicts it steps aside from are those within ``horizon_s``, or
+    (``whole_flight``: the vehicle is holding) on the whole flight to the
+    goal: a hold rests through the horizon, and an aircraft parked on the
+    path ahead is met only after it (without this, a hold behind it never
+    ended).
     """
     if not movers or world is None or ah.s[-1] < 1.0:
         return None
     h = CHECK_STEP_S
-    n_h = int(math.ceil(horizon_s / h)) + 1
+    n_h = int(math.ceil((max(horizon_s, float(ah.t[-1])) if whole_flight else horizon_s) / h)) + 1
     grid_h = np.arange(n_h) * h
     cur = np.column_stack([np.interp(grid_h, ah.t, ah.p[:, i]) for i in range(3)])
     mover_h = np.stack([m.positions_at(grid_h) for m in movers])

@@ -137,6 +137,26 @@ def test_a_detour_from_a_hold_sets_off_from_rest(world):
     assert _dense_gap(dec.traj, m, dec.traj.duration_s + 20.0) > CLEAR
 
 
+def test_a_hold_behind_an_aircraft_parked_on_the_path_ends_in_a_detour(world):
+    """An aircraft hovering on the path 146 m ahead: no timing passes it, so the vehicle holds. Holding,
+    it rests through the whole horizon, and the aircraft is met only after it; the detour from the
+    hold still steps aside from it (before, a hold behind a parked aircraft never ended)."""
+    traj = _line_traj()
+    parked = MovingObstacle(kind=CYLINDER, radius_m=4.0, half_height_m=4.0, start_m=np.array([150.0, 0.0, 15.0]),
+                            velocity_m_s=np.zeros(3), index=0xABC004)
+    held = replan(traj, 4.0, 0.3, [parked], clearance_m=CLEAR, horizon_s=HORIZON)
+    assert not held.safe and held.wait_s >= HORIZON  # the control: no timing passes it, so it holds
+    tau = 12.0
+    assert np.linalg.norm(held.traj.states_enu([tau])[1][0]) < 1e-6  # at rest by then
+    dec = replan(held.traj, tau, 0.3, [parked], clearance_m=CLEAR, horizon_s=HORIZON, rest_only=True, world=world,
+                 budget_s=math.inf)
+    assert dec.safe and dec.detour, dec
+    assert np.linalg.norm(dec.traj.states_enu([0.3])[1][0]) < 1e-6  # it sets off from rest
+    assert np.allclose(dec.traj.positions_enu([dec.traj.duration_s])[0], [200.0, 0.0, 15.0], atol=1e-6)
+    assert world.path_free(dec.traj.positions_enu(np.arange(0.0, dec.traj.duration_s, 0.05)))
+    assert _dense_gap(dec.traj, parked, dec.traj.duration_s + 20.0) > CLEAR
+
+
 def test_repeated_positions_do_not_refresh_a_moving_track():
     pic = TrafficPicture()
     rep = Report(icao=1, callsign="A", position_m=(0.0, 0.0, 10.0), velocity_m_s=(5.0, 0.0, 0.0), t_s=0.0)
