@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 from mission_files import SHIPPED, with_fence_and_rally
+from pymavlink.dialects.v20 import common as mavlink
 from real_missions import HOME, ROOT, cli, fly_auto, held_counts, set_param
 
 from mbpf_uav.scenario import load_scenario
@@ -52,8 +53,8 @@ def _beyond_home(counts: list[int], autopilot: str) -> list[int]:
 def rtl_with_the_vehicles_altitude(url: str, autopilot: str, tmp: Path) -> None:
     """city ends in RTL (file: rtl_alt_m 80). At the vehicle's default altitude the straight return
     is unsafe: exit 2, nothing sent. With the vehicle's parameter at 80 m it uploads and says so."""
-    name, per_m, ptype, default = (("RTL_ALT", 100.0, 6, 1500.0) if autopilot == "ardupilot"
-                                   else ("RTL_RETURN_ALT", 1.0, 9, 30.0))
+    name, per_m, ptype, default = (("RTL_ALT", 100.0, mavlink.MAV_PARAM_TYPE_INT32, 1500.0) if autopilot == "ardupilot"
+                                   else ("RTL_RETURN_ALT", 1.0, mavlink.MAV_PARAM_TYPE_REAL32, 30.0))
     city = with_fence_and_rally(ROOT / "missions" / "city.yaml", tmp, autopilot=autopilot, end="rtl")
     before = _beyond_home(held_counts(url), autopilot)
     code, payload, err = cli("upload", str(city), "--connect", url, "--json")

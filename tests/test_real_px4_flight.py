@@ -14,13 +14,13 @@ import threading
 
 import pytest
 import real_sitl
+from pymavlink.dialects.v20 import common as mavlink
 from real_missions import set_param
 from real_offboard import CASE2, INSTANCE, SLALOM, altitude_after, fly, home_of, open_link, planned
 
 from mbpf_uav.mavlink.offboard import OffboardOptions, Outcome
 
 pytestmark = pytest.mark.px4_sitl
-MAV_PARAM_TYPE_INT32 = 6
 
 
 @pytest.fixture()
@@ -83,7 +83,7 @@ def test_a_failsafe_of_px4_mid_flight_is_a_mode_change_in_its_own_words(px4):
     def lose_gps() -> None:
         # addressed to this PX4 by its system id (MAV_SYS_ID is instance + 1): on the ground-station
         # port every PX4 SITL on the machine talks, the session's vehicle too
-        set_param(sitl.connect, "SIM_GPS_USED", 0.0, MAV_PARAM_TYPE_INT32, target_system=sitl.instance + 1)
+        set_param(sitl.connect, "SIM_GPS_USED", 0.0, mavlink.MAV_PARAM_TYPE_INT32, target_system=sitl.instance + 1)
         lost.set()
 
     def on_event(msg: str) -> None:
