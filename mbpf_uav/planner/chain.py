@@ -51,29 +51,36 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
     """
     pts = np.asarray(points, dtype=float)
     if not config.exits:
-        out, report, _ = _settle_and_mend(pts, field, config, mend_clearance_m, band_m)
-        return out, report, 0
-    cands = exit_candidates(pts, field, planar=config.planar)
-    world = field.world
-    out, report, own_hits = _settle_and_mend(cands[0][0], field, config, mend_clearance_m, band_m,
-                                             crossings=len(cands) == 1)
-    if len(cands) == 1:
-        return out, report, cands[0][1]
-    best = (sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window), out, report, cands[0][1])
-    rest = _distinct(sorted(cands[1:], key=lambda c: polyline_length(c[0]))[:ALTERNATIVES], cands[0][0])
-    for cand, moved, _label in rest:
-        found = _settle_and_mend(cand, field, config, mend_clearance_m, band_m, most_hits=own_hits, crossings=False)
-        if found is None:
-            continue
-        out, report, _ = found
-        key = sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window)
-        if key < best[0]:
-            best = (key, out, report, moved)
-    _, out, report, moved = best
-    free = world.segments_free(out[:-1], out[1:], mend_clearance_m, band_m=band_m)
+        out, report, free, _ = _settle_and_mend(pts, field, config, mend_clearance_m, band_m)
+        moved = 0
+    else:
+        out, report, free, moved = _exits_chain(pts, field, config, mend_clearance_m, band_m)
     if not np.all(free):  # the chain kept: its spans still crossing an obstacle taken round it
         out, report = _mend_crossings(out, report, free, field, config, mend_clearance_m, band_m)
     return out, report, moved
+
+
+def _exits_chain(pts: np.ndarray, field: Field, config: PlannerConfig, mend_clearance_m: float,
+                 band_m: float) -> tuple[np.ndarray, MbpfReport, np.ndarray, int]:
+    """The coherent-exit candidate kept after the descent and the mend rounds (``mbpf_chain``):
+    ``(points, report, free segments, runs moved)``."""
+    cands = exit_candidates(pts, field, planar=config.planar)
+    world = field.world
+    out, report, free, own_hits = _settle_and_mend(cands[0][0], field, config, mend_clearance_m, band_m)
+    if len(cands) == 1:
+        return out, report, free, cands[0][1]
+    best = (sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window), out, report, free,
+            cands[0][1])
+    rest = _distinct(sorted(cands[1:], key=lambda c: polyline_length(c[0]))[:ALTERNATIVES], cands[0][0])
+    for cand, moved, _label in rest:
+        found = _settle_and_mend(cand, field, config, mend_clearance_m, band_m, most_hits=own_hits)
+        if found is None:
+            continue
+        out, report, free, _ = found
+        key = sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window)
+        if key < best[0]:
+            best = (key, out, report, free, moved)
+    return best[1], best[2], best[3], best[4]
 
 
 def _distinct(cands: list, first: np.ndarray) -> list:
@@ -87,13 +94,12 @@ def _distinct(cands: list, first: np.ndarray) -> list:
 
 
 def _settle_and_mend(pts: np.ndarray, field: Field, config: PlannerConfig, mend_clearance_m: float,
-                     band_m: float, most_hits: int | None = None, crossings: bool = True):
-    """The descent, up to ``config.mend_rounds`` rounds of corner mending, then (``crossings``) the
-    spans still crossing an obstacle taken round it (``_mend_crossings``).
+                     band_m: float, most_hits: int | None = None):
+    """The descent, then up to ``config.mend_rounds`` rounds of corner mending.
 
-    Returns ``(points, report, segments colliding after the descent)``, or None
-    when ``most_hits`` is given and more segments than that collide after the
-    descent (not worth mending).
+    Returns ``(points, report, free segments after the mending, segments
+    colliding after the descent)``, or None when ``most_hits`` is given and
+    more segments than that collide after the descent (not worth mending).
     """
     world = field.world
     pts, report = settle(pts, field, config)
@@ -102,9 +108,7 @@ def _settle_and_mend(pts: np.ndarray, field: Field, config: PlannerConfig, mend_
     if most_hits is not None and hits > most_hits:
         return None
     pts, report, free, _ = _mend(pts, report, free, field, config, mend_clearance_m, band_m)
-    if crossings and not np.all(free):
-        pts, report = _mend_crossings(pts, report, free, field, config, mend_clearance_m, band_m)
-    return pts, report, hits
+    return pts, report, free, hits
 
 
 def _mend(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field: Field, config: PlannerConfig,
@@ -150,8 +154,8 @@ def _mend(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field: Field, c
 
 def _descend_all(chains: list[np.ndarray], field: Field, config: PlannerConfig, mend_clearance_m: float,
                  band_m: float) -> list[tuple[tuple[int, float], np.ndarray, MbpfReport]]:
-    """Each of ``chains`` (its ends fixed) descended and mended, as ``_settle_and_mend`` without the
-    crossings would, all in one batch (one field evaluation per step for all of them).
+    """Each of ``chains`` (its ends fixed) descended and mended, as ``_settle_and_mend`` would, all in
+    one batch (one field evaluation per step for all of them).
 
     Returns, per chain, ``((segments still colliding, length m), points, report)``.
     """
