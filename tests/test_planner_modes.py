@@ -302,7 +302,7 @@ def test_ways_round_about_as_long_are_judged_by_the_line_of_sight_along_the_chai
     world, start, goal = family_world("city", 2)
     cfg = PlannerConfig(chains=("plain",))
     sighted = plan(world, start, goal, cfg)
-    monkeypatch.setattr(chain_module, "_by_sight", lambda *args: None)  # the first clear way round, by its length
+    monkeypatch.setattr(chain_module, "_by_sight", lambda *args: {})  # the first clear way round, by its length
     first = plan(world, start, goal, cfg)
     assert sighted.ok and first.ok
     assert sighted.stage("mbpf").collision_free and sighted.stage("shortcut").bridges == 0

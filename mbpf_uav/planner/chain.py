@@ -224,7 +224,7 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
             if found[0] < best[k][0] and found[0][1] <= limit[k]:
                 best[k], face[k] = found, options[k][tried[k]][0]
             tried[k] += 1
-    _by_sight(pts, spans, options, best, face, tried, field, config, mend_clearance_m, band_m)
+    descended = _by_sight(pts, spans, options, best, face, tried, field, config, mend_clearance_m, band_m)
     # a span that went by another face than the span before it takes that face if it is about as short
     ties = []
     for k in range(1, len(spans)):
@@ -233,11 +233,13 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
             alt = next((n for n, (f, _) in enumerate(options[k]) if f == prev and n >= tried[k]), None)
             if alt is not None and polyline_length(options[k][alt][1]) <= (1.0 + CROSS_TIE) * best[k][0][1]:
                 ties.append((k, alt))
-    if ties:
-        for (k, alt), found in zip(ties, _descend_all([options[k][alt][1] for k, alt in ties], field, config,
-                                                     mend_clearance_m, band_m)):
-            if found[0][0] == 0 and found[0][1] <= (1.0 + CROSS_TIE) * best[k][0][1]:
-                best[k], face[k] = found, options[k][alt][0]
+    fresh = [t for t in ties if t not in descended]  # those _by_sight did not descend already
+    descended.update(zip(fresh, _descend_all([options[k][alt][1] for k, alt in fresh], field, config,
+                                             mend_clearance_m, band_m) if fresh else []))
+    for k, alt in ties:
+        found = descended[(k, alt)]
+        if found[0][0] == 0 and found[0][1] <= (1.0 + CROSS_TIE) * best[k][0][1]:
+            best[k], face[k] = found, options[k][alt][0]
     pieces, convs, iters, last = [], [], [], 0
     for (a, b), (_, q, rep) in zip(spans, best):
         pieces += [pts[last : a + 1], q[1:-1]]
@@ -252,7 +254,7 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
 
 
 def _by_sight(pts: np.ndarray, spans: list[tuple[int, int]], options: list, best: list, face: list, tried: list,
-              field: Field, config: PlannerConfig, mend_clearance_m: float, band_m: float) -> None:
+              field: Field, config: PlannerConfig, mend_clearance_m: float, band_m: float) -> dict:
     """Where a span found a clear way round, the ways not much longer (``CROSS_NEAR``) are descended
     too, and the one the shortcut would make shortest is kept: the shortest line of sight
     (``exits.sight_length``) over the way and ``CROSS_SIGHT_M`` of the chain either side.
@@ -260,17 +262,19 @@ def _by_sight(pts: np.ndarray, spans: list[tuple[int, int]], options: list, best
     Two ways round a block may be as long as each other between the span's
     ends and still differ once the path is straightened: the side the line
     passes next to, or the far side (a street grid: 1.040 -> 1.029 of the
-    reference in median). Updates ``best`` and ``face`` in place.
+    reference in median). Updates ``best`` and ``face`` in place, and returns every way it descended,
+    ``{(span, option): ((hits, length), points, report)}``, for the tie pass to reuse.
     """
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     more = [(k, n) for k in range(len(spans)) if best[k][0][0] == 0
             for n in range(tried[k], len(options[k]))
             if polyline_length(options[k][n][1]) <= (1.0 + CROSS_NEAR) * best[k][0][1]]
     if not more:
-        return
+        return {}
+    descended = dict(zip(more, _descend_all([options[k][n][1] for k, n in more], field, config, mend_clearance_m,
+                                            band_m)))
     clear: dict[int, list] = {}
-    for (k, n), found in zip(more, _descend_all([options[k][n][1] for k, n in more], field, config,
-                                                mend_clearance_m, band_m)):
+    for (k, n), found in descended.items():
         if found[0][0] == 0:
             clear.setdefault(k, []).append((options[k][n][0], found))
     for k, ways in clear.items():
@@ -287,3 +291,4 @@ def _by_sight(pts: np.ndarray, spans: list[tuple[int, int]], options: list, best
             key = sight(found[1])
             if key < shortest:
                 shortest, best[k], face[k] = key, found, f
+    return descended
