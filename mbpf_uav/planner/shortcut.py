@@ -30,6 +30,7 @@ from mbpf_uav.world import World
 
 FALLBACK_TARGETS = 10  # nearest later nodes a detour aims for when none lies in its region
 TARGET_REACH = 1.5  # a detour aims for later nodes within this many times the region's reach
+PULL_PAIRS = 5000  # pull_string tests every pair of vertices in one batch up to this many pairs (100 vertices)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,20 +75,39 @@ def shortcut(points: np.ndarray, world: World, config: PlannerConfig, *, margin_
         out.extend(polyline[1:])
         i = j
     result = np.vstack(out)
-    return ShortcutResult(points=_greedy(result, world, c, band), bridges=bridges)
+    return ShortcutResult(points=pull_string(result, world, c, band), bridges=bridges)
 
 
-def _greedy(pts: np.ndarray, world: World, c: float, band: float) -> np.ndarray:
-    """Plain greedy shortcut of an already free polyline."""
-    out = [pts[0]]
-    i = 0
-    while i < len(pts) - 1:
-        later = pts[i + 1 :]
-        free = world.segments_free(np.repeat(pts[i][None], len(later), 0), later, c, band_m=band)
-        free[0] = True  # consecutive vertices of a free polyline stay joined
-        i = i + 1 + int(np.flatnonzero(free)[-1])
-        out.append(pts[i])
-    return np.vstack(out)
+def pull_string(pts: np.ndarray, world: World, c: float, band: float) -> np.ndarray:
+    """The shortest sub-polyline of an already free polyline whose segments are free (clearance ``c``, band
+    ``band`` of the exact test).
+
+    Every pair of vertices at most ``reach`` apart along it is tested in one batch (every pair up to
+    ``PULL_PAIRS`` pairs, about 100 vertices; beyond, ``reach`` shrinks to keep that many), and the shortest
+    chain of free segments through that visibility is kept (ends fixed, order kept).
+    """
+    n = len(pts)
+    if n <= 2:
+        return pts
+    reach = max(2, min(n - 1, PULL_PAIRS // n))
+    i = np.concatenate([np.arange(n - d) for d in range(2, reach + 1)])
+    j = i + np.repeat(np.arange(2, reach + 1), [n - d for d in range(2, reach + 1)])
+    free = world.segments_free(pts[i], pts[j], c, band_m=band)
+    sees = np.zeros((n, n), dtype=bool)
+    sees[i[free], j[free]] = True
+    sees[np.arange(n - 1), np.arange(1, n)] = True  # consecutive vertices of a free polyline stay joined
+    cost = np.full(n, np.inf)
+    cost[0] = 0.0
+    before = np.zeros(n, dtype=int)
+    for k in range(1, n):
+        src = np.flatnonzero(sees[max(0, k - reach) : k, k]) + max(0, k - reach)
+        total = cost[src] + np.linalg.norm(pts[src] - pts[k], axis=1)
+        best = int(np.argmin(total))
+        cost[k], before[k] = total[best], src[best]
+    keep = [n - 1]
+    while keep[-1] != 0:
+        keep.append(int(before[keep[-1]]))
+    return pts[keep[::-1]]
 
 
 def _targets_within(targets: np.ndarray, source: np.ndarray, radius_m: float, most: int) -> np.ndarray:
