@@ -39,6 +39,7 @@ from mbpf_uav.planner.config import (
     DetourConfig,
     PlannerConfig,
     SnakeConfig,
+    TightenConfig,
 )
 from mbpf_uav.traffic import TrafficOptions
 from mbpf_uav.vehicle_options import VehicleOptions
@@ -591,6 +592,8 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
             out[key] = _sub(r, value, where, DensifyConfig, limits)
             if out[key] is not None and not 0 < out[key].sensitivity < 1:
                 raise r.fail(f"{where}.sensitivity", f"must be between 0 and 1 (got {out[key].sensitivity})")
+        elif key == "tighten":
+            out[key] = _sub(r, value, where, TightenConfig, limits)
         elif key == "snake":
             out[key] = _sub(r, value, where, SnakeConfig, limits)
             if out[key] is not None and not 0 < out[key].variation < 1:

@@ -15,7 +15,7 @@ from mbpf_uav import cli
 ROOT = Path(__file__).resolve().parents[1]
 CASE1 = ROOT / "missions" / "case1.yaml"
 BAD = ROOT / "tests" / "fixtures" / "bad"
-STAGE_ORDER = ["densify", "mbpf", "shortcut", "snake"]
+STAGE_ORDER = ["densify", "mbpf", "shortcut", "snake", "tighten"]
 STAGE_KEYS = {"name", "length_m", "points", "collision_free", "min_clearance_m", "max_turn_deg", "time_s"}
 
 SEALED = """\
@@ -94,8 +94,8 @@ def test_json_on_case1_has_the_documented_shape(case1_json) -> None:
     assert sc.world.path_free(path, sc.world.clearance_m - 1e-3)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     assert length == pytest.approx(final["length_m"], abs=1e-2)
-    # case1 turns densify off: the stages are exactly mbpf, shortcut, snake
-    assert [s["name"] for s in doc["stages"]] == ["mbpf", "shortcut", "snake"]
+    # case1 turns densify off: the stages are exactly mbpf, shortcut, snake, tighten
+    assert [s["name"] for s in doc["stages"]] == ["mbpf", "shortcut", "snake", "tighten"]
 
 
 def test_main_in_process_matches_the_subprocess(case1_json, capsys) -> None:
@@ -115,7 +115,7 @@ def test_table_output_on_case1(capsys) -> None:
     lines = out.out.splitlines()
     assert lines[0].startswith("case1: ")
     assert lines[1].split()[:2] == ["stage", "length_m"]
-    assert [ln.split()[0] for ln in lines[3:6]] == ["mbpf", "shortcut", "snake"]
+    assert [ln.split()[0] for ln in lines[3:7]] == ["mbpf", "shortcut", "snake", "tighten"]
     assert any(ln.startswith("status: ok") for ln in lines)
     assert out.err == ""
 
@@ -170,8 +170,9 @@ def test_bad_number_or_type_file_without_traceback(name: str) -> None:
 
 @pytest.mark.parametrize("extra,stages", [
     ("", ["densify", "mbpf"]),  # shortcut finds nothing: it stops there
-    (", shortcut: false", ["densify", "mbpf", "snake"]),  # the exact gate refuses the snake's path
-    (", shortcut: false, snake: false, densify: false", ["mbpf"]),  # the gate refuses raw MBPF
+    # the exact gate refuses the snake's path (tightening leaves a colliding path as it is)
+    (", shortcut: false", ["densify", "mbpf", "snake", "tighten"]),
+    (", shortcut: false, snake: false, tighten: false, densify: false", ["mbpf"]),  # the gate refuses raw MBPF
 ], ids=["full", "no_shortcut", "mbpf_only"])
 def test_sealed_goal_exit_2_no_safe_path(extra: str, stages: list, tmp_path: Path) -> None:
     path = tmp_path / "sealed.yaml"

@@ -101,9 +101,9 @@ def test_case2_mbpf_collides_and_postprocessing_repairs_and_shortens(planned):
 
 def test_stage_names_follow_the_pipeline(planned):
     _, r1 = planned["case1"]
-    assert [s.stage for s in r1.stages] == ["mbpf", "shortcut", "snake"]
+    assert [s.stage for s in r1.stages] == ["mbpf", "shortcut", "snake", "tighten"]
     _, rx = planned["example"]
-    assert [s.stage for s in rx.stages] == ["densify", "mbpf", "shortcut", "snake"]
+    assert [s.stage for s in rx.stages] == ["densify", "mbpf", "shortcut", "snake", "tighten"]
 
 
 def test_shortcut_never_longer_and_snake_stays_free(planned):
@@ -139,7 +139,7 @@ def test_thin_wall_across_the_line_is_passed_on_one_side():
 def test_each_improvement_can_be_switched_off():
     world = _wall_world()
     bare = plan(world, [0, 0, 10], [40, 0, 10], PlannerConfig(points=40, densify=None, shortcut=False, snake=None,
-                                                                 **PAPER_MBPF))
+                                                                 tighten=None, **PAPER_MBPF))
     assert [s.stage for s in bare.stages] == ["mbpf"]
     assert bare.status is PlanStatus.NO_SAFE_PATH  # plain MBPF collides, and the gate says so
     with pytest.raises(Exception, match="safety gate"):

@@ -93,7 +93,10 @@ def test_case2_snake_alone_is_collision_free_and_shorter_than_mbpf():
 
 @pytest.mark.parametrize("post,stages", [([], ["mbpf"]), (["shortcut"], ["mbpf", "shortcut"]),
                                          (["snake"], ["mbpf", "snake"]),
-                                         (["shortcut", "snake"], ["mbpf", "shortcut", "snake"])])
+                                         (["shortcut", "snake"], ["mbpf", "shortcut", "snake"]),
+                                         (["shortcut", "snake", "tighten"],
+                                          ["mbpf", "shortcut", "snake", "tighten"]),
+                                         (["shortcut", "tighten"], ["mbpf", "shortcut", "tighten"])])
 def test_post_selects_the_stages(post, stages):
     sc = scenario_from_mapping(box_mission({"post": post, "densify": False}))
     res = plan_scenario(sc)
@@ -122,18 +125,20 @@ def test_bad_new_planner_keys_are_one_line_naming_the_key(planner, key):
     assert_planner_refused(planner, key)
 
 
-def test_compare_prints_the_four_table_1_rows(tmp_path):
+def test_compare_prints_the_four_table_1_rows_and_the_default(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(ROOT / "missions" / "case2.yaml"),
                            "--compare", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     rows = json.loads(proc.stdout)["rows"]
-    assert [r["method"] for r in rows] == ["MBPF", "Visibility Maps", "Snake", "Visibility Maps + Snake"]
+    assert [r["method"] for r in rows] == ["MBPF", "Visibility Maps", "Snake", "Visibility Maps + Snake",
+                                           "Visibility Maps + Snake + tighten"]
     mbpf = rows[0]["length_m"]
     for r in rows:
         assert set(r) == {"method", "post", "length_m", "reduction_pct", "collision_free", "status", "time_s"}
         assert r["reduction_pct"] == pytest.approx(100 * (mbpf - r["length_m"]) / mbpf, abs=0.02)
     for r in rows[1:]:  # every post-processing shortens and is free, as in the paper's table
         assert r["collision_free"] and r["length_m"] < mbpf
+    assert rows[4]["length_m"] <= rows[3]["length_m"]  # tightening never lengthens the path it is given
     text = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(ROOT / "missions" / "case2.yaml"),
                            "--compare"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert text.returncode == 0 and "Visibility Maps + Snake" in text.stdout and "%" in text.stdout

@@ -16,7 +16,7 @@ from typing import Any
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "plan", help="plan a mission file and print each stage's figures",
-        description="Plan MISSION with MBPF (densify -> mbpf -> shortcut -> snake) and check the final "
+        description="Plan MISSION with MBPF (densify -> mbpf -> shortcut -> snake -> tighten) and check the final "
                     "path exactly against every obstacle inflated by the clearance.",
         epilog="exit codes: 0 ok, 1 bad input, 2 no safe path")
     p.add_argument("mission", nargs="?", metavar="MISSION", help="mission file (YAML or JSON)")
@@ -243,8 +243,10 @@ def _run_from(args: argparse.Namespace) -> int:
     return 0
 
 
+# the paper's Table 1 columns, as rows, then ours: the default post-processing, the path pulled taut
 COMPARE_ROWS = (("MBPF", ()), ("Visibility Maps", ("shortcut",)), ("Snake", ("snake",)),
-                ("Visibility Maps + Snake", ("shortcut", "snake")))  # the paper's Table 1 columns, as rows
+                ("Visibility Maps + Snake", ("shortcut", "snake")),
+                ("Visibility Maps + Snake + tighten", ("shortcut", "snake", "tighten")))
 
 
 def compare_rows(scenario) -> list[dict]:
@@ -252,12 +254,13 @@ def compare_rows(scenario) -> list[dict]:
     import time
     from dataclasses import replace
 
-    from mbpf_uav.planner import SnakeConfig, plan
+    from mbpf_uav.planner import SnakeConfig, TightenConfig, plan
 
     rows = []
     mbpf_len = None
     for label, post in COMPARE_ROWS:
         cfg = replace(scenario.planner, post=post, shortcut=True, snake=scenario.planner.snake or SnakeConfig(),
+                      tighten=scenario.planner.tighten or TightenConfig(),
                       chains=scenario.planner.chain_kinds[:1])  # one chain, so every row post-processes it
         t0 = time.perf_counter()
         res = plan(scenario.world, scenario.start_m, scenario.goal_m, cfg)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-POST_STAGES = ("shortcut", "snake")  # the post-processing stages a mission may list in ``post``
+POST_STAGES = ("shortcut", "snake", "tighten")  # the post-processing stages a mission may list in ``post``
 MODES = ("3d", "2d")
 CHAINS = ("exits", "plain")  # the MBPF chains a mission may list in ``chains``: coherent exits, the paper's plain MBPF
 
@@ -29,6 +29,14 @@ class SnakeConfig:
     spacing_m: float = 2.0  # resample the path to about this spacing before the snake
     max_sweeps: int = 400  # bound on sweeps over all points, all proximities together
     sweeps_per_level: int = 10  # bound on sweeps at one proximity before it shrinks anyway
+
+
+@dataclass(frozen=True, kw_only=True)
+class TightenConfig:
+    """Tightening (``planner/tighten.py``): the smoothed path pulled taut against the obstacles."""
+
+    spacing_m: float = 8.0  # m, the path is resampled to about this spacing first
+    sweeps: int = 4  # bound on sweeps over every vertex (it stops sooner when a sweep gains almost nothing)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,6 +80,7 @@ class PlannerConfig:
     shortcut: bool = True  # Visibility-Maps shortcutting
     window: int = 48  # later chain nodes the shortcut tries from each node in its first pass
     snake: SnakeConfig | None = field(default_factory=SnakeConfig)  # None: no active contour
+    tighten: TightenConfig | None = field(default_factory=TightenConfig)  # None: the path is not pulled taut
     post: tuple[str, ...] = POST_STAGES  # post-processing stages in order (a subset of POST_STAGES)
     detour: DetourConfig = field(default_factory=DetourConfig)
     mode: str = "3d"  # "2d": plan at the constant height altitude_m above home
@@ -92,4 +101,6 @@ class PlannerConfig:
         """Whether post-processing ``stage`` runs: listed in ``post`` and not switched off."""
         if stage not in self.post:
             return False
-        return self.shortcut if stage == "shortcut" else self.snake is not None
+        if stage == "shortcut":
+            return self.shortcut
+        return (self.snake if stage == "snake" else self.tighten) is not None

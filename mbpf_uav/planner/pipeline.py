@@ -1,4 +1,4 @@
-"""The planning pipeline: densify -> MBPF -> shortcut -> snake -> exact safety gate.
+"""The planning pipeline: densify -> MBPF -> shortcut -> snake -> tighten -> exact safety gate.
 
 The MBPF stage may build two chains from the same densified points (coherent
 exits and the paper's plain chain, ``planner.chains``); each is post-processed
@@ -32,6 +32,7 @@ from mbpf_uav.planner.deadline import Deadline, TimeLimitReached
 from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points
 from mbpf_uav.planner.shortcut import shortcut
 from mbpf_uav.planner.snake import snake
+from mbpf_uav.planner.tighten import tighten
 from mbpf_uav.world import World
 
 if TYPE_CHECKING:
@@ -335,10 +336,14 @@ def _post_process(pts: np.ndarray, world: World, cfg: PlannerConfig, names: tupl
                 return None
             pts = found.points
             out.append(make_path("shortcut", pts, world, time.perf_counter() - t0, bridges=found.bridges))
-        else:
+        elif name == "snake":
             assert cfg.snake is not None  # cfg.runs("snake") said so
             pts = snake(pts, world, cfg.snake, margin_m=margin_m, planar=cfg.planar, deadline=deadline)
             out.append(make_path("snake", pts, world, time.perf_counter() - t0))
+        else:
+            assert cfg.tighten is not None  # cfg.runs("tighten") said so
+            pts = tighten(pts, world, cfg.tighten, margin_m=margin_m, deadline=deadline)
+            out.append(make_path("tighten", pts, world, time.perf_counter() - t0))
     return out
 
 
