@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -143,10 +144,13 @@ def test_a_crossing_can_be_waited_out_with_a_hover():
 
 
 def test_static_stages_are_the_static_plan():
+    """The stages before ``spacetime`` are the static world's plan, untightened (spacetime.UNTIGHTENED)."""
     scn = _scenario(CROSSING)
     res = plan_scenario(scn)
-    static = plan_scenario(_scenario())
+    bare = _scenario()
+    static = plan_scenario(replace(bare, planner=replace(bare.planner, tighten=None)))
     assert [s.stage for s in res.stages[:-1]] == [s.stage for s in static.stages]
+    assert [s.stage for s in plan_scenario(bare).stages][-1] == "tighten"  # without movers it is tightened
     for a, b in zip(res.stages[:-1], static.stages, strict=True):
         assert np.array_equal(a.points, b.points)
     assert static.trajectory is None and static.spacetime is None
