@@ -5,8 +5,9 @@
 
 First the hard families of ``benchmarks.worlds.family_world`` (slalom, cup
 with its mouth away from the goal, narrow slot, wide low blocks, 2-D slab),
-where ours (both MBPF chains, coherent exits and plain, post-processed and the
-shorter kept: ``planner.chains``) and the paper's plain MBPF chain alone, each
+where ours (the default: the MBPF chains coherent exits, plain and over,
+post-processed cheapest first and the shortest kept: ``planner.chains``) and
+the paper's plain MBPF chain alone, each
 with our post-processing, run beside OMPL; then the random worlds. Both
 tables say in how many worlds ours kept the plain chain.
 
@@ -263,7 +264,7 @@ def _ours(world, start, goal, config: PlannerConfig) -> dict:
 
 
 def run_family_world(family: str, seed: int, ompl: bool = True, known: tuple | None = None) -> dict:
-    """Ours (both chains, the shorter kept), the plain chain alone (``exits: false``) + our post-processing, OMPL; one world."""
+    """Ours (the default chains, the shortest kept), the plain chain alone (``exits: false``) + our post-processing, OMPL; one world."""
     world, start, goal = family_world(family, seed)
     ref_m, ref_s = _reference(world, start, goal, known)
     row = {"family": family, "seed": seed, "ref_m": ref_m, "ref_s": ref_s, "runs": {}}

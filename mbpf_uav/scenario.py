@@ -629,8 +629,10 @@ def _planner(r: Reader, raw: Any, limits: MissionLimits) -> PlannerConfig:
         raise r.fail("planner.altitude_m", "is required with mode: 2d (the height above home to plan at)")
     if not cfg.planar and cfg.altitude_m is not None:
         raise r.fail("planner.altitude_m", "is used only with mode: 2d")
-    if not cfg.exits and "chains" in raw and "exits" in cfg.chains:
-        raise r.fail("planner.chains", "lists exits, but planner.exits is false (drop one of them)")
+    if not cfg.exits and "chains" in raw and set(cfg.chains) - {"plain"}:
+        extra = ", ".join(c for c in cfg.chains if c != "plain")
+        raise r.fail("planner.chains", f"lists {extra}, but planner.exits is false, which leaves the paper's plain "
+                                       "chain alone (drop one of them)")
     if cfg.densify is not None:
         inserted = cfg.points * int(np.ceil(1.0 / cfg.densify.sensitivity))
         if inserted > limits.densified_points:

@@ -102,6 +102,10 @@ class Sphere:
     radius_m: float
     no_fly: bool = False
 
+    @property
+    def z_range_m(self) -> tuple[float, float]:
+        return self.center_m[2] - self.radius_m, self.center_m[2] + self.radius_m
+
 
 @dataclass(frozen=True, kw_only=True)
 class Cylinder:
@@ -112,6 +116,10 @@ class Cylinder:
     z_min_m: float
     z_max_m: float
     no_fly: bool = False
+
+    @property
+    def z_range_m(self) -> tuple[float, float]:
+        return self.z_min_m, self.z_max_m
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,7 +1,7 @@
-"""``planner.chains``: both MBPF chains (coherent exits, the paper's plain chain) are post-processed and
-the shorter final path that passes the exact gate is kept, the cheaper chain first and the other only
-while the kept path is more than ``chain_slack`` longer than the straight line; each result is checked
-exactly."""
+"""``planner.chains``: the MBPF chains (coherent exits, the paper's plain chain, the plain chain started
+over the obstacles) are post-processed and the shortest final path that passes the exact gate is kept,
+the cheaper chain first and the others only while the kept path is more than ``chain_slack`` longer than
+the straight line; each result is checked exactly."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ import pytest
 from mission_files import assert_planner_refused, box_mission
 
 from mbpf_uav.planner import PlannerConfig, gate, plan
+from mbpf_uav.planner.over import ABOVE_M, over_points
 from mbpf_uav.scenario import scenario_from_mapping
 from mbpf_uav.world import Bounds, Box, World
 
@@ -39,8 +40,9 @@ def _slalom() -> tuple[World, np.ndarray, np.ndarray]:
     return world, np.array([5.0, 0.0, 10.0]), np.array([81.0, 0.0, 10.0])
 
 
+TWO_CHAINS = PlannerConfig(chains=("exits", "plain"))
 # both chains post-processed in full unless one is the straight line
-EVERY_CHAIN = PlannerConfig(chain_slack=0.0, snake_gain_bound=1.0)
+EVERY_CHAIN = replace(TWO_CHAINS, chain_slack=0.0, snake_gain_bound=1.0)
 
 
 def _each_and_both(world, start, goal, cfg: PlannerConfig = EVERY_CHAIN):
@@ -106,7 +108,7 @@ def test_a_chain_as_short_as_the_straight_line_stops_the_search(cfg):
 def test_a_path_within_the_slack_of_the_straight_line_stops_the_search():
     """random_world(10, 0): the plain chain's path is 1.2 % over the straight line, under the 5 % slack."""
     world, start, goal = random_world(10, 0)
-    res = plan(world, start, goal)
+    res = plan(world, start, goal)  # all three chains listed: the first is enough
     every = plan(world, start, goal, EVERY_CHAIN)
     assert res.ok and [k for k, _ in res.chains_tried] == ["plain"]
     assert len(every.chains_tried) == 2  # without the slack the other chain is post-processed too
@@ -121,7 +123,7 @@ def test_a_path_beyond_the_slack_tries_the_other_chain():
     """The three-box slalom: the plain chain's path is far over the straight line, so exits runs and wins
     (each chain smoothed, so that both are listed in the order they ran)."""
     world, start, goal = _slalom()
-    res = plan(world, start, goal, PlannerConfig(snake_gain_bound=1.0))
+    res = plan(world, start, goal, replace(TWO_CHAINS, snake_gain_bound=1.0))
     assert [k for k, _ in res.chains_tried] == ["plain", "exits"]
     assert res.ok and res.chain == "exits"
     assert dict(res.chains_tried)["plain"] > (1.0 + PlannerConfig().chain_slack) * np.linalg.norm(goal - start)
@@ -175,7 +177,7 @@ def test_a_chain_that_fails_the_gate_loses_to_one_that_passes():
     _exactly_safe(world, res.final.points, start, goal)
 
 
-@pytest.mark.parametrize("chains", [["exits"], ["plain"], ["plain", "exits"]])
+@pytest.mark.parametrize("chains", [["exits"], ["plain"], ["plain", "exits"], ["over", "plain"]])
 def test_chains_key_is_read(chains):
     sc = scenario_from_mapping(box_mission({"chains": chains}))
     assert sc.planner.chains == tuple(chains)
@@ -188,6 +190,7 @@ def test_chains_key_is_read(chains):
     ({"chains": ["paper"]}, "planner.chains[0]"),
     ({"chains": ["exits", 3]}, "planner.chains[1]"),
     ({"chains": ["exits"], "exits": False}, "planner.chains"),
+    ({"chains": ["plain", "over"], "exits": False}, "planner.chains"),
 ], ids=lambda v: str(v))
 def test_bad_chains_are_one_line_naming_the_key(planner, key):
     assert_planner_refused(planner, key)
@@ -201,9 +204,58 @@ def test_plan_json_and_text_name_the_chain_kept(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
-    assert doc["mbpf_chain"] in ("exits", "plain")
+    assert doc["mbpf_chain"] in ("exits", "plain", "over")
     text = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(path)], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=120)
     assert text.returncode == 0, text.stderr
     line = next(x for x in text.stdout.splitlines() if x.startswith("mbpf chain:"))
     assert line.startswith(f"mbpf chain: {doc['mbpf_chain']} kept")
+
+
+# --------------------------------------------------------------------------- the chain over the obstacles
+
+
+def test_over_a_staggered_row_the_chain_over_it_beats_the_weave():
+    """Slalom seed 7: five tall boxes from alternate walls; exits and plain both weave round the tips (1.21x
+    the reference path); the chain started over the row flies over the four that leave room under the
+    ceiling and round the fifth, which does not."""
+    world, start, goal = family_world("slalom", 7)
+    two = plan(world, start, goal, TWO_CHAINS)
+    res = plan(world, start, goal)
+    assert two.ok and res.ok and res.chain == "over"
+    assert res.final.length_m < 0.9 * two.final.length_m
+    _exactly_safe(world, res.final.points, start, goal)
+    pts = res.final.points
+    assert pts[:, 2].max() > 30.0  # over the row's roofs (32-38 m) ...
+    tall = world.obstacles[4]  # ... but not over the fifth box (39.9 m, 0.1 m under the ceiling)
+    beside = (pts[:, 0] > tall.min_m[0]) & (pts[:, 0] < tall.max_m[0])
+    assert np.all(pts[beside, 1] < tall.min_m[1])
+
+
+def test_over_points_climb_cross_and_descend():
+    world, start, goal = _slalom()  # boxes 20 m tall, ceiling 40 m
+    safe = 5.0
+    pts = over_points(world, start, goal, 100, safe)
+    assert len(pts) == 100 and np.array_equal(pts[0], start) and np.array_equal(pts[-1], goal)
+    h = 20.0 + safe + ABOVE_M
+    assert pts[:, 2].max() == pytest.approx(h)
+    assert np.all(np.isclose(pts[:, 2], h) | np.isclose(pts[:, 0], start[0]) | np.isclose(pts[:, 0], goal[0]))
+    assert world.path_free(pts)  # above every box: nothing left for MBPF to move
+
+
+def test_no_chain_over_walls_to_the_ceiling_or_an_empty_line():
+    wall = World(obstacles=[Box(min_m=(20, -40, 0), max_m=(22, -6, 40)), Box(min_m=(20, 6, 0), max_m=(22, 40, 40))],
+                 bounds=Bounds(min_m=(0, -40, 0), max_m=(40, 40, 40)), clearance_m=2.0)
+    start, goal = np.array([5.0, 10.0, 10.0]), np.array([35.0, 10.0, 10.0])  # the line meets the wall
+    assert wall.obstacles_near(np.vstack([start, goal]), 2.0) == [1]
+    assert over_points(wall, start, goal, 50, 5.0) is None  # nothing to fly over
+    res = plan(wall, start, goal)
+    assert res.ok and "over" not in [k for k, _ in res.chains_tried]
+    empty = World(obstacles=[], bounds=wall.bounds, clearance_m=2.0)
+    assert over_points(empty, start, goal, 50, 5.0) is None
+
+
+def test_the_chain_over_is_never_built_in_2d_mode():
+    assert "over" not in PlannerConfig(mode="2d", altitude_m=10.0).chain_kinds
+    assert PlannerConfig(chains=("over",)).chain_kinds == ("plain", "over")  # plain when there is nothing to fly over
+    assert PlannerConfig(exits=False).chain_kinds == ("plain",)  # the paper's chain alone

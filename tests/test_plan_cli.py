@@ -44,7 +44,7 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 def _check_shape(doc: dict) -> None:
     assert set(doc) == {"status", "reason", "margin_m", "mbpf_chain", "stages", "path", "flight", "path_geo",
                         "imports"}
-    assert doc["mbpf_chain"] in (None, "exits", "plain", "exits+plain", "plain+exits")
+    assert doc["mbpf_chain"] is None or set(doc["mbpf_chain"].split("+")) <= {"exits", "plain", "over"}
     assert len(doc["path_geo"]) == len(doc["path"])  # the same points in latitude/longitude
     assert doc["status"] in ("ok", "no_safe_path")
     assert (doc["reason"] is None) == (doc["status"] == "ok")

@@ -10,7 +10,9 @@ from dataclasses import dataclass, field
 
 POST_STAGES = ("shortcut", "snake", "tighten")  # the post-processing stages a mission may list in ``post``
 MODES = ("3d", "2d")
-CHAINS = ("exits", "plain")  # the MBPF chains a mission may list in ``chains``: coherent exits, the paper's plain MBPF
+# the MBPF chains a mission may list in ``chains``: coherent exits, the paper's plain MBPF, and the plain chain
+# started over the obstacles on the line (``planner/over.py``)
+CHAINS = ("exits", "plain", "over")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,8 +95,14 @@ class PlannerConfig:
 
     @property
     def chain_kinds(self) -> tuple[str, ...]:
-        """The MBPF chains to build, in order: ``chains``, without ``exits`` when ``exits`` is off."""
-        kinds = tuple(c for c in self.chains if self.exits or c != "exits")
+        """The MBPF chains to build, in order: ``chains``, but only the paper's ``plain`` chain when ``exits`` is
+        off (our additions to the chain off), never ``over`` in 2-D mode (it climbs), and ``plain`` before a
+        lone ``over`` (there may be nothing to fly over)."""
+        kinds = tuple(c for c in self.chains if self.exits or c == "plain")
+        if self.planar:
+            kinds = tuple(c for c in kinds if c != "over")
+        if kinds == ("over",):
+            kinds = ("plain", "over")
         return kinds or ("plain",)
 
     def runs(self, stage: str) -> bool:

@@ -30,6 +30,7 @@ from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.deadline import Deadline, TimeLimitReached
 from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points
+from mbpf_uav.planner.over import over_points
 from mbpf_uav.planner.shortcut import shortcut
 from mbpf_uav.planner.snake import snake
 from mbpf_uav.planner.tighten import tighten
@@ -161,7 +162,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
         stages.append(make_path("densify", pts, world, time.perf_counter() - t0))
     c_mend, band = planning_limits(world, start, goal, cfg.margin_m)
     straight_m = float(np.linalg.norm(goal - start))
-    built: dict[str, _Chain] = {}  # each MBPF chain once, reused at every margin
+    built: dict[str, _Chain | None] = {}  # each MBPF chain once, reused at every margin (None: no such chain)
     first: _Candidate | None = None  # the first chain's outcome at the margin that found a path
     margin = cfg.margin_m
     good_enough_m = straight_m * (1.0 + max(cfg.chain_slack, STRAIGHT_REL_TOL)) + 1e-9
@@ -173,8 +174,11 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
         kind = order[0]
         try:
             for kind in order:
-                chain = built.get(kind) or _build_chain(kind, pts, fld, cfg, c_mend, band)
-                built[kind] = chain
+                if kind not in built:
+                    built[kind] = _build_chain(kind, pts, fld, cfg, c_mend, band)
+                chain = built[kind]
+                if chain is None:
+                    continue  # nothing on the line to fly over
                 if any(np.array_equal(c.chain.mbpf.points, chain.mbpf.points) for c in (*found, *waiting)):
                     continue  # the same chain as one already post-processed
                 cand = _candidate(chain, chain.mbpf.points, (), first_part, rest, world, cfg, margin, deadline,
@@ -189,9 +193,10 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
             _finish(waiting, found, world, cfg, margin, deadline, start, goal)
         except TimeLimitReached as exc:
             if not any(c.why is None for c in found):
-                done = tuple(stages) + ((built[kind].mbpf,) if kind in built else ())
+                timed_out = built.get(kind)
+                done = tuple(stages) + ((timed_out.mbpf,) if timed_out is not None else ())
                 return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=done,
-                                  mbpf=built[kind].report if kind in built else None, reason=REASON_TIME,
+                                  mbpf=timed_out.report if timed_out is not None else None, reason=REASON_TIME,
                                   message=f"{exc}; set planner.time_limit_s to allow more")
             # keep what passed; the later chains ran out of time
         if found:
@@ -199,6 +204,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
             break
     else:
         chain = built[order[0]]
+        assert chain is not None  # the first chain is exits or plain (scenario and chain_kinds see to it)
         return PlanResult(status=PlanStatus.NO_SAFE_PATH, stages=(*stages, chain.mbpf), mbpf=chain.report,
                           margin_m=0.0, reason=REASON_NO_PATH, chain=chain.kind,
                           message="no collision-free path joins the start to the goal (the detour search "
@@ -247,30 +253,42 @@ class _Candidate:
         return self.length_m * (1.0 - snake_gain_bound) if self.later else self.length_m
 
 
-def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain], pts: np.ndarray, fld: Field,
+def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain | None], pts: np.ndarray, fld: Field,
                  cfg: PlannerConfig, c_mend: float, band: float) -> tuple[str, ...]:
-    """The chains of ``kinds``, cheapest to post-process first.
+    """The chains of ``kinds``, cheapest to post-process first, the chain over the obstacles last.
 
     The plain chain is cheap to build, and cheap to post-process unless many
     of its segments still collide (each one a detour search for the shortcut):
     then coherent exits, which leave few, go first. The plain chain built to
-    decide is kept in ``built``.
+    decide is kept in ``built``. The chain over the obstacles helps only where
+    the others weave (the slalom), and there they are far over the straight
+    line, so it runs after them (``chain_slack``).
     """
+    over = ("over",) if "over" in kinds else ()
+    kinds = tuple(k for k in kinds if k != "over")
     if len(kinds) < 2 or "plain" not in kinds:
-        return kinds
+        return (*kinds, *over)
     chain = _build_chain("plain", pts, fld, cfg, c_mend, band)
+    assert chain is not None  # only the chain over the obstacles may be missing
     built["plain"] = chain
     q = chain.mbpf.points
     colliding = int(np.count_nonzero(~fld.world.segments_free(q[:-1], q[1:], c_mend, band_m=band)))
     plain_first = colliding <= PLAIN_FIRST_MOST_COLLIDING
     rest = tuple(k for k in kinds if k != "plain")
-    return ("plain", *rest) if plain_first else (*rest, "plain")
+    return (("plain", *rest) if plain_first else (*rest, "plain")) + over
 
 
 def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_mend: float,
-                 band: float) -> _Chain:
-    """The MBPF stage from the (densified) points: coherent exits (``exits``) or the plain chain."""
+                 band: float) -> _Chain | None:
+    """The MBPF stage from the (densified) points: coherent exits (``exits``), the plain chain, or the plain chain
+    from the chain over the obstacles (``over``, its own initial points, densified alike); None when there is no
+    chain over them."""
     t0 = time.perf_counter()
+    if kind == "over":
+        over = over_points(fld.world, pts[0], pts[-1], cfg.points, fld.safe_distance_m)
+        if over is None:
+            return None
+        pts = densify(over, fld, cfg.densify) if cfg.densify is not None else over
     out, report, _ = mbpf_chain(pts, fld, replace(cfg, exits=kind == "exits"), mend_clearance_m=c_mend, band_m=band)
     return _Chain(kind=kind, mbpf=make_path("mbpf", out, fld.world, time.perf_counter() - t0), report=report)
 
