@@ -16,7 +16,7 @@ from mbpf_uav.path import polyline_length
 from mbpf_uav.planner import PlannerConfig, plan
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import TightenConfig
-from mbpf_uav.planner.shortcut import pull_string
+from mbpf_uav.planner.shortcut import PULL_PAIRS, pull_string
 from mbpf_uav.planner.tighten import tighten
 from mbpf_uav.scenario import scenario_from_mapping
 from mbpf_uav.world import Bounds, Box, Cylinder, Sphere, World
@@ -119,7 +119,8 @@ def test_pull_string_on_a_long_polyline_tests_a_band_of_pairs():
     arc = np.column_stack([-30.0 * np.cos(t), 30.0 * np.sin(t), np.full_like(t, 10.0)])  # 400 vertices, far out
     out = pull_string(arc, world, 2.5, 1e-3)
     assert np.all(world.segments_free(out[:-1], out[1:], 2.5))
-    assert polyline_length(out) < polyline_length(arc) and len(out) < len(arc) / 5
+    reach = PULL_PAIRS // len(arc)  # a band of pairs: each kept segment skips at most this many vertices
+    assert polyline_length(out) < polyline_length(arc) and len(out) <= len(arc) / reach + 1
     assert np.array_equal(out[0], arc[0]) and np.array_equal(out[-1], arc[-1])
 
 

@@ -30,7 +30,7 @@ from mbpf_uav.world import World
 
 FALLBACK_TARGETS = 10  # nearest later nodes a detour aims for when none lies in its region
 TARGET_REACH = 1.5  # a detour aims for later nodes within this many times the region's reach
-PULL_PAIRS = 5000  # pull_string tests every pair of vertices in one batch up to this many pairs (100 vertices)
+PULL_PAIRS = 2000  # about this many vertex pairs in pull_string's one batch (on 1000 obstacles 5000 took twice the time, same paths)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,9 +82,9 @@ def pull_string(pts: np.ndarray, world: World, c: float, band: float) -> np.ndar
     """The shortest sub-polyline of an already free polyline whose segments are free (clearance ``c``, band
     ``band`` of the exact test).
 
-    Every pair of vertices at most ``reach`` apart along it is tested in one batch (every pair up to
-    ``PULL_PAIRS`` pairs, about 100 vertices; beyond, ``reach`` shrinks to keep that many), and the shortest
-    chain of free segments through that visibility is kept (ends fixed, order kept).
+    Every pair of vertices at most ``reach = PULL_PAIRS / n`` apart along it (of ``n``; every pair up to
+    about 45 vertices) is tested in one batch, and the shortest chain of free segments through that
+    visibility is kept (ends fixed, order kept).
     """
     n = len(pts)
     if n <= 2:
