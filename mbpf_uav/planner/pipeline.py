@@ -1,8 +1,9 @@
 """The planning pipeline: densify -> MBPF -> shortcut -> snake -> tighten -> exact safety gate.
 
-The MBPF stage may build two chains from the same densified points (coherent
-exits and the paper's plain chain, ``planner.chains``); each is post-processed
-and the shortest that passes the gate is kept.
+The MBPF stage may build three chains (``planner.chains``): coherent exits and
+the paper's plain chain from the same densified points, and the plain chain
+from a climb over the obstacles (``over.py``); each is post-processed and the
+shortest that passes the gate is kept.
 
 The paper's improvements are separate alternatives; we chain them and keep
 every stage's ``PlannedPath`` with its metrics, so each improvement's effect can be
@@ -123,8 +124,8 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     The whole run is bounded by ``config.time_limit_s``.
 
     Every MBPF chain of ``config.chain_kinds`` (coherent exits, the paper's
-    plain chain) is built from the same densified points and field and
-    post-processed; the shortest final path that passes the exact gate is
+    plain chain, both from the same densified points, and the chain over the
+    obstacles) is built in the same field and post-processed; the shortest final path that passes the exact gate is
     kept (``PlanResult.chain`` names its chain). The margins are tried in
     turn, the preferred first: a chain that finds a path with a larger margin
     beats a shorter one that needs a smaller margin. The chains go cheapest
