@@ -697,7 +697,7 @@ def _sub(r: Reader, value: Any, where: str, cls, limits: MissionLimits):
         if isinstance(getattr(cls(), key), int) and not isinstance(getattr(cls(), key), bool):
             out[key] = r.integer(v, f"{where}.{key}", minimum=1, maximum=limits.snake_sweeps)
         else:
-            out[key] = r.number(v, f"{where}.{key}", positive=key not in ("alpha", "beta", "gamma"),
+            out[key] = r.number(v, f"{where}.{key}", positive=key not in ("alpha", "beta", "gamma", "extra_margin_m"),
                                 nonneg=True, minimum=minimum.get(key), maximum=limits.extent_m)
     return cls(**out)
 

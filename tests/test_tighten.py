@@ -46,7 +46,7 @@ def _wide_arc(d: float, r: float, z: float, n: int = 30) -> np.ndarray:
     return np.vstack([[-d, 0.0, z], arc, [d, 0.0, z]])
 
 
-def test_a_wide_path_round_a_pillar_is_pulled_onto_the_clearance_circle():
+def test_a_wide_path_round_a_pillar_is_pulled_onto_the_circle_it_keeps():
     world = _pillar_world()
     wide = _wide_arc(30.0, 12.0, 10.0)
     start, goal = wide[0], wide[-1]
@@ -55,7 +55,11 @@ def test_a_wide_path_round_a_pillar_is_pulled_onto_the_clearance_circle():
     out = tighten(wide, world, TightenConfig(), margin_m=MARGIN)
     assert np.array_equal(out[0], start) and np.array_equal(out[-1], goal)
     assert np.all(world.segments_free(out[:-1], out[1:], c, band_m=band))  # free at the planning clearance
-    shortest = _round_pillar_m(30.0, 5.0 + c)
+    # the segments it makes keep extra_margin_m beyond the planning clearance (room for an autopilot that
+    # cuts a corner): the shortest such path wraps the circle of radius 5 + c + extra
+    kept = c + TightenConfig().extra_margin_m
+    assert world.path_min_clearance(out) >= kept - 1e-6
+    shortest = _round_pillar_m(30.0, 5.0 + kept)
     assert polyline_length(wide) > 1.04 * shortest
     # never shorter than geometry allows (the test is exact), and within 0.5 % of it
     assert shortest - 1e-6 <= polyline_length(out) <= 1.005 * shortest
@@ -125,8 +129,8 @@ def test_pull_string_on_a_long_polyline_tests_a_band_of_pairs():
 
 
 def test_tighten_keys_are_read_and_checked():
-    sc = scenario_from_mapping(box_mission({"tighten": {"spacing_m": 4.0, "sweeps": 2}}))
-    assert sc.planner.tighten == TightenConfig(spacing_m=4.0, sweeps=2)
+    sc = scenario_from_mapping(box_mission({"tighten": {"spacing_m": 4.0, "sweeps": 2, "extra_margin_m": 0}}))
+    assert sc.planner.tighten == TightenConfig(spacing_m=4.0, sweeps=2, extra_margin_m=0.0)
     assert scenario_from_mapping(box_mission({"tighten": False})).planner.tighten is None
     assert scenario_from_mapping(box_mission({"post": ["shortcut", "tighten"]})).planner.post == ("shortcut", "tighten")
     assert PlannerConfig().post == ("shortcut", "snake", "tighten")
@@ -136,6 +140,7 @@ def test_tighten_keys_are_read_and_checked():
     ({"tighten": {"sweeps": 0}}, "planner.tighten.sweeps"),
     ({"tighten": {"spacing_m": -1}}, "planner.tighten.spacing_m"),
     ({"tighten": {"pull": 1}}, "planner.tighten.pull"),
+    ({"tighten": {"extra_margin_m": -0.1}}, "planner.tighten.extra_margin_m"),
     ({"post": ["tighten", "tighten"]}, "planner.post"),
 ])
 def test_bad_tighten_keys_are_one_line_errors(planner, key):

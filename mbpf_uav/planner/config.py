@@ -39,6 +39,7 @@ class TightenConfig:
 
     spacing_m: float = 8.0  # m, the path is resampled to about this spacing first
     sweeps: int = 4  # bound on sweeps over every vertex (it stops sooner when a sweep gains almost nothing)
+    extra_margin_m: float = 0.5  # m beyond the planning clearance that every segment it makes keeps
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -53,6 +53,7 @@ def tighten(points: np.ndarray, world: World, config: TightenConfig, *, margin_m
     c, band = planning_limits(world, pts[0], pts[-1], margin_m)
     if len(pts) < 3 or not np.all(world.segments_free(pts[:-1], pts[1:], c, band_m=band)):
         return pts
+    c += config.extra_margin_m  # what the segments it makes keep; those it keeps as they were kept c
     spacing = max(config.spacing_m, polyline_length(pts) / LIMITS.snake_points)
     v = _thinned(resample(pts, spacing), spacing, world, c, band)
     v = resample(pull_string(v, world, c, band), spacing)
