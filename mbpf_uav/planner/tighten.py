@@ -16,13 +16,19 @@ made continuous:
    ``STOP_GAIN``), every interior vertex moves towards the midpoint of its
    two neighbours, the whole way, half or a quarter: the largest move that
    shortens its two segments and leaves both free in the exact test (the
-   planning clearance and band). The two interleaved halves of the vertices
-   move in turn, so each move is judged against neighbours that stay put;
+   planning clearance plus ``extra_margin_m``, and the band). The two
+   interleaved halves of the vertices move in turn, so each move is judged
+   against neighbours that stay put;
 4. ``pull_string`` drops the vertices a straight segment makes needless.
 
-A free path stays free; a colliding one is returned as it is. Every move is
-towards a point between two vertices, so the path stays inside the bounds,
-and a path at one height (2-D mode) stays at it.
+Every segment it makes (thinned, pulled or moved) keeps ``extra_margin_m``
+beyond the planning clearance: a taut path has the obstacle on the inside of
+its corners, where an autopilot flying the waypoints cuts them (case 2 on
+the real ArduCopter in AUTO: 1.91 m from the obstacle of a 2.0 m clearance
+without it, 2.09 m with 0.5 m). A free path stays free; a colliding one is
+returned as it is. Every move is towards a point between two vertices, so
+the path stays inside the bounds, and a path at one height (2-D mode) stays
+at it.
 """
 
 from __future__ import annotations
@@ -45,7 +51,8 @@ STOP_GAIN = 1e-4  # stop when a sweep shortens the path by less than this fracti
 
 def tighten(points: np.ndarray, world: World, config: TightenConfig, *, margin_m: float = 0.1,
             deadline: Deadline = NEVER) -> np.ndarray:
-    """Pull a free polyline taut; it stays free with the planning clearance (a colliding one is returned as is).
+    """Pull a free polyline taut; it stays free with the planning clearance, and what it adds keeps
+    ``config.extra_margin_m`` more (a colliding polyline is returned as is).
 
     Every vertex moves towards the midpoint of two others, so a path at one height (2-D mode) stays at it.
     """
@@ -53,7 +60,7 @@ def tighten(points: np.ndarray, world: World, config: TightenConfig, *, margin_m
     c, band = planning_limits(world, pts[0], pts[-1], margin_m)
     if len(pts) < 3 or not np.all(world.segments_free(pts[:-1], pts[1:], c, band_m=band)):
         return pts
-    c += config.extra_margin_m  # what the segments it makes keep; those it keeps as they were kept c
+    c += config.extra_margin_m  # every segment made here keeps this; those kept from the input keep the planning one
     spacing = max(config.spacing_m, polyline_length(pts) / LIMITS.snake_points)
     v = _thinned(resample(pts, spacing), spacing, world, c, band)
     v = resample(pull_string(v, world, c, band), spacing)
