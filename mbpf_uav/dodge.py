@@ -63,10 +63,6 @@ def ramp_for(size_m: float, speed_m_s: float, accel_m_s2: float) -> float:
     return float(min(max(need, MIN_RAMP_M), MAX_RAMP_M))
 
 
-def arc_lengths(points: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
-
-
 def bump(points: np.ndarray, s_m: np.ndarray, *, start_m: float, end_m: float, ramp_m: float,
          offset_m: np.ndarray, step_m: float, keep_vertices: bool = True) -> tuple[np.ndarray, np.ndarray] | None:
     """The polyline ``points`` (arc lengths ``s_m``) with the offset ``w(s) offset_m`` on [start_m, end_m].

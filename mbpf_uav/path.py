@@ -79,6 +79,22 @@ class PlannedPath:
         }
 
 
+def arc_lengths(points: np.ndarray) -> np.ndarray:
+    """Arc length (m) from the first vertex to each vertex of a polyline: (N,), starting at 0."""
+    pts = np.asarray(points, dtype=float)
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+
+
+def points_along(points: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points evenly spaced by arc length along a polyline, its first and last vertex exactly."""
+    pts = np.asarray(points, dtype=float)
+    arc = arc_lengths(pts)
+    at = np.linspace(0.0, arc[-1], max(int(n), 2))
+    out = np.column_stack([np.interp(at, arc, pts[:, k]) for k in range(pts.shape[1])])
+    out[0], out[-1] = pts[0], pts[-1]
+    return out
+
+
 def polyline_length(points: np.ndarray) -> float:
     pts = np.asarray(points, dtype=float)
     return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0

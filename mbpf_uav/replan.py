@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mbpf_uav.motion import Conflict, MovingObstacle, SpaceTimeCheck
+from mbpf_uav.path import arc_lengths
 from mbpf_uav.trajectory import Limits, TimedCurve
 
 SAMPLE_S = 0.02  # the current trajectory is resampled this finely into the new one's curve
@@ -132,7 +133,7 @@ def _ahead(traj, tau0_s: float) -> _Ahead:
     g = np.where(gn > 1e-9, g / np.maximum(gn, 1e-12), np.array([1.0, 0.0, 0.0]))
     moving = u > 1e-9
     g[moving] = v[moving] / u[moving, None]
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    s = arc_lengths(p)
     a = np.gradient(u, t) if len(t) > 1 else np.zeros(1)
     # the ceiling: the current trajectory's own speed there; where it stops (a stop corner) a grid
     # point of its own with speed zero, so the new timing stops there too

@@ -33,7 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mbpf_uav.dodge import Offset, arc_lengths, bump, offsets, ramp_for, smoothstep
+from mbpf_uav.dodge import Offset, bump, offsets, ramp_for, smoothstep
+from mbpf_uav.path import arc_lengths
 from mbpf_uav.replan import ARC_STEP_M, CHECK_STEP_S, ArcTimed, _Ahead, _first_bad, speed_profile
 
 DETOUR_STEP_M = 0.5  # the bump's polyline is sampled this finely (what the setpoints follow)

@@ -13,8 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from mbpf_uav.dodge import arc_lengths, bump, offsets, ramp_for, smoothstep
+from mbpf_uav.dodge import bump, offsets, ramp_for, smoothstep
 from mbpf_uav.motion import CYLINDER, MovingObstacle, shape_distance
+from mbpf_uav.path import arc_lengths
 from mbpf_uav.planner import plan_scenario
 from mbpf_uav.replan import replan
 from mbpf_uav.scenario import scenario_from_mapping

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from mbpf_uav.field import Field
-from mbpf_uav.path import polyline_length
+from mbpf_uav.path import arc_lengths, polyline_length
 from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.exits import crossing_options, exit_candidates, mend_corners, sight_length
 from mbpf_uav.planner.mbpf import MbpfReport, settle
@@ -265,7 +265,7 @@ def _by_sight(pts: np.ndarray, spans: list[tuple[int, int]], options: list, best
     reference in median). Updates ``best`` and ``face`` in place, and returns every way it descended,
     ``{(span, option): ((hits, length), points, report)}``, for the tie pass to reuse.
     """
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    arc = arc_lengths(pts)
     more = [(k, n) for k in range(len(spans)) if best[k][0][0] == 0
             for n in range(tried[k], len(options[k]))
             if polyline_length(options[k][n][1]) <= (1.0 + CROSS_NEAR) * best[k][0][1]]

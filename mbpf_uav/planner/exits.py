@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from mbpf_uav.field import Field
-from mbpf_uav.path import polyline_length
+from mbpf_uav.path import arc_lengths, points_along, polyline_length
 from mbpf_uav.world import Box, Cylinder, Prism, Sphere, World, YawedBox
 
 EXIT_PAD_M = 0.05  # m beyond the safe distance where a run is placed on its face
@@ -153,7 +153,7 @@ def exit_candidates(points: np.ndarray, field: Field, *, planar: bool = False,
             own[k] = min(faces, key=lambda f: faces[f][0])
     choices, orders = [own], []
     # only runs with a neighbour closer than the cluster gap along the chain choose together
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    arc = arc_lengths(pts)
     gap_m = CLUSTER_GAP_SAFE * field.safe_distance_m
     close = [arc[b[0]] - arc[a[1]] <= gap_m for a, b in zip(runs[:-1], runs[1:])]
     together = {k for k in own if (k > 0 and close[k - 1]) or (k < len(runs) - 1 and close[k])}
@@ -195,7 +195,7 @@ def _envelope(pts: np.ndarray, moved: np.ndarray, spans: list[tuple[int, int, tu
     runs leave one axis by both sides.
     """
     q = moved.copy()
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    arc = arc_lengths(pts)
     clusters, cur = [], [spans[0]]
     for span in spans[1:]:
         if arc[span[0]] - arc[cur[-1][1]] <= gap_m:
@@ -256,17 +256,13 @@ def crossing_options(span: np.ndarray, field: Field, *, planar: bool = False,
     points), ...]`` by length before the descent; the ends are ``span``'s.
     """
     pts = np.asarray(span, dtype=float)
-    step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(step)])
-    n = int(min(CROSS_MOST_POINTS, max(3, np.ceil(arc[-1] / CROSS_SPACING_M))))
-    at = np.linspace(0.0, arc[-1], n + 1)
-    sub = np.column_stack([np.interp(at, arc, pts[:, k]) for k in range(3)])
-    sub[0], sub[-1] = pts[0], pts[-1]
+    length = float(arc_lengths(pts)[-1])
+    sub = points_along(pts, int(min(CROSS_MOST_POINTS, max(3, np.ceil(length / CROSS_SPACING_M)))) + 1)
     runs = run_faces(sub, field, planar=planar, bounds_margin_m=bounds_margin_m)
     out: list[tuple[tuple[int, int] | None, np.ndarray]] = []
     if len(runs) == 1:
         i0, i1, faces = runs[0]
-        way = (sub[-1] - sub[0]) / max(float(arc[-1]), 1e-12)
+        way = (sub[-1] - sub[0]) / max(length, 1e-12)
         for face, (_, moved) in faces.items():
             if abs(way[face[0]]) >= CROSS_ALONG:
                 continue

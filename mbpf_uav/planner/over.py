@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mbpf_uav.path import points_along
 from mbpf_uav.planner.mbpf import initial_points
 from mbpf_uav.world import World
 
@@ -44,9 +45,4 @@ def over_points(world: World, start: np.ndarray, goal: np.ndarray, n: int, safe_
     h = min(top + safe_distance_m + ABOVE_M, ceiling - CEILING_GAP_M)
     if h <= max(start[2], goal[2]):
         return None  # the line already passes above them: the plain chain is this chain
-    corners = np.vstack([start, [start[0], start[1], h], [goal[0], goal[1], h], goal])
-    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(corners, axis=0), axis=1))])
-    s = np.linspace(0.0, along[-1], n)
-    pts = np.column_stack([np.interp(s, along, corners[:, i]) for i in range(3)])
-    pts[0], pts[-1] = start, goal
-    return pts
+    return points_along(np.vstack([start, [start[0], start[1], h], [goal[0], goal[1], h], goal]), n)

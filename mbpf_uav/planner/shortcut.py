@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mbpf_uav.path import arc_lengths
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import PlannerConfig
 from mbpf_uav.planner.deadline import NEVER, Deadline
@@ -131,7 +132,7 @@ def _bridge(world: World, chain: np.ndarray, i: int, c: float, band: float, conf
     dc = config.detour
     source = chain[i]
     targets = chain[i + 1 :]
-    remaining = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(targets, axis=0), axis=1))])
+    remaining = arc_lengths(targets)
     target_cost = remaining[-1] - remaining  # chain length still to go from each target
     delta = c * dc.offset_factor + dc.offset_m
     diag = float(np.linalg.norm(np.subtract(world.bounds.max_m, world.bounds.min_m)))

@@ -50,7 +50,7 @@ from mbpf_uav.motion import (
     segment_shape_distance,
     swept_clearance,
 )
-from mbpf_uav.path import make_path
+from mbpf_uav.path import arc_lengths, make_path
 from mbpf_uav.planner.deadline import Deadline
 from mbpf_uav.timed import HeldTrajectory
 from mbpf_uav.trajectory import limits_from_vehicle, offboard_options, trajectory_from_path
@@ -333,7 +333,7 @@ def _sidesteps(scenario, cur: _Candidate, limits) -> list[_Candidate]:
     and brought back; only offsets whose whole path is free in the static
     world (the exact segment test) are timed and judged.
     """
-    from mbpf_uav.dodge import arc_lengths, bump, offsets, ramp_for
+    from mbpf_uav.dodge import bump, offsets, ramp_for
     from mbpf_uav.motion import shape_distance
 
     conflict = cur.check.conflict
@@ -381,7 +381,7 @@ def _progress(o: _Candidate) -> tuple[float, float, float]:
     conflict = o.check.conflict
     assert conflict is not None  # only failed candidates are ranked
     flown = o.flown
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(flown, axis=0), axis=1))])
+    s = arc_lengths(flown)
     if conflict.t_s >= o.traj.duration_s:
         arc = float(s[-1])
     else:

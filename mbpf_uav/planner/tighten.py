@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from mbpf_uav.limits import LIMITS
-from mbpf_uav.path import polyline_length
+from mbpf_uav.path import arc_lengths, polyline_length
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import TightenConfig
 from mbpf_uav.planner.deadline import NEVER, Deadline
@@ -82,7 +82,7 @@ def _thinned(pts: np.ndarray, spacing_m: float, world: World, c: float, band: fl
 
     A stretch whose thinned segment would not be free keeps all its vertices.
     """
-    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    along = arc_lengths(pts)
     pick = np.unique(np.concatenate([np.searchsorted(along, np.arange(0.0, along[-1], spacing_m)), [len(pts) - 1]]))
     if len(pick) == len(pts):
         return pts
