@@ -91,17 +91,18 @@ def pull_string(pts: np.ndarray, world: World, c: float, band: float) -> np.ndar
     if n <= 2:
         return pts
     reach = max(2, min(n - 1, PULL_PAIRS // n))
-    i = np.concatenate([np.arange(n - d) for d in range(2, reach + 1)])
-    j = i + np.repeat(np.arange(2, reach + 1), [n - d for d in range(2, reach + 1)])
-    free = world.segments_free(pts[i], pts[j], c, band_m=band)
-    sees = np.zeros((n, n), dtype=bool)
-    sees[i[free], j[free]] = True
-    sees[np.arange(n - 1), np.arange(1, n)] = True  # consecutive vertices of a free polyline stay joined
+    steps = np.arange(2, reach + 1)
+    i = np.concatenate([np.arange(n - d) for d in steps])
+    d = np.repeat(steps, n - steps)
+    free = world.segments_free(pts[i], pts[i + d], c, band_m=band)
+    sees = np.zeros((n, reach + 1), dtype=bool)  # sees[k, d]: vertex k - d sees vertex k
+    sees[1:, 1] = True  # consecutive vertices of a free polyline stay joined
+    sees[(i + d)[free], d[free]] = True
     cost = np.full(n, np.inf)
     cost[0] = 0.0
     before = np.zeros(n, dtype=int)
     for k in range(1, n):
-        src = np.flatnonzero(sees[max(0, k - reach) : k, k]) + max(0, k - reach)
+        src = k - (np.flatnonzero(sees[k, 1 : min(k, reach) + 1])[::-1] + 1)  # ascending, as the vertices run
         total = cost[src] + np.linalg.norm(pts[src] - pts[k], axis=1)
         best = int(np.argmin(total))
         cost[k], before[k] = total[best], src[best]
