@@ -95,6 +95,18 @@ def points_along(points: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def polyline_gap_m(a: np.ndarray, b: np.ndarray, spacing_m: float = 0.5) -> float:
+    """The Hausdorff distance (m) between two polylines, each sampled every ``spacing_m`` (so within half of it).
+
+    Two free paths closer than the clearance pass the same side of every obstacle: an obstacle grown by the
+    clearance is at least twice the clearance across, so it cannot lie between them.
+    """
+    from scipy.spatial.distance import directed_hausdorff
+
+    pa, pb = (points_along(p, int(polyline_length(p) / spacing_m) + 2) for p in (a, b))
+    return float(max(directed_hausdorff(pa, pb)[0], directed_hausdorff(pb, pa)[0]))
+
+
 def polyline_length(points: np.ndarray) -> float:
     pts = np.asarray(points, dtype=float)
     return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0

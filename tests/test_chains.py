@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from mission_files import assert_planner_refused, box_mission
 
+from mbpf_uav.path import polyline_gap_m
 from mbpf_uav.planner import PlannerConfig, gate, plan
 from mbpf_uav.planner.over import ABOVE_M, over_points
 from mbpf_uav.scenario import scenario_from_mapping
@@ -91,6 +92,33 @@ def test_two_chains_that_shortcut_to_the_same_path_are_smoothed_once():
     assert once.ok and len(once.chains_tried) == 1
     np.testing.assert_allclose(once.final.points, every.final.points)
     _exactly_safe(world, once.final.points, start, goal)
+
+
+def test_chains_that_shortcut_the_same_way_are_smoothed_once():
+    """The cup family, seed 1: the coherent-exit and the plain chain shortcut to one corner over the wall,
+    2.6 m apart, closer than the clearance everywhere: only the first is smoothed, and the path kept is
+    within 0.2 % of the shorter of the two smoothed alone."""
+    world, start, goal = family_world("cup", 1)[:3]
+    alone = {k: plan(world, start, goal, replace(PlannerConfig(), chains=(k,))) for k in ("exits", "plain")}
+    ways = [r.stage("shortcut").points for r in alone.values()]
+    assert not np.array_equal(*ways) and polyline_gap_m(*ways) < world.clearance_m
+    kept = plan(world, start, goal)
+    assert kept.ok and len(kept.chains_tried) == 1
+    assert kept.final.length_m <= 1.002 * min(r.final.length_m for r in alone.values())
+    _exactly_safe(world, kept.final.points, start, goal)
+
+
+def test_polyline_gap_is_the_hausdorff_distance_and_parts_two_sides_of_an_obstacle():
+    line = np.array([[0.0, 0.0, 5.0], [50.0, 0.0, 5.0]])
+    assert polyline_gap_m(line, line + [0.0, 1.0, 0.0]) == pytest.approx(1.0, abs=1e-9)
+    bent = np.array([[0.0, 0.0, 5.0], [25.0, 3.0, 5.0], [50.0, 0.0, 5.0]])
+    assert polyline_gap_m(line, bent) == pytest.approx(3.0, abs=0.25)  # sampled every 0.5 m
+    assert polyline_gap_m(bent, line) == polyline_gap_m(line, bent)
+    world = World(obstacles=[Box(min_m=(23, -2, 0), max_m=(27, 2, 20))], bounds=Bounds(min_m=(0, -20, 0),
+                  max_m=(50, 20, 20)), clearance_m=2.0)
+    left, right = (np.array([[0.0, 0.0, 5.0], [25.0, y, 5.0], [50.0, 0.0, 5.0]]) for y in (-5.0, 5.0))
+    assert world.path_free(left) and world.path_free(right)
+    assert polyline_gap_m(left, right) >= 2 * world.clearance_m  # round either side: never the same way
 
 
 @pytest.mark.parametrize("cfg", [PlannerConfig(), EVERY_CHAIN], ids=["default_slack", "no_slack"])

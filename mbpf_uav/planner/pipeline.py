@@ -25,7 +25,7 @@ import numpy as np
 from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
 from mbpf_uav.flight import FlightCheck, check_flight
-from mbpf_uav.path import PlannedPath, make_path
+from mbpf_uav.path import PlannedPath, make_path, polyline_gap_m
 from mbpf_uav.planner.chain import mbpf_chain
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import PlannerConfig
@@ -50,6 +50,9 @@ STRAIGHT_REL_TOL = 1e-6  # a chain whose final path is this close (relative) to 
 # segments: a plain chain whose settled points leave more segments than this colliding goes second (each
 # such segment costs the shortcut a detour search; coherent exits leave few), otherwise it goes first
 PLAIN_FIRST_MOST_COLLIDING = 45
+# clearances: two shortcut paths closer than this everywhere (Hausdorff) pass the same side of every obstacle
+# (grown by the clearance, it is at least two clearances across), so only the first is smoothed
+SAME_WAY_GAP = 1.0
 
 
 class PlanStatus(Enum):
@@ -326,7 +329,9 @@ def _finish(waiting: list[_Candidate], found: list[_Candidate], world: World, cf
 
     A candidate whose path, shortened by ``snake_gain_bound``, would still be no shorter than the
     shortest finished path that passed the gate is dropped unsmoothed: it cannot be kept. So is one
-    whose path is that of a finished candidate at the same stage: smoothing it again gives the same.
+    whose path runs the same way as a finished candidate's at the same stage (``SAME_WAY_GAP``): the
+    two pass the same side of every obstacle, and smoothing it again gives the same path to within a
+    fraction of a percent (the cup: every chain shortcuts to one corner over the wall).
     """
     waiting.sort(key=lambda c: c.length_m)
     while waiting:
@@ -335,11 +340,16 @@ def _finish(waiting: list[_Candidate], found: list[_Candidate], world: World, cf
         if c.bound_m(cfg.snake_gain_bound) >= best:
             continue
         k = len(c.post) - 1  # the stage the deferred ones start from
-        if any(len(f.post) > k and np.array_equal(f.post[k].points, c.final.points) for f in found):
-            continue  # two chains shortcut to the same path (courtyard): it is smoothed once
+        if any(len(f.post) > k and _same_way(f.post[k].points, c.final.points, world) for f in found):
+            continue  # two chains shortcut to the same way (courtyard, cup): it is smoothed once
         done = _candidate(c.chain, c.final.points, c.post, c.later, (), world, cfg, margin_m, deadline, start, goal)
         if done is not None:
             found.append(done)
+
+
+def _same_way(a: np.ndarray, b: np.ndarray, world: World) -> bool:
+    """Whether two free paths run the same way: closer than ``SAME_WAY_GAP`` clearances everywhere."""
+    return np.array_equal(a, b) or polyline_gap_m(a, b) < SAME_WAY_GAP * world.clearance_m
 
 
 def _post_process(pts: np.ndarray, world: World, cfg: PlannerConfig, names: tuple[str, ...], margin_m: float,
