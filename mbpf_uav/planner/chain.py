@@ -17,7 +17,7 @@ import numpy as np
 from mbpf_uav.field import Field
 from mbpf_uav.path import arc_lengths, polyline_length
 from mbpf_uav.planner.config import PlannerConfig
-from mbpf_uav.planner.exits import crossing_options, exit_candidates, mend_corners, sight_length
+from mbpf_uav.planner.exits import crossing_options, exit_candidates, mend_corners, sight_lengths
 from mbpf_uav.planner.mbpf import MbpfReport, settle
 
 ALTERNATIVES = 3  # consistent exit choices (beyond each run's own) that descend and are judged
@@ -43,7 +43,7 @@ def mbpf_chain(points: np.ndarray, field: Field, config: PlannerConfig, *, mend_
     others, the ``ALTERNATIVES`` shortest before the descent descend too;
     those that then collide no more than the first are mended. The chain kept
     is the one with the fewest segments still colliding, then the shortest
-    line of sight through it (``exits.sight_length``), and its spans that
+    line of sight through it (``exits.sight_lengths``), and its spans that
     still cross an obstacle are taken round it (``_mend_crossings``). Without
     ``config.exits`` the plain chain descends, is mended and has its crossings
     taken round the same way. Returns the chain, the per-point report and how
@@ -69,18 +69,14 @@ def _exits_chain(pts: np.ndarray, field: Field, config: PlannerConfig, mend_clea
     out, report, free, own_hits = _settle_and_mend(cands[0][0], field, config, mend_clearance_m, band_m)
     if len(cands) == 1:
         return out, report, free, cands[0][1]
-    best = (sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window), out, report, free,
-            cands[0][1])
+    chains = [(out, report, free, cands[0][1])]
     rest = _distinct(sorted(cands[1:], key=lambda c: polyline_length(c[0]))[:ALTERNATIVES], cands[0][0])
     for cand, moved, _label in rest:
         found = _settle_and_mend(cand, field, config, mend_clearance_m, band_m, most_hits=own_hits)
-        if found is None:
-            continue
-        out, report, free, _ = found
-        key = sight_length(out, world, mend_clearance_m, band_m=band_m, window=config.window)
-        if key < best[0]:
-            best = (key, out, report, free, moved)
-    return best[1], best[2], best[3], best[4]
+        if found is not None:
+            chains.append((*found[:3], moved))
+    keys = sight_lengths([c[0] for c in chains], world, mend_clearance_m, band_m=band_m, window=config.window)
+    return chains[min(range(len(chains)), key=lambda n: keys[n])]  # the first of the best, as they were tried
 
 
 def _distinct(cands: list, first: np.ndarray) -> list:
@@ -257,7 +253,7 @@ def _by_sight(pts: np.ndarray, spans: list[tuple[int, int]], options: list, best
               field: Field, config: PlannerConfig, mend_clearance_m: float, band_m: float) -> dict:
     """Where a span found a clear way round, the ways not much longer (``CROSS_NEAR``) are descended
     too, and the one the shortcut would make shortest is kept: the shortest line of sight
-    (``exits.sight_length``) over the way and ``CROSS_SIGHT_M`` of the chain either side.
+    (``exits.sight_lengths``) over the way and ``CROSS_SIGHT_M`` of the chain either side.
 
     Two ways round a block may be as long as each other between the span's
     ends and still differ once the path is straightened: the side the line
@@ -277,18 +273,19 @@ def _by_sight(pts: np.ndarray, spans: list[tuple[int, int]], options: list, best
     for (k, n), found in descended.items():
         if found[0][0] == 0:
             clear.setdefault(k, []).append((options[k][n][0], found))
+    if not clear:
+        return descended
+    locals_: list[np.ndarray] = []  # per span: the chain near it with its best way, then with each clear way
     for k, ways in clear.items():
         a, b = spans[k]
         lo = int(np.searchsorted(arc, arc[a] - CROSS_SIGHT_M))
         hi = int(np.searchsorted(arc, arc[b] + CROSS_SIGHT_M, side="right"))
-
-        def sight(q: np.ndarray, a: int = a, b: int = b, lo: int = lo, hi: int = hi) -> tuple[int, float]:
-            local = np.vstack([pts[lo : a + 1], q[1:-1], pts[b:hi]])
-            return sight_length(local, field.world, mend_clearance_m, band_m=band_m, window=config.window)
-
-        shortest = sight(best[k][1])
+        locals_ += [np.vstack([pts[lo : a + 1], q[1:-1], pts[b:hi]]) for q in (best[k][1], *(f[1] for _, f in ways))]
+    keys = iter(sight_lengths(locals_, field.world, mend_clearance_m, band_m=band_m, window=config.window))
+    for k, ways in clear.items():
+        shortest = next(keys)
         for f, found in ways:
-            key = sight(found[1])
+            key = next(keys)
             if key < shortest:
                 shortest, best[k], face[k] = key, found, f
     return descended

@@ -288,25 +288,39 @@ def mend_corners(points: np.ndarray, colliding: np.ndarray):
     return np.insert(pts, at, inserted.reshape(-1, 3), axis=0), np.insert(np.zeros(len(pts), dtype=bool), at, True)
 
 
-def sight_length(points: np.ndarray, world: World, clearance_m: float, *, band_m: float = 0.0,
-                 window: int = 48) -> tuple[int, float]:
-    """How good a chain is for the shortcut: ``(segments still colliding, line-of-sight length m)``.
+def sight_lengths(chains: list[np.ndarray], world: World, clearance_m: float, *, band_m: float = 0.0,
+                  window: int = 48) -> list[tuple[int, float]]:
+    """How good each chain is for the shortcut: ``(segments still colliding, line-of-sight length m)`` per chain.
 
     The colliding segments are counted with ``clearance_m``; the length is that
     of a greedy line-of-sight pass over the chain's points that are free (from
     each kept point, the furthest of the next ``window`` it sees; where it sees
-    none, the next point, as the shortcut would bridge there).
+    none, the next point, as the shortcut would bridge there). The chains'
+    passes go in step: one exact test per step for all of them.
     """
-    pts = np.asarray(points, dtype=float)
-    free = world.segments_free(pts[:-1], pts[1:], clearance_m, band_m=band_m)
-    keep = world.points_free(pts, clearance_m)
-    keep[0] = keep[-1] = True
-    chain = pts[keep]
-    i, n, total = 0, len(chain), 0.0
-    while i < n - 1:
-        later = chain[i + 1 : i + 1 + window]
-        seen = world.segments_free(np.repeat(chain[i][None], len(later), 0), later, clearance_m, band_m=band_m)
-        j = i + 1 + (int(np.flatnonzero(seen)[-1]) if np.any(seen) else 0)
-        total += float(np.linalg.norm(chain[j] - chain[i]))
-        i = j
-    return int(np.count_nonzero(~free)), total
+    lines = [np.asarray(p, dtype=float) for p in chains]
+    free = world.segments_free(np.vstack([p[:-1] for p in lines]), np.vstack([p[1:] for p in lines]), clearance_m,
+                               band_m=band_m)
+    keep = world.points_free(np.vstack(lines), clearance_m)
+    ends = np.cumsum([len(p) for p in lines])
+    kept = []
+    for p, k in zip(lines, np.split(keep, ends[:-1])):
+        k[0] = k[-1] = True
+        kept.append(p[k])
+    at = [0] * len(kept)
+    total = [0.0] * len(kept)
+    while True:
+        going = [n for n, c in enumerate(kept) if at[n] < len(c) - 1]
+        if not going:
+            break
+        later = [kept[n][at[n] + 1 : at[n] + 1 + window] for n in going]
+        src = np.vstack([np.repeat(kept[n][at[n]][None], len(q), 0) for n, q in zip(going, later)])
+        seen = np.split(world.segments_free(src, np.vstack(later), clearance_m, band_m=band_m),
+                        np.cumsum([len(q) for q in later])[:-1])
+        for n, s in zip(going, seen):
+            i = at[n]
+            j = i + 1 + (int(np.flatnonzero(s)[-1]) if np.any(s) else 0)
+            total[n] += float(np.linalg.norm(kept[n][j] - kept[n][i]))
+            at[n] = j
+    colliding = [int(np.count_nonzero(~f)) for f in np.split(free, ends[:-1] - np.arange(1, len(lines)))]
+    return list(zip(colliding, total))
