@@ -54,6 +54,35 @@ def test_slot_of_1_1_clearance_diameters_plans_and_is_exactly_safe():
     assert abs(pts[k, 1] + t * (pts[k + 1, 1] - pts[k, 1])) < 2.2
 
 
+@pytest.mark.parametrize("ratio, margin", [(1.1, 0.0), (1.2, 0.25), (1.3, 0.5)])
+def test_mbpf_itself_goes_through_a_slot_it_is_not_aimed_at(ratio, margin):
+    """The straight line meets the wall 9 m beside the slot: the crossing's way onto the wall's end face is
+    blocked by the other piece, so the chain is offered the gap between them, and MBPF (rebuilt at the
+    margin the slot allows) goes through it with no detour search."""
+    world = _slot_world(ratio)
+    start, goal = (5.0, 9.0, 12.0), (35.0, 9.0, 12.0)
+    res = plan(world, start, goal)
+    assert res.ok, res.message
+    assert res.margin_m == margin
+    assert res.stage("shortcut").bridges == 0 and res.stage("mbpf").collision_free
+    _exactly_safe(world, res.final.points, start, goal)
+
+
+def test_a_crossing_beside_a_slot_is_offered_the_gap():
+    from mbpf_uav.planner.exits import GAP_SIDE, crossing_options
+
+    world = _slot_world(1.3)
+    half = 1.3 * world.clearance_m
+    fld = Field(world, safe_zone=0.05)
+    span = np.array([[15.0, 4.0, 12.0], [27.0, 4.0, 12.0]])  # through the upper piece, 1.4 m beyond the slot
+    options = dict(crossing_options(span, fld))
+    gap = options[(1, -GAP_SIDE)]  # the gap beyond the piece's -y end face
+    inside = (gap[:, 0] > 20.0 - world.clearance_m) & (gap[:, 0] < 22.0 + world.clearance_m)
+    assert np.all(np.abs(gap[inside, 1]) < half - world.clearance_m + 0.1)  # in the slot, near its middle
+    assert world.path_free(gap)
+    assert not world.path_free(options[(1, -1)])  # the way onto the grown face runs into the other piece
+
+
 def test_wide_slot_keeps_the_preferred_margin():
     world = _slot_world(3.0)
     res = plan(world, (5.0, 0.0, 12.0), (35.0, 0.0, 12.0))

@@ -206,8 +206,10 @@ def _mend_crossings(pts: np.ndarray, report: MbpfReport, free: np.ndarray, field
         return pts, report
 
     options = [crossing_options(pts[a : b + 1], field, planar=config.planar) for a, b in spans]
-    # a way round much longer than the shortest is left to the detour search, which sees the gaps between
-    limit = [CROSS_STRETCH * polyline_length(o[0][1]) if o else 0.0 for o in options]
+    # a way round much longer than the shortest face's is left to the detour search, which sees the gaps
+    # between (a gap way, nearer the obstacle, does not set the limit)
+    limit = [CROSS_STRETCH * min((polyline_length(q) for f, q in o if f is None or abs(f[1]) == 1), default=0.0)
+             for o in options]
     options = [[w for w in o if polyline_length(w[1]) <= lim] for o, lim in zip(options, limit)]
     best = [((b - a, polyline_length(pts[a : b + 1])), pts[a : b + 1],
              MbpfReport(converged=conv[a : b + 1], iterations=report.iterations[a : b + 1])) for a, b in spans]

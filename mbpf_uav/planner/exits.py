@@ -30,6 +30,10 @@ MEND_POINTS = 3  # points inserted on a segment that still cuts a corner, per ro
 CROSS_SPACING_M = 1.0  # m: a span that still crosses an obstacle is resampled to about this spacing ...
 CROSS_MOST_POINTS = 60  # ... with at most this many points
 CROSS_ALONG = 0.9  # a face across a span whose direction is this close (cosine) to the face's axis is not tried
+# a way onto a face that a neighbour blocks is also offered in the gap between the two: the run is tried at this
+# many offsets from the grown face back to the clearance, and placed where it is furthest from every obstacle
+GAP_STEPS = 12
+GAP_SIDE = 2  # a gap way's face is (axis, GAP_SIDE * side): the gap beyond that face of the obstacle
 
 
 def solid_box(ob) -> tuple[np.ndarray, np.ndarray]:
@@ -252,8 +256,12 @@ def crossing_options(span: np.ndarray, field: Field, *, planar: bool = False,
     face, as coherent exits move a run (``run_faces``): with one run, each
     face, except the two across the span's own direction (they leave the
     crossing where it is); with several, the chains of ``exit_candidates``.
-    Returns ``[(face (axis, side) or None for a chain of several runs,
-    points), ...]`` by length before the descent; the ends are ``span``'s.
+    Where a neighbour blocks a face (the run placed there collides), the run
+    is also offered in the gap between the two (``_in_gap``): a slot in a
+    wall, a lane between two trees, narrower than the safe zone. Returns
+    ``[(face (axis, side), (axis, GAP_SIDE * side) for a gap way, or None for
+    a chain of several runs, points), ...]`` by length before the descent;
+    the ends are ``span``'s.
     """
     pts = np.asarray(span, dtype=float)
     length = float(arc_lengths(pts)[-1])
@@ -263,15 +271,36 @@ def crossing_options(span: np.ndarray, field: Field, *, planar: bool = False,
     if len(runs) == 1:
         i0, i1, faces = runs[0]
         way = (sub[-1] - sub[0]) / max(length, 1e-12)
-        for face, (_, moved) in faces.items():
+        for face, ((hits, _), moved) in faces.items():
             if abs(way[face[0]]) >= CROSS_ALONG:
                 continue
             q = sub.copy()
             q[i0 : i1 + 1] = moved
             out.append((face, q))
+            gap = _in_gap(moved, face, field) if hits else None
+            if gap is not None:
+                q = sub.copy()
+                q[i0 : i1 + 1] = gap
+                out.append(((face[0], GAP_SIDE * face[1]), q))
     elif runs:
         out = [(None, q) for q, _, _ in exit_candidates(sub, field, planar=planar, bounds_margin_m=bounds_margin_m)]
     return sorted(out, key=lambda o: polyline_length(o[1]))
+
+
+def _in_gap(moved: np.ndarray, face: tuple[int, int], field: Field) -> np.ndarray | None:
+    """The run ``moved`` onto ``face`` pulled back towards the obstacle to where it is furthest from every
+    obstacle (``GAP_STEPS`` offsets, from the grown face to the clearance), or None when that is the grown face
+    itself or no offset keeps more than the clearance (plus ``EXIT_PAD_M``)."""
+    world = field.world
+    axis, side = face
+    least = world.clearance_m + EXIT_PAD_M
+    at = moved[0, axis] - side * np.linspace(0.0, field.safe_distance_m - world.clearance_m, GAP_STEPS)
+    trial = np.repeat(moved[None], GAP_STEPS, axis=0)
+    trial[:, :, axis] = at[:, None]
+    d, _, _ = world.nearest(trial.reshape(-1, 3), field.safe_distance_m + 1.0)
+    room = d.reshape(GAP_STEPS, -1).min(axis=1)
+    k = int(np.argmax(room))
+    return trial[k] if k > 0 and room[k] > least else None
 
 
 def mend_corners(points: np.ndarray, colliding: np.ndarray):

@@ -166,13 +166,16 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
         stages.append(make_path("densify", pts, world, time.perf_counter() - t0))
     c_mend, band = planning_limits(world, start, goal, cfg.margin_m)
     straight_m = float(np.linalg.norm(goal - start))
-    built: dict[str, _Chain | None] = {}  # each MBPF chain once, reused at every margin (None: no such chain)
+    built: dict[str, _Chain | None] = {}  # each MBPF chain once per margin (None: no such chain)
     first: _Candidate | None = None  # the first chain's outcome at the margin that found a path
     margin = cfg.margin_m
     good_enough_m = straight_m * (1.0 + max(cfg.chain_slack, STRAIGHT_REL_TOL)) + 1e-9
     order = _chain_order(cfg.chain_kinds, built, pts, fld, cfg, c_mend, band)
     first_part, rest = _split_post(cfg)
     for margin in margins_to_try(cfg.margin_m):
+        if margin != cfg.margin_m:  # the chains again, mended at the smaller margin (a slot it now fits)
+            c_mend, band = planning_limits(world, start, goal, margin)
+            built.clear()
         found: list[_Candidate] = []  # finished: every post-processing stage run, and gated
         waiting: list[_Candidate] = []  # shortcut done, the stages after it (the snake) not yet
         kind = order[0]
