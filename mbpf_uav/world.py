@@ -50,6 +50,9 @@ _SAMPLE_PASSES = ((4.0, 16), (1.0, 64))
 # Points above which the spatial index answers with one tree-against-tree query (building a tree of the
 # points first) rather than a ball query per point; measured crossover on 1000 obstacles: about 250
 _TREE_QUERY_POINTS = 256
+# points x pieces: at most this many pairs are tested all at once, without the KD-trees (a few obstacles:
+# the trees' per-call cost is most of the query)
+_BRUTE_PAIRS = 1024
 # m: the spatial index's smallest size class holds every column up to this radius (one tree query per
 # class and call: the calls are many and small, so fewer classes save more than tighter widening costs)
 _SMALLEST_CLASS_M = 16.0
@@ -432,6 +435,8 @@ class _PieceSet:
         if not self.trees or len(pts) == 0:
             return empty
         reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(pts),))
+        if len(pts) * len(self.radius_xy) <= _BRUTE_PAIRS:
+            return self._pairs_within(pts, np.arange(len(pts))[:, None], np.arange(len(self.radius_xy))[None], reach)
         out_p, out_o = [], []
         uniform = float(reach.max()) <= 1.5 * float(reach.min()) + 1.0
         xy = pts[:, :2]
@@ -451,15 +456,21 @@ class _PieceSet:
                     continue
                 pi = np.repeat(np.arange(len(pts)), counts)
                 oi = members[np.fromiter(itertools.chain.from_iterable(lists), dtype=int, count=total)]
-            across = np.maximum(np.linalg.norm(xy[pi] - self.axis_xy[oi], axis=1) - self.radius_xy[oi], 0.0)
-            z = pts[pi, 2]
-            up = np.maximum(np.maximum(self.z_lo[oi] - z, z - self.z_hi[oi]), 0.0)
-            keep = across * across + up * up <= reach[pi] ** 2
-            out_p.append(pi[keep])
-            out_o.append(oi[keep])
+            pi, oi = self._pairs_within(pts, pi, oi, reach)
+            out_p.append(pi)
+            out_o.append(oi)
         if not out_p:
             return empty
         return np.concatenate(out_p), np.concatenate(out_o)
+
+    def _pairs_within(self, pts: np.ndarray, pi: np.ndarray, oi: np.ndarray, reach: np.ndarray):
+        """The candidate pairs (``pi``, ``oi``, broadcast together) whose bounding column is within reach."""
+        across = np.maximum(np.linalg.norm(pts[pi, :2] - self.axis_xy[oi], axis=-1) - self.radius_xy[oi], 0.0)
+        z = pts[pi, 2]
+        up = np.maximum(np.maximum(self.z_lo[oi] - z, z - self.z_hi[oi]), 0.0)
+        keep = across * across + up * up <= reach[pi] ** 2
+        pi, oi = np.broadcast_arrays(pi, oi)
+        return pi[keep], oi[keep]
 
 
 def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
