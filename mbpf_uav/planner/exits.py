@@ -81,13 +81,13 @@ def run_faces(pts: np.ndarray, field: Field, *, planar: bool, bounds_margin_m: f
     grow = field.safe_distance_m + EXIT_PAD_M
     least = world.clearance_m + EXIT_PAD_M
     axes = (0, 1) if planar else (0, 1, 2)
-    out = []
-    for i0, i1 in _runs(zone):
+    moves = []  # (run, face, moved run, entry -> run -> exit): every face of every run, tested in one batch
+    runs = _runs(zone)
+    for n, (i0, i1) in enumerate(runs):
         boxes = [solid_box(world.solids[o]) for o in np.unique(owner[i0 : i1 + 1])]
         raw_lo = np.min([b[0] for b in boxes], axis=0)
         raw_hi = np.max([b[1] for b in boxes], axis=0)
         run = pts[i0 : i1 + 1]
-        faces = {}
         for axis in axes:
             for side in (-1, 1):
                 if side < 0:
@@ -100,11 +100,14 @@ def run_faces(pts: np.ndarray, field: Field, *, planar: bool, bounds_margin_m: f
                         continue
                 q = run.copy()
                 q[:, axis] = face
-                chain = np.vstack([pts[i0 - 1 : i0], q, pts[i1 + 1 : i1 + 2]])
-                hits = int(np.count_nonzero(~world.segments_free(chain[:-1], chain[1:])))
-                faces[(axis, side)] = ((hits, polyline_length(chain)), q)
-        out.append((i0, i1, faces))
-    return out
+                moves.append((n, (axis, side), q, np.vstack([pts[i0 - 1 : i0], q, pts[i1 + 1 : i1 + 2]])))
+    faces: list[dict] = [{} for _ in runs]
+    if moves:
+        free = world.segments_free(np.vstack([c[:-1] for *_, c in moves]), np.vstack([c[1:] for *_, c in moves]))
+        hits = np.split(~free, np.cumsum([len(c) - 1 for *_, c in moves])[:-1])
+        for (n, face, q, chain), h in zip(moves, hits):
+            faces[n][face] = ((int(np.count_nonzero(h)), polyline_length(chain)), q)
+    return [(i0, i1, f) for (i0, i1), f in zip(runs, faces)]
 
 
 def leave_together(points: np.ndarray, field: Field, *, planar: bool = False,
