@@ -16,8 +16,12 @@ import numpy as np
 import pytest
 from mission_files import assert_planner_refused, box_mission
 
+from mbpf_uav.field import Field
 from mbpf_uav.path import polyline_gap_m
 from mbpf_uav.planner import PlannerConfig, gate, plan
+from mbpf_uav.planner.aside import SIDE_FRACTION, aside_points, side_ties
+from mbpf_uav.planner.config import CHAINS
+from mbpf_uav.planner.mbpf import densify, initial_points
 from mbpf_uav.planner.over import ABOVE_M, over_points
 from mbpf_uav.scenario import scenario_from_mapping
 from mbpf_uav.world import Bounds, Box, World
@@ -232,7 +236,7 @@ def test_plan_json_and_text_name_the_chain_kept(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(proc.stdout)
-    assert doc["mbpf_chain"] in ("exits", "plain", "over")
+    assert doc["mbpf_chain"] in CHAINS
     text = subprocess.run([sys.executable, "-m", "mbpf_uav", "plan", str(path)], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=120)
     assert text.returncode == 0, text.stderr
@@ -287,3 +291,74 @@ def test_the_chain_over_is_never_built_in_2d_mode():
     assert "over" not in PlannerConfig(mode="2d", altitude_m=10.0).chain_kinds
     assert PlannerConfig(chains=("over",)).chain_kinds == ("plain", "over")  # plain when there is nothing to fly over
     assert PlannerConfig(exits=False).chain_kinds == ("plain",)  # the paper's chain alone
+
+
+# --------------------------------------------------------------------------- the chains beside the line
+
+
+def _blocks_on_the_line(n: int = 4) -> tuple[World, np.ndarray, np.ndarray]:
+    """Square blocks centred on the straight line, far apart: each can be left by either side for the same length."""
+    blocks = [Box(min_m=(20.0 + 25.0 * k, -5.0, 0.0), max_m=(30.0 + 25.0 * k, 5.0, 30.0)) for k in range(n)]
+    world = World(obstacles=blocks, bounds=Bounds(min_m=(0, -40, 0), max_m=(40.0 + 25.0 * n, 40, 20)),
+                  clearance_m=2.0)
+    return world, np.array([5.0, 0.0, 10.0]), np.array([35.0 + 25.0 * n, 0.0, 10.0])
+
+
+def _straight_chain(world: World, start, goal):
+    cfg = PlannerConfig()
+    fld = Field(world, safe_zone=cfg.safe_zone, steepness_per_m=cfg.steepness_per_m)
+    return densify(initial_points(start, goal, cfg.points), fld, cfg.densify), fld
+
+
+def test_side_ties_count_obstacles_met_near_their_middle_and_not_walls_met_head_on():
+    world, start, goal = _blocks_on_the_line(4)
+    line, fld = _straight_chain(world, start, goal)
+    assert side_ties(line, fld, planar=False) == 4
+    # the same blocks moved off the line: the near side is much shorter than the far side
+    off = World(obstacles=[replace(b, min_m=(b.min_m[0], 2.0, 0.0), max_m=(b.max_m[0], 12.0, 30.0))
+                           for b in world.obstacles], bounds=world.bounds, clearance_m=2.0)
+    line, fld = _straight_chain(off, start, goal)
+    assert side_ties(line, fld, planar=False) == 0
+    # a wall across the whole world met head on: its front and back faces are not ways round
+    wall = World(obstacles=[Box(min_m=(40, -40, 0), max_m=(42, 40, 20))], bounds=world.bounds, clearance_m=2.0)
+    line, fld = _straight_chain(wall, start, goal)
+    assert side_ties(line, fld, planar=False) == 0
+
+
+def test_aside_points_run_beside_the_line_and_only_where_it_meets_ties():
+    world, start, goal = _blocks_on_the_line(4)
+    line, fld = _straight_chain(world, start, goal)
+    run = float(np.linalg.norm(goal - start))
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        pts = aside_points(line, fld, 100, side, planar=False)
+        assert pts is not None and len(pts) == 100
+        np.testing.assert_array_equal(pts[0], start)
+        np.testing.assert_array_equal(pts[-1], goal)
+        middle = pts[np.abs(pts[:, 0] - (start[0] + goal[0]) / 2) < 5.0]
+        np.testing.assert_allclose(middle[:, 1], sign * SIDE_FRACTION * run)  # +y is left of travel along +x
+        assert np.all(pts[:, 2] == start[2])  # a horizontal offset: 2-D mode keeps its height
+    one = World(obstacles=world.obstacles[:1], bounds=world.bounds, clearance_m=2.0)
+    line, fld = _straight_chain(one, start, goal)
+    assert aside_points(line, fld, 100, "left", planar=False) is None  # one tie: no weave to break
+    up = np.vstack([start, start + [0.0, 0.0, 8.0]])
+    assert aside_points(up, fld, 100, "left", planar=False) is None  # no side to start beside
+
+
+def test_in_a_street_grid_crossed_corner_to_corner_a_chain_beside_the_line_runs_down_one_street():
+    """City seed 6: the straight line meets the blocks near their centres, and the chains from it weave from
+    street to street (1.065x the reference); a chain started beside the line keeps to one street."""
+    world, start, goal = family_world("city", 6)
+    without = plan(world, start, goal, PlannerConfig(chains=("exits", "plain", "over")))
+    res = plan(world, start, goal)
+    assert without.ok and res.ok and res.chain in ("left", "right")
+    assert res.final.length_m < 0.96 * without.final.length_m
+    _exactly_safe(world, res.final.points, start, goal)
+
+
+def test_chains_beside_the_line_are_read_and_need_a_first_chain():
+    assert PlannerConfig(chains=("left",)).chain_kinds == ("plain", "left")
+    assert PlannerConfig(chains=("right", "over")).chain_kinds == ("plain", "right", "over")
+    assert "left" in PlannerConfig(mode="2d", altitude_m=10.0).chain_kinds  # beside, not above: 2-D mode keeps them
+    sc = scenario_from_mapping(box_mission({"chains": ["plain", "left", "right"]}))
+    assert sc.planner.chains == ("plain", "left", "right")
+    assert_planner_refused({"chains": ["plain", "left"], "exits": False}, "planner.chains")

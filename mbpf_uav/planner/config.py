@@ -10,9 +10,11 @@ from dataclasses import dataclass, field
 
 POST_STAGES = ("shortcut", "snake", "tighten")  # the post-processing stages a mission may list in ``post``
 MODES = ("3d", "2d")
-# the MBPF chains a mission may list in ``chains``: coherent exits, the paper's plain MBPF, and the plain chain
-# started over the obstacles on the line (``planner/over.py``)
-CHAINS = ("exits", "plain", "over")
+# the MBPF chains a mission may list in ``chains``: coherent exits, the paper's plain MBPF, the plain chain started
+# beside the straight line on its left and on its right (``planner/aside.py``), and the plain chain started over the
+# obstacles on the line (``planner/over.py``)
+CHAINS = ("exits", "plain", "left", "right", "over")
+LATER_CHAINS = ("left", "right", "over")  # chains from their own initial points: never the only chain built
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -97,13 +99,13 @@ class PlannerConfig:
     @property
     def chain_kinds(self) -> tuple[str, ...]:
         """The MBPF chains to build, in order: ``chains``, but only the paper's ``plain`` chain when ``exits`` is
-        off (our additions to the chain off), never ``over`` in 2-D mode (it climbs), and ``plain`` before a
-        lone ``over`` (there may be nothing to fly over)."""
+        off (our additions to the chain off), never ``over`` in 2-D mode (it climbs), and ``plain`` first when
+        only ``LATER_CHAINS`` are listed (there may be nothing to fly over, or no side to start beside)."""
         kinds = tuple(c for c in self.chains if self.exits or c == "plain")
         if self.planar:
             kinds = tuple(c for c in kinds if c != "over")
-        if kinds == ("over",):
-            kinds = ("plain", "over")
+        if kinds and set(kinds) <= set(LATER_CHAINS):
+            kinds = ("plain", *kinds)
         return kinds or ("plain",)
 
     def runs(self, stage: str) -> bool:

@@ -1,8 +1,9 @@
 """The planning pipeline: densify -> MBPF -> shortcut -> snake -> tighten -> exact safety gate.
 
-The MBPF stage may build three chains (``planner.chains``): coherent exits and
+The MBPF stage may build five chains (``planner.chains``): coherent exits and
 the paper's plain chain from the same densified points, and the plain chain
-from a climb over the obstacles (``over.py``); each is post-processed and the
+from a line beside the straight one on either side (``aside.py``) and from a
+climb over the obstacles (``over.py``); each is post-processed and the
 shortest that passes the gate is kept.
 
 The paper's improvements are separate alternatives; we chain them and keep
@@ -26,9 +27,10 @@ from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
 from mbpf_uav.flight import FlightCheck, check_flight
 from mbpf_uav.path import PlannedPath, make_path, polyline_gap_m
+from mbpf_uav.planner.aside import aside_points
 from mbpf_uav.planner.chain import mbpf_chain
 from mbpf_uav.planner.clearance import planning_limits
-from mbpf_uav.planner.config import PlannerConfig
+from mbpf_uav.planner.config import LATER_CHAINS, PlannerConfig
 from mbpf_uav.planner.deadline import Deadline, TimeLimitReached
 from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points
 from mbpf_uav.planner.over import over_points
@@ -73,7 +75,7 @@ class PlanResult:
     reason: str = ""  # why not OK: REASON_NO_PATH, REASON_TIME, REASON_GATE, REASON_FLIGHT, invalid_start/goal
     trajectory: HeldTrajectory | None = None  # with moving obstacles: the timed flight
     spacetime: SpaceTimeReport | None = None  # with moving obstacles: what keeping clear cost
-    chain: str = ""  # the MBPF chain the stages come from: "exits" or "plain" ("exits+plain": leg by leg)
+    chain: str = ""  # the MBPF chain the stages come from, one of CHAINS ("exits+plain": leg by leg)
     chains_tried: tuple[tuple[str, float | None], ...] = ()  # (chain, final length m or None: failed the gate)
 
     @property
@@ -127,8 +129,8 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     The whole run is bounded by ``config.time_limit_s``.
 
     Every MBPF chain of ``config.chain_kinds`` (coherent exits, the paper's
-    plain chain, both from the same densified points, and the chain over the
-    obstacles) is built in the same field and post-processed; the shortest final path that passes the exact gate is
+    plain chain, both from the same densified points, the chains beside the
+    straight line and the chain over the obstacles) is built in the same field and post-processed; the shortest final path that passes the exact gate is
     kept (``PlanResult.chain`` names its chain). The margins are tried in
     turn, the preferred first: a chain that finds a path with a larger margin
     beats a shorter one that needs a smaller margin. The chains go cheapest
@@ -262,19 +264,20 @@ class _Candidate:
 
 def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain | None], pts: np.ndarray, fld: Field,
                  cfg: PlannerConfig, c_mend: float, band: float) -> tuple[str, ...]:
-    """The chains of ``kinds``, cheapest to post-process first, the chain over the obstacles last.
+    """The chains of ``kinds``, cheapest to post-process first, then those from their own initial points
+    (``LATER_CHAINS``: beside the line, then over the obstacles).
 
     The plain chain is cheap to build, and cheap to post-process unless many
     of its segments still collide (each one a detour search for the shortcut):
     then coherent exits, which leave few, go first. The plain chain built to
-    decide is kept in ``built``. The chain over the obstacles helps only where
-    the others weave (the slalom), and there they are far over the straight
-    line, so it runs after them (``chain_slack``).
+    decide is kept in ``built``. The later chains help only where the first
+    ones weave (the street grid, the slalom), and there those are far over
+    the straight line, so they run after them (``chain_slack``).
     """
-    over = ("over",) if "over" in kinds else ()
-    kinds = tuple(k for k in kinds if k != "over")
+    later = tuple(k for k in LATER_CHAINS if k in kinds)
+    kinds = tuple(k for k in kinds if k not in LATER_CHAINS)
     if len(kinds) < 2 or "plain" not in kinds:
-        return (*kinds, *over)
+        return (*kinds, *later)
     chain = _build_chain("plain", pts, fld, cfg, c_mend, band)
     assert chain is not None  # only the chain over the obstacles may be missing
     built["plain"] = chain
@@ -282,20 +285,22 @@ def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain | None], pts: n
     colliding = int(np.count_nonzero(~fld.world.segments_free(q[:-1], q[1:], c_mend, band_m=band)))
     plain_first = colliding <= PLAIN_FIRST_MOST_COLLIDING
     rest = tuple(k for k in kinds if k != "plain")
-    return (("plain", *rest) if plain_first else (*rest, "plain")) + over
+    return (("plain", *rest) if plain_first else (*rest, "plain")) + later
 
 
 def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_mend: float,
                  band: float) -> _Chain | None:
     """The MBPF stage from the (densified) points: coherent exits (``exits``), the plain chain, or the plain chain
-    from the chain over the obstacles (``over``, its own initial points, densified alike); None when there is no
-    chain over them."""
+    from its own initial points, densified alike (``left`` and ``right``: beside the straight line, ``aside.py``;
+    ``over``: over the obstacles, ``over.py``); None when there is no such chain (nothing to fly over, no obstacle
+    met near its middle)."""
     t0 = time.perf_counter()
-    if kind == "over":
-        over = over_points(fld.world, pts[0], pts[-1], cfg.points, fld.safe_distance_m)
-        if over is None:
+    if kind in LATER_CHAINS:
+        own = (over_points(fld.world, pts[0], pts[-1], cfg.points, fld.safe_distance_m) if kind == "over"
+               else aside_points(pts, fld, cfg.points, kind, planar=cfg.planar))
+        if own is None:
             return None
-        pts = densify(over, fld, cfg.densify) if cfg.densify is not None else over
+        pts = densify(own, fld, cfg.densify) if cfg.densify is not None else own
     out, report, _ = mbpf_chain(pts, fld, replace(cfg, exits=kind == "exits"), mend_clearance_m=c_mend, band_m=band)
     return _Chain(kind=kind, mbpf=make_path("mbpf", out, fld.world, time.perf_counter() - t0), report=report)
 

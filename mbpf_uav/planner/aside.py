@@ -1,0 +1,73 @@
+"""The chains beside the straight line: two more initial chains for MBPF (our addition, ``chains: [..., left, right]``).
+
+MBPF's points leave an obstacle by the nearest way out, so a chain started on
+the straight line takes its topology from where that line meets each
+obstacle. Where the line runs through the middle of a row of blocks (a street
+grid crossed corner to corner: the line meets every block near its centre),
+the points of one block leave by one side and those of the next by the
+other, and the path weaves from street to street: 1.02-1.065x the reference
+on the city family. A chain started a little to one side meets the same
+blocks off centre and leaves every one by the same side: it runs down one
+street. These chains start from the start, across to a line parallel to the
+straight one, ``SIDE_FRACTION`` of the start-goal distance to its left (or
+right), along it, and back to the goal; MBPF, its mend rounds and its
+crossings take them round what is in their way, as they take the plain
+chain. They are horizontal offsets, so they serve 2-D mode too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mbpf_uav.field import Field
+from mbpf_uav.path import points_along
+from mbpf_uav.planner.exits import CROSS_ALONG, run_faces
+
+SIDE_FRACTION = 0.03  # of the horizontal start-goal distance: how far beside the straight line the chain runs
+SIDE_LEAVE = 0.25  # fraction of the way along the line where the chain is fully beside it (and again before the end)
+SIDES = {"left": 1.0, "right": -1.0}  # chain name -> sign of the offset (left of the travel direction: +)
+BOUNDS_PAD_M = 0.5  # m the offset line keeps inside the bounds
+# the chains beside the line are built only where the straight line meets at least SIDE_MIN_TIES obstacles whose
+# ways round on the left and on the right differ in length by less than twice the chains' offset (a chain that
+# far to one side may leave such an obstacle by the other side); like every later chain, only while the path kept
+# so far is more than ``chain_slack`` over the straight line
+SIDE_MIN_TIES = 2
+
+
+def aside_points(line: np.ndarray, field: Field, n: int, side: str, *, planar: bool) -> np.ndarray | None:
+    """``n`` points from the start to the goal of the straight chain ``line`` by a line beside it (``side``: "left"
+    or "right"); None when the line meets fewer than ``SIDE_MIN_TIES`` obstacles near their middle
+    (``side_ties``), or the start and the goal are (nearly) one above the other: there is no side."""
+    start, goal = np.asarray(line[0], float), np.asarray(line[-1], float)
+    way = goal - start
+    if float(np.hypot(way[0], way[1])) < 1e-6 or side_ties(line, field, planar=planar) < SIDE_MIN_TIES:
+        return None
+    across = np.array([-way[1], way[0], 0.0]) * SIDES[side] * SIDE_FRACTION  # |across| = SIDE_FRACTION * run
+    lo = np.asarray(field.world.bounds.min_m, float) + BOUNDS_PAD_M
+    hi = np.asarray(field.world.bounds.max_m, float) - BOUNDS_PAD_M
+    bend = [np.clip(start + t * way + across, lo, hi) for t in (SIDE_LEAVE, 1.0 - SIDE_LEAVE)]
+    return points_along(np.vstack([start, *bend, goal]), n)
+
+
+def side_ties(points: np.ndarray, field: Field, *, planar: bool) -> int:
+    """How many runs of the straight chain ``points`` (in a collision zone) can leave by the left or by the right
+    for lengths closer than twice the side chains' offset: where the line meets an obstacle near its middle, and a
+    chain beside it may take the other side."""
+    pts = np.asarray(points, dtype=float)
+    way = pts[-1] - pts[0]
+    run = float(np.hypot(way[0], way[1]))
+    if run < 1e-6:
+        return 0
+    left = np.array([-way[1], way[0], 0.0]) / run
+    ties = 0
+    for i0, i1, faces in run_faces(pts, field, planar=planar, bounds_margin_m=BOUNDS_PAD_M):
+        best = {1.0: np.inf, -1.0: np.inf}  # side -> shortest way round on that side
+        for (axis, _), ((_, length), moved) in faces.items():
+            if axis < 2 and abs(way[axis]) < CROSS_ALONG * run:  # a face across the travel, not in front
+                side = float(np.sign(np.mean((moved - pts[i0 : i1 + 1]) @ left)))
+                if side:
+                    best[side] = min(best[side], length)
+        short, long_ = sorted(best.values())
+        if np.isfinite(long_) and long_ - short <= 2.0 * SIDE_FRACTION * run:
+            ties += 1
+    return ties
