@@ -341,7 +341,7 @@ def sight_lengths(chains: list[np.ndarray], world: World, clearance_m: float, *,
         kept.append(p[k])
     at = [0] * len(kept)
     total = [0.0] * len(kept)
-    while True:
+    for _ in range(max(len(c) for c in kept)):  # every step moves every pass on by at least one point
         going = [n for n, c in enumerate(kept) if at[n] < len(c) - 1]
         if not going:
             break

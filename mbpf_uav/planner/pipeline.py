@@ -130,8 +130,10 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
 
     Every MBPF chain of ``config.chain_kinds`` (coherent exits, the paper's
     plain chain, both from the same densified points, the chains beside the
-    straight line and the chain over the obstacles) is built in the same field and post-processed; the shortest final path that passes the exact gate is
-    kept (``PlanResult.chain`` names its chain). The margins are tried in
+    straight line and the chain over the obstacles) is built in the same
+    field and post-processed; the shortest final path that passes the exact
+    gate is kept (``PlanResult.chain`` names its chain). The chains are built
+    again at each smaller margin. The margins are tried in
     turn, the preferred first: a chain that finds a path with a larger margin
     beats a shorter one that needs a smaller margin. The chains go cheapest
     first (``_chain_order``), and a later chain is post-processed only while
@@ -279,7 +281,7 @@ def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain | None], pts: n
     if len(kinds) < 2 or "plain" not in kinds:
         return (*kinds, *later)
     chain = _build_chain("plain", pts, fld, cfg, c_mend, band)
-    assert chain is not None  # only the chain over the obstacles may be missing
+    assert chain is not None  # only the later chains (LATER_CHAINS) may be missing
     built["plain"] = chain
     q = chain.mbpf.points
     colliding = int(np.count_nonzero(~fld.world.segments_free(q[:-1], q[1:], c_mend, band_m=band)))
