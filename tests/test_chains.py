@@ -362,3 +362,14 @@ def test_chains_beside_the_line_are_read_and_need_a_first_chain():
     sc = scenario_from_mapping(box_mission({"chains": ["plain", "left", "right"]}))
     assert sc.planner.chains == ("plain", "left", "right")
     assert_planner_refused({"chains": ["plain", "left"], "exits": False}, "planner.chains")
+
+
+def test_a_chain_beside_the_line_keeps_the_heights_of_the_line_near_the_floor():
+    """A 2-D plan 0.3 m above the floor: the offset moves the chain across only, never up to the bounds' pad."""
+    world, start, goal = _blocks_on_the_line(3)
+    low = World(obstacles=world.obstacles, bounds=replace(world.bounds, min_m=(0.0, -40.0, 0.0)), clearance_m=0.2)
+    start, goal = start.copy(), goal.copy()
+    start[2] = goal[2] = 0.3
+    line, fld = _straight_chain(low, start, goal)
+    pts = aside_points(line, fld, 50, "right", planar=True)
+    assert pts is not None and np.all(pts[:, 2] == 0.3)

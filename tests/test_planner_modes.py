@@ -401,3 +401,13 @@ def test_three_box_slalom_goes_over_the_row_within_3_percent_of_the_reference():
     assert res.final.length_m <= 1.03 * ref_m, (res.final.length_m, ref_m)
     over = (res.final.points[:, 0] > 20) & (res.final.points[:, 0] < 66)
     assert np.all(res.final.points[over, 2] > top + 2)  # over the roofs, not round the sides
+
+
+def test_the_gate_refuses_a_2d_path_that_leaves_its_height():
+    world = _slot_world(3.0)
+    start, goal = np.array([5.0, 0.0, 12.0]), np.array([35.0, 0.0, 12.0])
+    flat = np.vstack([start, [20.0, 0.0, 12.0], goal])
+    assert gate(world, flat, start, goal, height_m=12.0) is None
+    bent = np.vstack([start, [20.0, 0.0, 12.5], goal])
+    assert gate(world, bent, start, goal) is None  # free in 3-D ...
+    assert "2-D mode's height 12 m" in gate(world, bent, start, goal, height_m=12.0)  # ... but not at one height

@@ -43,10 +43,11 @@ def aside_points(line: np.ndarray, field: Field, n: int, side: str, *, planar: b
     if float(np.hypot(way[0], way[1])) < 1e-6 or side_ties(line, field, planar=planar) < SIDE_MIN_TIES:
         return None
     across = np.array([-way[1], way[0], 0.0]) * SIDES[side] * SIDE_FRACTION  # |across| = SIDE_FRACTION * run
-    lo = np.asarray(field.world.bounds.min_m, float) + BOUNDS_PAD_M
-    hi = np.asarray(field.world.bounds.max_m, float) - BOUNDS_PAD_M
-    bend = [np.clip(start + t * way + across, lo, hi) for t in (SIDE_LEAVE, 1.0 - SIDE_LEAVE)]
-    return points_along(np.vstack([start, *bend, goal]), n)
+    bend = np.array([start + t * way + across for t in (SIDE_LEAVE, 1.0 - SIDE_LEAVE)])
+    lo = np.asarray(field.world.bounds.min_m, float)[:2] + BOUNDS_PAD_M
+    hi = np.asarray(field.world.bounds.max_m, float)[:2] - BOUNDS_PAD_M
+    bend[:, :2] = np.clip(bend[:, :2], lo, hi)  # across only: the heights stay the straight line's (2-D mode)
+    return points_along(np.vstack([start, bend, goal]), n)
 
 
 def side_ties(points: np.ndarray, field: Field, *, planar: bool) -> int:

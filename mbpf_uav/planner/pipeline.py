@@ -96,8 +96,10 @@ class PlanResult:
         raise KeyError(name)
 
 
-def gate(world: World, path: np.ndarray, start: np.ndarray, goal: np.ndarray) -> str | None:
-    """The exact safety gate: None when ``path`` may leave the planner, else why not."""
+def gate(world: World, path: np.ndarray, start: np.ndarray, goal: np.ndarray, *,
+         height_m: float | None = None) -> str | None:
+    """The exact safety gate: None when ``path`` may leave the planner, else why not. With ``height_m`` (2-D
+    mode) every vertex must be at that height."""
     pts = np.asarray(path, dtype=float)
     if len(pts) < 2:
         return "the path has fewer than two points"
@@ -105,6 +107,8 @@ def gate(world: World, path: np.ndarray, start: np.ndarray, goal: np.ndarray) ->
         return "the path has a non-finite coordinate"
     if np.linalg.norm(pts[0] - start) > 1e-9 or np.linalg.norm(pts[-1] - goal) > 1e-9:
         return "the path does not run from the start to the goal"
+    if height_m is not None and np.max(np.abs(pts[:, 2] - height_m)) > 1e-9:
+        return f"the path leaves the 2-D mode's height {height_m:g} m"
     if not np.all(world.bounds.contains(pts)):
         return "the path leaves the bounds"
     free = world.segments_free(pts[:-1], pts[1:])
@@ -330,7 +334,8 @@ def _candidate(chain: _Chain, pts: np.ndarray, done: tuple[PlannedPath, ...], na
         return None
     out = (*done, *post)
     final = out[-1].points if out else chain.mbpf.points
-    return _Candidate(chain=chain, post=out, later=later, why=None if later else gate(world, final, start, goal))
+    why = None if later else gate(world, final, start, goal, height_m=float(start[2]) if cfg.planar else None)
+    return _Candidate(chain=chain, post=out, later=later, why=why)
 
 
 def _finish(waiting: list[_Candidate], found: list[_Candidate], world: World, cfg: PlannerConfig,
