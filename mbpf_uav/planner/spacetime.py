@@ -61,6 +61,11 @@ REASON_MOVING = "moving_obstacle"  # no hold or detour kept the clearance from a
 # is off here). The hovers, sidesteps and their timing were built and measured on it; on a tightened path
 # (a few vertices) the sidesteps were slower: 30 seeded encounters (bench_moving --n 30), extra flight time
 # mean 3.4 -> 4.1 s, and tests/test_dodge.py's sidestep past a crossing wall lost to a frozen-copy detour.
+# Why: a sidestep over a straight leg is its bump sampled every SIDESTEP_STEP_M, evenly; trajectory.py rounds
+# every corner with a cut of up to half of each leg and flies arcs at constant speed, so a chain of evenly
+# spaced corners keeps no straight piece to accelerate on. From rest into the bump the vehicle stays near
+# 2 m/s: 47.1 s instead of 27.3 s for the same bump over the snake's path, whose vertices between the bump's
+# samples leave straight pieces. The fix belongs in the trajectory (arcs that may change speed), not here.
 MAX_ROUNDS = 8  # mending rounds (each adds or lengthens one hold, or one detour)
 CHECK_STEP_S = 0.1  # sample step of the space-time check (the bound between samples: a_max h^2 / 8)
 MAX_HOLD_S = 60.0  # longest single hover a mend may add
