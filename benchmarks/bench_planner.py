@@ -307,6 +307,39 @@ def family_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+FAMILY_MEDIAN = 1.02  # issue 12's targets per family: median and worst length over the reference ...
+FAMILY_WORST = 1.08
+DETOUR_SHARE = 0.20  # ... the share of worlds where the detour search was needed, over all families
+FAMILY_PEER = "RRTConnect@0.5s"  # ... and median time no more than this peer's on the same worlds
+
+
+def family_targets(rows: list[dict]) -> str:
+    """Issue 12's targets, family by family and over all the family worlds, as lines to print under the table."""
+    lines = []
+    for fam in dict.fromkeys(r["family"] for r in rows):
+        sub = [r for r in rows if r["family"] == fam]
+        ratios = [r["runs"]["ours"]["length_m"] / r["ref_m"] for r in sub if r["runs"]["ours"]["ok"] and r["ref_m"]]
+        if not ratios:
+            lines.append(f"- {fam}: no length against a reference")
+            continue
+        med, worst = float(np.median(ratios)), max(ratios)
+        line = (f"- {fam}: median {med:.3f} (<= {FAMILY_MEDIAN}: {_yes(med <= FAMILY_MEDIAN)}), "
+                f"worst {worst:.3f} (<= {FAMILY_WORST}: {_yes(worst <= FAMILY_WORST)})")
+        if all(FAMILY_PEER in r["runs"] for r in sub):
+            ratio = (np.median([r["runs"]["ours"]["time_s"] for r in sub])
+                     / np.median([r["runs"][FAMILY_PEER]["time_s"] for r in sub]))
+            line += f", time {ratio:.2f}x {FAMILY_PEER}'s (<= 1: {_yes(ratio <= 1.0)})"
+        lines.append(line)
+    ours = [r["runs"]["ours"] for r in rows]
+    detour = sum(1 for x in ours if (x.get("bridges") or 0) > 0)
+    with_ref = [r for r in rows if r["ref_m"]]
+    lines.append(f"- all {len(rows)} worlds: exactly safe {sum(x['ok'] for x in ours)}/{sum(x['answered'] for x in ours)}"
+                 f", success where the reference found a path {sum(r['runs']['ours']['ok'] for r in with_ref)}"
+                 f"/{len(with_ref)}, detour search needed in {detour} ({detour / max(len(rows), 1):.1%}; "
+                 f"<= {DETOUR_SHARE:.0%}: {_yes(detour <= DETOUR_SHARE * len(rows))})")
+    return "\n".join(lines)
+
+
 def ours_table(rows: list[dict]) -> str:
     """``--ours-only``: per obstacle count, our success, wall and CPU medians and how the chains went."""
     lines = ["| obstacles | worlds | success | time median (s) | CPU median (s) | CPU max (s) | plain chain kept "
@@ -368,6 +401,8 @@ def main(argv=None) -> int:
               f"OMPL {', '.join(f'{p}@{b:g}s' for p, b in FAMILY_OMPL)}; "
               f"{time.perf_counter() - t_all:.0f} s)\n")
         print(family_table(fam_rows))
+        print()
+        print(family_targets(fam_rows))
         print(flush=True)
     if args.families is not None:
         counts = ()

@@ -36,3 +36,22 @@ def test_bench_planner_table_runs_on_one_tiny_world():
             assert x["length_m"] >= row["ref_m"] * 0.97
     text = bench_planner.table([row])
     assert "| 10 | ours |" in text and "RRTstar@0.05s" in text
+
+
+def test_family_targets_say_met_and_missed_against_the_issue_targets():
+    from benchmarks import bench_planner
+
+    def row(family, seed, length, bridges, ours_s, peer_s):
+        ours = {"ok": True, "answered": True, "length_m": length, "time_s": ours_s, "bridges": bridges}
+        peer = {"ok": True, "answered": True, "length_m": 150.0, "time_s": peer_s}
+        return {"family": family, "seed": seed, "ref_m": 100.0, "runs": {"ours": ours, "RRTConnect@0.5s": peer}}
+
+    rows = [row("a", 0, 101.0, 0, 0.1, 0.2), row("a", 1, 101.5, 0, 0.1, 0.2),
+            row("b", 0, 103.0, 1, 0.3, 0.1), row("b", 1, 109.0, 0, 0.3, 0.1)]
+    text = bench_planner.family_targets(rows).splitlines()
+    assert text[0] == ("- a: median 1.012 (<= 1.02: met), worst 1.015 (<= 1.08: met), "
+                       "time 0.50x RRTConnect@0.5s's (<= 1: met)")
+    assert text[1].startswith("- b: median 1.060 (<= 1.02: **missed**), worst 1.090 (<= 1.08: **missed**)")
+    assert text[1].endswith("time 3.00x RRTConnect@0.5s's (<= 1: **missed**)")
+    assert text[2] == ("- all 4 worlds: exactly safe 4/4, success where the reference found a path 4/4, "
+                       "detour search needed in 1 (25.0%; <= 20%: **missed**)")
