@@ -34,13 +34,17 @@ BOUNDS_PAD_M = 0.5  # m the offset line keeps inside the bounds
 SIDE_MIN_TIES = 2
 
 
-def aside_points(line: np.ndarray, field: Field, n: int, side: str, *, planar: bool) -> np.ndarray | None:
+def aside_points(line: np.ndarray, field: Field, n: int, side: str, *, planar: bool,
+                 ties: int | None = None) -> np.ndarray | None:
     """``n`` points from the start to the goal of the straight chain ``line`` by a line beside it (``side``: "left"
     or "right"); None when the line meets fewer than ``SIDE_MIN_TIES`` obstacles near their middle
-    (``side_ties``), or the start and the goal are (nearly) one above the other: there is no side."""
+    (``side_ties``, or ``ties`` when the caller counted them already), or the start and the goal are (nearly) one
+    above the other: there is no side."""
     start, goal = np.asarray(line[0], float), np.asarray(line[-1], float)
     way = goal - start
-    if float(np.hypot(way[0], way[1])) < 1e-6 or side_ties(line, field, planar=planar) < SIDE_MIN_TIES:
+    if float(np.hypot(way[0], way[1])) < 1e-6:
+        return None
+    if (side_ties(line, field, planar=planar) if ties is None else ties) < SIDE_MIN_TIES:
         return None
     across = np.array([-way[1], way[0], 0.0]) * SIDES[side] * SIDE_FRACTION  # |across| = SIDE_FRACTION * run
     bend = np.array([start + t * way + across for t in (SIDE_LEAVE, 1.0 - SIDE_LEAVE)])

@@ -16,7 +16,9 @@ the bounds, and runs from the start to the goal.
 
 from __future__ import annotations
 
+import functools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import Enum
 from typing import TYPE_CHECKING
@@ -27,7 +29,7 @@ from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
 from mbpf_uav.flight import FlightCheck, check_flight
 from mbpf_uav.path import PlannedPath, make_path, polyline_gap_m
-from mbpf_uav.planner.aside import aside_points
+from mbpf_uav.planner.aside import aside_points, side_ties
 from mbpf_uav.planner.chain import mbpf_chain
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import LATER_CHAINS, PlannerConfig
@@ -179,6 +181,8 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     margin = cfg.margin_m
     good_enough_m = straight_m * (1.0 + max(cfg.chain_slack, STRAIGHT_REL_TOL)) + 1e-9
     order = _chain_order(cfg.chain_kinds, built, pts, fld, cfg, c_mend, band)
+    # the straight chain's near-ties, counted once when the first chain beside it is built (not per side, per margin)
+    line_ties = functools.cache(lambda: side_ties(pts, fld, planar=cfg.planar))
     first_part, rest = _split_post(cfg)
     for margin in margins_to_try(cfg.margin_m):
         if margin != cfg.margin_m:  # the chains again, mended at the smaller margin (a slot it now fits)
@@ -190,7 +194,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
         try:
             for kind in order:
                 if kind not in built:
-                    built[kind] = _build_chain(kind, pts, fld, cfg, c_mend, band)
+                    built[kind] = _build_chain(kind, pts, fld, cfg, c_mend, band, ties=line_ties)
                 chain = built[kind]
                 if chain is None:
                     continue  # nothing on the line to fly over
@@ -295,15 +299,15 @@ def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain | None], pts: n
 
 
 def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_mend: float,
-                 band: float) -> _Chain | None:
+                 band: float, *, ties: Callable[[], int] | None = None) -> _Chain | None:
     """The MBPF stage from the (densified) points: coherent exits (``exits``), the plain chain, or the plain chain
     from its own initial points, densified alike (``left`` and ``right``: beside the straight line, ``aside.py``;
     ``over``: over the obstacles, ``over.py``); None when there is no such chain (nothing to fly over, no obstacle
-    met near its middle)."""
+    met near its middle). ``ties`` gives the straight chain's ``side_ties`` (counted once by the caller)."""
     t0 = time.perf_counter()
     if kind in LATER_CHAINS:
         own = (over_points(fld.world, pts[0], pts[-1], cfg.points, fld.safe_distance_m) if kind == "over"
-               else aside_points(pts, fld, cfg.points, kind, planar=cfg.planar))
+               else aside_points(pts, fld, cfg.points, kind, planar=cfg.planar, ties=None if ties is None else ties()))
         if own is None:
             return None
         pts = densify(own, fld, cfg.densify) if cfg.densify is not None else own
