@@ -3,10 +3,11 @@
     python -m benchmarks.bench_planner [--quick] [--seeds N] [--seeds-1000 N] [--json FILE]
                                        [--family-seeds N] [--families NAME ...] [--reuse-refs FILE]
 
-First the hard families of ``benchmarks.worlds.family_world`` (slalom, cup
-with its mouth away from the goal, narrow slot, wide low blocks, 2-D slab),
-where ours (the default: the MBPF chains coherent exits, plain and over,
-post-processed cheapest first and the shortest kept: ``planner.chains``) and
+First the hard families of ``benchmarks.worlds.family_world`` (slalom, cup,
+slot, low and tall blocks, slab, maze, courtyard, city, forest, spheres and
+the two large ones), where ours (the default: the MBPF chains coherent exits,
+plain, left, right and over, post-processed cheapest first and the shortest
+kept: ``planner.chains``) and
 the paper's plain MBPF chain alone, each
 with our post-processing, run beside OMPL; then the random worlds. Both
 tables say in how many worlds ours kept the plain chain.

@@ -140,7 +140,7 @@ def test_a_chain_as_short_as_the_straight_line_stops_the_search(cfg):
 def test_a_path_within_the_slack_of_the_straight_line_stops_the_search():
     """random_world(10, 0): the plain chain's path is 1.2 % over the straight line, under the 5 % slack."""
     world, start, goal = random_world(10, 0)
-    res = plan(world, start, goal)  # all three chains listed: the first is enough
+    res = plan(world, start, goal)  # every chain listed: the first is enough
     every = plan(world, start, goal, EVERY_CHAIN)
     assert res.ok and [k for k, _ in res.chains_tried] == ["plain"]
     assert len(every.chains_tried) == 2  # without the slack the other chain is post-processed too
