@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -11,6 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from ctrl_c_claims import mission_items_claimed
 from mission_files import SHIPPED, with_fence_and_rally
 from pymavlink.dialects.v20 import common as mavlink
 from real_missions import HOME, ROOT, cli, fly_auto, held_counts, set_param
@@ -88,17 +88,18 @@ def long_waypoints_file(path: Path, autopilot: str, n: int) -> Path:
     return path
 
 
-def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int) -> None:
-    """SIGINT to the CLI during a long upload: exit 130 and what it says the vehicle holds (the item
-    count in its JSON) is what a download shows."""
+def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int, *, after_s: float = 1.5) -> None:
+    """SIGINT to the CLI ``after_s`` into a long upload: exit 130 (or 0 when the upload won) and what
+    it says the vehicle holds (the item count in its JSON) is what a download shows."""
     wp = long_waypoints_file(tmp / "long.waypoints", autopilot, n)
+    cli("clear", "--connect", url, "--quiet")  # each moment starts from the same, empty, mission
     before = held_counts(url)[0]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "mbpf_uav", "upload", "--from", str(wp), "--connect", url,
                              "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             cwd=ROOT, stdin=subprocess.DEVNULL)
     try:
-        time.sleep(1.5)  # imports and heartbeat (~1 s); the upload of n items takes longer
+        time.sleep(after_s)  # imports and heartbeat take about 1 s; then the upload, its read-back, the close
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
     finally:
@@ -113,20 +114,8 @@ def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int) -> None:
         return
     payload = json.loads(lines[-1])
     print(f"ctrl-c: exit {proc.returncode}, vehicle holds {held} mission items")
-    # The upload won the race: everything verified. (-SIGINT: the CLI had printed its verified result
-    # and the signal came while the interpreter was exiting; the vehicle's mission is still the point.)
-    if proc.returncode == 0 or (proc.returncode == -signal.SIGINT and payload["ok"]):
-        assert held == payload["transfers"][0]["count"]
-        return
-    assert proc.returncode == 130, (proc.returncode, err[-800:], out[-300:])
-    if not payload.get("transfers"):  # interrupted before the mission went out: nothing changed
-        assert held == before, (payload, before, held)
-        return
-    note = payload["transfers"][0]["note"]
-    said = [0] if "holds no mission items" in note else [
-        int(x) for x in re.findall(r"(\d+)\s+(?:\w+\s+)?items", note)]
-    home = 1 if autopilot == "ardupilot" and held and "plus its home" in note else 0  # seq 0 is not counted
-    assert said and said[0] == held - home, (note, held)
+    claimed = mission_items_claimed(proc.returncode, payload, before, autopilot)
+    assert claimed == held, (proc.returncode, payload, before, held, err[-800:])
 
 
 def auto_flight_keeps_half_the_clearance(url: str, autopilot: str, tmp: Path, *, timeout_s: float) -> dict:

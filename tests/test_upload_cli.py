@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -159,3 +160,107 @@ def test_params_the_autopilot_does_not_keep_verify_and_are_named(tmp_path, capsy
         code, payload, err = run_json(["upload", "--from", str(p), "--connect", url(sim.port), "--json"], capsys)
     assert code == 0, err
     assert payload["transfers"][0]["verified"] and len(payload["transfers"][0]["vehicle_changed"]) == 2
+
+
+# Ctrl-C once part or all of the upload is done: what the output says the vehicle holds is what it holds.
+
+def _fenced(tmp_path: Path) -> Path:
+    from mission_files import with_fence_and_rally
+
+    return with_fence_and_rally(EXAMPLE, tmp_path, autopilot="ardupilot", end="land")
+
+
+def _ctrl_c_on_call(monkeypatch, module, name: str, call: int = 1) -> None:
+    """``module.name`` raises KeyboardInterrupt on its ``call``-th call (as a SIGINT landing there would)."""
+    real, calls = getattr(module, name), [0]
+
+    def struck(*args, **kwargs):
+        calls[0] += 1
+        if calls[0] == call:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, struck)
+
+
+def test_ctrl_c_in_the_fence_check_after_the_upload_verified_says_the_vehicle_holds_it(tmp_path, capsys,
+                                                                                     monkeypatch):
+    from mbpf_uav.mavlink import vehicle_checks
+
+    _ctrl_c_on_call(monkeypatch, vehicle_checks, "check_fence")
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        code, payload, err = run_json(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--json"],
+                                      capsys)
+        held = {name: len(sim.stored_items(mission_type=t)) for t, name in enumerate(("mission", "fence", "rally"))}
+    assert code == 130 and payload["ok"] is False, err
+    assert [t["mission_type"] for t in payload["transfers"]] == ["mission", "fence", "rally"]
+    assert all(t["verified"] for t in payload["transfers"])
+    assert payload["vehicle_holds"] == {t["mission_type"]: {"state": "new", "count": t["count"]}
+                                        for t in payload["transfers"]}
+    assert {t["mission_type"]: t["count"] for t in payload["transfers"]} == held
+    assert "after the upload was verified" in payload["error"] and "fence parameters were not read" in err
+    assert payload["fence_check"]["enforced"] is None and "Traceback" not in err
+
+
+def test_ctrl_c_while_the_read_back_is_compared_says_what_a_download_shows(tmp_path, capsys, monkeypatch):
+    from mbpf_uav.mavlink import verify
+
+    _ctrl_c_on_call(monkeypatch, verify, "verify")
+    with SimVehicle(autopilot="px4", port=0) as sim:
+        code, payload, err = run_json(["upload", str(EXAMPLE), "--connect", url(sim.port), "--json"], capsys)
+        held = len(sim.stored_items(mission_type=0))
+    assert code == 130 and payload["ok"] is False, err
+    (mission,) = payload["transfers"]
+    assert not mission["verified"] and mission["count"] == held
+    assert f"holds the new mission complete ({held} items" in mission["note"]
+
+
+def test_ctrl_c_between_two_transfers_names_the_one_verified_and_nothing_else(tmp_path, capsys, monkeypatch):
+    from mbpf_uav.mavlink import session
+
+    _ctrl_c_on_call(monkeypatch, session, "_snapshot", call=2)  # before the fence is read or sent
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        code, payload, err = run_json(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--json"],
+                                      capsys)
+        fence_held = len(sim.stored_items(mission_type=1))
+        mission_held = len(sim.stored_items(mission_type=0))
+    assert code == 130 and payload["ok"] is False, err
+    (mission,) = payload["transfers"]
+    assert mission["verified"] and mission["count"] == mission_held and fence_held == 0
+    assert (f"the mission ({mission_held} items) was uploaded and verified; nothing else was sent"
+            in payload["error"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_a_real_sigint_at_any_moment_of_an_upload_is_reported_as_a_download_shows(tmp_path, autopilot):
+    """A real SIGINT to a real process at moments spread from the upload's first item to the
+    process's end (read-back, comparison, closing the link): whatever the moment, what the JSON says
+    the vehicle holds is what it holds. The CLI once lost the verified upload when the Ctrl-C came
+    after it (real PX4, in CI): its JSON said only "interrupted"."""
+    from ctrl_c_claims import mission_items_claimed
+    from real_mission_cases import long_waypoints_file
+
+    wp = long_waypoints_file(tmp_path / "long.waypoints", autopilot, 300)
+    outcomes: dict[int, int] = {}
+    for k in range(8):
+        with SimVehicle(autopilot=autopilot, port=0) as sim:
+            before = len(sim.stored_items(mission_type=0))
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "mbpf_uav", "upload", "--from", str(wp), "--connect", url(sim.port),
+                 "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                stdin=subprocess.DEVNULL)
+            try:
+                assert sim.wait_until(lambda s: s.server.uploading, 30.0)
+                time.sleep(0.04 * k)  # the 300 items and their read-back take about 0.2 s here
+                proc.send_signal(signal.SIGINT)
+                out, err = proc.communicate(timeout=60)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+            held = len(sim.stored_items(mission_type=0))
+        assert "Traceback" not in err, err[-1500:]
+        payload = json.loads(out.strip().splitlines()[-1])
+        assert mission_items_claimed(proc.returncode, payload, before, autopilot) == held, (k, payload, held)
+        outcomes[proc.returncode] = outcomes.get(proc.returncode, 0) + 1
+    assert outcomes.get(130, 0) >= 2, outcomes  # the early moments land mid-transfer

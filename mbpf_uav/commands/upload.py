@@ -23,6 +23,7 @@ from mbpf_uav.items import MissionLists
 from mbpf_uav.link_options import add_link_options, open_session
 
 TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
+FENCE_UNREAD = "the fence parameters were not read (Ctrl-C): check that the fence is enabled before flying"
 
 EXIT_CODES_HELP = """exit codes:
   0    done (uploaded and verified / downloaded / cleared)
@@ -185,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
     bar = ProgressBar(enabled=not (args.quiet or args.json))
     payload: dict[str, Any] = {"command": "upload", "connect": args.connect, "backend": args.backend}
     notes: list[str] = []
+    report = None
     try:
         with open_session(args) as session:
             payload["autopilot"] = session.autopilot
@@ -195,8 +197,15 @@ def run(args: argparse.Namespace) -> int:
             if lists.fence and profile_for(session.autopilot).fence_needs_enable:
                 from mbpf_uav.mavlink.vehicle_checks import check_fence, fence_text
 
+                payload["fence_check"] = {"enforced": None, "warning": FENCE_UNREAD}  # until they are read
                 payload["fence_check"] = check_fence(session)
                 notes.append(fence_text(payload["fence_check"]))
+        return _report_done(args, payload, report, notes)
+    except KeyboardInterrupt:
+        if report is None:  # before anything was sent (deliver turns its own Ctrl-C into MissionCancelled)
+            raise
+        bar.close()
+        return _interrupted_after(args, payload, report)
     except MbpfError as exc:
         bar.close()
         delivery = getattr(exc, "delivery", None)
@@ -215,6 +224,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"mbpf-uav: {type(exc).__name__}: {exc}", file=sys.stderr)
             return EXIT_INTERRUPTED
         raise
+
+
+def _report_done(args: argparse.Namespace, payload: dict[str, Any], report: Any, notes: list[str]) -> int:
+    """Every list uploaded and verified: say so (JSON, one line per list, the notes), exit 0."""
     payload.update(ok=True, error=None, transfers=[t.as_json() for t in report.transfers])
     lines = [f"{TYPE_NAMES[t.mission_type]}: {t.count} items uploaded and verified"
              f" in {t.elapsed_s:.2f} s" for t in report.transfers]
@@ -225,10 +238,32 @@ def run(args: argparse.Namespace) -> int:
                          f" {payload.get('autopilot')} does, not as sent: {shown}")
     emit(args, payload, "\n".join([f"{args.connect} ({payload.get('autopilot')}): " + "; ".join(lines),
                                     *[n for n in notes if n]]))
+    args.json_printed = args.reported = True  # from here a Ctrl-C changes nothing
     warning = payload.get("fence_check", {}).get("warning")
     if warning and (args.json or args.quiet):
         print(f"mbpf-uav: {warning}", file=sys.stderr)  # never silent, whatever the output mode
     return 0
+
+
+def _interrupted_after(args: argparse.Namespace, payload: dict[str, Any], report: Any) -> int:
+    """Ctrl-C once every list was uploaded and verified: exit 130, and say that the vehicle holds them.
+
+    A Ctrl-C after the success was reported (``args.reported``) changes nothing: exit 0.
+    """
+    if getattr(args, "reported", False):
+        return 0
+    held = " and ".join(f"the new {TYPE_NAMES[t.mission_type]} ({t.count} items)" for t in report.transfers)
+    unread = payload.get("fence_check", {}).get("warning") == FENCE_UNREAD
+    error = (f"MissionCancelled: interrupted (Ctrl-C) after the upload was verified: the vehicle holds {held}"
+             + (f"; {FENCE_UNREAD}" if unread else ""))
+    payload.update(ok=False, error=error, transfers=[t.as_json() for t in report.transfers],
+                   vehicle_holds={TYPE_NAMES[t.mission_type]: {"state": "new", "count": t.count}
+                                  for t in report.transfers})
+    if args.json:
+        print(json.dumps(payload, sort_keys=True))
+        args.json_printed = True
+    print(f"mbpf-uav: {error}", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def mission_home(planned: MissionLists | PendingRtl | Any) -> tuple[float, float, str] | None:

@@ -292,6 +292,10 @@ def deliver(
     except MissionCancelled as exc:
         exc.delivery = DeliveryReport(autopilot=session.autopilot, transfers=tuple(transfers))
         raise
+    except KeyboardInterrupt:  # between two transfers: each list either verified or not started
+        cancelled = MissionCancelled(f"upload cancelled (Ctrl-C) between transfers; {_between(transfers)}")
+        cancelled.delivery = DeliveryReport(autopilot=session.autopilot, transfers=tuple(transfers))
+        raise cancelled from None
     except MbpfError as exc:
         exc.delivery = DeliveryReport(autopilot=session.autopilot, transfers=tuple(transfers),
                                       holdings=holdings(session, lists, transfers))
@@ -319,6 +323,8 @@ def _deliver(session: Session, lists: MissionLists, transfers: list[Transfer], p
             if not report.ack_received:
                 note = "the vehicle's final MISSION_ACK never arrived: judged by the read-back"
             held = session.download(session.link, int(mtype), progress=progress(f"verify {name}"))
+            bad = verify(items, held, session.autopilot)  # a Ctrl-C here is one mid-transfer too
+            changed = () if bad else tuple(vehicle_changes(items, held, session.autopilot))
         except (MissionTransferError, KeyboardInterrupt) as exc:
             err = exc if isinstance(exc, MbpfError) else MissionCancelled(f"{name} upload cancelled")
             on_event(f"{name} upload failed; reading back what the vehicle now holds"
@@ -328,8 +334,6 @@ def _deliver(session: Session, lists: MissionLists, transfers: list[Transfer], p
                                       elapsed_s=time.monotonic() - start, note=note))
             raise with_note(err, note) from exc
         elapsed_s = time.monotonic() - start
-        bad = verify(items, held, session.autopilot)
-        changed = () if bad else tuple(vehicle_changes(items, held, session.autopilot))
         transfers.append(Transfer(mission_type=int(mtype), count=len(items), elapsed_s=elapsed_s,
                                   verified=not bad, mismatches=tuple(str(m) for m in bad), note=note,
                                   changed=changed))
@@ -337,6 +341,13 @@ def _deliver(session: Session, lists: MissionLists, transfers: list[Transfer], p
             shown = "; ".join(str(m) for m in bad[:5])
             more = f" (+{len(bad) - 5} more)" if len(bad) > 5 else ""
             raise VerifyError(f"{name} read back differs from what was sent: {shown}{more}")
+
+
+def _between(transfers: Sequence[Transfer]) -> str:
+    """What the vehicle holds when a Ctrl-C falls between two transfers of :func:`_deliver`."""
+    done = [f"the {TYPE_NAMES[t.mission_type]} ({t.count} items) was uploaded and "
+            + ("verified" if t.verified else "its read-back differs from what was sent") for t in transfers]
+    return "; ".join(done) + "; nothing else was sent" if done else "nothing was sent: the vehicle is as it was"
 
 
 def holdings(session: Session, lists: MissionLists, transfers: Sequence[Transfer]) -> dict[str, Any]:
