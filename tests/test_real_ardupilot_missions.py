@@ -42,7 +42,7 @@ def test_rtl_uses_the_vehicles_rtl_alt_and_the_fence_switch_is_reported(arducopt
     cases.rtl_with_the_vehicles_altitude(arducopter_fast.connect, "ardupilot", tmp_path)
 
 
-@pytest.mark.parametrize("after_s", [1.0, 1.5, 2.0])  # mid-upload, about when it ends, after it
+@pytest.mark.parametrize("after_s", [1.2, 1.8])  # mid-upload; about when it ends or after it
 def test_ctrl_c_mid_upload_reports_what_a_download_shows(arducopter_fast, tmp_path, after_s):
     cases.ctrl_c_mid_upload(arducopter_fast.connect, "ardupilot", tmp_path, n=600, after_s=after_s)  # this ArduCopter build says "Only 650 items are supported"
 

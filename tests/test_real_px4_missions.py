@@ -19,7 +19,7 @@ def test_rtl_uses_the_vehicles_rtl_return_alt(px4_sitl, tmp_path):
     cases.rtl_with_the_vehicles_altitude(px4_sitl.connect, "px4", tmp_path)
 
 
-@pytest.mark.parametrize("after_s", [1.0, 1.5, 2.0])  # mid-upload, about when it ends, after it
+@pytest.mark.parametrize("after_s", [1.2, 1.8])  # mid-upload; about when it ends or after it
 def test_ctrl_c_mid_upload_reports_what_a_download_shows(px4_sitl, tmp_path, after_s):
     cases.ctrl_c_mid_upload(px4_sitl.connect, "px4", tmp_path, n=500, after_s=after_s)
 

@@ -233,15 +233,16 @@ def test_ctrl_c_between_two_transfers_names_the_one_verified_and_nothing_else(tm
 
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
-def test_a_real_sigint_at_any_moment_of_an_upload_is_reported_as_a_download_shows(tmp_path, autopilot):
-    """A real SIGINT to a real process at moments spread from the upload's first item to the
-    process's end (read-back, comparison, closing the link): whatever the moment, what the JSON says
-    the vehicle holds is what it holds. The CLI once lost the verified upload when the Ctrl-C came
-    after it (real PX4, in CI): its JSON said only "interrupted"."""
+def test_a_real_sigint_as_an_upload_ends_is_reported_as_a_download_shows(tmp_path, autopilot):
+    """A real SIGINT to a real process at eight moments from when the vehicle holds the new
+    mission to the process's end (read-back, comparison, closing the link): whatever the moment,
+    what the JSON says the vehicle holds is what it holds. The CLI once lost the verified upload
+    when the Ctrl-C came after it (real PX4, in CI): its JSON said only "interrupted".
+    (Mid-transfer moments: test_ctrl_c_mid_upload_exits_130_and_says_what_the_vehicle_holds.)"""
     from ctrl_c_claims import mission_items_claimed
     from real_mission_cases import long_waypoints_file
 
-    wp = long_waypoints_file(tmp_path / "long.waypoints", autopilot, 300)
+    wp = long_waypoints_file(tmp_path / "long.waypoints", autopilot, 300)  # 299 items after the home line
     outcomes: dict[int, int] = {}
     for k in range(8):
         with SimVehicle(autopilot=autopilot, port=0) as sim:
@@ -251,8 +252,8 @@ def test_a_real_sigint_at_any_moment_of_an_upload_is_reported_as_a_download_show
                  "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                 stdin=subprocess.DEVNULL)
             try:
-                assert sim.wait_until(lambda s: s.server.uploading, 30.0)
-                time.sleep(0.04 * k)  # the 300 items and their read-back take about 0.2 s here
+                assert sim.wait_until(lambda s: len(s.stored_items(mission_type=0)) >= 299, 30.0)
+                time.sleep(0.03 * k)  # the read-back of 299 items alone takes about 0.1 s here
                 proc.send_signal(signal.SIGINT)
                 out, err = proc.communicate(timeout=60)
             finally:
@@ -262,5 +263,8 @@ def test_a_real_sigint_at_any_moment_of_an_upload_is_reported_as_a_download_show
         assert "Traceback" not in err, err[-1500:]
         payload = json.loads(out.strip().splitlines()[-1])
         assert mission_items_claimed(proc.returncode, payload, before, autopilot) == held, (k, payload, held)
+        if proc.returncode == 130:
+            assert "upload cancelled (Ctrl-C)" in payload["error"] or "after the upload was verified" in \
+                payload["error"], payload["error"]
         outcomes[proc.returncode] = outcomes.get(proc.returncode, 0) + 1
-    assert outcomes.get(130, 0) >= 2, outcomes  # the early moments land mid-transfer
+    assert outcomes.get(130, 0) >= 1, outcomes  # k = 0 lands during the read-back

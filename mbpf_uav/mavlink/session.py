@@ -318,6 +318,7 @@ def _deliver(session: Session, lists: MissionLists, transfers: list[Transfer], p
         before = _snapshot(session, int(mtype))
         start = time.monotonic()
         note = ""
+        report = None
         try:
             report = session.upload(session.link, items, int(mtype), progress=progress(f"upload {name}"))
             if not report.ack_received:
@@ -326,7 +327,10 @@ def _deliver(session: Session, lists: MissionLists, transfers: list[Transfer], p
             bad = verify(items, held, session.autopilot)  # a Ctrl-C here is one mid-transfer too
             changed = () if bad else tuple(vehicle_changes(items, held, session.autopilot))
         except (MissionTransferError, KeyboardInterrupt) as exc:
-            err = exc if isinstance(exc, MbpfError) else MissionCancelled(f"{name} upload cancelled")
+            err = exc if isinstance(exc, MbpfError) else MissionCancelled(f"{name} upload cancelled (Ctrl-C)")
+            if report is not None and isinstance(err, MissionCancelled):  # not "download cancelled"
+                err = MissionCancelled(f"{name} upload cancelled (Ctrl-C) after the vehicle took it, while"
+                                       " it was read back")
             on_event(f"{name} upload failed; reading back what the vehicle now holds"
                      " (a vehicle still busy with the upload may take up to 12 s to answer)...")
             note = describe_holdings(session, int(mtype), items, before)
