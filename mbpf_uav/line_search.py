@@ -33,11 +33,17 @@ MIN_TOL_M = 1e-9  # a minimum is reported once sample and proved bound agree thi
 Closest = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
+def row_norms(v: np.ndarray) -> np.ndarray:
+    """Euclidean norms over the last axis: ``np.linalg.norm(v, axis=-1)`` at a fraction of its call cost
+    (these arrays are small and the calls many)."""
+    return np.sqrt(np.einsum("...k,...k->...", v, v))
+
+
 def _value_and_slope(closest: Closest, piece, pa, d, t):
     p = pa + t[:, None] * d
     c, inside = closest(piece, p)
     v = p - c
-    n = np.linalg.norm(v, axis=1)
+    n = row_norms(v)
     out = inside | (n <= 0.0)
     f = np.where(out, 0.0, n)
     g = np.where(out, 0.0, np.einsum("ij,ij->i", v, d) / np.where(out, 1.0, n))
@@ -63,49 +69,51 @@ def segment_minima(closest: Closest, piece: np.ndarray, pa: np.ndarray, d: np.nd
     f01, g01 = _value_and_slope(closest, np.concatenate([piece, piece]), np.vstack([pa, pa]), np.vstack([d, d]),
                                 np.repeat([0.0, 1.0], n))
     f0, f1, g0, g1 = f01[:n], f01[n:], g01[:n], g01[n:]
+    best_all = np.minimum(f0, f1)  # per pair, the smallest sample (the answer without a threshold)
+    best_min = float(best_all.min())  # over all pairs, for global_min
+    hit = np.zeros(n, dtype=bool)
+    # The state of the pairs still undecided, compacted each round (the decided ones leave the arrays).
+    idx = np.arange(n)
     lo, hi = np.zeros(n), np.ones(n)
     flo, glo, fhi, ghi = f0, g0, f1, g1
-    best = np.minimum(f0, f1)
+    best = best_all.copy()
     lower = np.where(g0 >= 0.0, f0, np.where(g1 <= 0.0, f1, -np.inf))  # minimum at an end: exact
-    hit = np.zeros(n, dtype=bool)
-    active = np.arange(n)
+    piece, pa, d = np.asarray(piece), np.asarray(pa), np.asarray(d)
     for rnd in range(max_rounds + 1):
         # decide what can be decided, keep the rest
-        A = active
-        inner = (glo[A] < 0.0) & (ghi[A] > 0.0)
-        ts = np.where(inner, (fhi[A] - flo[A] + glo[A] * lo[A] - ghi[A] * hi[A])
-                      / np.where(inner, glo[A] - ghi[A], 1.0), lo[A])
-        bound = np.where(inner, flo[A] + glo[A] * (ts - lo[A]), lower[A])
-        lower[A] = np.maximum(lower[A], bound)
-        b, lb = best[A], lower[A]
+        inner = (glo < 0.0) & (ghi > 0.0)
+        ts = np.where(inner, (fhi - flo + glo * lo - ghi * hi) / np.where(inner, glo - ghi, 1.0), lo)
+        lower = np.maximum(lower, np.where(inner, flo + glo * (ts - lo), lower))
         if threshold is not None:
-            newly_hit = b <= threshold + band_m
-            hit[A[newly_hit]] = True
-            keep = ~newly_hit & (lb <= threshold)
+            newly_hit = best <= threshold + band_m
+            hit[idx[newly_hit]] = True
+            keep = ~newly_hit & (lower <= threshold)
         elif global_min:
-            keep = (lb < best.min()) & (b - lb > tol_m)
+            keep = (lower < best_min) & (best - lower > tol_m)
         else:
-            keep = b - lb > tol_m
-        active = A[keep]
-        if len(active) == 0 or rnd == max_rounds:
+            keep = best - lower > tol_m
+        if not keep.all():
+            best_all[idx[~keep]] = best[~keep]
+            idx, lo, hi, flo, glo, fhi, ghi, best, lower = (
+                x[keep] for x in (idx, lo, hi, flo, glo, fhi, ghi, best, lower))
+            piece, pa, d = piece[keep], pa[keep], d[keep]
+        if len(idx) == 0 or rnd == max_rounds:
             break
-        A = active
-        w = hi[A] - lo[A]
+        w = hi - lo
         if rnd % 3 == 2:
-            t = lo[A] + 0.5 * w
+            t = lo + 0.5 * w
         else:
-            t = lo[A] - glo[A] * w / (ghi[A] - glo[A])  # the slope's secant root
-            t = np.clip(t, lo[A] + 1e-3 * w, hi[A] - 1e-3 * w)
-        f, g = _value_and_slope(closest, piece[A], pa[A], d[A], t)
-        best[A] = np.minimum(best[A], f)
+            t = lo - glo * w / (ghi - glo)  # the slope's secant root
+            t = np.minimum(np.maximum(t, lo + 1e-3 * w), hi - 1e-3 * w)
+        f, g = _value_and_slope(closest, piece, pa, d, t)
+        best = np.minimum(best, f)
+        best_min = min(best_min, float(f.min()))
         right = g > 0.0  # the minimum is left of t
-        at_min = g == 0.0
-        lower[A[at_min]] = f[at_min]  # a zero slope of a convex function: this is the minimum
-        hi[A] = np.where(right, t, hi[A])
-        fhi[A], ghi[A] = np.where(right, f, fhi[A]), np.where(right, g, ghi[A])
-        lo[A] = np.where(right, lo[A], t)
-        flo[A], glo[A] = np.where(right, flo[A], f), np.where(right, glo[A], g)
+        lower = np.where(g == 0.0, f, lower)  # a zero slope of a convex function: this is the minimum
+        hi, fhi, ghi = np.where(right, t, hi), np.where(right, f, fhi), np.where(right, g, ghi)
+        lo, flo, glo = np.where(right, lo, t), np.where(right, flo, f), np.where(right, glo, g)
     if threshold is not None:
-        hit[active] = True  # undecided: never called free
+        hit[idx] = True  # undecided: never called free
         return hit
-    return best
+    best_all[idx] = best
+    return best_all

@@ -35,13 +35,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from mbpf_uav.line_search import segment_minima
+from mbpf_uav.line_search import row_norms, segment_minima
 
 _BIG = 1.0e4  # metres an obstacle is extended through a bounds face it touches
 # Bounding columns (the spatial index) cover only the part of a piece within this
 # pad of the bounds: for a point inside the bounds, the nearest point of a piece
 # extended through a bounds face lies in that part (the extension is straight out).
 _COLUMN_PAD_M = 1.0
+BOUNDS_TOL_M = 1e-9  # m: a point this far outside the bounds still counts as inside (rounding)
 # m: candidate filters keep a pair this much beyond the reach, so rounding never drops a needed one
 _FILTER_SLACK_M = 1e-6
 # The sampling pre-filter of segments_free: (step as a multiple of the base step, most samples per
@@ -270,9 +271,12 @@ def offset_vertices(poly: np.ndarray, delta_m: float) -> np.ndarray:
 def _closest_obb(params: dict, idx: np.ndarray, p: np.ndarray):
     c, h, cs, sn = params["center"][idx], params["half"][idx], params["cos"][idx], params["sin"][idx]
     d = p - c
-    q = np.stack([cs * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + cs * d[:, 1], d[:, 2]], axis=1)
-    inside = np.all(np.abs(q) < h, axis=1)
-    clamped = np.clip(q, -h, h)
+    q = np.empty_like(d)  # column by column: np.stack costs more than the arithmetic on these small arrays
+    q[:, 0] = cs * d[:, 0] + sn * d[:, 1]
+    q[:, 1] = cs * d[:, 1] - sn * d[:, 0]
+    q[:, 2] = d[:, 2]
+    inside = (np.abs(q) < h).all(axis=1)
+    clamped = np.minimum(np.maximum(q, -h), h)  # np.clip, without its dispatch
     if np.any(inside):
         qi, hi = q[inside], h[inside]
         gap = hi - np.abs(qi)
@@ -283,14 +287,17 @@ def _closest_obb(params: dict, idx: np.ndarray, p: np.ndarray):
         proj[rows, ax] = sgn * hi[rows, ax]
         clamped[inside] = proj
     x, y = clamped[:, 0], clamped[:, 1]
-    world = np.stack([cs * x - sn * y, sn * x + cs * y, clamped[:, 2]], axis=1) + c
+    world = np.empty_like(clamped)
+    world[:, 0] = cs * x - sn * y + c[:, 0]
+    world[:, 1] = sn * x + cs * y + c[:, 1]
+    world[:, 2] = clamped[:, 2] + c[:, 2]
     return world, inside
 
 
 def _closest_sphere(params: dict, idx: np.ndarray, p: np.ndarray):
     c, r = params["center"][idx], params["radius"][idx]
     d = p - c
-    n = np.linalg.norm(d, axis=1)
+    n = row_norms(d)
     unit = np.where(n[:, None] > 1e-12, d / np.maximum(n, 1e-12)[:, None], np.array([0.0, 0.0, 1.0]))
     return c + r[:, None] * unit, n < r
 
@@ -299,7 +306,7 @@ def _closest_cylinder(params: dict, idx: np.ndarray, p: np.ndarray):
     cxy, r = params["center"][idx], params["radius"][idx]
     z0, z1 = params["z_min"][idx], params["z_max"][idx]
     dxy = p[:, :2] - cxy
-    rho = np.linalg.norm(dxy, axis=1)
+    rho = row_norms(dxy)
     unit = np.where(rho[:, None] > 1e-12, dxy / np.maximum(rho, 1e-12)[:, None], np.array([1.0, 0.0]))
     z = p[:, 2]
     inside = (rho < r) & (z > z0) & (z < z1)
@@ -397,6 +404,9 @@ class _PieceSet:
 
     def closest(self, piece: np.ndarray, pts: np.ndarray):
         """Closest surface point of ``piece[i]`` to ``pts[i]``, and inside flags."""
+        if len(self.kinds) == 1:  # one kind (all boxes, all cylinders...): no split and merge
+            kind = self.kinds[0]
+            return _CLOSEST[kind.name](kind.params, self.local[piece], pts)
         out = np.empty_like(pts)
         inside = np.zeros(len(pts), dtype=bool)
         kinds = self.kind_of[piece]
@@ -424,7 +434,7 @@ class _PieceSet:
         axis = self.axis_xy[piece]
         dd = np.einsum("ij,ij->i", d, d)
         t = np.clip(np.einsum("ij,ij->i", axis - pa, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
-        across = np.linalg.norm(pa + t[:, None] * d - axis, axis=1) - self.radius_xy[piece]
+        across = row_norms(pa + t[:, None] * d - axis) - self.radius_xy[piece]
         z_lo, z_hi = np.minimum(a[:, 2], b[:, 2]), np.maximum(a[:, 2], b[:, 2])
         up = np.maximum(self.z_lo[piece] - z_hi, z_lo - self.z_hi[piece])
         return np.maximum(across, up) <= reach_m + _FILTER_SLACK_M
@@ -465,7 +475,7 @@ class _PieceSet:
 
     def _pairs_within(self, pts: np.ndarray, pi: np.ndarray, oi: np.ndarray, reach: np.ndarray):
         """The candidate pairs (``pi``, ``oi``, broadcast together) whose bounding column is within reach."""
-        across = np.maximum(np.linalg.norm(pts[pi, :2] - self.axis_xy[oi], axis=-1) - self.radius_xy[oi], 0.0)
+        across = np.maximum(row_norms(pts[pi, :2] - self.axis_xy[oi]) - self.radius_xy[oi], 0.0)
         z = pts[pi, 2]
         up = np.maximum(np.maximum(self.z_lo[oi] - z, z - self.z_hi[oi]), 0.0)
         keep = across * across + up * up <= reach[pi] ** 2
@@ -608,7 +618,7 @@ class Bounds:
     min_m: tuple[float, float, float]
     max_m: tuple[float, float, float]
 
-    def contains(self, points: np.ndarray, tol_m: float = 1e-9) -> np.ndarray:
+    def contains(self, points: np.ndarray, tol_m: float = BOUNDS_TOL_M) -> np.ndarray:
         p = np.atleast_2d(points)
         return np.all((p >= np.asarray(self.min_m) - tol_m) & (p <= np.asarray(self.max_m) + tol_m), axis=1)
 
@@ -635,6 +645,7 @@ class World:
         self.bounds = bounds
         self.clearance_m = float(clearance_m)
         lo, hi = np.asarray(bounds.min_m, float), np.asarray(bounds.max_m, float)
+        self._box_lo, self._box_hi = lo - BOUNDS_TOL_M, hi + BOUNDS_TOL_M  # Bounds.contains, for segments_free
         # What is solid for planning: obstacles[i] as planned around (no_fly ones full height).
         self.solids: tuple = tuple(effective_solid(ob, lo, hi) for ob in self.obstacles)
         self._solid = _build_pieceset(
@@ -660,7 +671,7 @@ class World:
         pi, oi = self._solid.pairs_near(pts, reach_m)
         if len(pi):
             c, inside = self._solid.closest(oi, pts[pi])
-            d = np.linalg.norm(pts[pi] - c, axis=1)
+            d = row_norms(pts[pi] - c)
             d = np.where(inside, -d, d)
             np.minimum.at(best, pi, d)
             winner = np.flatnonzero(d == best[pi])
@@ -746,7 +757,8 @@ class World:
         """
         c = self.clearance_m if clearance_m is None else float(clearance_m)
         a, b = _as_points(a), _as_points(b)
-        free = self.bounds.contains(a) & self.bounds.contains(b)  # the bounds are convex
+        lo, hi = self._box_lo, self._box_hi  # the bounds are convex: both ends inside is the whole segment
+        free = ((a >= lo) & (a <= hi) & (b >= lo) & (b <= hi)).all(axis=1)
         free &= ~self._sampled_hits(a, b, c)  # cheap and certain: a sample on the segment is too close
         look = np.flatnonzero(free)
         si, oi = self._segment_pairs(a[look], b[look], c + 1e-6)
@@ -768,7 +780,7 @@ class World:
         # Sparse on purpose: the exact search is cheap now, the samples only spare it the
         # long segments that plainly run through an obstacle.
         step = 3.0 * max(c, 1.0)
-        length = np.linalg.norm(b - a, axis=1)
+        length = row_norms(b - a)
         if not self._solid.trees:
             return hits
         for factor, most in _SAMPLE_PASSES:
@@ -789,14 +801,14 @@ class World:
         pi, oi = self._solid.pairs_near(samples, c)
         if len(pi):
             cp, inside = self._solid.closest(oi, samples[pi])
-            close = inside | (np.linalg.norm(samples[pi] - cp, axis=1) <= c)
+            close = inside | (row_norms(samples[pi] - cp) <= c)
             hits[seg[pi[close]]] = True
         return hits
 
     def _segment_pairs(self, a: np.ndarray, b: np.ndarray, reach_m: float):
         """(segment index, convex piece index) pairs whose bounding column may lie within ``reach_m``."""
         mid = (a + b) / 2.0
-        half = np.linalg.norm(b - a, axis=1) / 2.0
+        half = row_norms(b - a) / 2.0
         si, oi = self._convex.pairs_near(mid, half + reach_m)
         if len(si):
             keep = self._convex.columns_within(a[si], b[si], oi, reach_m)
