@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from mbpf_uav.line_search import row_norms
 from mbpf_uav.world import World
 
 
@@ -61,7 +62,7 @@ class Field:
         d, closest, _ = self.world.nearest(pts, self._reach)
         e_obs = d - self.world.clearance_m
         diff = pts - closest
-        norm = np.linalg.norm(diff, axis=1)
+        norm = row_norms(diff)
         g_obs = np.zeros_like(pts)
         ok = np.isfinite(d) & (norm > 1e-12)
         g_obs[ok] = np.sign(d[ok])[:, None] * diff[ok] / norm[ok][:, None]

@@ -444,9 +444,12 @@ class _PieceSet:
         empty = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
         if not self.trees or len(pts) == 0:
             return empty
-        reach = np.broadcast_to(np.asarray(reach, dtype=float), (len(pts),))
-        if len(pts) * len(self.radius_xy) <= _BRUTE_PAIRS:
-            return self._pairs_within(pts, np.arange(len(pts))[:, None], np.arange(len(self.radius_xy))[None], reach)
+        reach = np.asarray(reach, dtype=float)
+        if reach.ndim == 0:
+            reach = np.full(len(pts), float(reach))
+        if len(pts) * len(self.radius_xy) <= _BRUTE_PAIRS:  # every pair at once: the rows and columns kept
+            return np.nonzero(self._within(pts, np.arange(len(pts))[:, None], np.arange(len(self.radius_xy))[None],
+                                           reach))
         out_p, out_o = [], []
         uniform = float(reach.max()) <= 1.5 * float(reach.min()) + 1.0
         xy = pts[:, :2]
@@ -466,21 +469,19 @@ class _PieceSet:
                     continue
                 pi = np.repeat(np.arange(len(pts)), counts)
                 oi = members[np.fromiter(itertools.chain.from_iterable(lists), dtype=int, count=total)]
-            pi, oi = self._pairs_within(pts, pi, oi, reach)
-            out_p.append(pi)
-            out_o.append(oi)
+            keep = self._within(pts, pi, oi, reach)
+            out_p.append(pi[keep])
+            out_o.append(oi[keep])
         if not out_p:
             return empty
         return np.concatenate(out_p), np.concatenate(out_o)
 
-    def _pairs_within(self, pts: np.ndarray, pi: np.ndarray, oi: np.ndarray, reach: np.ndarray):
-        """The candidate pairs (``pi``, ``oi``, broadcast together) whose bounding column is within reach."""
+    def _within(self, pts: np.ndarray, pi: np.ndarray, oi: np.ndarray, reach: np.ndarray) -> np.ndarray:
+        """Whether the candidate pair (``pi``, ``oi``, broadcast together)'s bounding column is within reach."""
         across = np.maximum(row_norms(pts[pi, :2] - self.axis_xy[oi]) - self.radius_xy[oi], 0.0)
         z = pts[pi, 2]
         up = np.maximum(np.maximum(self.z_lo[oi] - z, z - self.z_hi[oi]), 0.0)
-        keep = across * across + up * up <= reach[pi] ** 2
-        pi, oi = np.broadcast_arrays(pi, oi)
-        return pi[keep], oi[keep]
+        return across * across + up * up <= reach[pi] ** 2
 
 
 def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
