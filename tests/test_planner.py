@@ -281,3 +281,31 @@ def test_snake_energy_change_matches_the_whole_contour_energy(n: int) -> None:
             moved = v.copy()
             moved[i] += step * o
             assert got[j, k] == pytest.approx(_contour_energy(moved, alpha, beta) - base, abs=1e-9)
+
+
+@pytest.mark.parametrize("family", ["city", "forest"])
+def test_snake_skipping_points_whose_window_did_not_move_changes_nothing(family, monkeypatch):
+    """A point judged again with the same neighbours at the same proximity would stay: skipping it gives
+    the same contour, bit for bit, with fewer segments tested (a shortcut path in a city and a forest)."""
+    from benchmarks.worlds import family_world
+    from mbpf_uav.planner import snake as snake_module
+
+    world, s, g = family_world(family, 2)
+    pts = plan(world, s, g, PlannerConfig(snake=None)).final.points
+    tested = []
+    real_free = World.segments_free
+
+    def counted(self, a, b, *args, **kwargs):
+        tested.append(len(np.atleast_2d(a)))
+        return real_free(self, a, b, *args, **kwargs)
+
+    monkeypatch.setattr(World, "segments_free", counted)
+    config = PlannerConfig().snake
+    skipped = snake(pts, world, config)
+    with_skip = sum(tested)
+    real_relax = snake_module._relax
+    monkeypatch.setattr(snake_module, "_relax", lambda *a, **k: real_relax(*a, **k, skip_unchanged=False))
+    tested.clear()
+    every = snake(pts, world, config)
+    np.testing.assert_array_equal(skipped, every)
+    assert with_skip < sum(tested)

@@ -109,8 +109,13 @@ def snake(points: np.ndarray, world: World, config: SnakeConfig, *, margin_m: fl
 
 
 def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, band: float, proximity: float,
-           final_value: float, offsets: np.ndarray, *, zone_m: float, deadline: Deadline) -> None:
-    """Sweeps of the neighbourhood search at one resolution, in place."""
+           final_value: float, offsets: np.ndarray, *, zone_m: float, deadline: Deadline,
+           skip_unchanged: bool = True) -> None:
+    """Sweeps of the neighbourhood search at one resolution, in place.
+
+    ``skip_unchanged`` (False only to check that it changes nothing): points whose energy window did
+    not move since they were last judged at this proximity are not judged again.
+    """
     lo, hi = np.asarray(world.bounds.min_m), np.asarray(world.bounds.max_m)
     stay = int(np.flatnonzero(np.all(offsets == 0.0, axis=1))[0])
     halves = (np.arange(1, len(v) - 1, 2), np.arange(2, len(v) - 1, 2))
@@ -121,6 +126,11 @@ def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, band: flo
 
     level_sweeps = 0
     seg_free = world.segments_free(v[:-1], v[1:], c, band_m=band)  # segment k joins v[k] and v[k + 1]
+    # A point whose energy window (itself and two neighbours each side) has not moved since it was last
+    # judged at this proximity would be judged the same again, and stay: it is skipped. Ticks count halves.
+    tick, level_tick = 0, 0
+    last_move = np.full(len(v) + 4, -1)  # padded by 2 each side: last_move[j + 2] is point j's
+    last_judged = np.full(len(v), -1)
     for _ in range(config.max_sweeps):
         if proximity < final_value:
             break
@@ -128,8 +138,13 @@ def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, band: flo
         level_sweeps += 1
         moved = 0
         for idx in halves:
+            tick += 1
+            window = np.max(np.stack([last_move[idx + k] for k in range(5)]), axis=0) if len(idx) else idx
+            if skip_unchanged:
+                idx = idx[(window >= last_judged[idx]) | (last_judged[idx] <= level_tick)]
             if len(idx) == 0:
                 continue
+            last_judged[idx] = tick
             before, after = seg_free[idx - 1], seg_free[idx]
             hot = ~(before & after)  # next to a colliding segment: the external energy acts
             cand = v[idx][:, None, :] + proximity * offsets[None]  # (M, K, 3)
@@ -161,7 +176,8 @@ def _relax(v: np.ndarray, world: World, config: SnakeConfig, c: float, band: flo
             v[idx[move]] = cand[move, best[move]]
             seg_free[idx[move] - 1] = new_before[move, best[move]]
             seg_free[idx[move]] = new_after[move, best[move]]
+            last_move[idx[move] + 2] = tick
             moved += len(move)
         if moved == 0 or level_sweeps >= config.sweeps_per_level:
             proximity *= config.variation
-            level_sweeps = 0
+            level_sweeps, level_tick = 0, tick
