@@ -6,7 +6,7 @@
 First the hard families of ``benchmarks.worlds.family_world`` (slalom, cup,
 slot, low and tall blocks, slab, maze, courtyard, city, forest, spheres and
 the two large ones), where ours (the default: the MBPF chains coherent exits,
-plain, left, right and over, post-processed cheapest first and the shortest
+plain, left, right, over and flank, post-processed cheapest first and the shortest
 kept: ``planner.chains``) and
 the paper's plain MBPF chain alone, each
 with our post-processing, run beside OMPL; then the random worlds. Both

@@ -21,6 +21,7 @@ from mbpf_uav.path import polyline_gap_m
 from mbpf_uav.planner import PlannerConfig, gate, plan
 from mbpf_uav.planner.aside import SIDE_FRACTION, aside_points, side_ties
 from mbpf_uav.planner.config import CHAINS
+from mbpf_uav.planner.flank import flank_points
 from mbpf_uav.planner.mbpf import densify, initial_points
 from mbpf_uav.planner.over import ABOVE_M, over_points
 from mbpf_uav.scenario import scenario_from_mapping
@@ -373,3 +374,45 @@ def test_a_chain_beside_the_line_keeps_the_heights_of_the_line_near_the_floor():
     line, fld = _straight_chain(low, start, goal)
     pts = aside_points(line, fld, 50, "right", planar=True)
     assert pts is not None and np.all(pts[:, 2] == 0.3)
+
+
+# --------------------------------------------------------------------------- the chain past one flank of a row
+
+
+def test_past_one_flank_of_a_staggered_row_the_path_is_shorter_than_over_every_roof():
+    """Slalom seed 0: without the flank chain the path flies over all five roofs (1.050x the reference);
+    the flank chain passes beside the first and the last box and over the middle ones, climbing and
+    descending gradually, all on one side of the line."""
+    world, start, goal = family_world("slalom", 0)
+    without = plan(world, start, goal, PlannerConfig(chains=tuple(c for c in CHAINS if c != "flank")))
+    res = plan(world, start, goal)
+    assert without.ok and res.ok and res.chain == "flank"
+    assert res.final.length_m < 0.985 * without.final.length_m
+    _exactly_safe(world, res.final.points, start, goal)
+    pts = res.final.points
+    first, last = world.obstacles[0], world.obstacles[-1]
+    for box in (first, last):  # beside the first and the last box: under their roofs
+        across = (pts[:, 0] > box.min_m[0]) & (pts[:, 0] < box.max_m[0])
+        assert np.all(pts[across, 2] < box.max_m[2])
+    middle = (pts[:, 0] > world.obstacles[1].min_m[0]) & (pts[:, 0] < world.obstacles[3].max_m[0])
+    assert np.all(pts[middle, 1] < 0.0)  # one flank (-y) all along the middle of the row
+
+
+def test_flank_points_keep_one_side_and_go_over_where_it_is_barred():
+    world, start, goal = _slalom()  # three boxes, the middle one reaching the -y wall
+    pts, fld = _straight_chain(world, start, goal)
+    q = flank_points(pts, fld, planar=False)
+    assert q is not None and len(q) == len(pts) and np.array_equal(q[0], start) and np.array_equal(q[-1], goal)
+    middle = (q[:, 0] > 40.0) & (q[:, 0] < 46.0)
+    assert np.all(q[middle, 2] > 20.0)  # over the box that bars the -y side ...
+    outer = ((q[:, 0] > 20.0) & (q[:, 0] < 26.0)) | ((q[:, 0] > 60.0) & (q[:, 0] < 66.0))
+    assert np.all(q[outer, 1] < -8.0) and np.all(q[outer, 2] == 10.0)  # ... past the others' tips, at the line's height
+    assert flank_points(pts, fld, planar=True) is None  # it climbs: not in 2-D mode
+
+
+def test_no_flank_chain_where_no_side_is_barred_or_nothing_is_passed_beside():
+    blocks, start, goal = _blocks_on_the_line(3)  # free on every side: a side for all, over for none
+    pts, fld = _straight_chain(blocks, start, goal)
+    assert flank_points(pts, fld, planar=False) is None
+    assert "flank" not in PlannerConfig(mode="2d", altitude_m=10.0).chain_kinds
+    assert "flank" in PlannerConfig().chain_kinds

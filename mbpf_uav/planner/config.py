@@ -11,10 +11,12 @@ from dataclasses import dataclass, field
 POST_STAGES = ("shortcut", "snake", "tighten")  # the post-processing stages a mission may list in ``post``
 MODES = ("3d", "2d")
 # the MBPF chains a mission may list in ``chains``: coherent exits, the paper's plain MBPF, the plain chain started
-# beside the straight line on its left and on its right (``planner/aside.py``), and the plain chain started over the
-# obstacles on the line (``planner/over.py``)
-CHAINS = ("exits", "plain", "left", "right", "over")
-LATER_CHAINS = ("left", "right", "over")  # chains from their own initial points: never the only chain built
+# beside the straight line on its left and on its right (``planner/aside.py``), the plain chain started over the
+# obstacles on the line (``planner/over.py``), and the straight chain's runs moved past one flank of a row, over
+# where it is barred (``planner/flank.py``)
+CHAINS = ("exits", "plain", "left", "right", "over", "flank")
+LATER_CHAINS = ("left", "right", "over", "flank")  # chains from their own initial points: never the only chain built
+CLIMBING_CHAINS = ("over", "flank")  # chains that leave the line's height: not in 2-D mode
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -99,11 +101,11 @@ class PlannerConfig:
     @property
     def chain_kinds(self) -> tuple[str, ...]:
         """The MBPF chains to build, in order: ``chains``, but only the paper's ``plain`` chain when ``exits`` is
-        off (our additions to the chain off), never ``over`` in 2-D mode (it climbs), and ``plain`` first when
+        off (our additions to the chain off), never ``over`` or ``flank`` in 2-D mode (they climb), and ``plain`` first when
         only ``LATER_CHAINS`` are listed (there may be nothing to fly over, or no side to start beside)."""
         kinds = tuple(c for c in self.chains if self.exits or c == "plain")
         if self.planar:
-            kinds = tuple(c for c in kinds if c != "over")
+            kinds = tuple(c for c in kinds if c not in CLIMBING_CHAINS)
         if kinds and set(kinds) <= set(LATER_CHAINS):
             kinds = ("plain", *kinds)
         return kinds or ("plain",)

@@ -34,6 +34,7 @@ from mbpf_uav.planner.chain import mbpf_chain
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import LATER_CHAINS, PlannerConfig
 from mbpf_uav.planner.deadline import Deadline, TimeLimitReached
+from mbpf_uav.planner.flank import flank_points
 from mbpf_uav.planner.mbpf import MbpfReport, densify, initial_points
 from mbpf_uav.planner.over import over_points
 from mbpf_uav.planner.shortcut import shortcut
@@ -275,7 +276,7 @@ class _Candidate:
 def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain | None], pts: np.ndarray, fld: Field,
                  cfg: PlannerConfig, c_mend: float, band: float) -> tuple[str, ...]:
     """The chains of ``kinds``, cheapest to post-process first, then those from their own initial points
-    (``LATER_CHAINS``: beside the line, then over the obstacles).
+    (``LATER_CHAINS``: beside the line, over the obstacles, past one flank).
 
     The plain chain is cheap to build, and cheap to post-process unless many
     of its segments still collide (each one a detour search for the shortcut):
@@ -302,10 +303,16 @@ def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_m
                  band: float, *, ties: Callable[[], int] | None = None) -> _Chain | None:
     """The MBPF stage from the (densified) points: coherent exits (``exits``), the plain chain, or the plain chain
     from its own initial points, densified alike (``left`` and ``right``: beside the straight line, ``aside.py``;
-    ``over``: over the obstacles, ``over.py``); None when there is no such chain (nothing to fly over, no obstacle
-    met near its middle). ``ties`` gives the straight chain's ``side_ties`` (counted once by the caller)."""
+    ``over``: over the obstacles, ``over.py``), or from the straight chain's runs moved past one flank of a row
+    (``flank``, ``flank.py``); None when there is no such chain (nothing to fly over, no obstacle met near its
+    middle, no flank with runs beside and over). ``ties`` gives the straight chain's ``side_ties`` (counted once by the caller)."""
     t0 = time.perf_counter()
-    if kind in LATER_CHAINS:
+    if kind == "flank":  # the densified straight chain's runs moved: dense already
+        moved = flank_points(pts, fld, planar=cfg.planar)
+        if moved is None:
+            return None
+        pts = moved
+    elif kind in LATER_CHAINS:
         own = (over_points(fld.world, pts[0], pts[-1], cfg.points, fld.safe_distance_m) if kind == "over"
                else aside_points(pts, fld, cfg.points, kind, planar=cfg.planar, ties=None if ties is None else ties()))
         if own is None:
