@@ -12,8 +12,8 @@ run that keeps the side, every point takes the outermost of those faces'
 offsets (one flank for the whole row); the heights are each run's own.
 MBPF, its mend rounds and its crossings then take the chain round what is
 still in its way, and the snake smooths the climb, which the straight
-chain's exits cannot give: in slalom worlds the final path is 2-4 % shorter
-than the one over every roof.
+chain's exits cannot give: in four of five slalom worlds the final path is
+0.8-2.5 % shorter than the one over every roof.
 """
 
 from __future__ import annotations
