@@ -268,3 +268,15 @@ def test_a_real_sigint_as_an_upload_ends_is_reported_as_a_download_shows(tmp_pat
                 payload["error"], payload["error"]
         outcomes[proc.returncode] = outcomes.get(proc.returncode, 0) + 1
     assert outcomes.get(130, 0) >= 1, outcomes  # k = 0 lands during the read-back
+
+
+def test_ctrl_c_right_after_the_upload_verified_still_says_the_fence_was_not_checked(tmp_path, capsys,
+                                                                                     monkeypatch):
+    from mbpf_uav.commands import upload
+
+    _ctrl_c_on_call(monkeypatch, upload.ProgressBar, "close")  # its first call follows the verified upload
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        code, payload, err = run_json(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--json"],
+                                      capsys)
+    assert code == 130 and all(t["verified"] for t in payload["transfers"]), err
+    assert "fence parameters were not read" in payload["error"]

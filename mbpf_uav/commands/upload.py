@@ -193,11 +193,13 @@ def run(args: argparse.Namespace) -> int:
             payload["home_check"] = _check_home(args, session, planned)
             lists = _with_vehicle_rtl(session, planned, payload, notes)
             report = deliver(session, lists, progress=bar.callback, on_event=notice(bar))
+            fence_to_check = bool(lists.fence) and profile_for(session.autopilot).fence_needs_enable
+            if fence_to_check:
+                payload["fence_check"] = {"enforced": None, "warning": FENCE_UNREAD}  # until they are read
             bar.close()
-            if lists.fence and profile_for(session.autopilot).fence_needs_enable:
+            if fence_to_check:
                 from mbpf_uav.mavlink.vehicle_checks import check_fence, fence_text
 
-                payload["fence_check"] = {"enforced": None, "warning": FENCE_UNREAD}  # until they are read
                 payload["fence_check"] = check_fence(session)
                 notes.append(fence_text(payload["fence_check"]))
         return _report_done(args, payload, report, notes)
