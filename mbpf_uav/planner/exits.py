@@ -154,10 +154,7 @@ def exit_candidates(points: np.ndarray, field: Field, *, planar: bool = False,
     if len(pts) < 3 or not field.world.obstacles:
         return [(pts, 0, "own")]
     runs = run_faces(pts, field, planar=planar, bounds_margin_m=bounds_margin_m)
-    own = {}
-    for k, (_, _, faces) in enumerate(runs):
-        if faces:
-            own[k] = min(faces, key=lambda f: faces[f][0])
+    own = own_faces(runs)
     choices, orders = [own], []
     # only runs with a neighbour closer than the cluster gap along the chain choose together
     arc = arc_lengths(pts)
@@ -166,18 +163,13 @@ def exit_candidates(points: np.ndarray, field: Field, *, planar: bool = False,
     together = {k for k in own if (k > 0 and close[k - 1]) or (k < len(runs) - 1 and close[k])}
     if together:
         for order in _preferences(planar):
-            pick = {k: (own[k] if k not in together else
-                        next((f for f in order if f in faces and faces[f][0][0] <= faces[own[k]][0][0]), own[k]))
-                    for k, (_, _, faces) in enumerate(runs) if k in own}
+            pick = preferred_faces(runs, own, order, among=together)
             if pick not in choices:
                 choices.append(pick)
                 orders.append(order)
     out = []
     for n, pick in enumerate(choices):
-        q = pts.copy()
-        for k, face in pick.items():
-            i0, i1, faces = runs[k]
-            q[i0 : i1 + 1] = faces[face][1]
+        q = moved_by(pts, runs, pick)
         label = "own" if n == 0 else "prefer " + " then ".join(_face_name(f) for f in orders[n - 1])
         out.append((q, len(pick), label))
         if len(pick) >= 2:
@@ -188,6 +180,34 @@ def exit_candidates(points: np.ndarray, field: Field, *, planar: bool = False,
             if env is not None:
                 out.append((env, len(pick), label + ", cluster envelope"))
     return out
+
+
+def own_faces(runs: list) -> dict[int, tuple[int, int]]:
+    """Each run's own best face (fewest colliding segments, then shortest), by run index (of ``run_faces``);
+    a run with no face is left out."""
+    return {k: min(faces, key=lambda f: faces[f][0]) for k, (_, _, faces) in enumerate(runs) if faces}
+
+
+def preferred_faces(runs: list, own: dict[int, tuple[int, int]], order: tuple[tuple[int, int], ...], *,
+                    among: set[int] | None = None) -> dict[int, tuple[int, int]]:
+    """Each run's face under the preference ``order``: the first face of the order it has with no more
+    colliding segments than its own best (``own``), else its own; runs not ``among`` (None: all) keep their own."""
+    pick = {}
+    for k, face in own.items():
+        faces = runs[k][2]
+        if among is None or k in among:
+            face = next((f for f in order if f in faces and faces[f][0][0] <= faces[face][0][0]), face)
+        pick[k] = face
+    return pick
+
+
+def moved_by(pts: np.ndarray, runs: list, pick: dict[int, tuple[int, int]]) -> np.ndarray:
+    """A copy of the chain ``pts`` with each run of ``pick`` moved onto its picked face."""
+    q = pts.copy()
+    for k, face in pick.items():
+        i0, i1, faces = runs[k]
+        q[i0 : i1 + 1] = faces[face][1]
+    return q
 
 
 def _envelope(pts: np.ndarray, moved: np.ndarray, spans: list[tuple[int, int, tuple[int, int]]],

@@ -22,7 +22,7 @@ import numpy as np
 
 from mbpf_uav.field import Field
 from mbpf_uav.path import polyline_length
-from mbpf_uav.planner.exits import run_faces
+from mbpf_uav.planner.exits import moved_by, own_faces, preferred_faces, run_faces
 
 UP = (2, 1)  # the face over the roof
 BOUNDS_PAD_M = 0.5  # m the faces keep inside the bounds (as the exits chain's)
@@ -36,21 +36,14 @@ def flank_points(points: np.ndarray, field: Field, *, planar: bool) -> np.ndarra
         return None
     pts = np.asarray(points, dtype=float)
     runs = run_faces(pts, field, planar=False, bounds_margin_m=BOUNDS_PAD_M)
-    own = {k: min(faces, key=lambda f: faces[f][0]) for k, (_, _, faces) in enumerate(runs) if faces}
+    own = own_faces(runs)
     best: np.ndarray | None = None
     for face in ((0, -1), (0, 1), (1, -1), (1, 1)):
-        pick = {}
-        for k, (_, _, faces) in enumerate(runs):
-            if k in own:  # the order's first face it has with no more colliding segments than its own best
-                pick[k] = next((f for f in (face, UP) if f in faces and faces[f][0][0] <= faces[own[k]][0][0]),
-                               own[k])
+        pick = preferred_faces(runs, own, (face, UP))
         beside = sorted(k for k, f in pick.items() if f == face)
         if not beside or not any(f == UP for f in pick.values()):
             continue
-        q = pts.copy()
-        for k, f in pick.items():
-            i0, i1, faces = runs[k]
-            q[i0 : i1 + 1] = faces[f][1]
+        q = moved_by(pts, runs, pick)
         axis, side = face
         offsets = [q[runs[k][0], axis] for k in beside]
         a, b = runs[beside[0]][0], runs[beside[-1]][1]
