@@ -15,7 +15,9 @@ MODES = ("3d", "2d")
 # obstacles on the line (``planner/over.py``), and the straight chain's runs moved past one flank of a row, over
 # where it is barred (``planner/flank.py``)
 CHAINS = ("exits", "plain", "left", "right", "over", "flank")
-LATER_CHAINS = ("left", "right", "over", "flank")  # chains from their own initial points: never the only chain built
+# chains built after the first ones (from their own initial points, or the straight chain's runs moved): never the
+# only chain built
+LATER_CHAINS = ("left", "right", "over", "flank")
 CLIMBING_CHAINS = ("over", "flank")  # chains that leave the line's height: not in 2-D mode
 
 
@@ -101,7 +103,7 @@ class PlannerConfig:
     @property
     def chain_kinds(self) -> tuple[str, ...]:
         """The MBPF chains to build, in order: ``chains``, but only the paper's ``plain`` chain when ``exits`` is
-        off (our additions to the chain off), never ``over`` or ``flank`` in 2-D mode (they climb), and ``plain`` first when
+        off (our additions to the chain off), never ``CLIMBING_CHAINS`` in 2-D mode, and ``plain`` first when
         only ``LATER_CHAINS`` are listed (there may be nothing to fly over, or no side to start beside)."""
         kinds = tuple(c for c in self.chains if self.exits or c == "plain")
         if self.planar:

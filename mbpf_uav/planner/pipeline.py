@@ -1,9 +1,10 @@
 """The planning pipeline: densify -> MBPF -> shortcut -> snake -> tighten -> exact safety gate.
 
-The MBPF stage may build five chains (``planner.chains``): coherent exits and
-the paper's plain chain from the same densified points, and the plain chain
+The MBPF stage may build six chains (``planner.chains``): coherent exits and
+the paper's plain chain from the same densified points, the plain chain
 from a line beside the straight one on either side (``aside.py``) and from a
-climb over the obstacles (``over.py``); each is post-processed and the
+climb over the obstacles (``over.py``), and the straight chain's runs moved
+past one flank of a row (``flank.py``); each is post-processed and the
 shortest that passes the gate is kept.
 
 The paper's improvements are separate alternatives; we chain them and keep
@@ -137,7 +138,8 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
 
     Every MBPF chain of ``config.chain_kinds`` (coherent exits, the paper's
     plain chain, both from the same densified points, the chains beside the
-    straight line and the chain over the obstacles) is built in the same
+    straight line, the chain over the obstacles and the chain past one flank
+    of a row) is built in the same
     field and post-processed; the shortest final path that passes the exact
     gate is kept (``PlanResult.chain`` names its chain). The chains are built
     again at each smaller margin. The margins are tried in
@@ -305,7 +307,8 @@ def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_m
     from its own initial points, densified alike (``left`` and ``right``: beside the straight line, ``aside.py``;
     ``over``: over the obstacles, ``over.py``), or from the straight chain's runs moved past one flank of a row
     (``flank``, ``flank.py``); None when there is no such chain (nothing to fly over, no obstacle met near its
-    middle, no flank with runs beside and over). ``ties`` gives the straight chain's ``side_ties`` (counted once by the caller)."""
+    middle, no flank with runs beside and over). ``ties`` gives the straight chain's ``side_ties`` (counted
+    once by the caller)."""
     t0 = time.perf_counter()
     if kind == "flank":  # the densified straight chain's runs moved: dense already
         moved = flank_points(pts, fld, planar=cfg.planar)
