@@ -62,6 +62,43 @@ def _on_ctrl_c(_signum: int, _frame: object) -> None:
     raise KeyboardInterrupt
 
 
+# How long after a Ctrl-C was swallowed (see _on_unraisable) it is delivered again, in seconds:
+# long enough for the code that swallowed it to have returned, short against an operator's patience.
+REDELIVER_S = 0.01
+
+
+def _on_unraisable(unraisable: sys.UnraisableHookArgs) -> None:
+    """A Ctrl-C that struck where Python can only ignore an exception, given again to the main code.
+
+    Code such as a weakref callback (importlib runs one when a module's lock
+    is dropped) or a ``__del__`` cannot pass an exception on: Python prints
+    "Exception ignored in: ..." with a traceback and carries on, so the
+    operator's Ctrl-C would be lost and a traceback shown. Here the
+    KeyboardInterrupt is not printed and is delivered again a moment later
+    (SIGALRM, handled like SIGINT), once that code has returned: raising it
+    here, or asking for it at once, would strike this hook itself, which
+    Python ignores too. Any other exception goes to Python's own hook.
+    """
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        signal.setitimer(signal.ITIMER_REAL, REDELIVER_S)
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+def _catch_ctrl_c() -> None:
+    """Route every Ctrl-C to :func:`_on_ctrl_c`, including one struck where Python ignores exceptions."""
+    signal.signal(signal.SIGINT, _on_ctrl_c)
+    signal.signal(signal.SIGALRM, _on_ctrl_c)  # a Ctrl-C delivered again by _on_unraisable
+    sys.unraisablehook = _on_unraisable
+
+
+def _stop_catching_ctrl_c() -> None:
+    """The work is done: a late Ctrl-C, or one still to be delivered again, changes nothing now."""
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGALRM, signal.SIG_IGN)
+
+
 def _interrupted_by(exc: BaseException) -> bool:
     """Whether ``exc`` is a Ctrl-C, or a failure one caused.
 
@@ -93,11 +130,13 @@ def run() -> NoReturn:
     one caused in a library still reads as the interrupt. After an
     interrupt, everything of ours is already closed,
     so the process ends at once with the code it reported. A Ctrl-C that
-    comes once :func:`main` has returned (its output written) is ignored.
+    comes once :func:`main` has returned (its output written) is ignored,
+    and one that struck a weakref callback or a ``__del__`` is raised again
+    in the main code (:func:`_on_unraisable`).
     """
-    signal.signal(signal.SIGINT, _on_ctrl_c)
+    _catch_ctrl_c()
     code = main()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the work is done: a late Ctrl-C changes nothing now
+    _stop_catching_ctrl_c()
     if code == EXIT_INTERRUPTED:
         logging.shutdown()
         for stream in (sys.stdout, sys.stderr):

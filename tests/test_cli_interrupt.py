@@ -110,3 +110,63 @@ def test_after_a_ctrl_c_a_library_error_it_caused_is_the_interrupt(monkeypatch, 
     out, err = capsys.readouterr()
     assert err == "mbpf-uav: interrupted\n"
     assert json.loads(out)["error"] == "interrupted (Ctrl-C)"
+
+
+_STRUCK_IN_A_CALLBACK = """
+import signal, sys, weakref
+from mbpf_uav import cli
+
+class Thing:
+    pass
+
+def callback(_ref):  # like importlib's module-lock callback, struck by the Ctrl-C handler
+    cli._on_ctrl_c(signal.SIGINT, None)
+
+cli._catch_ctrl_c()
+thing = Thing()
+ref = weakref.ref(thing, callback)
+try:
+    del thing
+    for _ in range(50_000_000):  # bounded: the re-raised signal arrives within a few bytecodes
+        pass
+    print("lost")
+except KeyboardInterrupt:
+    print("delivered")
+"""
+
+_OTHER_ERROR_IN_A_CALLBACK = """
+import weakref
+from mbpf_uav import cli
+
+class Thing:
+    pass
+
+def callback(_ref):
+    raise ValueError("a real bug in a callback")
+
+cli._catch_ctrl_c()
+thing = Thing()
+ref = weakref.ref(thing, callback)
+del thing
+print("carried on")
+"""
+
+
+def _python(code: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60,
+                          stdin=subprocess.DEVNULL)
+
+
+def test_a_ctrl_c_that_strikes_a_weakref_callback_reaches_the_main_code_without_a_traceback():
+    """Python only prints ("Exception ignored in: ...") an exception raised in a weakref callback or a
+    ``__del__``; a Ctrl-C that strikes there (importlib runs such a callback while modules load) would
+    be lost, with a traceback on the operator's screen. It is raised again in the main code instead."""
+    done = _python(_STRUCK_IN_A_CALLBACK)
+    assert done.stdout.strip() == "delivered", (done.stdout, done.stderr)
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr, done.stderr
+
+
+def test_any_other_error_in_a_weakref_callback_is_still_printed():
+    done = _python(_OTHER_ERROR_IN_A_CALLBACK)
+    assert done.stdout.strip() == "carried on"
+    assert "Exception ignored in" in done.stderr and "a real bug in a callback" in done.stderr, done.stderr
