@@ -280,3 +280,89 @@ def test_ctrl_c_right_after_the_upload_verified_still_says_the_fence_was_not_che
                                       capsys)
     assert code == 130 and all(t["verified"] for t in payload["transfers"]), err
     assert "fence parameters were not read" in payload["error"]
+
+
+def _held(sim) -> dict[str, int]:
+    """The operator's items the simulated vehicle stores, per type (ArduPilot's home at mission seq 0 not)."""
+    held = {name: len(sim.stored_items(mission_type=t)) for t, name in enumerate(("mission", "fence", "rally"))}
+    held["mission"] -= 1 if sim.autopilot_name == "ardupilot" else 0
+    return held
+
+
+def test_a_clear_the_vehicle_refuses_says_what_it_still_holds_and_clears_the_rest(tmp_path, capsys):
+    from sitl_fixtures.gcs import Gcs
+
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        assert main(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--quiet"]) == 0
+        with Gcs(sim.port) as g:  # ArduPilot refuses to clear a mission while it runs
+            g.hello()
+            assert g.command(176, 1, 4) == 0 and g.command(400, 1) == 0 and g.command(300) == 0
+        code, payload, err = run_json(["clear", "--connect", url(sim.port), "--json"], capsys)
+        held = _held(sim)
+    assert code == 3 and payload["ok"] is False, err
+    assert held["mission"] > 0 and held["fence"] == held["rally"] == 0
+    assert payload["cleared"] == ["fence", "rally"] and list(payload["failed"]) == ["mission"]
+    assert payload["holds"] == {"mission": held["mission"]} and payload["not_attempted"] == []
+    assert "ERROR" in payload["failed"]["mission"]
+    assert f"mission NOT cleared: MissionRejected" in err
+    assert f"a download shows the vehicle still holds {held['mission']} mission items" in err
+
+
+def test_a_clear_whose_answer_was_lost_but_took_counts_as_cleared_with_a_note(tmp_path, capsys, monkeypatch):
+    from mbpf_uav.mavlink import mission_protocol
+
+    # fewer resends of MISSION_CLEAR_ALL than a real clear waits for: the loss below outlasts them sooner
+    monkeypatch.setitem(mission_protocol.clear.__kwdefaults__, "tuning", mission_protocol.TransferTuning(max_retries=2))
+    with SimVehicle(autopilot="px4", port=0) as sim, FaultProxy(sim.port) as proxy:
+        assert main(["upload", str(EXAMPLE), "--connect", url(sim.port), "--quiet"]) == 0
+        assert _held(sim)["mission"] > 0
+        proxy.drop_next("down", 47, count=3)  # every MISSION_ACK that answers a MISSION_CLEAR_ALL
+        code, payload, err = run_json(["clear", "--only", "mission", "--connect", url(proxy.port), "--json"],
+                                      capsys)
+        held = _held(sim)
+    assert held["mission"] == 0
+    assert code == 0 and payload["ok"] is True, err
+    assert payload["cleared"] == ["mission"] and payload["failed"] == {} and payload["holds"] == {}
+    assert len(payload["notes"]) == 1 and "did not confirm clearing the mission (MissionTimeout" in payload["notes"][0]
+    assert "a download shows the vehicle holds no mission items" in payload["notes"][0]
+    assert "warning: the vehicle did not confirm clearing the mission" in err
+
+
+def test_ctrl_c_while_the_fence_is_cleared_reads_it_back_and_names_what_was_not_tried(tmp_path, capsys,
+                                                                                    monkeypatch):
+    from mbpf_uav.mavlink import mission_protocol
+
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        assert main(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--quiet"]) == 0
+        before = _held(sim)
+        _ctrl_c_on_call(monkeypatch, mission_protocol, "_ask", call=3)  # the mission's clear and count, then this
+        code, payload, err = run_json(["clear", "--connect", url(sim.port), "--json"], capsys)
+        held = _held(sim)
+    assert code == 130 and payload["ok"] is False, err
+    assert held == {"mission": 0, "fence": before["fence"], "rally": before["rally"]} and before["rally"] > 0
+    assert payload["cleared"] == ["mission"] and payload["not_attempted"] == ["rally"]
+    assert payload["holds"] == {"fence": held["fence"]} and payload["error"].startswith("MissionCancelled: fence")
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("mbpf-uav: MissionCancelled: fence clear cancelled (Ctrl-C)"), err
+    assert f"fence: a download shows the vehicle still holds {held['fence']} fence items" in line
+    assert "not attempted: rally (as the vehicle held them)" in line
+
+
+def test_ctrl_c_while_a_refused_clear_is_read_back_says_it_is_unknown(tmp_path, capsys, monkeypatch):
+    from mbpf_uav.mavlink import mission_protocol
+    from sitl_fixtures.gcs import Gcs
+
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        assert main(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--quiet"]) == 0
+        with Gcs(sim.port) as g:
+            g.hello()
+            assert g.command(176, 1, 4) == 0 and g.command(400, 1) == 0 and g.command(300) == 0
+        _ctrl_c_on_call(monkeypatch, mission_protocol, "_ask", call=2)  # the refused clear, then the read-back
+        code, payload, err = run_json(["clear", "--connect", url(sim.port), "--json"], capsys)
+    assert code == 130, err
+    assert payload["cleared"] == [] and list(payload["failed"]) == ["mission"]
+    assert payload["holds"] == {"mission": None} and payload["not_attempted"] == ["fence", "rally"]
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("mbpf-uav: MissionCancelled: mission read-back cancelled (Ctrl-C)"), err
+    assert "mission NOT cleared (MissionRejected" in line and "run mbpf-uav download before flying" in line
+    assert "not attempted: fence, rally" in line
