@@ -304,7 +304,7 @@ def test_a_clear_the_vehicle_refuses_says_what_it_still_holds_and_clears_the_res
     assert payload["cleared"] == ["fence", "rally"] and list(payload["failed"]) == ["mission"]
     assert payload["holds"] == {"mission": held["mission"]} and payload["not_attempted"] == []
     assert "ERROR" in payload["failed"]["mission"]
-    assert f"mission NOT cleared: MissionRejected" in err
+    assert "mission NOT cleared: MissionRejected" in err
     assert f"a download shows the vehicle still holds {held['mission']} mission items" in err
 
 
