@@ -19,7 +19,7 @@ from mission_files import assert_planner_refused, box_mission
 from mbpf_uav.field import Field
 from mbpf_uav.path import polyline_gap_m
 from mbpf_uav.planner import PlannerConfig, gate, plan
-from mbpf_uav.planner.aside import SIDE_FRACTION, aside_points, side_ties
+from mbpf_uav.planner.aside import SIDE_FRACTION, WEAVE_SLACK, aside_points, side_ties, weaves
 from mbpf_uav.planner.config import CHAINS
 from mbpf_uav.planner.flank import flank_points
 from mbpf_uav.planner.mbpf import densify, initial_points
@@ -314,16 +314,66 @@ def _straight_chain(world: World, start, goal):
 def test_side_ties_count_obstacles_met_near_their_middle_and_not_walls_met_head_on():
     world, start, goal = _blocks_on_the_line(4)
     line, fld = _straight_chain(world, start, goal)
-    assert side_ties(line, fld, planar=False) == 4
+    ties = side_ties(line, fld, planar=False)
+    assert len(ties) == 4  # one point per block, the middle of the run inside it
+    for tie, block in zip(ties, world.obstacles):
+        assert block.min_m[0] <= tie[0] <= block.max_m[0] and abs(tie[1]) < 1e-9
     # the same blocks moved off the line: the near side is much shorter than the far side
     off = World(obstacles=[replace(b, min_m=(b.min_m[0], 2.0, 0.0), max_m=(b.max_m[0], 12.0, 30.0))
                            for b in world.obstacles], bounds=world.bounds, clearance_m=2.0)
     line, fld = _straight_chain(off, start, goal)
-    assert side_ties(line, fld, planar=False) == 0
+    assert len(side_ties(line, fld, planar=False)) == 0
     # a wall across the whole world met head on: its front and back faces are not ways round
     wall = World(obstacles=[Box(min_m=(40, -40, 0), max_m=(42, 40, 20))], bounds=world.bounds, clearance_m=2.0)
     line, fld = _straight_chain(wall, start, goal)
-    assert side_ties(line, fld, planar=False) == 0
+    assert len(side_ties(line, fld, planar=False)) == 0
+
+
+def _passing(start, goal, blocks, sides) -> np.ndarray:
+    """A path from ``start`` to ``goal`` that passes each block 8 m to the given side (+1 left, -1 right)."""
+    mid = [(0.5 * (b.min_m[0] + b.max_m[0]), 8.0 * side, 10.0) for b, side in zip(blocks, sides)]
+    return np.vstack([start, *mid, goal])
+
+
+def test_a_path_weaves_when_it_passes_the_lines_obstacles_on_both_sides():
+    world, start, goal = _blocks_on_the_line(4)
+    line, fld = _straight_chain(world, start, goal)
+    ties = side_ties(line, fld, planar=False)
+    assert weaves(_passing(start, goal, world.obstacles, (1, 1, -1, 1)), ties)
+    assert weaves(_passing(start, goal, world.obstacles, (-1, 1, 1, 1)), ties)
+    assert not weaves(_passing(start, goal, world.obstacles, (1, 1, 1, 1)), ties)
+    assert not weaves(_passing(start, goal, world.obstacles, (-1, -1, -1, -1)), ties)
+    assert not weaves(_passing(start, goal, world.obstacles, (1, -1, 1, -1)), ties[:1])  # one tie: no side to keep
+
+
+def test_a_path_that_weaves_through_the_street_grid_gets_a_chain_beside_the_line():
+    """city seed 5: the plain chain's path is 3.9 % over the straight line, inside the 5 % slack, but it goes round
+    the blocks on the diagonal by the left, then the right, then the left: the chain beside the line, which keeps
+    one side, is kept, 2.4 % shorter."""
+    world, start, goal = family_world("city", 5)
+    straight = float(np.linalg.norm(goal - start))
+    cfg = PlannerConfig()
+    without = plan(world, start, goal, replace(cfg, chains=tuple(k for k in cfg.chains if k not in ("left", "right"))))
+    res = plan(world, start, goal, cfg)
+    assert without.ok and without.chain == "plain"
+    assert (1.0 + WEAVE_SLACK) * straight < without.final.length_m <= (1.0 + cfg.chain_slack) * straight
+    line, fld = _straight_chain(world, start, goal)
+    assert weaves(without.final.points, side_ties(line, fld, planar=False))
+    assert res.ok and res.chain in ("left", "right")
+    assert res.final.length_m < 0.98 * without.final.length_m
+    assert not weaves(res.final.points, side_ties(line, fld, planar=False))
+    _exactly_safe(world, res.final.points, start, goal)
+
+
+def test_a_weaving_path_within_the_weave_slack_gets_no_chain_beside_the_line(monkeypatch):
+    """city seed 5 again, its plain path 3.9 % over the straight line: with the weave slack above that, the search
+    stops at the plain chain's path, as for any path within ``chain_slack``."""
+    from mbpf_uav.planner import pipeline
+
+    monkeypatch.setattr(pipeline, "WEAVE_SLACK", 0.045)
+    world, start, goal = family_world("city", 5)
+    res = plan(world, start, goal)
+    assert res.ok and [k for k, _ in res.chains_tried] == ["plain"]
 
 
 def test_aside_points_run_beside_the_line_and_only_where_it_meets_ties():

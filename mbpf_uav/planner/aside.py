@@ -32,6 +32,10 @@ BOUNDS_PAD_M = 0.5  # m the offset line keeps inside the bounds
 # far to one side may leave such an obstacle by the other side); like every later chain, only while the path kept
 # so far is more than ``chain_slack`` over the straight line
 SIDE_MIN_TIES = 2
+# fraction over the straight line: a path within ``chain_slack`` of it that weaves round the line's obstacles
+# (``weaves``) still gets the chains beside the line, one after the other until the shortest path does not weave,
+# if it is longer than this (below it the benchmark's side chains gained 0.3 % at most, above it 1-2.4 %)
+WEAVE_SLACK = 0.025
 
 
 def aside_points(line: np.ndarray, field: Field, n: int, side: str, *, planar: bool,
@@ -44,7 +48,7 @@ def aside_points(line: np.ndarray, field: Field, n: int, side: str, *, planar: b
     way = goal - start
     if float(np.hypot(way[0], way[1])) < 1e-6:
         return None
-    if (side_ties(line, field, planar=planar) if ties is None else ties) < SIDE_MIN_TIES:
+    if (len(side_ties(line, field, planar=planar)) if ties is None else ties) < SIDE_MIN_TIES:
         return None
     across = np.array([-way[1], way[0], 0.0]) * SIDES[side] * SIDE_FRACTION  # |across| = SIDE_FRACTION * run
     bend = np.array([start + t * way + across for t in (SIDE_LEAVE, 1.0 - SIDE_LEAVE)])
@@ -54,17 +58,17 @@ def aside_points(line: np.ndarray, field: Field, n: int, side: str, *, planar: b
     return points_along(np.vstack([start, bend, goal]), n)
 
 
-def side_ties(points: np.ndarray, field: Field, *, planar: bool) -> int:
-    """How many runs of the straight chain ``points`` (in a collision zone) can leave by the left or by the right
+def side_ties(points: np.ndarray, field: Field, *, planar: bool) -> np.ndarray:
+    """The runs of the straight chain ``points`` (in a collision zone) that can leave by the left or by the right
     for lengths closer than twice the side chains' offset: where the line meets an obstacle near its middle, and a
-    chain beside it may take the other side."""
+    chain beside it may take the other side. One point per run, the run's middle point: (K, 3)."""
     pts = np.asarray(points, dtype=float)
     way = pts[-1] - pts[0]
     run = float(np.hypot(way[0], way[1]))
     if run < 1e-6:
-        return 0
+        return np.zeros((0, 3))
     left = np.array([-way[1], way[0], 0.0]) / run
-    ties = 0
+    ties = []
     for i0, i1, faces in run_faces(pts, field, planar=planar, bounds_margin_m=BOUNDS_PAD_M):
         best = {1.0: np.inf, -1.0: np.inf}  # side -> shortest way round on that side
         for (axis, _), ((_, length), moved) in faces.items():
@@ -74,5 +78,24 @@ def side_ties(points: np.ndarray, field: Field, *, planar: bool) -> int:
                     best[side] = min(best[side], length)
         short, long_ = sorted(best.values())
         if np.isfinite(long_) and long_ - short <= 2.0 * SIDE_FRACTION * run:
-            ties += 1
-    return ties
+            ties.append(pts[(i0 + i1) // 2])
+    return np.array(ties).reshape(-1, 3)
+
+
+def weaves(path: np.ndarray, ties: np.ndarray) -> bool:
+    """Whether ``path`` passes the tie points (``side_ties``) of its straight line on different sides: it goes
+    round one obstacle on the line by the left and another by the right, and a chain beside the line, which
+    leaves every one of them by the same side, may be shorter (the street grid)."""
+    pts = np.asarray(path, dtype=float)
+    way = pts[-1] - pts[0]
+    run = float(np.hypot(way[0], way[1]))
+    if len(ties) < SIDE_MIN_TIES or run < 1e-6:
+        return False
+    along_dir = np.array([way[0], way[1], 0.0]) / run
+    left = np.array([-way[1], way[0], 0.0]) / run
+    along = (pts - pts[0]) @ along_dir
+    across = (pts - pts[0]) @ left
+    order = np.argsort(along, kind="stable")
+    at = np.interp((np.asarray(ties) - pts[0]) @ along_dir, along[order], across[order])
+    sides = np.sign(at[np.abs(at) > 1e-6])
+    return bool(len(sides)) and bool(np.any(sides != sides[0]))

@@ -30,7 +30,7 @@ from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
 from mbpf_uav.flight import FlightCheck, check_flight
 from mbpf_uav.path import PlannedPath, make_path, polyline_gap_m
-from mbpf_uav.planner.aside import aside_points, side_ties
+from mbpf_uav.planner.aside import SIDES, WEAVE_SLACK, aside_points, side_ties, weaves
 from mbpf_uav.planner.chain import mbpf_chain
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import LATER_CHAINS, PlannerConfig
@@ -183,6 +183,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     first: _Candidate | None = None  # the first chain's outcome at the margin that found a path
     margin = cfg.margin_m
     good_enough_m = straight_m * (1.0 + max(cfg.chain_slack, STRAIGHT_REL_TOL)) + 1e-9
+    weave_worth_m = straight_m * (1.0 + WEAVE_SLACK)
     order = _chain_order(cfg.chain_kinds, built, pts, fld, cfg, c_mend, band)
     # the straight chain's near-ties, counted once when the first chain beside it is built (not per side, per margin)
     line_ties = functools.cache(lambda: side_ties(pts, fld, planar=cfg.planar))
@@ -195,9 +196,13 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
         waiting: list[_Candidate] = []  # shortcut done, the stages after it (the snake) not yet
         kind = order[0]
         try:
+            beside_only = False  # within the slack but weaving: only the chains beside the line still run
+            weaving: _Candidate | None = None  # the weaving path that set beside_only
             for kind in order:
+                if beside_only and kind not in SIDES:
+                    continue
                 if kind not in built:
-                    built[kind] = _build_chain(kind, pts, fld, cfg, c_mend, band, ties=line_ties)
+                    built[kind] = _build_chain(kind, pts, fld, cfg, c_mend, band, ties=lambda: len(line_ties()))
                 chain = built[kind]
                 if chain is None:
                     continue  # nothing on the line to fly over
@@ -207,10 +212,19 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                                   start, goal)
                 if cand is None:
                     continue
+                if weaving is not None and cand.later and cand.length_m >= weaving.post[0].length_m:
+                    continue  # beside the weaving path, but its shortcut is no shorter than that path's shortcut
                 (waiting if cand.later else found).append(cand)
                 if cand.bound_m(cfg.snake_gain_bound) <= good_enough_m:  # it may end within the slack: finish now
                     _finish(waiting, found, world, cfg, margin, deadline, start, goal)
-                    if any(c.why is None and c.length_m <= good_enough_m for c in found):
+                    kept = [c for c in found if c.why is None and c.length_m <= good_enough_m]
+                    if kept:
+                        shortest = min(kept, key=lambda c: c.length_m)
+                        if shortest.length_m > weave_worth_m and shortest.post and \
+                                any(k in SIDES for k in order[order.index(kind) + 1:]) and \
+                                weaves(shortest.final.points, line_ties()):
+                            beside_only, weaving = True, shortest  # round the line's obstacles: a chain beside may not
+                            continue
                         break  # within chain_slack of the straight line: no other chain can gain more than that
             _finish(waiting, found, world, cfg, margin, deadline, start, goal)
         except TimeLimitReached as exc:
