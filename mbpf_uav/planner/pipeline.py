@@ -149,7 +149,12 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     the shortest final path so far is more than ``config.chain_slack`` longer
     than the straight line, which no path beats: stopping there costs at
     most that fraction (``chain_slack: 0``: every chain, stopping only at the
-    straight line itself, ``STRAIGHT_REL_TOL``). A chain equal to one already
+    straight line itself, ``STRAIGHT_REL_TOL``). But a path within the slack
+    and more than ``WEAVE_SLACK`` over the line that weaves round the line's
+    obstacles (``aside.weaves``) gets the chains beside the line still, one
+    after the other until the shortest path does not weave; one whose
+    shortcut path is no shorter than the weaving path's is not smoothed
+    (the street grid: 1.021x -> 1.004x the reference). A chain equal to one already
     post-processed is not processed again. The snake of a chain whose
     shortcut path cannot end within that slack is deferred until the next
     chain is shortcut; then the chains are smoothed shortest first, and one
