@@ -366,3 +366,39 @@ def test_ctrl_c_while_a_refused_clear_is_read_back_says_it_is_unknown(tmp_path, 
     assert line.startswith("mbpf-uav: MissionCancelled: mission read-back cancelled (Ctrl-C)"), err
     assert "mission NOT cleared (MissionRejected" in line and "run mbpf-uav download before flying" in line
     assert "not attempted: fence, rally" in line
+
+
+def test_ctrl_c_as_the_fence_clear_begins_reads_the_fence_back(tmp_path, capsys, monkeypatch):
+    from mbpf_uav.mavlink import mission_protocol
+
+    with SimVehicle(autopilot="px4", port=0) as sim:
+        assert main(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--quiet"]) == 0
+        before = _held(sim)
+        _ctrl_c_on_call(monkeypatch, mission_protocol, "clear", call=2)  # the mission's clear ran; not the fence's
+        code, payload, err = run_json(["clear", "--connect", url(sim.port), "--json"], capsys)
+        held = _held(sim)
+    assert code == 130, err
+    assert held == {"mission": 0, "fence": before["fence"], "rally": before["rally"]} and before["fence"] > 0
+    assert payload["cleared"] == ["mission"] and payload["holds"] == {"fence": before["fence"]}
+    assert payload["not_attempted"] == ["rally"]
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("mbpf-uav: MissionCancelled: clear cancelled (Ctrl-C) before the fence"), err
+    assert f"fence: a download shows the vehicle still holds {before['fence']} fence items" in line
+
+
+def test_ctrl_c_outside_any_transfer_says_which_type_is_unknown_and_which_untouched(tmp_path, capsys,
+                                                                                   monkeypatch):
+    from mbpf_uav.commands import clear
+    from mbpf_uav.mavlink import mission_protocol
+
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        assert main(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--quiet"]) == 0
+        _ctrl_c_on_call(monkeypatch, mission_protocol, "_ask", call=3)  # the fence's clear
+        _ctrl_c_on_call(monkeypatch, clear, "_read_back")  # and again before its read-back begins
+        code, payload, err = run_json(["clear", "--connect", url(sim.port), "--json"], capsys)
+    assert code == 130, err
+    assert payload["cleared"] == ["mission"] and payload["holds"] == {"fence": None}
+    assert payload["not_attempted"] == ["rally"]
+    line = err.strip().splitlines()[-1]
+    assert "fence: its clear was cut short and not read back: run mbpf-uav download before flying" in line
+    assert "not attempted: rally" in line

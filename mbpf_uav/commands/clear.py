@@ -41,10 +41,13 @@ def run(args: argparse.Namespace) -> int:
     """
     payload: dict[str, Any] = {"command": "clear", "connect": args.connect, "backend": args.backend}
     outcome = _Outcome()
+    names = [TYPE_NAMES[t] for t in _WHICH[args.only]]
     try:
         with open_session(args) as session:
             payload["autopilot"] = session.autopilot
-            _clear_each(session, [TYPE_NAMES[t] for t in _WHICH[args.only]], outcome)
+            _clear_each(session, names, outcome)
+    except KeyboardInterrupt:  # outside a transfer: between two types, or while the link opened or closed
+        outcome.interrupted(names, link_up="autopilot" in payload)
     except MbpfError as exc:  # no link: nothing was cleared
         payload.update(outcome.fields(), ok=False, error=f"{type(exc).__name__}: {exc}")
         if args.json:
@@ -84,6 +87,21 @@ class _Outcome:
     notes: list[str] = field(default_factory=list)
     cancelled: str | None = None  # the Ctrl-C's message
     untouched: list[str] = field(default_factory=list)  # not tried, after a Ctrl-C
+    started: list[str] = field(default_factory=list)  # those whose clear began
+
+    def interrupted(self, names: list[str], *, link_up: bool) -> None:
+        """A Ctrl-C outside any transfer: a type begun and not read back is unknown; one not begun untouched."""
+        if self.cancelled is None:
+            self.cancelled = "clear cancelled (Ctrl-C)" + ("" if link_up else " before the link was up")
+        for name in names:
+            if name in self.cleared or name in self.holds_said or name in self.untouched:
+                continue
+            if name in self.started:
+                self.holds[name] = None
+                self.holds_said[name] = ("its clear was cut short and not read back: run mbpf-uav download "
+                                         "before flying")
+            else:
+                self.untouched.append(name)
 
     def fields(self) -> dict[str, Any]:
         return {"cleared": self.cleared, "failed": self.failed, "holds": self.holds, "notes": self.notes,
@@ -103,6 +121,7 @@ def _clear_each(session: Any, names: list[str], outcome: _Outcome) -> None:
     """Clear ``names`` in turn into ``outcome``; a failed or cancelled one is read back."""
     for k, name in enumerate(names):
         mtype = next(t for t, n in TYPE_NAMES.items() if n == name)
+        outcome.started.append(name)
         try:
             session.clear(session.link, mtype)
         except (MissionCancelled, KeyboardInterrupt) as exc:

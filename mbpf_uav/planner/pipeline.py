@@ -217,7 +217,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                                   start, goal)
                 if cand is None:
                     continue
-                if weaving is not None and cand.later and cand.length_m >= weaving.post[0].length_m:
+                if weaving is not None and cand.later and cand.length_m >= weaving.post[len(cand.post) - 1].length_m:
                     continue  # beside the weaving path, but its shortcut is no shorter than that path's shortcut
                 (waiting if cand.later else found).append(cand)
                 if cand.bound_m(cfg.snake_gain_bound) <= good_enough_m:  # it may end within the slack: finish now
