@@ -10,7 +10,10 @@ plain, left, right, over and flank, post-processed cheapest first and the shorte
 kept: ``planner.chains``) and
 the paper's plain MBPF chain alone, each
 with our post-processing, run beside OMPL; then the random worlds. Both
-tables say in how many worlds ours kept the plain chain.
+tables say in how many worlds ours kept the plain chain. The families also
+run "ours, bare clearance": the default planner with the planning margin and
+the tightening's extra margin at 0, keeping only the clearance, as the
+reference does; what it gains over "ours" is what the margins cost in length.
 
 On seeded random worlds (``benchmarks.worlds.random_world``) every method
 gets the same start, goal, world and clearance. OMPL plans in R^3 inside the
@@ -38,6 +41,7 @@ import numpy as np
 from benchmarks.reference import reference_length
 from benchmarks.worlds import FAMILIES, family_world, random_world
 from mbpf_uav.planner import PlannerConfig, plan
+from mbpf_uav.planner.config import TightenConfig
 
 COUNTS = (10, 100, 300, 1000)
 QUICK_COUNTS = (10, 100)
@@ -248,6 +252,8 @@ def _stage_medians(rows):
 
 
 FAMILY_OMPL = (("RRTConnect", 0.5), ("RRTstar", 2.0))  # OMPL beside ours on the families (planner, budget s)
+# ours keeping only the clearance, as the reference does: no planning margin, no extra margin when tightening
+BARE_CLEARANCE = PlannerConfig(margin_m=0.0, tighten=TightenConfig(extra_margin_m=0.0))
 
 
 def _ours(world, start, goal, config: PlannerConfig) -> dict:
@@ -265,12 +271,14 @@ def _ours(world, start, goal, config: PlannerConfig) -> dict:
 
 
 def run_family_world(family: str, seed: int, ompl: bool = True, known: tuple | None = None) -> dict:
-    """Ours (the default chains, the shortest kept), the plain chain alone (``exits: false``) + our post-processing, OMPL; one world."""
+    """Ours (the default chains, the shortest kept), the plain chain alone (``exits: false``) + our post-processing, ours
+    at the bare clearance (``BARE_CLEARANCE``), OMPL; one world."""
     world, start, goal = family_world(family, seed)
     ref_m, ref_s = _reference(world, start, goal, known)
     row = {"family": family, "seed": seed, "ref_m": ref_m, "ref_s": ref_s, "runs": {}}
     row["runs"]["ours"] = _ours(world, start, goal, PlannerConfig())
     row["runs"]["plain MBPF"] = _ours(world, start, goal, PlannerConfig(exits=False))
+    row["runs"]["ours, bare clearance"] = _ours(world, start, goal, BARE_CLEARANCE)
     for planner, budget in (FAMILY_OMPL if ompl else ()):
         exact, pts, wall, cpu = ompl_plan(world, start, goal, planner, budget)
         free = exact and world.path_free(pts)
