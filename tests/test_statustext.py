@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from mbpf_uav.mavlink.dialect import mavlink
-from mbpf_uav.mavlink.statustext import StatusTexts, chunks
+from mbpf_uav.mavlink.statustext import StatusTexts, chunks, vehicle_said
 
 LONG = "Failsafe activated: Autopilot disengaged, switching to Altitude mode"
 
@@ -47,3 +47,12 @@ def test_px4s_short_texts_with_an_id_and_a_tab_come_out_whole_and_clean():
     assert reader.add(_wire("Switching to Offboard is currently not available\t", ident=1)) == (
         "Switching to Offboard is currently not available")
     assert reader.add(_wire("Armed by external command\t", ident=2)) == "Armed by external command"
+
+
+def test_what_the_vehicle_said_ends_a_message_quoted_latest_last():
+    assert vehicle_said([]) == ""
+    assert vehicle_said(["PreArm: Need Position Estimate"]) == " (vehicle said: 'PreArm: Need Position Estimate')"
+    texts = ["a", "b", "Mission upload timeout", "Failsafe activated"]
+    assert vehicle_said(texts, 3) == " (vehicle said: 'b'; 'Mission upload timeout'; 'Failsafe activated')"
+    assert vehicle_said(texts, 1) == " (vehicle said: 'Failsafe activated')"
+    assert vehicle_said(iter(texts), 0) == ""

@@ -21,7 +21,7 @@ from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import CommandError
 from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.dialect import mavlink
-from mbpf_uav.mavlink.statustext import StatusTexts
+from mbpf_uav.mavlink.statustext import StatusTexts, vehicle_said
 
 MAV_CMD_NAV_TAKEOFF = mavlink.MAV_CMD_NAV_TAKEOFF
 MAV_CMD_DO_SET_MODE = mavlink.MAV_CMD_DO_SET_MODE
@@ -284,5 +284,4 @@ def wait_ready(tel: Telemetry, *, timeout_s: float = 60.0, home_timeout_s: float
 
 def _said(tel: Telemetry, last: int = 1) -> str:
     """What the vehicle said last (its STATUSTEXT), to end a message with: often the reason."""
-    texts = list(tel.texts)[-last:]
-    return f" (vehicle said: {'; '.join(repr(t) for t in texts)})" if texts else ""
+    return vehicle_said(tel.texts, last)

@@ -35,7 +35,7 @@ from mbpf_uav.items import Cmd, MissionItemInt, MissionType
 from mbpf_uav.mavlink import messages as send
 from mbpf_uav.mavlink.dialect import enum_name, mavlink
 from mbpf_uav.mavlink.link import Link
-from mbpf_uav.mavlink.statustext import StatusTexts
+from mbpf_uav.mavlink.statustext import StatusTexts, vehicle_said
 
 Progress = Callable[[int, int], None]  # (items done, total)
 
@@ -342,7 +342,7 @@ class _Upload:
         self.texts.extend(_drain(self.link, seconds))
 
     def _texts(self) -> str:
-        return f"; vehicle said: {' | '.join(self.texts[-3:])}" if self.texts else ""
+        return vehicle_said(self.texts, 3)
 
 
 def _to_item(msg: Any, mtype: int) -> MissionItemInt:

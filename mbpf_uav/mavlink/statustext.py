@@ -12,6 +12,7 @@ mark: "Armed by external command\t"); the text is returned without it.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 CHUNK_CHARS = 50  # the size of STATUSTEXT's text field
@@ -44,3 +45,10 @@ class StatusTexts:
 def chunks(text: str) -> list[str]:
     """``text`` cut as a sender cuts it: 50-character chunks, the last one shorter (maybe empty)."""
     return [text[k:k + CHUNK_CHARS] for k in range(0, len(text) + 1, CHUNK_CHARS)]
+
+
+def vehicle_said(texts: Iterable[str], last: int = 1) -> str:
+    """The vehicle's ``last`` latest texts as the end of an error message (often the reason):
+    `` (vehicle said: 'a'; 'b')``, or "" when it said nothing."""
+    said = list(texts)[-last:] if last > 0 else []
+    return f" (vehicle said: {'; '.join(repr(t) for t in said)})" if said else ""
