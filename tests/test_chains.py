@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from exact_checks import assert_exactly_safe
 from mission_files import assert_planner_refused, box_mission
 
 from mbpf_uav.field import Field
 from mbpf_uav.path import polyline_gap_m
-from mbpf_uav.planner import PlannerConfig, gate, plan
+from mbpf_uav.planner import PlannerConfig, plan
 from mbpf_uav.planner.aside import SIDE_FRACTION, WEAVE_SLACK, aside_points, side_ties, weaves
 from mbpf_uav.planner.config import CHAINS
 from mbpf_uav.planner.flank import flank_points
@@ -30,12 +31,6 @@ from mbpf_uav.world import Bounds, Box, World
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from benchmarks.worlds import family_world, random_world  # noqa: E402
-
-
-def _exactly_safe(world: World, pts: np.ndarray, start, goal) -> None:
-    assert gate(world, pts, np.asarray(start, float), np.asarray(goal, float)) is None
-    assert world.path_free(pts)
-    assert world.path_min_clearance(pts) > world.clearance_m
 
 
 def _slalom() -> tuple[World, np.ndarray, np.ndarray]:
@@ -59,14 +54,14 @@ def _each_and_both(world, start, goal, cfg: PlannerConfig = EVERY_CHAIN):
 
 @pytest.mark.parametrize("world_of,winner", [(lambda: random_world(10, 0), "plain"), (_slalom, "exits")],
                          ids=["random_world_10_seed_0", "three_box_slalom"])
-def test_the_shorter_chain_is_kept_and_exactly_safe(world_of, winner):
+def test_the_shorter_chain_is_kept_andassert_exactly_safe(world_of, winner):
     world, start, goal = world_of()
     one, both = _each_and_both(world, start, goal)
     assert one["exits"].ok and one["plain"].ok
     loser = "plain" if winner == "exits" else "exits"
     assert one[winner].final.length_m < one[loser].final.length_m  # the world really separates the chains
     assert both.ok and both.chain == winner
-    _exactly_safe(world, both.final.points, start, goal)
+    assert_exactly_safe(world, both.final.points, start, goal)
     np.testing.assert_allclose(both.final.points, one[winner].final.points)  # the winner's own final path
     assert both.stage("mbpf").length_m == pytest.approx(one[winner].stage("mbpf").length_m)
     assert dict(both.chains_tried) == pytest.approx({k: one[k].final.length_m for k in one})
@@ -83,7 +78,7 @@ def test_a_chain_whose_shortcut_is_far_longer_is_not_smoothed_and_the_same_path_
     assert lengths["plain"] * (1 - PlannerConfig().snake_gain_bound) > lengths["exits"]  # the world separates them
     assert [k for k, _ in pruned.chains_tried] == ["exits"]  # the plain chain was shortcut, not smoothed
     np.testing.assert_allclose(pruned.final.points, full.final.points)
-    _exactly_safe(world, pruned.final.points, start, goal)
+    assert_exactly_safe(world, pruned.final.points, start, goal)
 
 
 def test_two_chains_that_shortcut_to_the_same_path_are_smoothed_once():
@@ -96,7 +91,7 @@ def test_two_chains_that_shortcut_to_the_same_path_are_smoothed_once():
     once = plan(world, start, goal)
     assert once.ok and len(once.chains_tried) == 1
     np.testing.assert_allclose(once.final.points, every.final.points)
-    _exactly_safe(world, once.final.points, start, goal)
+    assert_exactly_safe(world, once.final.points, start, goal)
 
 
 def test_chains_that_shortcut_the_same_way_are_smoothed_once():
@@ -110,7 +105,7 @@ def test_chains_that_shortcut_the_same_way_are_smoothed_once():
     kept = plan(world, start, goal)
     assert kept.ok and len(kept.chains_tried) == 1
     assert kept.final.length_m <= 1.002 * min(r.final.length_m for r in alone.values())
-    _exactly_safe(world, kept.final.points, start, goal)
+    assert_exactly_safe(world, kept.final.points, start, goal)
 
 
 def test_polyline_gap_is_the_hausdorff_distance_and_parts_two_sides_of_an_obstacle():
@@ -135,7 +130,7 @@ def test_a_chain_as_short_as_the_straight_line_stops_the_search(cfg):
     assert res.ok and res.chain == "plain"  # few colliding segments: the cheap plain chain goes first
     assert [k for k, _ in res.chains_tried] == ["plain"]  # the exits chain was not post-processed
     assert res.final.length_m == pytest.approx(np.linalg.norm(goal - start))
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_a_path_within_the_slack_of_the_straight_line_stops_the_search():
@@ -149,7 +144,7 @@ def test_a_path_within_the_slack_of_the_straight_line_stops_the_search():
     assert res.final.length_m <= (1.0 + PlannerConfig().chain_slack) * straight
     # what stopping cost is bounded by the slack: no path is shorter than the straight line
     assert res.final.length_m <= (1.0 + PlannerConfig().chain_slack) * every.final.length_m
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_a_path_beyond_the_slack_tries_the_other_chain():
@@ -160,7 +155,7 @@ def test_a_path_beyond_the_slack_tries_the_other_chain():
     assert [k for k, _ in res.chains_tried] == ["plain", "exits"]
     assert res.ok and res.chain == "exits"
     assert dict(res.chains_tried)["plain"] > (1.0 + PlannerConfig().chain_slack) * np.linalg.norm(goal - start)
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_a_plain_chain_that_collides_often_goes_second():
@@ -176,7 +171,7 @@ def test_a_plain_chain_that_collides_often_goes_second():
     assert np.count_nonzero(~world.segments_free(plain[:-1], plain[1:], c, band_m=band)) > PLAIN_FIRST_MOST_COLLIDING
     res = plan(world, start, goal, PlannerConfig(snake_gain_bound=1.0))  # chains listed in the order they ran
     assert res.ok and res.chains_tried[0][0] == "exits"
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 @pytest.mark.parametrize("value", [-0.1, "x", 2.0, True])
@@ -207,7 +202,7 @@ def test_a_chain_that_fails_the_gate_loses_to_one_that_passes():
     res = plan(world, start, goal, PlannerConfig(post=(), densify=None, **paper))
     assert res.ok and res.chain == "exits"
     assert dict(res.chains_tried)["plain"] is None
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 @pytest.mark.parametrize("chains", [["exits"], ["plain"], ["plain", "exits"], ["over", "plain"]])
@@ -257,7 +252,7 @@ def test_over_a_staggered_row_the_chain_over_it_beats_the_weave():
     res = plan(world, start, goal)
     assert two.ok and res.ok and res.chain == "over"
     assert res.final.length_m < 0.9 * two.final.length_m
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
     pts = res.final.points
     assert pts[:, 2].max() > 30.0  # over the row's roofs (32-38 m) ...
     tall = world.obstacles[4]  # ... but not over the fifth box (39.9 m, 0.1 m under the ceiling)
@@ -362,7 +357,7 @@ def test_a_path_that_weaves_through_the_street_grid_gets_a_chain_beside_the_line
     assert res.ok and res.chain in ("left", "right")
     assert res.final.length_m < 0.98 * without.final.length_m
     assert not weaves(res.final.points, side_ties(line, fld, planar=False))
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_a_weaving_path_within_the_weave_slack_gets_no_chain_beside_the_line(monkeypatch):
@@ -403,7 +398,7 @@ def test_in_a_street_grid_crossed_corner_to_corner_a_chain_beside_the_line_runs_
     res = plan(world, start, goal)
     assert without.ok and res.ok and res.chain in ("left", "right")
     assert res.final.length_m < 0.96 * without.final.length_m
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_chains_beside_the_line_are_read_and_need_a_first_chain():
@@ -438,7 +433,7 @@ def test_past_one_flank_of_a_staggered_row_the_path_is_shorter_than_over_every_r
     res = plan(world, start, goal)
     assert without.ok and res.ok and res.chain == "flank"
     assert res.final.length_m < 0.985 * without.final.length_m
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
     pts = res.final.points
     first, last = world.obstacles[0], world.obstacles[-1]
     for box in (first, last):  # beside the first and the last box: under their roofs

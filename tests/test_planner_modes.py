@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from exact_checks import assert_exactly_safe
 from mission_files import assert_planner_refused, box_mission
 
 from mbpf_uav.errors import ScenarioError
@@ -24,12 +25,6 @@ from mbpf_uav.world import Bounds, Box, World
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _exactly_safe(world: World, pts: np.ndarray, start, goal) -> None:
-    assert gate(world, pts, np.asarray(start, float), np.asarray(goal, float)) is None
-    assert world.path_free(pts)
-    assert world.path_min_clearance(pts) > world.clearance_m
-
-
 def _slot_world(gap_over_diameter: float, c: float = 2.0) -> World:
     """A wall across the whole world (ground to ceiling) with one slot of the given width / (2 c)."""
     half = gap_over_diameter * c  # half of gap = ratio * 2c / 2
@@ -40,12 +35,12 @@ def _slot_world(gap_over_diameter: float, c: float = 2.0) -> World:
 # --------------------------------------------------------------------------- item 3: the margin is a preference
 
 
-def test_slot_of_1_1_clearance_diameters_plans_and_is_exactly_safe():
+def test_slot_of_1_1_clearance_diameters_plans_and_isassert_exactly_safe():
     world = _slot_world(1.1)
     start, goal = (5.0, 3.0, 12.0), (35.0, -3.0, 14.0)
     res = plan(world, start, goal)
     assert res.ok, res.message
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
     assert res.margin_m is not None and res.margin_m < PlannerConfig().margin_m  # it had to shrink
     # the path really goes through the slot: it crosses x = 21 between the two wall pieces
     pts = res.final.points
@@ -65,7 +60,7 @@ def test_mbpf_itself_goes_through_a_slot_it_is_not_aimed_at(ratio, margin):
     assert res.ok, res.message
     assert res.margin_m == margin
     assert res.stage("shortcut").bridges == 0 and res.stage("mbpf").collision_free
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_a_crossing_beside_a_slot_is_offered_the_gap():
@@ -106,7 +101,7 @@ def test_snake_alone_repairs_a_chain_through_a_box_by_its_external_energy():
     chain = resample(np.vstack([start, goal]), 2.0)
     assert not world.path_free(chain)
     out = snake(chain, world, SnakeConfig())
-    _exactly_safe(world, out, start, goal)
+    assert_exactly_safe(world, out, start, goal)
     # without the external energy the contour only shortens: it stays in the box
     assert not world.path_free(snake(chain, world, SnakeConfig(gamma=0.0)))
 
@@ -116,7 +111,7 @@ def test_case2_snake_alone_is_collision_free_and_shorter_than_mbpf():
     res = plan(sc.world, sc.start_m, sc.goal_m, replace(sc.planner, post=("snake",)))
     assert res.ok, res.message
     assert [s.stage for s in res.stages] == ["mbpf", "snake"]
-    _exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
+    assert_exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
     assert res.final.length_m < res.stage("mbpf").length_m
 
 
@@ -131,7 +126,7 @@ def test_post_selects_the_stages(post, stages):
     res = plan_scenario(sc)
     assert res.ok, res.message
     assert [s.stage for s in res.stages] == stages
-    _exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
+    assert_exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
 
 
 @pytest.mark.parametrize("planner,key", [
@@ -215,7 +210,7 @@ def test_2d_mode_plans_at_one_height_around_what_reaches_it():
     assert res.ok, res.message
     for stage in res.stages:
         np.testing.assert_array_equal(stage.points[:, 2], 12.0)
-    _exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
+    assert_exactly_safe(sc.world, res.final.points, sc.start_m, sc.goal_m)
     from mbpf_uav.mission import mission_for_scenario
     from mbpf_uav.trajectory import limits_from_vehicle, trajectory_from_path
 
@@ -249,7 +244,7 @@ def test_points_in_a_wide_low_block_leave_together_over_the_roof():
     assert res.stage("shortcut").bridges == 0
     inside = (mbpf.points[:, 0] > 20) & (mbpf.points[:, 0] < 40)
     assert np.all(mbpf.points[inside, 2] > 8 + 2)  # over the roof, every one of them
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
     # near-shortest over the top: start -> roof edge (clearance 2) -> roof edge -> goal
     over = 2 * np.hypot(15 - 2, 10 - 6) + 20 + 2 * 2
     assert res.final.length_m <= 1.05 * over
@@ -301,7 +296,7 @@ def test_a_segment_still_crossing_a_block_is_taken_round_it_by_the_shorter_side(
     assert np.all(out[beside, 1] > 6 + c)  # past the nearer end (+y), not the far one or over the roof
     res = plan(world, start, goal, replace(cfg, exits=False))
     assert res.ok and res.stage("mbpf").collision_free and res.stage("shortcut").bridges == 0
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_a_climb_over_a_roof_far_longer_than_the_way_beside_is_left_to_the_detour_search(monkeypatch):
@@ -318,7 +313,7 @@ def test_a_climb_over_a_roof_far_longer_than_the_way_beside_is_left_to_the_detou
     res = plan(world, start, goal, cfg)
     assert res.ok and not res.stage("mbpf").collision_free and res.stage("shortcut").bridges >= 1
     assert np.max(res.stage("mbpf").points[:, 2]) < 50  # no point climbed over the wall
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
     monkeypatch.setattr(chain_module, "CROSS_STRETCH", float("inf"))
     climb = plan(world, start, goal, cfg)
     assert climb.ok and climb.stage("mbpf").collision_free  # every way tried: over the roof
@@ -340,7 +335,7 @@ def test_ways_round_about_as_long_are_judged_by_the_line_of_sight_along_the_chai
     first = plan(world, start, goal, cfg)
     assert sighted.ok and first.ok
     assert sighted.stage("mbpf").collision_free and sighted.stage("shortcut").bridges == 0
-    _exactly_safe(world, sighted.final.points, start, goal)
+    assert_exactly_safe(world, sighted.final.points, start, goal)
     assert sighted.final.length_m < 0.99 * first.final.length_m, (sighted.final.length_m, first.final.length_m)
 
 
@@ -380,7 +375,7 @@ def test_segments_between_points_that_did_not_settle_are_not_mended():
     assert len(out) > len(bare)  # the mend rounds did run (on the segments into and out of the slot)
     res = plan(world, start, goal, cfg)
     assert res.ok, res.message
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_three_box_slalom_goes_over_the_row_within_3_percent_of_the_reference():
@@ -396,7 +391,7 @@ def test_three_box_slalom_goes_over_the_row_within_3_percent_of_the_reference():
     ref_m, _ = reference_length(world, start, goal)
     res = plan(world, start, goal)
     assert res.ok, res.message
-    _exactly_safe(world, res.final.points, start, goal)
+    assert_exactly_safe(world, res.final.points, start, goal)
     assert res.stage("mbpf").collision_free and res.stage("shortcut").bridges == 0
     assert res.final.length_m <= 1.03 * ref_m, (res.final.length_m, ref_m)
     over = (res.final.points[:, 0] > 20) & (res.final.points[:, 0] < 66)
