@@ -118,13 +118,29 @@ def ctrl_c_mid_upload(url: str, autopilot: str, tmp: Path, n: int, *, after_s: f
     assert claimed == held, (proc.returncode, payload, before, held, err[-800:])
 
 
-def auto_flight_keeps_half_the_clearance(url: str, autopilot: str, tmp: Path, *, timeout_s: float) -> dict:
+def auto_flight_keeps_half_the_clearance(url: str, autopilot: str, tmp: Path, *, timeout_s: float,
+                                         clear_from: str | None = None) -> dict:
     """case2 as an AUTO / MISSION flight: the flown GLOBAL_POSITION_INT track must keep at least half
-    of the world's clearance from every obstacle."""
+    of the world's clearance from every obstacle.
+
+    ``clear_from`` (ArduPilot): a second link on which ``mbpf-uav clear --only mission`` runs while the
+    mission flies. ArduPilot refuses to clear a running mission: the clear must exit 3, say the mission was
+    NOT cleared, and give what a download shows it still holds; the flight goes on to the goal."""
     case2 = with_fence_and_rally(ROOT / "missions" / "case2.yaml", tmp, autopilot=autopilot, end="land")
     code, payload, err = cli("upload", str(case2), "--connect", url, "--json")
     assert code == 0, err
-    track = fly_auto(url, timeout_s=timeout_s)
+    sent = payload["transfers"][0]["count"]
+    refused: dict = {}
+
+    def clear_mid_flight() -> None:
+        refused["result"] = cli("clear", "--only", "mission", "--connect", clear_from, "--json")
+
+    track = fly_auto(url, timeout_s=timeout_s, during=clear_mid_flight if clear_from else None)
+    if clear_from:
+        code, answer, err = refused["result"]
+        assert code == 3 and answer["cleared"] == [] and list(answer["failed"]) == ["mission"], (code, answer, err)
+        assert answer["holds"]["mission"] in (sent, sent - 1), (answer, sent)  # without its home at seq 0
+        assert "mission NOT cleared: MissionRejected" in err and "still holds" in err, err
     world = load_scenario(case2).world
     airborne = track[track[:, 2] > 1.0]
     assert len(airborne) > 50

@@ -15,6 +15,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -171,10 +172,15 @@ def set_param(url: str, name: str, value: float, param_type: int, *, target_syst
         raise AssertionError(f"{name} did not become {value}")
 
 
-def fly_auto(url: str, *, timeout_s: float) -> np.ndarray:
+DURING_AFTER_S = 3.0  # s after arming that fly_auto's ``during`` runs: the mission is under way
+
+
+def fly_auto(url: str, *, timeout_s: float, during: Callable[[], None] | None = None) -> np.ndarray:
     """Arm and fly the uploaded mission (ArduPilot AUTO + MISSION_START, PX4 MISSION) until the
-    vehicle has landed and disarmed; the GLOBAL_POSITION_INT track as ENU metres (N, 3)."""
+    vehicle has landed and disarmed; the GLOBAL_POSITION_INT track as ENU metres (N, 3).
+    ``during`` is called once, ``DURING_AFTER_S`` after the vehicle armed, while the mission flies."""
     track: list[tuple[float, float, float]] = []
+    armed_at: float | None = None
     with open_link(url) as link:
         tel = C.Telemetry(link)
         C.command_long(tel, C.MAV_CMD_SET_MESSAGE_INTERVAL, (MSG_GLOBAL_POSITION_INT, 100_000), what="stream")
@@ -194,6 +200,11 @@ def fly_auto(url: str, *, timeout_s: float) -> np.ndarray:
             if msg is not None and msg.get_type() == "GLOBAL_POSITION_INT":
                 track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
             armed_seen |= tel.armed
+            if tel.armed and armed_at is None:
+                armed_at = time.monotonic()
+            if during is not None and armed_at is not None and time.monotonic() - armed_at >= DURING_AFTER_S:
+                during()
+                during = None
             if armed_seen and not tel.armed and len(track) > 10:
                 break
         else:

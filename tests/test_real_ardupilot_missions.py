@@ -48,4 +48,7 @@ def test_ctrl_c_mid_upload_reports_what_a_download_shows(arducopter_fast, tmp_pa
 
 
 def test_auto_flight_of_case2_keeps_half_the_clearance(arducopter_fast, tmp_path):
-    cases.auto_flight_keeps_half_the_clearance(arducopter_fast.connect, "ardupilot", tmp_path, timeout_s=120.0)
+    """And a clear on the second link while the mission flies is refused and said (the vehicle still holds it)."""
+    assert arducopter_fast.api_connect is not None
+    cases.auto_flight_keeps_half_the_clearance(arducopter_fast.connect, "ardupilot", tmp_path, timeout_s=120.0,
+                                               clear_from=arducopter_fast.api_connect)
