@@ -124,7 +124,7 @@ def auto_flight_keeps_half_the_clearance(url: str, autopilot: str, tmp: Path, *,
     of the world's clearance from every obstacle.
 
     ``clear_from`` (ArduPilot): a second link on which ``mbpf-uav clear --only mission`` runs while the
-    mission flies. ArduPilot refuses to clear a running mission: the clear must exit 3, say the mission was
+    mission flies (climbing through 3 m). ArduPilot refuses to clear a running mission: the clear must exit 3, say the mission was
     NOT cleared, and give what a download shows it still holds; the flight goes on to the goal."""
     case2 = with_fence_and_rally(ROOT / "missions" / "case2.yaml", tmp, autopilot=autopilot, end="land")
     code, payload, err = cli("upload", str(case2), "--connect", url, "--json")

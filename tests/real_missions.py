@@ -172,15 +172,15 @@ def set_param(url: str, name: str, value: float, param_type: int, *, target_syst
         raise AssertionError(f"{name} did not become {value}")
 
 
-DURING_AFTER_S = 3.0  # s after arming that fly_auto's ``during`` runs: the mission is under way
+DURING_ABOVE_M = 3.0  # m above home, climbing, when fly_auto's ``during`` runs: the mission is under way
 
 
 def fly_auto(url: str, *, timeout_s: float, during: Callable[[], None] | None = None) -> np.ndarray:
     """Arm and fly the uploaded mission (ArduPilot AUTO + MISSION_START, PX4 MISSION) until the
     vehicle has landed and disarmed; the GLOBAL_POSITION_INT track as ENU metres (N, 3).
-    ``during`` is called once, ``DURING_AFTER_S`` after the vehicle armed, while the mission flies."""
+    ``during`` is called once, when the vehicle is first ``DURING_ABOVE_M`` up: the mission is flying (its
+    takeoff), on any speed-up of the simulator."""
     track: list[tuple[float, float, float]] = []
-    armed_at: float | None = None
     with open_link(url) as link:
         tel = C.Telemetry(link)
         C.command_long(tel, C.MAV_CMD_SET_MESSAGE_INTERVAL, (MSG_GLOBAL_POSITION_INT, 100_000), what="stream")
@@ -200,9 +200,7 @@ def fly_auto(url: str, *, timeout_s: float, during: Callable[[], None] | None = 
             if msg is not None and msg.get_type() == "GLOBAL_POSITION_INT":
                 track.append((msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0))
             armed_seen |= tel.armed
-            if tel.armed and armed_at is None:
-                armed_at = time.monotonic()
-            if during is not None and armed_at is not None and time.monotonic() - armed_at >= DURING_AFTER_S:
+            if during is not None and tel.armed and track and track[-1][2] > DURING_ABOVE_M:
                 during()
                 during = None
             if armed_seen and not tel.armed and len(track) > 10:
