@@ -201,10 +201,10 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
         waiting: list[_Candidate] = []  # shortcut done, the stages after it (the snake) not yet
         kind = order[0]
         try:
-            beside_only = False  # within the slack but weaving: only the chains beside the line still run
-            weaving: _Candidate | None = None  # the weaving path that set beside_only
+            # a path within the slack that weaves: then only the chains beside the line still run
+            weaving: _Candidate | None = None
             for kind in order:
-                if beside_only and kind not in SIDES:
+                if weaving is not None and kind not in SIDES:
                     continue
                 if kind not in built:
                     built[kind] = _build_chain(kind, pts, fld, cfg, c_mend, band, ties=lambda: len(line_ties()))
@@ -228,7 +228,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                         if shortest.length_m > weave_worth_m and shortest.post and \
                                 any(k in SIDES for k in order[order.index(kind) + 1:]) and \
                                 weaves(shortest.final.points, line_ties()):
-                            beside_only, weaving = True, shortest  # round the line's obstacles: a chain beside may not
+                            weaving = shortest  # round the line's obstacles: a chain beside may not
                             continue
                         break  # within chain_slack of the straight line: no other chain can gain more than that
             _finish(waiting, found, world, cfg, margin, deadline, start, goal)
