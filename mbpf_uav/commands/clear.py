@@ -41,13 +41,12 @@ def run(args: argparse.Namespace) -> int:
     """
     payload: dict[str, Any] = {"command": "clear", "connect": args.connect, "backend": args.backend}
     outcome = _Outcome()
-    names = [TYPE_NAMES[t] for t in _WHICH[args.only]]
     try:
         with open_session(args) as session:
             payload["autopilot"] = session.autopilot
-            _clear_each(session, names, outcome)
+            _clear_each(session, _WHICH[args.only], outcome)
     except KeyboardInterrupt:  # outside a transfer: between two types, or while the link opened or closed
-        outcome.interrupted(names, link_up="autopilot" in payload)
+        outcome.interrupted([TYPE_NAMES[t] for t in _WHICH[args.only]], link_up="autopilot" in payload)
     except MbpfError as exc:  # no link: nothing was cleared
         payload.update(outcome.fields(), ok=False, error=f"{type(exc).__name__}: {exc}")
         if args.json:
@@ -68,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             print(json.dumps(payload, sort_keys=True))
         for name, why in failed.items():
-            print(f"mbpf-uav: {name} NOT cleared: {why}; {outcome.holds_said[name]}", file=sys.stderr)
+            print(f"mbpf-uav: {name} NOT cleared: {why}; {outcome.said(name)}", file=sys.stderr)
         if outcome.cleared and not args.json and not args.quiet:
             print(f"{args.connect}: cleared {', '.join(outcome.cleared)}")
         return 3
@@ -82,8 +81,8 @@ class _Outcome:
 
     cleared: list[str] = field(default_factory=list)
     failed: dict[str, str] = field(default_factory=dict)  # name -> why (the vehicle still holds some of it)
-    holds: dict[str, int | None] = field(default_factory=dict)  # read back after a failure (None: unknown)
-    holds_said: dict[str, str] = field(default_factory=dict)  # the read-back, in one sentence
+    # read back after a failure or a Ctrl-C: name -> (operator's items held, None: unknown; the sentence)
+    read: dict[str, tuple[int | None, str]] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     cancelled: str | None = None  # the Ctrl-C's message
     untouched: list[str] = field(default_factory=list)  # not tried, after a Ctrl-C
@@ -94,70 +93,68 @@ class _Outcome:
         if self.cancelled is None:
             self.cancelled = "clear cancelled (Ctrl-C)" + ("" if link_up else " before the link was up")
         for name in names:
-            if name in self.cleared or name in self.holds_said or name in self.untouched:
+            if name in self.cleared or name in self.read or name in self.untouched:
                 continue
             if name in self.started:
-                self.holds[name] = None
-                self.holds_said[name] = ("its clear was cut short and not read back: run mbpf-uav download "
+                self.read[name] = (None, "its clear was cut short and not read back: run mbpf-uav download "
                                          "before flying")
             else:
                 self.untouched.append(name)
 
+    def said(self, name: str) -> str:
+        return self.read[name][1]
+
     def fields(self) -> dict[str, Any]:
-        return {"cleared": self.cleared, "failed": self.failed, "holds": self.holds, "notes": self.notes,
-                "not_attempted": self.untouched}
+        return {"cleared": self.cleared, "failed": self.failed, "holds": {k: n for k, (n, _) in self.read.items()},
+                "notes": self.notes, "not_attempted": self.untouched}
 
     def summary(self) -> str:
         """After a Ctrl-C: each type's state, in one line."""
         parts = [f"cleared: {', '.join(self.cleared) or 'nothing'}"]
         parts += [f"{name} NOT cleared ({self.failed[name]}): {said}" if name in self.failed else f"{name}: {said}"
-                  for name, said in self.holds_said.items()]
+                  for name, (_, said) in self.read.items()]
         if self.untouched:
             parts.append(f"not attempted: {', '.join(self.untouched)} (as the vehicle held them)")
         return "; ".join(parts)
 
 
-def _clear_each(session: Any, names: list[str], outcome: _Outcome) -> None:
-    """Clear ``names`` in turn into ``outcome``; a failed or cancelled one is read back."""
-    for k, name in enumerate(names):
-        mtype = next(t for t, n in TYPE_NAMES.items() if n == name)
+def _clear_each(session: Any, types: tuple[int, ...], outcome: _Outcome) -> None:
+    """Clear ``types`` in turn into ``outcome``; a failed or cancelled one is read back."""
+    for k, mtype in enumerate(types):
+        name, later = TYPE_NAMES[mtype], [TYPE_NAMES[t] for t in types[k + 1:]]
         outcome.started.append(name)
         try:
             session.clear(session.link, mtype)
         except (MissionCancelled, KeyboardInterrupt) as exc:
             outcome.cancelled = str(exc) or f"clear cancelled (Ctrl-C) before the {name}"
-            outcome.untouched = names[k + 1:]
-            _read_back(session, name, mtype, outcome)
+            outcome.untouched = later
+            outcome.read[name] = _read_back(session, name, mtype)[:2]
             return
         except MbpfError as exc:
             why = f"{type(exc).__name__}: {exc}"
-            if not _read_back(session, name, mtype, outcome):
+            held, said, cut = _read_back(session, name, mtype)
+            if held == 0:
+                outcome.notes.append(f"the vehicle did not confirm clearing the {name} ({why}), but {said}")
+            else:
                 outcome.failed[name] = why
-                if outcome.cancelled is not None:  # Ctrl-C while it was read back
-                    outcome.untouched = names[k + 1:]
+                outcome.read[name] = (held, said)
+                if cut:  # Ctrl-C while it was read back
+                    outcome.cancelled = f"{name} read-back cancelled (Ctrl-C)"
+                    outcome.untouched = later
                     return
                 continue
-            outcome.notes.append(f"the vehicle did not confirm clearing the {name} ({why}), but "
-                                 f"{outcome.holds_said.pop(name)}")
-            del outcome.holds[name]
         outcome.cleared.append(name)
 
 
-def _read_back(session: Any, name: str, mtype: int, outcome: _Outcome) -> bool:
-    """Download ``mtype`` into ``outcome``; True when it shows the vehicle holds none of it."""
+def _read_back(session: Any, name: str, mtype: int) -> tuple[int | None, str, bool]:
+    """Download ``mtype``: (the operator's items it holds, None when unknown; one sentence saying so; whether a
+    Ctrl-C cut the download)."""
     try:
         held = session.download(session.link, mtype)
     except (MbpfError, KeyboardInterrupt) as exc:
-        if isinstance(exc, (MissionCancelled, KeyboardInterrupt)) and outcome.cancelled is None:
-            outcome.cancelled = f"{name} read-back cancelled (Ctrl-C)"
-        outcome.holds[name] = None
-        outcome.holds_said[name] = (f"could not read the {name} back to tell what the vehicle holds "
-                                    f"({exc or 'Ctrl-C'}): run mbpf-uav download before flying")
-        return False
+        return (None, f"could not read the {name} back to tell what the vehicle holds ({exc or 'Ctrl-C'}): "
+                      "run mbpf-uav download before flying", isinstance(exc, (MissionCancelled, KeyboardInterrupt)))
     n = len(profile_for(session.autopilot).body(held, mtype))
-    outcome.holds[name] = n
     if n == 0:
-        outcome.holds_said[name] = f"a download shows the vehicle holds no {name} items"
-        return True
-    outcome.holds_said[name] = f"a download shows the vehicle still holds {n} {name} items"
-    return False
+        return 0, f"a download shows the vehicle holds no {name} items", False
+    return n, f"a download shows the vehicle still holds {n} {name} items", False
