@@ -63,11 +63,10 @@ def side_ties(points: np.ndarray, field: Field, *, planar: bool) -> np.ndarray:
     for lengths closer than twice the side chains' offset: where the line meets an obstacle near its middle, and a
     chain beside it may take the other side. One point per run, the run's middle point: (K, 3)."""
     pts = np.asarray(points, dtype=float)
-    way = pts[-1] - pts[0]
-    run = float(np.hypot(way[0], way[1]))
-    if run < 1e-6:
+    frame = _horizontal_frame(pts)
+    if frame is None:
         return np.zeros((0, 3))
-    left = np.array([-way[1], way[0], 0.0]) / run
+    run, way, _, left = frame
     ties = []
     for i0, i1, faces in run_faces(pts, field, planar=planar, bounds_margin_m=BOUNDS_PAD_M):
         best = {1.0: np.inf, -1.0: np.inf}  # side -> shortest way round on that side
@@ -87,15 +86,23 @@ def weaves(path: np.ndarray, ties: np.ndarray) -> bool:
     round one obstacle on the line by the left and another by the right, and a chain beside the line, which
     leaves every one of them by the same side, may be shorter (the street grid)."""
     pts = np.asarray(path, dtype=float)
-    way = pts[-1] - pts[0]
-    run = float(np.hypot(way[0], way[1]))
-    if len(ties) < SIDE_MIN_TIES or run < 1e-6:
+    frame = _horizontal_frame(pts)
+    if len(ties) < SIDE_MIN_TIES or frame is None:
         return False
-    along_dir = np.array([way[0], way[1], 0.0]) / run
-    left = np.array([-way[1], way[0], 0.0]) / run
+    _, _, along_dir, left = frame
     along = (pts - pts[0]) @ along_dir
     across = (pts - pts[0]) @ left
     order = np.argsort(along, kind="stable")
     at = np.interp((np.asarray(ties) - pts[0]) @ along_dir, along[order], across[order])
     sides = np.sign(at[np.abs(at) > 1e-6])
     return bool(len(sides)) and bool(np.any(sides != sides[0]))
+
+
+def _horizontal_frame(pts: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
+    """``(run, way, along, left)`` of the polyline's first-to-last line: its horizontal length, the vector, and
+    the horizontal unit vectors along it and to its left; None when the ends are (nearly) one above the other."""
+    way = pts[-1] - pts[0]
+    run = float(np.hypot(way[0], way[1]))
+    if run < 1e-6:
+        return None
+    return run, way, np.array([way[0], way[1], 0.0]) / run, np.array([-way[1], way[0], 0.0]) / run
