@@ -170,6 +170,11 @@ def _fenced(tmp_path: Path) -> Path:
     return with_fence_and_rally(EXAMPLE, tmp_path, autopilot="ardupilot", end="land")
 
 
+def _stored(sim) -> dict[str, int]:
+    """The items the simulated vehicle stores, per type, as it numbers them (ArduPilot's home included)."""
+    return {name: len(sim.stored_items(mission_type=t)) for t, name in enumerate(("mission", "fence", "rally"))}
+
+
 def _ctrl_c_on_call(monkeypatch, module, name: str, call: int = 1) -> None:
     """``module.name`` raises KeyboardInterrupt on its ``call``-th call (as a SIGINT landing there would)."""
     real, calls = getattr(module, name), [0]
@@ -191,7 +196,7 @@ def test_ctrl_c_in_the_fence_check_after_the_upload_verified_says_the_vehicle_ho
     with SimVehicle(autopilot="ardupilot", port=0) as sim:
         code, payload, err = run_json(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--json"],
                                       capsys)
-        held = {name: len(sim.stored_items(mission_type=t)) for t, name in enumerate(("mission", "fence", "rally"))}
+        held = _stored(sim)
     assert code == 130 and payload["ok"] is False, err
     assert [t["mission_type"] for t in payload["transfers"]] == ["mission", "fence", "rally"]
     assert all(t["verified"] for t in payload["transfers"])
@@ -284,19 +289,24 @@ def test_ctrl_c_right_after_the_upload_verified_still_says_the_fence_was_not_che
 
 def _held(sim) -> dict[str, int]:
     """The operator's items the simulated vehicle stores, per type (ArduPilot's home at mission seq 0 not)."""
-    held = {name: len(sim.stored_items(mission_type=t)) for t, name in enumerate(("mission", "fence", "rally"))}
+    held = _stored(sim)
     held["mission"] -= 1 if sim.autopilot_name == "ardupilot" else 0
     return held
 
 
-def test_a_clear_the_vehicle_refuses_says_what_it_still_holds_and_clears_the_rest(tmp_path, capsys):
+def _mission_running(sim) -> None:
+    """Arm the simulated ArduPilot and start its mission (it then refuses to clear the mission)."""
     from sitl_fixtures.gcs import Gcs
 
+    with Gcs(sim.port) as g:
+        g.hello()
+        assert g.command(176, 1, 4) == 0 and g.command(400, 1) == 0 and g.command(300) == 0
+
+
+def test_a_clear_the_vehicle_refuses_says_what_it_still_holds_and_clears_the_rest(tmp_path, capsys):
     with SimVehicle(autopilot="ardupilot", port=0) as sim:
         assert main(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--quiet"]) == 0
-        with Gcs(sim.port) as g:  # ArduPilot refuses to clear a mission while it runs
-            g.hello()
-            assert g.command(176, 1, 4) == 0 and g.command(400, 1) == 0 and g.command(300) == 0
+        _mission_running(sim)  # ArduPilot refuses to clear a mission while it runs
         code, payload, err = run_json(["clear", "--connect", url(sim.port), "--json"], capsys)
         held = _held(sim)
     assert code == 3 and payload["ok"] is False, err
@@ -350,13 +360,10 @@ def test_ctrl_c_while_the_fence_is_cleared_reads_it_back_and_names_what_was_not_
 
 def test_ctrl_c_while_a_refused_clear_is_read_back_says_it_is_unknown(tmp_path, capsys, monkeypatch):
     from mbpf_uav.mavlink import mission_protocol
-    from sitl_fixtures.gcs import Gcs
 
     with SimVehicle(autopilot="ardupilot", port=0) as sim:
         assert main(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--quiet"]) == 0
-        with Gcs(sim.port) as g:
-            g.hello()
-            assert g.command(176, 1, 4) == 0 and g.command(400, 1) == 0 and g.command(300) == 0
+        _mission_running(sim)
         _ctrl_c_on_call(monkeypatch, mission_protocol, "_ask", call=2)  # the refused clear, then the read-back
         code, payload, err = run_json(["clear", "--connect", url(sim.port), "--json"], capsys)
     assert code == 130, err
