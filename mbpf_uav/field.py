@@ -55,28 +55,31 @@ class Field:
         self.safe_distance_m = world.clearance_m + self.e_safe
         self._bounds_offset = bounds_margin_m - self.e_safe  # bounds are safe from margin inward
         self._reach = self.safe_distance_m + 1.0
+        self._lo = np.asarray(world.bounds.min_m, dtype=float)
+        self._hi = np.asarray(world.bounds.max_m, dtype=float)
 
     def excess(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``e(p)`` (m) and its gradient ``de/dp`` (unit where defined), for (N, 3) points."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        d, closest, _ = self.world.nearest(pts, self._reach)
+        n = len(pts)
+        d, closest, _ = self.world.nearest(pts, self._reach, owners=False)
         e_obs = d - self.world.clearance_m
         diff = pts - closest
         norm = row_norms(diff)
-        g_obs = np.zeros_like(pts)
         ok = np.isfinite(d) & (norm > 1e-12)
-        g_obs[ok] = np.sign(d[ok])[:, None] * diff[ok] / norm[ok][:, None]
+        g_obs = np.where(ok[:, None], np.sign(d)[:, None] * diff / np.where(ok, norm, 1.0)[:, None], 0.0)
 
-        lo, hi = np.asarray(self.world.bounds.min_m), np.asarray(self.world.bounds.max_m)
-        walls = np.concatenate([pts - lo, hi - pts], axis=1)  # (N, 6)
+        walls = np.concatenate([pts - self._lo, self._hi - pts], axis=1)  # (N, 6)
         w = np.argmin(walls, axis=1)
-        e_b = walls[np.arange(len(pts)), w] - self._bounds_offset
-        g_b = np.zeros_like(pts)
-        g_b[np.arange(len(pts)), w % 3] = np.where(w < 3, 1.0, -1.0)
-
+        rows = np.arange(n)
+        e_b = walls[rows, w] - self._bounds_offset
         use_b = e_b < e_obs
         e = np.where(use_b, e_b, e_obs)
-        g = np.where(use_b[:, None], g_b, g_obs)
+        g = g_obs
+        if np.any(use_b):  # a wall nearer than every obstacle: its inward normal
+            b = np.flatnonzero(use_b)
+            g[b] = 0.0
+            g[b, w[b] % 3] = np.where(w[b] < 3, 1.0, -1.0)
         return e, g
 
     def value(self, points: np.ndarray) -> np.ndarray:

@@ -305,67 +305,64 @@ def _closest_sphere(params: dict, idx: np.ndarray, p: np.ndarray):
 def _closest_cylinder(params: dict, idx: np.ndarray, p: np.ndarray):
     cxy, r = params["center"][idx], params["radius"][idx]
     z0, z1 = params["z_min"][idx], params["z_max"][idx]
-    dxy = p[:, :2] - cxy
-    rho = row_norms(dxy)
-    unit = np.where(rho[:, None] > 1e-12, dxy / np.maximum(rho, 1e-12)[:, None], np.array([1.0, 0.0]))
+    dx, dy = p[:, 0] - cxy[:, 0], p[:, 1] - cxy[:, 1]
+    rho = np.sqrt(dx * dx + dy * dy)
+    axial = rho <= 1e-12  # on the axis: leave along +x
+    div = np.where(axial, 1.0, rho)
+    ux, uy = np.where(axial, 1.0, dx / div), np.where(axial, 0.0, dy / div)
     z = p[:, 2]
     inside = (rho < r) & (z > z0) & (z < z1)
-    # outside: clamp radially and vertically
+    # outside: clamp radially and vertically (column by column: np.column_stack costs more than the arithmetic)
     rad = np.minimum(rho, r)
-    out_xy = cxy + unit * rad[:, None]
-    out_z = np.clip(z, z0, z1)
-    res = np.column_stack([out_xy, out_z])
-    if np.any(inside):
-        gap_side, gap_top, gap_bot = r - rho, z1 - z, z - z0
-        choice = np.argmin(np.stack([gap_side, gap_top, gap_bot], axis=1), axis=1)
-        side_pt = np.column_stack([cxy + unit * r[:, None], z])
-        top_pt = np.column_stack([p[:, :2], z1])
-        bot_pt = np.column_stack([p[:, :2], z0])
-        ins = np.select(
-            [choice[:, None] == 0, choice[:, None] == 1], [side_pt, top_pt], default=bot_pt
-        )
-        res = np.where(inside[:, None], ins, res)
+    res = np.empty_like(p)
+    res[:, 0] = cxy[:, 0] + ux * rad
+    res[:, 1] = cxy[:, 1] + uy * rad
+    res[:, 2] = np.minimum(np.maximum(z, z0), z1)
+    if np.any(inside):  # inside: to the nearest of the side, the top and the bottom
+        i = np.flatnonzero(inside)
+        ri, zi = r[i], z[i]
+        choice = np.argmin(np.stack([ri - rho[i], z1[i] - zi, zi - z0[i]], axis=1), axis=1)
+        side, top = choice == 0, choice == 1
+        res[i, 0] = np.where(side, cxy[i, 0] + ux[i] * ri, p[i, 0])
+        res[i, 1] = np.where(side, cxy[i, 1] + uy[i] * ri, p[i, 1])
+        res[i, 2] = np.where(side, zi, np.where(top, z1[i], z0[i]))
     return res, inside
 
 
 def _closest_poly(params: dict, idx: np.ndarray, p: np.ndarray):
-    verts = params["verts"][idx]  # (P, V, 2), padded by repeating the last vertex
+    a = params["verts"][idx]  # (P, V, 2), padded by repeating the last vertex
+    b = params["next"][idx]  # each edge's end: the vertices rolled by one
+    ab = b - a
+    denom = params["edge2"][idx]  # |ab|^2, at least 1e-18
     z0, z1 = params["z_min"][idx], params["z_max"][idx]
     xy = p[:, :2]
-    a = verts
-    b = np.roll(verts, -1, axis=1)
-    ab = b - a
     ap = xy[:, None, :] - a
-    denom = np.maximum(np.sum(ab * ab, axis=2), 1e-18)
-    t = np.clip(np.sum(ap * ab, axis=2) / denom, 0.0, 1.0)
+    t = np.minimum(np.maximum(np.sum(ap * ab, axis=2) / denom, 0.0), 1.0)
     foot = a + t[:, :, None] * ab
     d2 = np.sum((xy[:, None, :] - foot) ** 2, axis=2)
     k = np.argmin(d2, axis=1)
     rows = np.arange(len(p))
     edge_pt = foot[rows, k]
-    edge_dist = np.sqrt(d2[rows, k])
     # crossing-number point-in-polygon (degenerate padding edges never cross)
     ay, by = a[:, :, 1], b[:, :, 1]
     py = xy[:, 1][:, None]
     px = xy[:, 0][:, None]
     straddle = (ay > py) != (by > py)
     with np.errstate(divide="ignore", invalid="ignore"):
-        xint = a[:, :, 0] + (py - ay) * (b[:, :, 0] - a[:, :, 0]) / (by - ay)
-    crossings = np.sum(straddle & (px < xint), axis=1)
-    in2d = (crossings % 2) == 1
+        xint = a[:, :, 0] + (py - ay) * ab[:, :, 0] / (by - ay)
+    in2d = (np.count_nonzero(straddle & (px < xint), axis=1) % 2) == 1
     z = p[:, 2]
     inside = in2d & (z > z0) & (z < z1)
-    out_xy = np.where(in2d[:, None], xy, edge_pt)
-    res = np.column_stack([out_xy, np.clip(z, z0, z1)])
-    if np.any(inside):
-        choice = np.argmin(np.stack([edge_dist, z1 - z, z - z0], axis=1), axis=1)
-        side_pt = np.column_stack([edge_pt, z])
-        top_pt = np.column_stack([xy, z1])
-        bot_pt = np.column_stack([xy, z0])
-        ins = np.select(
-            [choice[:, None] == 0, choice[:, None] == 1], [side_pt, top_pt], default=bot_pt
-        )
-        res = np.where(inside[:, None], ins, res)
+    res = np.empty_like(p)  # column by column: np.column_stack costs more than the arithmetic
+    res[:, :2] = np.where(in2d[:, None], xy, edge_pt)
+    res[:, 2] = np.minimum(np.maximum(z, z0), z1)
+    if np.any(inside):  # inside: to the nearest of the side, the top and the bottom
+        i = np.flatnonzero(inside)
+        zi = z[i]
+        choice = np.argmin(np.stack([np.sqrt(d2[i, k[i]]), z1[i] - zi, zi - z0[i]], axis=1), axis=1)
+        side = choice == 0
+        res[i, :2] = np.where(side[:, None], edge_pt[i], xy[i])
+        res[i, 2] = np.where(side, zi, np.where(choice == 1, z1[i], z0[i]))
     return res, inside
 
 
@@ -411,11 +408,9 @@ class _PieceSet:
         inside = np.zeros(len(pts), dtype=bool)
         kinds = self.kind_of[piece]
         for ki, kind in enumerate(self.kinds):
-            sel = kinds == ki
-            if np.any(sel):
-                c, ins = _CLOSEST[kind.name](kind.params, self.local[piece[sel]], pts[sel])
-                out[sel] = c
-                inside[sel] = ins
+            sel = np.flatnonzero(kinds == ki)
+            if len(sel):
+                out[sel], inside[sel] = _CLOSEST[kind.name](kind.params, self.local[piece[sel]], pts[sel])
         return out, inside
 
     def columns_within(self, a: np.ndarray, b: np.ndarray, piece: np.ndarray, reach_m: float) -> np.ndarray:
@@ -445,13 +440,14 @@ class _PieceSet:
         if not self.trees or len(pts) == 0:
             return empty
         reach = np.asarray(reach, dtype=float)
-        if reach.ndim == 0:
+        scalar = reach.ndim == 0
+        if scalar:
             reach = np.full(len(pts), float(reach))
         if len(pts) * len(self.radius_xy) <= _BRUTE_PAIRS:  # every pair at once: the rows and columns kept
             return np.nonzero(self._within(pts, np.arange(len(pts))[:, None], np.arange(len(self.radius_xy))[None],
                                            reach))
         out_p, out_o = [], []
-        uniform = float(reach.max()) <= 1.5 * float(reach.min()) + 1.0
+        uniform = scalar or float(reach.max()) <= 1.5 * float(reach.min()) + 1.0
         xy = pts[:, :2]
         query = cKDTree(xy) if uniform and len(pts) > _TREE_QUERY_POINTS else None
         for tree, members, rmax in self.trees:
@@ -498,8 +494,11 @@ def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
                 [np.vstack([prm["verts"], np.repeat(prm["verts"][-1:], vmax - len(prm["verts"]), 0)])
                  for prm, _ in items]
             )
+            nxt = np.roll(verts, -1, axis=1)
             params = {
                 "verts": verts,
+                "next": nxt,
+                "edge2": np.maximum(np.sum((nxt - verts) ** 2, axis=2), 1e-18),
                 "z_min": np.array([prm["z_min"] for prm, _ in items]),
                 "z_max": np.array([prm["z_max"] for prm, _ in items]),
             }
@@ -658,11 +657,13 @@ class World:
 
     # ---- points
 
-    def nearest(self, points: np.ndarray, reach_m: float):
+    def nearest(self, points: np.ndarray, reach_m: float, *, owners: bool = True):
         """Signed distance to the nearest obstacle within ``reach_m``, its surface point, and its index.
 
         Returns ``(distance (N,), closest (N, 3), obstacle (N,))``; where no
         obstacle lies within reach the distance is ``inf`` and the index -1.
+        ``owners=False`` leaves every index -1 (a caller that needs only the
+        distance and the point, called many times on a few points).
         """
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         n = len(pts)
@@ -675,12 +676,11 @@ class World:
             d = row_norms(pts[pi] - c)
             d = np.where(inside, -d, d)
             np.minimum.at(best, pi, d)
-            winner = np.flatnonzero(d == best[pi])
-            # one winner per point (ties: any of them)
-            _, first = np.unique(pi[winner], return_index=True)
-            sel = winner[first]
+            # one winner per point (ties: any of them); assigned last to first, so the first pair wins
+            sel = np.flatnonzero(d == best[pi])[::-1]
             closest[pi[sel]] = c[sel]
-            owner[pi[sel]] = self._owner(self._solid, oi[sel])
+            if owners:
+                owner[pi[sel]] = self._owner(self._solid, oi[sel])
         return best, closest, owner
 
     def obstacles_near(self, points: np.ndarray, reach_m: float) -> list[int]:
@@ -702,7 +702,7 @@ class World:
         """Exact signed distance (m) to the nearest obstacle, negative inside; inf if none within reach."""
         if not np.isfinite(reach_m):
             reach_m = self._whole_world_reach()
-        return self.nearest(points, reach_m)[0]
+        return self.nearest(points, reach_m, owners=False)[0]
 
     def _whole_world_reach(self) -> float:
         lo, hi = np.asarray(self.bounds.min_m), np.asarray(self.bounds.max_m)
@@ -712,7 +712,7 @@ class World:
         """True where a point is inside the bounds and at least the clearance from every obstacle."""
         c = self.clearance_m if clearance_m is None else clearance_m
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        d = self.nearest(pts, c + 1e-6)[0]
+        d = self.nearest(pts, c + 1e-6, owners=False)[0]
         return self.bounds.contains(pts) & (d > c)
 
     # ---- segments
@@ -834,7 +834,7 @@ class World:
         whole = self._whole_world_reach()
         reach = max(4.0 * self.clearance_m, 10.0)
         while True:  # widen the search only until some vertex has an obstacle within reach
-            upper = float(np.min(self.nearest(pts, reach)[0]))
+            upper = float(np.min(self.nearest(pts, reach, owners=False)[0]))
             if np.isfinite(upper) or reach >= whole:
                 break
             reach = min(4.0 * reach, whole)
