@@ -93,6 +93,7 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
     best_e = np.full(n, -np.inf)  # the largest excess each point has reached, and where
     best_at = pts.copy()
     since_best = np.zeros(n, dtype=int)
+    reached = np.zeros(n, dtype=bool)  # seen in the safe zone, where it then stayed
     for _ in range(config.max_iterations):
         idx = np.flatnonzero(active)
         if len(idx) == 0:
@@ -100,6 +101,7 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
         e, g = field.excess(pts[idx])
         safe = e > field.e_safe
         active[idx[safe]] = False
+        reached[idx[safe]] = True
         gained = e > best_e[idx] + STALL_GAIN_M
         best_e[idx[gained]], best_at[idx[gained]] = e[gained], pts[idx[gained]]
         since_best[idx] = np.where(gained, 0, since_best[idx] + 1)
@@ -125,10 +127,11 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
         # a point the bounds held exactly where it was would take the same step again: it stays unsettled
         active[idx[np.all(moved == pts[idx], axis=1)]] = False
         pts[idx] = moved
-    converged = np.ones(n, dtype=bool)
-    judged = interior if movable is None else interior & movable  # the others did not move
-    if np.any(judged):
-        converged[judged] = field.is_safe(pts[judged])
+    # a point that stopped was judged where it stopped (safe, or stalled, or held by the bounds: not safe);
+    # only those the iteration bound stopped moved since they were last judged
+    converged = reached | ~interior if movable is None else reached | ~(interior & movable)
+    if np.any(active):
+        converged[active] = field.is_safe(pts[active])
     return pts, MbpfReport(converged=converged, iterations=iters)
 
 
