@@ -50,13 +50,17 @@ COARSE_STOP = 0.25  # a coarse pass stops at this fraction of its first proximit
 def resample(points: np.ndarray, spacing_m: float) -> np.ndarray:
     """Insert points on every segment so that none is longer than ``spacing_m``."""
     pts = np.asarray(points, dtype=float)
-    rows = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:]):
-        k = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing_m)))
-        t = np.arange(1, k)[:, None] / k
-        rows.append(a + t * (b - a))
-        rows.append(b[None])  # exactly b: a + 1 * (b - a) can differ from b in the last bit
-    return np.vstack(rows)
+    if len(pts) < 2:
+        return pts.copy()
+    a, b = pts[:-1], pts[1:]
+    k = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / spacing_m).astype(int))  # pieces per segment
+    seg = np.repeat(np.arange(len(a)), k)  # per output point after the first: its segment ...
+    j = np.arange(len(seg)) - np.repeat(np.cumsum(k) - k, k) + 1  # ... and its place on it, 1..k
+    kk = k[seg]
+    out = a[seg] + (j / kk)[:, None] * (b[seg] - a[seg])
+    end = j == kk
+    out[end] = b[seg[end]]  # exactly b: a + 1 * (b - a) can differ from b in the last bit
+    return np.vstack([pts[:1], out])
 
 
 def _energy(v: np.ndarray, idx: np.ndarray, step: float, alpha: float, beta: float,
