@@ -18,6 +18,8 @@ the shortest that descends collision-free.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from mbpf_uav.field import Field
@@ -60,6 +62,11 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1))
 
 
+# per field: run_faces' answers by (points, planar, bounds margin). The densified straight chain is asked about
+# by the exits chain, the side chains (``aside.side_ties``) and the flank chain; it is worked out once.
+_FACES: weakref.WeakKeyDictionary[Field, dict] = weakref.WeakKeyDictionary()
+
+
 def run_faces(pts: np.ndarray, field: Field, *, planar: bool, bounds_margin_m: float):
     """Every run of chain points in a collision zone and the faces it may move to.
 
@@ -69,8 +76,18 @@ def run_faces(pts: np.ndarray, field: Field, *, planar: bool, bounds_margin_m: f
     A face beyond the bounds is pulled back to them when that still leaves
     more than the clearance (plus ``EXIT_PAD_M``) to the obstacles' box: a roof
     just under the ceiling is still a way over (the descent then stops at the
-    bounds, see ``mbpf.settle``).
+    bounds, see ``mbpf.settle``). The same question of the same field is
+    answered from memory: callers must not change what it returns.
     """
+    pts = np.asarray(pts, dtype=float)
+    memo = _FACES.setdefault(field, {})
+    key = (pts.shape, pts.tobytes(), planar, bounds_margin_m)
+    if key not in memo:
+        memo[key] = _run_faces(pts, field, planar=planar, bounds_margin_m=bounds_margin_m)
+    return memo[key]
+
+
+def _run_faces(pts: np.ndarray, field: Field, *, planar: bool, bounds_margin_m: float):
     world: World = field.world
     reach = field.safe_distance_m + 1.0
     d, _, owner = world.nearest(pts, reach)
@@ -320,7 +337,7 @@ def _in_gap(moved: np.ndarray, face: tuple[int, int], field: Field) -> np.ndarra
     at = moved[0, axis] - side * np.linspace(0.0, field.safe_distance_m - world.clearance_m, GAP_STEPS)
     trial = np.repeat(moved[None], GAP_STEPS, axis=0)
     trial[:, :, axis] = at[:, None]
-    d, _, _ = world.nearest(trial.reshape(-1, 3), field.safe_distance_m + 1.0)
+    d, _, _ = world.nearest(trial.reshape(-1, 3), field.safe_distance_m + 1.0, owners=False)
     room = d.reshape(GAP_STEPS, -1).min(axis=1)
     k = int(np.argmax(room))
     return trial[k] if k > 0 and room[k] > least else None
