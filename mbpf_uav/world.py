@@ -676,11 +676,14 @@ class World:
             d = row_norms(pts[pi] - c)
             d = np.where(inside, -d, d)
             np.minimum.at(best, pi, d)
-            # one winner per point (ties: any of them); assigned last to first, so the first pair wins
-            sel = np.flatnonzero(d == best[pi])[::-1]
-            closest[pi[sel]] = c[sel]
-            if owners:
+            winner = np.flatnonzero(d == best[pi])
+            if owners:  # one winner per point, the same for its point and its owner (ties: the first pair)
+                _, first = np.unique(pi[winner], return_index=True)
+                sel = winner[first]
                 owner[pi[sel]] = self._owner(self._solid, oi[sel])
+            else:  # ties: any of them (assigned last to first: in practice the first pair's)
+                sel = winner[::-1]
+            closest[pi[sel]] = c[sel]
         return best, closest, owner
 
     def obstacles_near(self, points: np.ndarray, reach_m: float) -> list[int]:
