@@ -54,7 +54,7 @@ def _each_and_both(world, start, goal, cfg: PlannerConfig = EVERY_CHAIN):
 
 @pytest.mark.parametrize("world_of,winner", [(lambda: random_world(10, 0), "plain"), (_slalom, "exits")],
                          ids=["random_world_10_seed_0", "three_box_slalom"])
-def test_the_shorter_chain_is_kept_andassert_exactly_safe(world_of, winner):
+def test_the_shorter_chain_is_kept_and_exactly_safe(world_of, winner):
     world, start, goal = world_of()
     one, both = _each_and_both(world, start, goal)
     assert one["exits"].ok and one["plain"].ok

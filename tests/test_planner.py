@@ -30,7 +30,7 @@ from mbpf_uav.scenario import load_scenario
 from mbpf_uav.world import Bounds, Box, Sphere, World
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(__file__)))
-from benchmarks.worlds import random_world  # noqa: E402
+from benchmarks.worlds import family_world, random_world  # noqa: E402
 
 # the paper's plain MBPF: the points descend, nothing mends the segments between them
 PAPER_MBPF = {"exits": False, "mend_rounds": 0, "cross_spans": 0}
@@ -227,6 +227,31 @@ def test_a_point_the_ceiling_holds_stops_at_once_unsettled():
     out, report = settle(_three([0.0, 0.0, 38.5]), fld, PlannerConfig())
     assert not report.converged[1] and report.iterations[1] <= 2
     assert out[1][2] == pytest.approx(40.0 - BOUNDS_PAD_M)
+
+
+@pytest.mark.parametrize("family,seed,iterations", [("slab", 1, 60), ("forest", 0, 60), ("city", 2, 60),
+                                                      ("slab", 1, 3)])
+def test_settle_reports_converged_exactly_where_the_final_points_are_safe(family, seed, iterations):
+    """The descent's report is what the field says at the points it returns: safe where converged, for every
+    way a point stops (safe, stalled in a gap, held by the bounds, or by the iteration bound: 3 iterations),
+    and with only some points movable (corner mending); the fixed points count as converged."""
+    world, start, goal = family_world(family, seed)
+    fld = Field(world, safe_zone=PlannerConfig().safe_zone)
+    pts = densify(initial_points(start, goal, 100), fld, PlannerConfig().densify)
+    cfg = replace(PlannerConfig(), max_iterations=iterations)
+    movable = np.arange(len(pts)) % 3 != 0
+    for mask in (None, movable):
+        out, report = settle(pts, fld, cfg, movable=mask)
+        judged = np.ones(len(pts), dtype=bool) if mask is None else mask.copy()
+        judged[[0, -1]] = False
+        np.testing.assert_array_equal(report.converged[judged], fld.is_safe(out[judged]))
+        assert np.all(report.converged[~judged])
+        np.testing.assert_array_equal(out[~judged], pts[~judged])  # the fixed points did not move
+    _, whole = settle(pts, fld, cfg)
+    if (family, iterations) == ("slab", 60):  # slab's gaps: points stall, unsettled, before the bound
+        assert np.any(~whole.converged & (whole.iterations < iterations))
+    if iterations == 3:  # the bound stops points still on their way
+        assert np.any(~whole.converged & (whole.iterations == iterations))
 
 
 def test_shortcut_output_is_free_and_no_longer_than_a_free_input():

@@ -35,7 +35,7 @@ def _slot_world(gap_over_diameter: float, c: float = 2.0) -> World:
 # --------------------------------------------------------------------------- item 3: the margin is a preference
 
 
-def test_slot_of_1_1_clearance_diameters_plans_and_isassert_exactly_safe():
+def test_slot_of_1_1_clearance_diameters_plans_and_is_exactly_safe():
     world = _slot_world(1.1)
     start, goal = (5.0, 3.0, 12.0), (35.0, -3.0, 14.0)
     res = plan(world, start, goal)
@@ -262,6 +262,29 @@ def test_leave_together_moves_a_run_through_a_thin_wall_to_one_side():
     # one side: all the run's points share the face they were moved to
     assert np.ptp(side[:, 1]) < 1e-9 and np.ptp(side[:, 2]) < 1e-9 or np.ptp(side[:, 2]) < 1e-9
     assert np.all(fld.is_safe(out[1:-1]))
+
+
+def test_run_faces_answers_a_field_from_memory_and_each_field_alone():
+    """The same chain asked of the same field again gets the first answer (not worked out again); another
+    field of a world where the wall stands elsewhere gets its own; a changed chain gets its own."""
+    from mbpf_uav.planner import exits
+
+    def wall(x: float) -> Field:
+        return Field(World(obstacles=[Box(min_m=(x, -30, 0), max_m=(x + 0.5, 30, 40))],
+                           bounds=Bounds(min_m=(-5, -50, 0), max_m=(45, 50, 60)), clearance_m=2.0), safe_zone=0.05)
+
+    chain = np.linspace([0.0, 0.0, 10.0], [40.0, 0.0, 10.0], 41)
+    near, far = wall(20.0), wall(30.0)
+    first = exits.run_faces(chain, near, planar=False, bounds_margin_m=0.5)
+    assert exits.run_faces(chain.copy(), near, planar=False, bounds_margin_m=0.5) is first
+    fresh = exits._run_faces(chain, near, planar=False, bounds_margin_m=0.5)
+    assert [(i0, i1, sorted(f)) for i0, i1, f in first] == [(i0, i1, sorted(f)) for i0, i1, f in fresh]
+    other = exits.run_faces(chain, far, planar=False, bounds_margin_m=0.5)
+    assert [r[:2] for r in other] != [r[:2] for r in first]  # the other wall's run, not the memo's
+    moved = chain.copy()
+    moved[1:-1, 1] += 0.25
+    assert exits.run_faces(moved, near, planar=False, bounds_margin_m=0.5) is not first
+    assert exits.run_faces(chain, near, planar=True, bounds_margin_m=0.5) is not first
 
 
 def _settled_across(world: World, start, goal, config: PlannerConfig):
