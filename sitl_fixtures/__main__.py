@@ -41,12 +41,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def serve(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
-    """Run a vehicle until ``stop`` is set or Ctrl-C; 0 on a clean stop."""
+    """Run a vehicle until ``stop`` is set, Ctrl-C or SIGTERM; 0 on a clean stop.
+
+    On the main thread, Ctrl-C and SIGTERM only set ``stop`` (from before the
+    vehicle starts until it has stopped): a KeyboardInterrupt raised where
+    Python cannot pass it on (a weakref callback or a ``__del__`` that the
+    garbage collector runs on this thread) would be lost, and the vehicle
+    would run on.
+    """
+    stop = stop or threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        return _serve(args, stop)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _serve(args: argparse.Namespace, stop: threading.Event) -> int:
     from sitl_fixtures.vehicle import SimVehicle
 
     key = bytes.fromhex(args.signing_key_hex) if args.signing_key_hex else None
     kwargs = {} if args.home is None else {"home": tuple(args.home)}
-    stop = stop or threading.Event()
     traffic_file = getattr(args, "traffic", None)
     if traffic_file:
         from mbpf_uav.errors import MbpfError
@@ -67,26 +86,21 @@ def serve(args: argparse.Namespace, stop: threading.Event | None = None) -> int:
     sim = SimVehicle(args.autopilot, args.port, speedup=args.speedup, arm_delay_s=args.arm_delay_s,
                      signing_key=key, **kwargs)
     try:
-        sim.start()
-    except OSError as exc:
-        print(f"sitl_fixtures: cannot bind 127.0.0.1:{args.port}: {exc}", file=sys.stderr)
-        return 3
-    print(f"sitl_fixtures: {args.autopilot} vehicle on udp 127.0.0.1:{sim.port} "
-          f"(connect with udpout:127.0.0.1:{sim.port}); Ctrl-C to stop", flush=True)
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    try:
+        try:
+            sim.start()
+        except OSError as exc:
+            print(f"sitl_fixtures: cannot bind 127.0.0.1:{args.port}: {exc}", file=sys.stderr)
+            return 3
+        print(f"sitl_fixtures: {args.autopilot} vehicle on udp 127.0.0.1:{sim.port} "
+              f"(connect with udpout:127.0.0.1:{sim.port}); Ctrl-C to stop", flush=True)
         while not stop.wait(0.2):
             if not sim.running:
                 print(f"sitl_fixtures: vehicle loop died: {sim.error!r}", file=sys.stderr)
                 return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # raised by a caller's own handler (mbpf-uav sim delivers a lost Ctrl-C again)
         pass
     finally:
         sim.stop()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
     return 0
 
 

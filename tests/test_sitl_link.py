@@ -338,3 +338,49 @@ def test_cli_bad_value_is_one_line_and_exit_1(entry: list[str]) -> None:
     proc = subprocess.run([PY, *entry, "--speedup", "nan"], capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 1, proc.stderr
     assert "--speedup" in proc.stderr and "Traceback" not in proc.stderr
+
+
+_CTRL_C_IN_A_CALLBACK = """
+import argparse, os, signal, threading, weakref
+from sitl_fixtures import __main__ as entry
+from sitl_fixtures.vehicle import SimVehicle
+
+class Thing:
+    pass
+
+def callback(_ref):  # a finalizer the garbage collector runs on the main thread, struck by the Ctrl-C
+    signal.raise_signal(signal.SIGINT)
+    for _ in range(1000):  # the handler runs here, inside the callback
+        pass
+
+alive = SimVehicle.running.fget
+struck = []
+
+def running(self):  # the serve loop asks this on the main thread every 0.2 s
+    if not struck:
+        struck.append(True)
+        thing = Thing()
+        ref = weakref.ref(thing, callback)
+        del thing
+    return alive(self)
+
+SimVehicle.running = property(running)
+watchdog = threading.Timer(10.0, lambda: (print("lost", flush=True), os._exit(2)))  # bounded
+watchdog.daemon = True
+watchdog.start()
+args = argparse.Namespace(autopilot="px4", port=0, speedup=1.0, home=None, arm_delay_s=0.0,
+                          signing_key_hex=None, traffic=None)
+code = entry.serve(args)
+print("stopped", code, bool(struck), flush=True)
+"""
+
+
+def test_a_ctrl_c_that_strikes_a_finalizer_on_the_main_thread_still_stops_the_vehicle() -> None:
+    """Python only prints an exception raised in a weakref callback or a ``__del__``: a Ctrl-C that the
+    garbage collector's finalizer takes on the main thread would be lost, and the vehicle would run on
+    until killed (a CI run: still running 5 s after the Ctrl-C). Ctrl-C only sets the stop event."""
+    done = subprocess.run([PY, "-c", _CTRL_C_IN_A_CALLBACK], capture_output=True, text=True, timeout=60,
+                          stdin=subprocess.DEVNULL, cwd=Path(__file__).resolve().parents[1],
+                          env=dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1])))
+    assert done.stdout.splitlines()[-1:] == ["stopped 0 True"], (done.stdout, done.stderr)
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr, done.stderr
