@@ -236,6 +236,25 @@ def test_ctrl_c_between_two_transfers_names_the_one_verified_and_nothing_else(tm
             in payload["error"])
 
 
+def test_ctrl_c_as_deliver_returns_its_report_still_says_the_vehicle_holds_the_new_lists(tmp_path, capsys,
+                                                                                       monkeypatch):
+    """Every list verified, and the Ctrl-C strikes as ``deliver`` returns, before its report reaches the
+    command (a CI run: the JSON said only "interrupted" while the vehicle held the new mission). The
+    command still says what the vehicle holds."""
+    from mbpf_uav.mavlink import session
+
+    _ctrl_c_on_call(monkeypatch, session, "DeliveryReport")  # its first call is deliver's return
+    with SimVehicle(autopilot="ardupilot", port=0) as sim:
+        code, payload, err = run_json(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--json"],
+                                      capsys)
+        held = _stored(sim)
+    assert code == 130 and payload["ok"] is False, err
+    assert [t["mission_type"] for t in payload["transfers"]] == ["mission", "fence", "rally"]
+    assert all(t["verified"] for t in payload["transfers"])
+    assert {t["mission_type"]: t["count"] for t in payload["transfers"]} == held
+    assert "after the upload was verified" in payload["error"] and "Traceback" not in err
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_a_real_sigint_as_an_upload_ends_is_reported_as_a_download_shows(tmp_path, autopilot):

@@ -187,12 +187,13 @@ def run(args: argparse.Namespace) -> int:
     payload: dict[str, Any] = {"command": "upload", "connect": args.connect, "backend": args.backend}
     notes: list[str] = []
     report = None
+    done: list = []  # each list's Transfer, as deliver finishes it
     try:
         with open_session(args) as session:
             payload["autopilot"] = session.autopilot
             payload["home_check"] = _check_home(args, session, planned)
             lists = _with_vehicle_rtl(session, planned, payload, notes)
-            report = deliver(session, lists, progress=bar.callback, on_event=notice(bar))
+            report = deliver(session, lists, progress=bar.callback, on_event=notice(bar), transfers=done)
             fence_to_check = bool(lists.fence) and profile_for(session.autopilot).fence_needs_enable
             if fence_to_check:
                 payload["fence_check"] = {"enforced": None, "warning": FENCE_UNREAD}  # until they are read
@@ -204,6 +205,10 @@ def run(args: argparse.Namespace) -> int:
                 notes.append(fence_text(payload["fence_check"]))
         return _report_done(args, payload, report, notes)
     except KeyboardInterrupt:
+        if report is None and done:  # as deliver returned, every list verified: its report did not reach us
+            from mbpf_uav.mavlink.session import DeliveryReport
+
+            report = DeliveryReport(autopilot=str(payload.get("autopilot")), transfers=tuple(done))
         if report is None:  # before anything was sent (deliver turns its own Ctrl-C into MissionCancelled)
             raise
         bar.close()

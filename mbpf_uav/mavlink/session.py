@@ -265,6 +265,7 @@ def deliver(
     *,
     progress: ProgressFor | None = None,
     on_event: Callable[[str], None] | None = None,
+    transfers: list[Transfer] | None = None,
 ) -> DeliveryReport:
     """Upload mission (+ fence, rally when present), read each back and verify.
 
@@ -277,6 +278,12 @@ def deliver(
         Told, in one line, when a failed upload is being read back (that can
         take a while: a vehicle still busy with the upload may not answer for
         up to 12 s).
+    transfers : list, optional
+        The caller's list, filled with each list's :class:`Transfer` as it
+        is done. A Ctrl-C that strikes after every list was verified, as
+        this function returns (before its report reaches the caller), is
+        raised as it is; the caller can still tell from ``transfers`` what
+        the vehicle holds. A Ctrl-C earlier is a MissionCancelled.
 
     Raises
     ------
@@ -286,7 +293,7 @@ def deliver(
         error's ``delivery`` is the :class:`DeliveryReport` so far (with
         ``holdings`` for every mission type, except after Ctrl-C).
     """
-    transfers: list[Transfer] = []
+    transfers = [] if transfers is None else transfers
     try:
         _deliver(session, lists, transfers, progress or (lambda _what: None), on_event or (lambda _msg: None))
     except MissionCancelled as exc:
