@@ -237,6 +237,13 @@ def _probe_items(autopilot: str, command: int) -> list[MissionItemInt]:
     return [replace(it, seq=i) for i, it in enumerate(rows)]
 
 
+def _held_row(it) -> list:
+    """A downloaded item as compared with the recording: frame, param1..4, x, y, z, autocontinue, and its
+    command last (not part of the recording)."""
+    return [int(it.frame), round(it.param1, 4), round(it.param2, 4), round(it.param3, 4), round(it.param4, 4),
+            it.x, it.y, round(it.z, 3), it.autocontinue, int(it.command)]
+
+
 def commands_round_trip(url: str, *, timeout_s: float = 15.0) -> tuple[str, dict[int, list]]:
     """Each of :data:`PROBED_COMMANDS` up and down again: (autopilot, {command: the MAV_MISSION_RESULT
     name of a refusal, or [frame, param1..4, x, y, z, autocontinue] as held})."""
@@ -251,11 +258,13 @@ def commands_round_trip(url: str, *, timeout_s: float = 15.0) -> tuple[str, dict
             except MissionRejected as exc:
                 out[command] = [f"rejected {exc.result}"]
                 continue
-            it = mp.download(link, MissionType.MISSION)[-1]
-            for _ in range(2):  # seen once on the real PX4 at 3x under a loaded suite: the download right
-                if int(it.command) == command:  # after the upload gave the previous list; read it again
+            # Seen on the real PX4 under a loaded suite, each once: the download right after the upload
+            # gave the previous list, or the probed takeoff with the param2 it was sent (every other read
+            # gives 0). What the vehicle keeps is what two reads in a row agree on (at most four reads).
+            rows = [_held_row(mp.download(link, MissionType.MISSION)[-1])]
+            for _ in range(3):
+                if len(rows) >= 2 and rows[-1] == rows[-2] and rows[-1][-1] == command:
                     break
-                it = mp.download(link, MissionType.MISSION)[-1]
-            out[command] = [int(it.frame), round(it.param1, 4), round(it.param2, 4), round(it.param3, 4),
-                            round(it.param4, 4), it.x, it.y, round(it.z, 3), it.autocontinue]
+                rows.append(_held_row(mp.download(link, MissionType.MISSION)[-1]))
+            out[command] = rows[-1][:-1]
         return link.autopilot, out
