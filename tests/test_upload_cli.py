@@ -188,11 +188,11 @@ def _ctrl_c_on_call(monkeypatch, module, name: str, call: int = 1) -> None:
     monkeypatch.setattr(module, name, struck)
 
 
-def test_ctrl_c_in_the_fence_check_after_the_upload_verified_says_the_vehicle_holds_it(tmp_path, capsys,
-                                                                                     monkeypatch):
-    from mbpf_uav.mavlink import vehicle_checks
-
-    _ctrl_c_on_call(monkeypatch, vehicle_checks, "check_fence")
+def _struck_after_the_lists_verified(tmp_path, capsys, monkeypatch, module, name: str) -> tuple[dict, str]:
+    """Upload mission, fence and rally to the simulated ArduPilot with a Ctrl-C on ``module.name``'s first
+    call, once all three are verified: exit 130, and the JSON says the vehicle holds each new list, as
+    it does. Returns ``(payload, stderr)``."""
+    _ctrl_c_on_call(monkeypatch, module, name)
     with SimVehicle(autopilot="ardupilot", port=0) as sim:
         code, payload, err = run_json(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--json"],
                                       capsys)
@@ -200,11 +200,19 @@ def test_ctrl_c_in_the_fence_check_after_the_upload_verified_says_the_vehicle_ho
     assert code == 130 and payload["ok"] is False, err
     assert [t["mission_type"] for t in payload["transfers"]] == ["mission", "fence", "rally"]
     assert all(t["verified"] for t in payload["transfers"])
+    assert {t["mission_type"]: t["count"] for t in payload["transfers"]} == held
+    assert "after the upload was verified" in payload["error"] and "Traceback" not in err
+    return payload, err
+
+
+def test_ctrl_c_in_the_fence_check_after_the_upload_verified_says_the_vehicle_holds_it(tmp_path, capsys,
+                                                                                     monkeypatch):
+    from mbpf_uav.mavlink import vehicle_checks
+
+    payload, err = _struck_after_the_lists_verified(tmp_path, capsys, monkeypatch, vehicle_checks, "check_fence")
     assert payload["vehicle_holds"] == {t["mission_type"]: {"state": "new", "count": t["count"]}
                                         for t in payload["transfers"]}
-    assert {t["mission_type"]: t["count"] for t in payload["transfers"]} == held
-    assert "after the upload was verified" in payload["error"] and "fence parameters were not read" in err
-    assert payload["fence_check"]["enforced"] is None and "Traceback" not in err
+    assert "fence parameters were not read" in err and payload["fence_check"]["enforced"] is None
 
 
 def test_ctrl_c_while_the_read_back_is_compared_says_what_a_download_shows(tmp_path, capsys, monkeypatch):
@@ -243,16 +251,10 @@ def test_ctrl_c_as_deliver_returns_its_report_still_says_the_vehicle_holds_the_n
     command still says what the vehicle holds."""
     from mbpf_uav.mavlink import session
 
-    _ctrl_c_on_call(monkeypatch, session, "DeliveryReport")  # its first call is deliver's return
-    with SimVehicle(autopilot="ardupilot", port=0) as sim:
-        code, payload, err = run_json(["upload", str(_fenced(tmp_path)), "--connect", url(sim.port), "--json"],
-                                      capsys)
-        held = _stored(sim)
-    assert code == 130 and payload["ok"] is False, err
-    assert [t["mission_type"] for t in payload["transfers"]] == ["mission", "fence", "rally"]
-    assert all(t["verified"] for t in payload["transfers"])
-    assert {t["mission_type"]: t["count"] for t in payload["transfers"]} == held
-    assert "after the upload was verified" in payload["error"] and "Traceback" not in err
+    # DeliveryReport's first call is deliver's return
+    payload, _ = _struck_after_the_lists_verified(tmp_path, capsys, monkeypatch, session, "DeliveryReport")
+    assert payload["vehicle_holds"] == {t["mission_type"]: {"state": "new", "count": t["count"]}
+                                        for t in payload["transfers"]}
 
 
 @pytest.mark.slow
