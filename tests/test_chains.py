@@ -20,7 +20,14 @@ from mission_files import assert_planner_refused, box_mission
 from mbpf_uav.field import Field
 from mbpf_uav.path import polyline_gap_m
 from mbpf_uav.planner import PlannerConfig, plan
-from mbpf_uav.planner.aside import SIDE_FRACTION, WEAVE_SLACK, aside_points, side_ties, weaves
+from mbpf_uav.planner.aside import (
+    SIDE_FRACTION,
+    WEAVE_SLACK,
+    aside_points,
+    first_side,
+    side_ties,
+    weaves,
+)
 from mbpf_uav.planner.config import CHAINS
 from mbpf_uav.planner.flank import flank_points
 from mbpf_uav.planner.mbpf import densify, initial_points
@@ -399,6 +406,45 @@ def test_in_a_street_grid_crossed_corner_to_corner_a_chain_beside_the_line_runs_
     assert without.ok and res.ok and res.chain in ("left", "right")
     assert res.final.length_m < 0.96 * without.final.length_m
     assert_exactly_safe(world, res.final.points, start, goal)
+
+
+@pytest.mark.parametrize("shift,side", [(1.0, "right"), (-1.0, "left")])
+def test_the_side_first_built_is_the_one_whose_ways_round_the_lines_ties_are_shorter(shift, side):
+    """Four blocks on the line, each moved 1 m to the left (+y) or the right: the line passes nearer their
+    right (or left) edges, so going round every one by that side is the shorter."""
+    world, start, goal = _blocks_on_the_line(4)
+    moved = World(obstacles=[Box(min_m=(b.min_m[0], b.min_m[1] + shift, b.min_m[2]),
+                                 max_m=(b.max_m[0], b.max_m[1] + shift, b.max_m[2])) for b in world.obstacles],
+                  bounds=world.bounds, clearance_m=2.0)
+    line, fld = _straight_chain(moved, start, goal)
+    assert len(side_ties(line, fld, planar=False)) == 4  # still ties: either side within the offset
+    assert first_side(line, fld, planar=False) == side
+
+
+def test_the_chain_beside_the_line_predicted_shorter_is_built_first(monkeypatch):
+    """City seed 0: the line's ties are shorter to pass on the right. The right chain is built first, kept,
+    and does not weave, so the left one is not built at all. Built left first, as before, the left chain
+    is built and smoothed for nothing: the same path is kept."""
+    import mbpf_uav.planner.pipeline as pipeline
+
+    world, start, goal = family_world("city", 0)
+    built: list[str] = []
+    real = pipeline._build_chain
+
+    def spy(kind, *args, **kwargs):
+        built.append(kind)
+        return real(kind, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "_build_chain", spy)
+    res = plan(world, start, goal)
+    assert res.ok and res.chain == "right" and "right" in built and "left" not in built
+    assert not weaves(res.final.points, side_ties(*_straight_chain(world, start, goal), planar=False))
+    assert_exactly_safe(world, res.final.points, start, goal)
+    built.clear()
+    monkeypatch.setattr(pipeline, "first_side", lambda *args, **kwargs: "left")
+    left_first = plan(world, start, goal)
+    assert built.index("left") < built.index("right") and left_first.chain == "right"
+    assert left_first.final.length_m == pytest.approx(res.final.length_m)
 
 
 def test_chains_beside_the_line_are_read_and_need_a_first_chain():

@@ -62,10 +62,27 @@ def side_ties(points: np.ndarray, field: Field, *, planar: bool) -> np.ndarray:
     """The runs of the straight chain ``points`` (in a collision zone) that can leave by the left or by the right
     for lengths closer than twice the side chains' offset: where the line meets an obstacle near its middle, and a
     chain beside it may take the other side. One point per run, the run's middle point: (K, 3)."""
+    return np.array([tie for tie, _ in _tie_runs(points, field, planar=planar)]).reshape(-1, 3)
+
+
+def first_side(points: np.ndarray, field: Field, *, planar: bool) -> str:
+    """The side chain to build first: the side whose ways round the line's tie obstacles (``side_ties``) are the
+    shorter in all. A chain beside the line leaves every one of them by its own side, so that sum is what its
+    detours cost; "left" on a tie."""
+    total = {1.0: 0.0, -1.0: 0.0}
+    for _, best in _tie_runs(points, field, planar=planar):
+        for side in total:
+            total[side] += best[side]
+    return "right" if total[-1.0] < total[1.0] else "left"
+
+
+def _tie_runs(points: np.ndarray, field: Field, *, planar: bool) -> list[tuple[np.ndarray, dict[float, float]]]:
+    """Per tie run of the straight chain (``side_ties``): its middle point and its shortest way round on each
+    side, ``{1.0: left m, -1.0: right m}``."""
     pts = np.asarray(points, dtype=float)
     frame = _horizontal_frame(pts)
     if frame is None:
-        return np.zeros((0, 3))
+        return []
     run, way, _, left = frame
     ties = []
     for i0, i1, faces in run_faces(pts, field, planar=planar, bounds_margin_m=BOUNDS_PAD_M):
@@ -77,8 +94,8 @@ def side_ties(points: np.ndarray, field: Field, *, planar: bool) -> np.ndarray:
                     best[side] = min(best[side], length)
         short, long_ = sorted(best.values())
         if np.isfinite(long_) and long_ - short <= 2.0 * SIDE_FRACTION * run:
-            ties.append(pts[(i0 + i1) // 2])
-    return np.array(ties).reshape(-1, 3)
+            ties.append((pts[(i0 + i1) // 2], best))
+    return ties
 
 
 def weaves(path: np.ndarray, ties: np.ndarray) -> bool:

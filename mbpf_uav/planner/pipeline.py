@@ -30,7 +30,7 @@ from mbpf_uav.errors import UnsafePathError
 from mbpf_uav.field import Field
 from mbpf_uav.flight import FlightCheck, check_flight
 from mbpf_uav.path import PlannedPath, make_path, polyline_gap_m
-from mbpf_uav.planner.aside import SIDES, WEAVE_SLACK, aside_points, side_ties, weaves
+from mbpf_uav.planner.aside import SIDES, WEAVE_SLACK, aside_points, first_side, side_ties, weaves
 from mbpf_uav.planner.chain import mbpf_chain
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import LATER_CHAINS, PlannerConfig
@@ -189,9 +189,10 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     margin = cfg.margin_m
     good_enough_m = straight_m * (1.0 + max(cfg.chain_slack, STRAIGHT_REL_TOL)) + 1e-9
     weave_worth_m = straight_m * (1.0 + WEAVE_SLACK)
-    order = _chain_order(cfg.chain_kinds, built, pts, fld, cfg, c_mend, band)
+    order = list(_chain_order(cfg.chain_kinds, built, pts, fld, cfg, c_mend, band))
     # the straight chain's near-ties, counted once when the first chain beside it is built (not per side, per margin)
     line_ties = functools.cache(lambda: side_ties(pts, fld, planar=cfg.planar))
+    sides_turned = False  # the chains beside the line put in the order first_side predicts (once reached)
     first_part, rest = _split_post(cfg)
     for margin in margins_to_try(cfg.margin_m):
         if margin != cfg.margin_m:  # the chains again, mended at the smaller margin (a slot it now fits)
@@ -203,7 +204,11 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
         try:
             # a path within the slack that weaves: then only the chains beside the line still run
             weaving: _Candidate | None = None
-            for kind in order:
+            for at in range(len(order)):
+                if order[at] in SIDES and not sides_turned:
+                    sides_turned = True
+                    _side_first(order, at, first_side(pts, fld, planar=cfg.planar))
+                kind = order[at]
                 if weaving is not None and kind not in SIDES:
                     continue
                 if kind not in built:
@@ -226,7 +231,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                     if kept:
                         shortest = min(kept, key=lambda c: c.length_m)
                         if shortest.length_m > weave_worth_m and shortest.post and \
-                                any(k in SIDES for k in order[order.index(kind) + 1:]) and \
+                                any(k in SIDES for k in order[at + 1:]) and \
                                 weaves(shortest.final.points, line_ties()):
                             weaving = shortest  # round the line's obstacles: a chain beside may not
                             continue
@@ -318,6 +323,15 @@ def _chain_order(kinds: tuple[str, ...], built: dict[str, _Chain | None], pts: n
     plain_first = colliding <= PLAIN_FIRST_MOST_COLLIDING
     rest = tuple(k for k in kinds if k != "plain")
     return (("plain", *rest) if plain_first else (*rest, "plain")) + later
+
+
+def _side_first(order: list[str], at: int, side: str) -> None:
+    """Put ``side`` (of ``SIDES``) at ``order[at]``, the first chain beside the line, if it is still to come: the
+    side chains are built one after the other until the shortest path does not weave, so the one predicted
+    shorter (``aside.first_side``) goes first."""
+    if side in order[at + 1:] and order[at] in SIDES:
+        k = order.index(side, at + 1)
+        order[at], order[k] = order[k], order[at]
 
 
 def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_mend: float,
