@@ -152,7 +152,8 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     straight line itself, ``STRAIGHT_REL_TOL``). But a path within the slack
     and more than ``WEAVE_SLACK`` over the line that weaves round the line's
     obstacles (``aside.weaves``) gets the chains beside the line still, one
-    after the other until the shortest path does not weave; one whose
+    after the other (the side predicted shorter first, ``aside.first_side``)
+    until the shortest path does not weave; one whose
     shortcut path is no shorter than the weaving path's is not smoothed
     (the street grid: 1.021x -> 1.004x the reference). A chain equal to one already
     post-processed is not processed again. The snake of a chain whose
