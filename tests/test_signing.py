@@ -116,8 +116,9 @@ def test_a_forged_packet_cannot_silence_a_real_stream() -> None:
 
 
 # ---- the vehicle's own timestamp follows the clock (issue 9 item 10) ----------
-def _signed_timestamps(s: socket.socket, count: int, timeout_s: float = 3.0) -> list[int]:
-    """Timestamps of the next ``count`` signed frames the vehicle sends us, in order."""
+def _signed_timestamps(s: socket.socket, count: int, timeout_s: float = 15.0) -> list[int]:
+    """Timestamps of the next ``count`` signed frames the vehicle sends us, in order. It returns once they are
+    in: the bound is only for a vehicle gone silent (3 s once gave 39 of 40 frames under a loaded suite)."""
     out: list[int] = []
     deadline = time.monotonic() + timeout_s
     while len(out) < count and time.monotonic() < deadline:
