@@ -129,7 +129,8 @@ def settle(points: np.ndarray, field: Field, config: PlannerConfig,
         pts[idx] = moved
     # a point that stopped was judged where it stopped (safe, or stalled, or held by the bounds: not safe);
     # only those the iteration bound stopped moved since they were last judged
-    converged = reached | ~interior if movable is None else reached | ~(interior & movable)
+    judged = interior if movable is None else interior & movable  # the others did not move
+    converged = reached | ~judged
     if np.any(active):
         converged[active] = field.is_safe(pts[active])
     return pts, MbpfReport(converged=converged, iterations=iters)

@@ -155,7 +155,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     after the other (the side predicted shorter first, ``aside.first_side``)
     until the shortest path does not weave; one whose
     shortcut path is no shorter than the weaving path's is not smoothed
-    (the street grid: 1.021x -> 1.004x the reference). A chain equal to one already
+    (the street grid: 1.021x -> 1.005x the reference). A chain equal to one already
     post-processed is not processed again. The snake of a chain whose
     shortcut path cannot end within that slack is deferred until the next
     chain is shortcut; then the chains are smoothed shortest first, and one
@@ -330,7 +330,7 @@ def _side_first(order: list[str], at: int, side: str) -> None:
     """Put ``side`` (of ``SIDES``) at ``order[at]``, the first chain beside the line, if it is still to come: the
     side chains are built one after the other until the shortest path does not weave, so the one predicted
     shorter (``aside.first_side``) goes first."""
-    if side in order[at + 1:] and order[at] in SIDES:
+    if side in order[at + 1:]:
         k = order.index(side, at + 1)
         order[at], order[k] = order[k], order[at]
 
