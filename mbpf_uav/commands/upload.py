@@ -180,7 +180,7 @@ def emit(args: argparse.Namespace, payload: dict[str, Any], human: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mbpf_uav.mavlink.session import deliver
+    from mbpf_uav.mavlink.session import DeliveryReport, deliver
 
     planned = load_lists(args)
     bar = ProgressBar(enabled=not (args.quiet or args.json))
@@ -206,8 +206,6 @@ def run(args: argparse.Namespace) -> int:
         return _report_done(args, payload, report, notes)
     except KeyboardInterrupt:
         if report is None and done:  # as deliver returned, every list verified: its report did not reach us
-            from mbpf_uav.mavlink.session import DeliveryReport
-
             report = DeliveryReport(autopilot=str(payload.get("autopilot")), transfers=tuple(done))
         if report is None:  # before anything was sent (deliver turns its own Ctrl-C into MissionCancelled)
             raise
