@@ -17,7 +17,7 @@ from mbpf_uav.planner import PlannerConfig, plan
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import TightenConfig
 from mbpf_uav.planner.shortcut import PULL_PAIRS, pull_string
-from mbpf_uav.planner.tighten import tighten
+from mbpf_uav.planner.tighten import STRAIGHT_TOL_M, _straightened, tighten
 from mbpf_uav.scenario import scenario_from_mapping
 from mbpf_uav.world import Bounds, Box, Cylinder, Sphere, World
 
@@ -96,8 +96,32 @@ def test_the_default_plan_is_tightened_and_stays_exactly_free():
     snaked, tight = res.stage("snake"), res.stage("tighten")
     assert tight.collision_free and world.path_free(tight.points)
     assert tight.length_m < snaked.length_m  # the snake left the corners wide
-    assert len(tight.points) < len(snaked.points)  # and the string pull dropped the needless vertices
+    assert len(tight.points) < len(snaked.points)  # and the needless vertices were dropped
     assert res.final.length_m == tight.length_m
+
+
+def test_straight_stretches_lose_their_vertices_where_the_one_segment_is_free():
+    """Before tightening's last string pull: collinear vertices go, the corner stays, the result is exactly free."""
+    world = _pillar_world()
+    leg1 = np.column_stack([np.linspace(-30.0, -10.0, 6), np.full(6, 12.0), np.full(6, 10.0)])
+    leg2 = np.column_stack([np.linspace(-10.0, 30.0, 9), np.linspace(12.0, 20.0, 9), np.full(9, 10.0)])
+    bent = np.vstack([leg1, leg2[1:]])
+    assert np.all(world.segments_free(bent[:-1], bent[1:], 2.5))
+    out = _straightened(bent, world, 2.5, 1e-3)
+    assert np.array_equal(out, bent[[0, 5, len(bent) - 1]])
+    assert np.all(world.segments_free(out[:-1], out[1:], 2.5))
+
+
+def test_a_straight_looking_run_whose_one_segment_would_collide_is_kept():
+    """A fine arc round the pillar: each vertex lies within the tolerance of its neighbours' chord, but the
+    one segment joining the arc's ends would cut through the pillar, so every vertex stays."""
+    world = _pillar_world()
+    r = 9.0
+    step = math.sqrt(8.0 * r * STRAIGHT_TOL_M) / 4.0  # a vertex lies a quarter of the tolerance off its neighbours' chord
+    t = np.linspace(math.pi, 0.0, int(math.pi * r / step) + 1)
+    arc = np.column_stack([r * np.cos(t), r * np.sin(t), np.full_like(t, 10.0)])
+    assert np.all(world.segments_free(arc[:-1], arc[1:], 2.5))
+    assert np.array_equal(_straightened(arc, world, 2.5, 1e-3), arc)
 
 
 def test_pull_string_keeps_the_shortest_sub_polyline():

@@ -19,7 +19,12 @@ made continuous:
    planning clearance plus ``extra_margin_m``, and the band). The two
    interleaved halves of the vertices move in turn, so each move is judged
    against neighbours that stay put;
-4. ``pull_string`` drops the vertices a straight segment makes needless.
+4. the vertices a straight segment makes needless are dropped: first those
+   of the straight stretches (``_straightened``: a run of vertices each
+   within ``STRAIGHT_TOL_M`` of its neighbours' chord becomes one segment,
+   where that segment is free), then ``pull_string`` over what is left.
+   (On the street grid's taut paths the string pull alone tested about
+   1,500 vertex pairs, most of them along the straight stretches.)
 
 Every segment it makes (thinned, pulled or moved) keeps ``extra_margin_m``
 beyond the planning clearance: a taut path has the obstacle on the inside of
@@ -36,6 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 from mbpf_uav.limits import LIMITS
+from mbpf_uav.line_search import row_norms
 from mbpf_uav.path import arc_lengths, polyline_length
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import TightenConfig
@@ -47,6 +53,7 @@ from mbpf_uav.world import World
 FRACTIONS = np.array([1.0, 0.5, 0.25])  # of the way to the neighbours' midpoint, largest first
 MIN_GAIN_M = 1e-6  # m, a move must shorten the vertex's two segments by more than this
 STOP_GAIN = 1e-4  # stop when a sweep shortens the path by less than this fraction of its length
+STRAIGHT_TOL_M = 0.01  # m: a vertex this close to the chord of its two neighbours lies on a straight stretch
 
 
 def tighten(points: np.ndarray, world: World, config: TightenConfig, *, margin_m: float = 0.1,
@@ -74,7 +81,7 @@ def tighten(points: np.ndarray, world: World, config: TightenConfig, *, margin_m
         if length - now <= STOP_GAIN * now:
             break
         length = now
-    return pull_string(v, world, c, band)
+    return pull_string(_straightened(v, world, c, band), world, c, band)
 
 
 def _thinned(pts: np.ndarray, spacing_m: float, world: World, c: float, band: float) -> np.ndarray:
@@ -92,6 +99,31 @@ def _thinned(pts: np.ndarray, spacing_m: float, world: World, c: float, band: fl
     for j in np.flatnonzero(~free):
         keep[pick[j] : pick[j + 1] + 1] = True
     return pts[keep]
+
+
+def _straightened(v: np.ndarray, world: World, c: float, band: float) -> np.ndarray:
+    """A free polyline without the vertices of its straight stretches.
+
+    Each run of consecutive interior vertices that lie within ``STRAIGHT_TOL_M`` of the chord of their two
+    neighbours is replaced by one segment from the vertex before the run to the vertex after it, where that
+    segment is free (clearance ``c``, band ``band`` of the exact test); a run whose segment is not free is kept.
+    Dropping vertices never lengthens the path.
+    """
+    if len(v) < 3:
+        return v
+    a, p, b = v[:-2], v[1:-1], v[2:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18), 0.0, 1.0)
+    straight = row_norms(a + t[:, None] * ab - p) <= STRAIGHT_TOL_M  # interior vertex k + 1
+    if not straight.any():
+        return v
+    edges = np.diff(np.concatenate([[0], straight.astype(np.int8), [0]]))
+    first, last = np.flatnonzero(edges == 1) + 1, np.flatnonzero(edges == -1)  # each run: vertices first..last
+    free = world.segments_free(v[first - 1], v[last + 1], c, band_m=band)
+    keep = np.ones(len(v), dtype=bool)
+    for lo, hi in zip(first[free], last[free]):
+        keep[lo : hi + 1] = False
+    return v[keep]
 
 
 def _move(v: np.ndarray, idx: np.ndarray, world: World, c: float, band: float) -> None:
