@@ -46,8 +46,10 @@ BOUNDS_TOL_M = 1e-9  # m: a point this far outside the bounds still counts as in
 # m: candidate filters keep a pair this much beyond the reach, so rounding never drops a needed one
 _FILTER_SLACK_M = 1e-6
 # The sampling pre-filter of segments_free: (step as a multiple of the base step, most samples per
-# segment) per pass, coarse first; a pass looks only at segments longer than two of its steps.
-_SAMPLE_PASSES = ((4.0, 16), (1.0, 64))
+# segment) per pass, coarse first; a pass looks only at segments longer than two of its steps. One coarse
+# pass: a second, finer one (1.0, 64) cost more in its broad phase than it spared the exact search
+# (instructions over one world of each hard family: -0.7 %; CPU on 10,000 obstacles and the 2 km corridor: -8 %).
+_SAMPLE_PASSES: tuple[tuple[float, int], ...] = ((4.0, 16),)
 # Points above which the spatial index answers with one tree-against-tree query (building a tree of the
 # points first) rather than a ball query per point; measured crossover on 1000 obstacles: about 250
 _TREE_QUERY_POINTS = 256
@@ -776,9 +778,9 @@ class World:
         """True where a point sampled on a long segment is within ``c`` of an obstacle.
 
         A pre-filter only: a hit found here is a real hit; segments without one
-        still go through the exact search. Coarse first: a long segment that
-        plainly runs through obstacles is caught by a few samples, and only the
-        others get the finer ones.
+        still go through the exact search. The passes of ``_SAMPLE_PASSES`` go
+        coarse first: a long segment that plainly runs through obstacles is
+        caught by a few samples, and only the others get a finer pass.
         """
         hits = np.zeros(len(a), dtype=bool)
         # Sparse on purpose: the exact search is cheap now, the samples only spare it the
