@@ -371,6 +371,37 @@ def _closest_poly(params: dict, idx: np.ndarray, p: np.ndarray):
 _CLOSEST = {"obb": _closest_obb, "sphere": _closest_sphere, "cyl": _closest_cylinder, "poly": _closest_poly}
 
 
+# Separation: True where segment a[i]-b[i] lies wholly beyond one face of piece idx[i] pushed out by r (both
+# ends past the same plane), so every point of it is farther than r from the piece. A cheap proof for the
+# candidate pairs the bounding columns let through: a turned box's column is far wider than the box.
+
+
+def _separated_obb(params: dict, idx: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
+    c, h, cs, sn = params["center"][idx], params["half"][idx], params["cos"][idx], params["sin"][idx]
+    out = np.zeros(len(idx), dtype=bool)
+    da, db = a - c, b - c
+    for k in range(3):  # the box frame's axes, one at a time (as in _closest_obb)
+        if k == 0:
+            qa, qb = cs * da[:, 0] + sn * da[:, 1], cs * db[:, 0] + sn * db[:, 1]
+        elif k == 1:
+            qa, qb = cs * da[:, 1] - sn * da[:, 0], cs * db[:, 1] - sn * db[:, 0]
+        else:
+            qa, qb = da[:, 2], db[:, 2]
+        hk = h[:, k] + r
+        out |= (np.minimum(qa, qb) > hk) | (np.maximum(qa, qb) < -hk)
+    return out
+
+
+def _separated_poly(params: dict, idx: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
+    n, off = params["normal"][idx], params["offset"][idx]  # (P, V, 2) outward unit normals, (P, V) n . vertex
+    sa = np.einsum("pvk,pk->pv", n, a[:, :2]) - off
+    sb = np.einsum("pvk,pk->pv", n, b[:, :2]) - off
+    return np.any(np.minimum(sa, sb) > r, axis=1)  # the z range is the bounding column's, already tested
+
+
+_SEPARATED = {"obb": _separated_obb, "poly": _separated_poly}  # spheres and cylinders: their column is tight
+
+
 @dataclass
 class _Kind:
     """Pieces of one kind, with the owning obstacle of each piece."""
@@ -436,6 +467,20 @@ class _PieceSet:
         up = np.maximum(self.z_lo[piece] - z_hi, z_lo - self.z_hi[piece])
         return np.maximum(across, up) <= reach_m + _FILTER_SLACK_M
 
+    def separated(self, a: np.ndarray, b: np.ndarray, piece: np.ndarray, reach_m: float) -> np.ndarray:
+        """True where segment a[i]-b[i] is provably farther than ``reach_m`` from ``piece[i]``: wholly beyond
+        one of its faces pushed out by the reach (``_SEPARATED``; never for a pair the exact test needs)."""
+        out = np.zeros(len(piece), dtype=bool)
+        r = reach_m + _FILTER_SLACK_M
+        for ki, kind in enumerate(self.kinds):
+            test = _SEPARATED.get(kind.name)
+            if test is None:
+                continue
+            sel = np.arange(len(piece)) if len(self.kinds) == 1 else np.flatnonzero(self.kind_of[piece] == ki)
+            if len(sel):
+                out[sel] = test(kind.params, self.local[piece[sel]], a[sel], b[sel], r)
+        return out
+
     def pairs_near(self, pts: np.ndarray, reach: np.ndarray | float):
         """(point index, piece index) pairs whose bounding column is within ``reach`` of the point."""
         empty = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
@@ -497,10 +542,19 @@ def _build_pieceset(entries: list[tuple[str, dict, int]]) -> _PieceSet:
                  for prm, _ in items]
             )
             nxt = np.roll(verts, -1, axis=1)
+            edge = nxt - verts
+            normal = np.stack([edge[:, :, 1], -edge[:, :, 0]], axis=2)
+            length = np.linalg.norm(normal, axis=2, keepdims=True)
+            normal = np.where(length > 1e-9, normal / np.maximum(length, 1e-9), 0.0)  # padding edges: none
+            inner = verts.mean(axis=1, keepdims=True)  # inside: the padding repeats a vertex of the convex piece
+            normal = np.where(np.sum(normal * (inner - verts), axis=2, keepdims=True) > 0.0, -normal, normal)
+            offset = np.sum(normal * verts, axis=2)
             params = {
                 "verts": verts,
                 "next": nxt,
-                "edge2": np.maximum(np.sum((nxt - verts) ** 2, axis=2), 1e-18),
+                "edge2": np.maximum(np.sum(edge**2, axis=2), 1e-18),
+                "normal": normal,  # outward unit normal of each edge (0 for the padding's)
+                "offset": np.where(length[:, :, 0] > 1e-9, offset, np.inf),  # a padding edge never separates
                 "z_min": np.array([prm["z_min"] for prm, _ in items]),
                 "z_max": np.array([prm["z_max"] for prm, _ in items]),
             }
@@ -818,6 +872,9 @@ class World:
         si, oi = self._convex.pairs_near(mid, half + reach_m)
         if len(si):
             keep = self._convex.columns_within(a[si], b[si], oi, reach_m)
+            si, oi = si[keep], oi[keep]
+        if len(si):
+            keep = ~self._convex.separated(a[si], b[si], oi, reach_m)
             si, oi = si[keep], oi[keep]
         return si, oi
 

@@ -239,6 +239,42 @@ def test_segments_free_agrees_with_dense_sampling(clearance: float) -> None:
     assert free.sum() > 20 and (~free).sum() > 20
 
 
+def test_the_face_separation_filter_drops_only_pairs_beyond_reach() -> None:
+    """The cheap filter before the exact search (``_PieceSet.separated``): a pair it drops is farther than the
+    reach by the brute-force reference, and it does drop the pairs a turned box's wide column lets through."""
+    rng = np.random.default_rng(11)
+    tri = ((-30.0, 0.0), (-10.0, 5.0), (-25.0, 25.0))
+    shapes = [*SHAPES[:5],  # one piece per obstacle: a prism's triangles are pieces, not obstacles
+              (Prism(polygon_m=tri, z_min_m=2.0, z_max_m=40.0), lambda p: ref_prism(p, tri, 2.0, 40.0)),
+              (Prism(polygon_m=((30.0, -40.0), (45.0, -10.0), (40.0, -40.0))[::-1], z_min_m=0.0, z_max_m=20.0),
+               lambda p: ref_prism(p, ((30.0, -40.0), (45.0, -10.0), (40.0, -40.0)), 0.0, 20.0))]
+    world = _world([s for s, _ in shapes])
+    pieces = world._convex
+    assert len(pieces.kind_of) == len(shapes)
+    a = _points_near(rng, 3000)
+    b = np.clip(a + rng.normal(size=a.shape) * rng.choice([1.0, 5.0, 20.0], size=(len(a), 1)),
+                np.array(BOUNDS.min_m) + 0.5, np.array(BOUNDS.max_m) - 0.5)
+    dropped = 0
+    for reach in (0.5, 2.0, 6.0):
+        for piece in range(len(pieces.kind_of)):
+            owner = World._owner(pieces, np.array([piece]))[0]
+            sep = pieces.separated(a, b, np.full(len(a), piece), reach)
+            if sep.any():
+                assert np.all(_brute_min([shapes[owner]], a[sep], b[sep], 400) > reach)
+            dropped += int(sep.sum())
+    assert dropped > 1000
+    # beside the long thin box turned by 33 degrees, inside its bounding column, 3 m from its long side
+    side = np.array([math.sin(math.radians(33.0)), -math.cos(math.radians(33.0)), 0.0])
+    along = np.array([math.cos(math.radians(33.0)), math.sin(math.radians(33.0)), 0.0])
+    mid = np.array([10.0, -20.0, 30.0]) + (2.0 + 3.0) * side
+    ends = mid - 4.0 * along, mid + 4.0 * along
+    box = int(np.flatnonzero(World._owner(pieces, np.arange(len(pieces.kind_of))) == 1)[0])
+    assert pieces.columns_within(ends[0][None], ends[1][None], np.array([box]), 2.0)[0]
+    assert pieces.separated(ends[0][None], ends[1][None], np.array([box]), 2.0)[0]
+    assert world.segments_free(ends[0][None], ends[1][None], 2.0)[0]
+    assert not world.segments_free(ends[0][None], ends[1][None], 3.5)[0]
+
+
 def test_segment_distances_without_obstacles_in_reach_is_inf() -> None:
     world = _world([Sphere(center_m=(0.0, 0.0, 30.0), radius_m=1.0)])
     d = world.segment_distances(np.array([[20.0, 20.0, 30.0]]), np.array([[20.0, 30.0, 30.0]]), 3.0)
