@@ -141,6 +141,17 @@ def test_pull_string_keeps_the_shortest_sub_polyline():
     assert np.array_equal(pulled, bent[[0, 3, 6]])  # the one shortest: through (11, 3)
 
 
+def test_pull_string_with_a_most_reach_joins_no_vertices_further_apart():
+    """Tightening's first pull (``most_reach``): a straight line of ten vertices, free end to end, keeps every
+    third vertex at a reach of 3, and only its ends without one."""
+    world = _pillar_world()
+    line = np.column_stack([np.linspace(-30.0, 30.0, 10), np.full(10, 20.0), np.full(10, 10.0)])
+    assert np.array_equal(pull_string(line, world, 2.5, 1e-3), line[[0, 9]])
+    short = pull_string(line, world, 2.5, 1e-3, most_reach=3)
+    assert np.array_equal(short, line[[0, 3, 6, 9]])
+    assert np.all(world.segments_free(short[:-1], short[1:], 2.5))
+
+
 def test_pull_string_on_a_long_polyline_tests_a_band_of_pairs():
     world = _pillar_world()
     t = np.linspace(0.0, math.pi, 400)

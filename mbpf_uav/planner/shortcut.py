@@ -79,18 +79,18 @@ def shortcut(points: np.ndarray, world: World, config: PlannerConfig, *, margin_
     return ShortcutResult(points=pull_string(result, world, c, band), bridges=bridges)
 
 
-def pull_string(pts: np.ndarray, world: World, c: float, band: float) -> np.ndarray:
+def pull_string(pts: np.ndarray, world: World, c: float, band: float, *, most_reach: int | None = None) -> np.ndarray:
     """The shortest sub-polyline of an already free polyline whose segments are free (clearance ``c``, band
     ``band`` of the exact test).
 
     Every pair of vertices at most ``reach = PULL_PAIRS / n`` apart along it (of ``n``; every pair up to
-    about 45 vertices) is tested in one batch, and the shortest chain of free segments through that
-    visibility is kept (ends fixed, order kept).
+    about 45 vertices), and at most ``most_reach`` apart when given, is tested in one batch, and the
+    shortest chain of free segments through that visibility is kept (ends fixed, order kept).
     """
     n = len(pts)
     if n <= 2:
         return pts
-    reach = max(2, min(n - 1, PULL_PAIRS // n))
+    reach = max(2, min(n - 1, PULL_PAIRS // n, n if most_reach is None else most_reach))
     steps = np.arange(2, reach + 1)
     i = np.concatenate([np.arange(n - d) for d in steps])
     d = np.repeat(steps, n - steps)
