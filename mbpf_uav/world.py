@@ -396,7 +396,7 @@ def _separated_poly(params: dict, idx: np.ndarray, a: np.ndarray, b: np.ndarray,
     n, off = params["normal"][idx], params["offset"][idx]  # (P, V, 2) outward unit normals, (P, V) n . vertex
     sa = np.einsum("pvk,pk->pv", n, a[:, :2]) - off
     sb = np.einsum("pvk,pk->pv", n, b[:, :2]) - off
-    return np.any(np.minimum(sa, sb) > r, axis=1)  # the z range is the bounding column's, already tested
+    return np.any(np.minimum(sa, sb) > r, axis=1)  # the sides only: the column test has judged the z range
 
 
 _SEPARATED = {"obb": _separated_obb, "poly": _separated_poly}  # spheres and cylinders: their column is tight
@@ -469,7 +469,8 @@ class _PieceSet:
 
     def separated(self, a: np.ndarray, b: np.ndarray, piece: np.ndarray, reach_m: float) -> np.ndarray:
         """True where segment a[i]-b[i] is provably farther than ``reach_m`` from ``piece[i]``: wholly beyond
-        one of its faces pushed out by the reach (``_SEPARATED``; never for a pair the exact test needs)."""
+        one of its faces pushed out by the reach (``_SEPARATED``; never for a pair the exact test needs).
+        Only for convex pieces (the world's ``_convex`` set): a face's plane bounds a convex piece."""
         out = np.zeros(len(piece), dtype=bool)
         r = reach_m + _FILTER_SLACK_M
         for ki, kind in enumerate(self.kinds):
