@@ -32,6 +32,7 @@ from mbpf_uav.planner.config import CHAINS
 from mbpf_uav.planner.flank import flank_points
 from mbpf_uav.planner.mbpf import densify, initial_points
 from mbpf_uav.planner.over import ABOVE_M, over_points
+from mbpf_uav.planner.pipeline import _sides_next
 from mbpf_uav.scenario import scenario_from_mapping
 from mbpf_uav.world import Bounds, Box, World
 
@@ -445,6 +446,44 @@ def test_the_chain_beside_the_line_predicted_shorter_is_built_first(monkeypatch)
     left_first = plan(world, start, goal)
     assert built.index("left") < built.index("right") and left_first.chain == "right"
     assert left_first.final.length_m == pytest.approx(res.final.length_m)
+
+
+def test_a_path_beyond_the_slack_that_weaves_sends_the_chains_beside_the_line_next(monkeypatch):
+    """City seed 0: the plain chain's path is just over the 5 % slack and weaves from street to street. The
+    chains beside the line then go next, before coherent exits (which go round every block on its own, 17 %
+    longer there): the right chain ends within the slack without weaving, and exits is never built. Without
+    the rule exits is built and smoothed for nothing: the same path is kept."""
+    import mbpf_uav.planner.pipeline as pipeline
+
+    world, start, goal = family_world("city", 0)
+    built: list[str] = []
+    real = pipeline._build_chain
+
+    def spy(kind, *args, **kwargs):
+        built.append(kind)
+        return real(kind, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "_build_chain", spy)
+    res = plan(world, start, goal)
+    assert res.ok and [k for k, _ in res.chains_tried] == ["plain", "right"] and "exits" not in built
+    plain_m = res.chains_tried[0][1]
+    assert plain_m > 1.05 * float(np.linalg.norm(goal - start))  # beyond chain_slack: every chain may run
+    assert_exactly_safe(world, res.final.points, start, goal)
+    built.clear()
+    monkeypatch.setattr(pipeline, "_weaves_beyond", lambda *args, **kwargs: False)
+    before = plan(world, start, goal)
+    assert [k for k, _ in before.chains_tried] == ["plain", "exits", "right"] and "exits" in built
+    assert dict(before.chains_tried)["exits"] > 1.1 * plain_m
+    assert before.final.length_m == pytest.approx(res.final.length_m, rel=1e-12)
+
+
+def test_the_chains_beside_the_line_move_next_in_their_order():
+    order = ["plain", "exits", "over", "left", "right", "flank"]
+    _sides_next(order, 0)
+    assert order == ["plain", "left", "right", "exits", "over", "flank"]
+    order = ["exits", "plain", "left", "right"]
+    _sides_next(order, 1)
+    assert order == ["exits", "plain", "left", "right"]
 
 
 def test_chains_beside_the_line_are_read_and_need_a_first_chain():

@@ -155,7 +155,9 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     after the other (the side predicted shorter first, ``aside.first_side``)
     until the shortest path does not weave; one whose
     shortcut path is no shorter than the weaving path's is not smoothed
-    (the street grid: 1.021x -> 1.005x the reference). A chain equal to one already
+    (the street grid: 1.021x -> 1.005x the reference). A path beyond the
+    slack that weaves so sends the chains beside the line next, before the
+    other chains still to come (``_weaves_beyond``). A chain equal to one already
     post-processed is not processed again. The snake of a chain whose
     shortcut path cannot end within that slack is deferred until the next
     chain is shortcut; then the chains are smoothed shortest first, and one
@@ -194,6 +196,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     # the straight chain's near-ties, counted once when the first chain beside it is built (not per side, per margin)
     line_ties = functools.cache(lambda: side_ties(pts, fld, planar=cfg.planar))
     sides_turned = False  # the chains beside the line put in the order first_side predicts (once reached)
+    sides_next = False  # the chains beside the line moved next, after a path beyond the slack that weaves
     first_part, rest = _split_post(cfg)
     for margin in margins_to_try(cfg.margin_m):
         if margin != cfg.margin_m:  # the chains again, mended at the smaller margin (a slot it now fits)
@@ -237,6 +240,9 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                             weaving = shortest  # round the line's obstacles: a chain beside may not
                             continue
                         break  # within chain_slack of the straight line: no other chain can gain more than that
+                if weaving is None and not sides_next and _weaves_beyond(found, order, at, weave_worth_m, line_ties):
+                    sides_next = True  # beyond the slack, and round the line's obstacles: the chains beside it next
+                    _sides_next(order, at)
             _finish(waiting, found, world, cfg, margin, deadline, start, goal)
         except TimeLimitReached as exc:
             if not any(c.why is None for c in found):
@@ -333,6 +339,28 @@ def _side_first(order: list[str], at: int, side: str) -> None:
     if side in order[at + 1:]:
         k = order.index(side, at + 1)
         order[at], order[k] = order[k], order[at]
+
+
+def _weaves_beyond(found: list[_Candidate], order: list[str], at: int, weave_worth_m: float,
+                   line_ties: Callable[[], np.ndarray]) -> bool:
+    """Whether the chains beside the line still to come (after ``order[at]``) should go next: the shortest
+    finished path that passed the gate (beyond the slack, or the caller would have stopped) is more than
+    ``WEAVE_SLACK`` over the straight line and weaves round the line's obstacles (``aside.weaves``), as
+    through a street grid, where a chain beside the line is the one likely shorter (and coherent exits,
+    which go round every block on its own, the one likely longer)."""
+    if not any(k in SIDES for k in order[at + 1:]):
+        return False
+    done = [c for c in found if c.why is None and c.post]
+    if not done:
+        return False
+    shortest = min(done, key=lambda c: c.length_m)
+    return shortest.length_m > weave_worth_m and weaves(shortest.final.points, line_ties())
+
+
+def _sides_next(order: list[str], at: int) -> None:
+    """Move the chains beside the line (``SIDES``) still to come to just after ``order[at]``, in their order."""
+    rest = order[at + 1:]
+    order[at + 1:] = [k for k in rest if k in SIDES] + [k for k in rest if k not in SIDES]
 
 
 def _build_chain(kind: str, pts: np.ndarray, fld: Field, cfg: PlannerConfig, c_mend: float,
