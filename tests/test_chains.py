@@ -422,13 +422,10 @@ def test_the_side_first_built_is_the_one_whose_ways_round_the_lines_ties_are_sho
     assert first_side(line, fld, planar=False) == side
 
 
-def test_the_chain_beside_the_line_predicted_shorter_is_built_first(monkeypatch):
-    """City seed 0: the line's ties are shorter to pass on the right. The right chain is built first, kept,
-    and does not weave, so the left one is not built at all. Built left first, as before, the left chain
-    is built and smoothed for nothing: the same path is kept."""
+def _chains_built(monkeypatch) -> list[str]:
+    """The kinds of the MBPF chains the pipeline builds from now on, in order (``_build_chain`` watched)."""
     import mbpf_uav.planner.pipeline as pipeline
 
-    world, start, goal = family_world("city", 0)
     built: list[str] = []
     real = pipeline._build_chain
 
@@ -437,6 +434,17 @@ def test_the_chain_beside_the_line_predicted_shorter_is_built_first(monkeypatch)
         return real(kind, *args, **kwargs)
 
     monkeypatch.setattr(pipeline, "_build_chain", spy)
+    return built
+
+
+def test_the_chain_beside_the_line_predicted_shorter_is_built_first(monkeypatch):
+    """City seed 0: the line's ties are shorter to pass on the right. The right chain is built first, kept,
+    and does not weave, so the left one is not built at all. Built left first, as before, the left chain
+    is built and smoothed for nothing: the same path is kept."""
+    import mbpf_uav.planner.pipeline as pipeline
+
+    world, start, goal = family_world("city", 0)
+    built = _chains_built(monkeypatch)
     res = plan(world, start, goal)
     assert res.ok and res.chain == "right" and "right" in built and "left" not in built
     assert not weaves(res.final.points, side_ties(*_straight_chain(world, start, goal), planar=False))
@@ -456,14 +464,7 @@ def test_a_path_beyond_the_slack_that_weaves_sends_the_chains_beside_the_line_ne
     import mbpf_uav.planner.pipeline as pipeline
 
     world, start, goal = family_world("city", 0)
-    built: list[str] = []
-    real = pipeline._build_chain
-
-    def spy(kind, *args, **kwargs):
-        built.append(kind)
-        return real(kind, *args, **kwargs)
-
-    monkeypatch.setattr(pipeline, "_build_chain", spy)
+    built = _chains_built(monkeypatch)
     res = plan(world, start, goal)
     assert res.ok and [k for k, _ in res.chains_tried] == ["plain", "right"] and "exits" not in built
     plain_m = res.chains_tried[0][1]
