@@ -270,13 +270,18 @@ def offset_vertices(poly: np.ndarray, delta_m: float) -> np.ndarray:
 # derive from that one function.
 
 
-def _closest_obb(params: dict, idx: np.ndarray, p: np.ndarray):
-    c, h, cs, sn = params["center"][idx], params["half"][idx], params["cos"][idx], params["sin"][idx]
-    d = p - c
+def _box_frame(d: np.ndarray, cs: np.ndarray, sn: np.ndarray) -> np.ndarray:
+    """Offsets ``d`` (N, 3) from a turned box's centre, in the box's own frame (turned back by its yaw)."""
     q = np.empty_like(d)  # column by column: np.stack costs more than the arithmetic on these small arrays
     q[:, 0] = cs * d[:, 0] + sn * d[:, 1]
     q[:, 1] = cs * d[:, 1] - sn * d[:, 0]
     q[:, 2] = d[:, 2]
+    return q
+
+
+def _closest_obb(params: dict, idx: np.ndarray, p: np.ndarray):
+    c, h, cs, sn = params["center"][idx], params["half"][idx], params["cos"][idx], params["sin"][idx]
+    q = _box_frame(p - c, cs, sn)
     inside = (np.abs(q) < h).all(axis=1)
     clamped = np.minimum(np.maximum(q, -h), h)  # np.clip, without its dispatch
     if np.any(inside):
@@ -378,18 +383,9 @@ _CLOSEST = {"obb": _closest_obb, "sphere": _closest_sphere, "cyl": _closest_cyli
 
 def _separated_obb(params: dict, idx: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
     c, h, cs, sn = params["center"][idx], params["half"][idx], params["cos"][idx], params["sin"][idx]
-    out = np.zeros(len(idx), dtype=bool)
-    da, db = a - c, b - c
-    for k in range(3):  # the box frame's axes, one at a time (as in _closest_obb)
-        if k == 0:
-            qa, qb = cs * da[:, 0] + sn * da[:, 1], cs * db[:, 0] + sn * db[:, 1]
-        elif k == 1:
-            qa, qb = cs * da[:, 1] - sn * da[:, 0], cs * db[:, 1] - sn * db[:, 0]
-        else:
-            qa, qb = da[:, 2], db[:, 2]
-        hk = h[:, k] + r
-        out |= (np.minimum(qa, qb) > hk) | (np.maximum(qa, qb) < -hk)
-    return out
+    qa, qb = _box_frame(a - c, cs, sn), _box_frame(b - c, cs, sn)
+    hr = h + r
+    return np.any((np.minimum(qa, qb) > hr) | (np.maximum(qa, qb) < -hr), axis=1)
 
 
 def _separated_poly(params: dict, idx: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
