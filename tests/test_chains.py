@@ -471,7 +471,7 @@ def test_a_path_beyond_the_slack_that_weaves_sends_the_chains_beside_the_line_ne
     assert plain_m > 1.05 * float(np.linalg.norm(goal - start))  # beyond chain_slack: every chain may run
     assert_exactly_safe(world, res.final.points, start, goal)
     built.clear()
-    monkeypatch.setattr(pipeline, "_weaves_beyond", lambda *args, **kwargs: False)
+    monkeypatch.setattr(pipeline, "_sides_next", lambda *args, **kwargs: None)  # the rule off: the order stays
     before = plan(world, start, goal)
     assert [k for k, _ in before.chains_tried] == ["plain", "exits", "right"] and "exits" in built
     assert dict(before.chains_tried)["exits"] > 1.1 * plain_m

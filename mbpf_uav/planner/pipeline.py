@@ -157,7 +157,7 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     shortcut path is no shorter than the weaving path's is not smoothed
     (the street grid: 1.021x -> 1.005x the reference). A path beyond the
     slack that weaves so sends the chains beside the line next, before the
-    other chains still to come (``_weaves_beyond``). A chain equal to one already
+    other chains still to come (``_weaves_round``). A chain equal to one already
     post-processed is not processed again. The snake of a chain whose
     shortcut path cannot end within that slack is deferred until the next
     chain is shortcut; then the chains are smoothed shortest first, and one
@@ -234,13 +234,12 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                     kept = [c for c in found if c.why is None and c.length_m <= good_enough_m]
                     if kept:
                         shortest = min(kept, key=lambda c: c.length_m)
-                        if shortest.length_m > weave_worth_m and shortest.post and \
-                                any(k in SIDES for k in order[at + 1:]) and \
-                                weaves(shortest.final.points, line_ties()):
+                        if _weaves_round(shortest, order, at, weave_worth_m, line_ties):
                             weaving = shortest  # round the line's obstacles: a chain beside may not
                             continue
                         break  # within chain_slack of the straight line: no other chain can gain more than that
-                if weaving is None and not sides_next and _weaves_beyond(found, order, at, weave_worth_m, line_ties):
+                if weaving is None and not sides_next and \
+                        _weaves_round(_shortest_passed(found), order, at, weave_worth_m, line_ties):
                     sides_next = True  # beyond the slack, and round the line's obstacles: the chains beside it next
                     _sides_next(order, at)
             _finish(waiting, found, world, cfg, margin, deadline, start, goal)
@@ -341,20 +340,19 @@ def _side_first(order: list[str], at: int, side: str) -> None:
         order[at], order[k] = order[k], order[at]
 
 
-def _weaves_beyond(found: list[_Candidate], order: list[str], at: int, weave_worth_m: float,
-                   line_ties: Callable[[], np.ndarray]) -> bool:
-    """Whether the chains beside the line still to come (after ``order[at]``) should go next: the shortest
-    finished path that passed the gate (beyond the slack, or the caller would have stopped) is more than
-    ``WEAVE_SLACK`` over the straight line and weaves round the line's obstacles (``aside.weaves``), as
-    through a street grid, where a chain beside the line is the one likely shorter (and coherent exits,
-    which go round every block on its own, the one likely longer)."""
-    if not any(k in SIDES for k in order[at + 1:]):
-        return False
-    done = [c for c in found if c.why is None and c.post]
-    if not done:
-        return False
-    shortest = min(done, key=lambda c: c.length_m)
-    return shortest.length_m > weave_worth_m and weaves(shortest.final.points, line_ties())
+def _weaves_round(cand: _Candidate | None, order: list[str], at: int, weave_worth_m: float,
+                  line_ties: Callable[[], np.ndarray]) -> bool:
+    """Whether ``cand``'s post-processed path makes the chains beside the line still to come (after
+    ``order[at]``) worth building: it is more than ``WEAVE_SLACK`` over the straight line and weaves round the
+    line's obstacles (``aside.weaves``), as through a street grid, where a chain beside the line is the one
+    likely shorter (and coherent exits, which go round every block on its own, the one likely longer)."""
+    return cand is not None and cand.length_m > weave_worth_m and bool(cand.post) and \
+        any(k in SIDES for k in order[at + 1:]) and weaves(cand.final.points, line_ties())
+
+
+def _shortest_passed(found: list[_Candidate]) -> _Candidate | None:
+    """The finished candidate with the shortest path that passed the gate, if any."""
+    return min((c for c in found if c.why is None), key=lambda c: c.length_m, default=None)
 
 
 def _sides_next(order: list[str], at: int) -> None:
