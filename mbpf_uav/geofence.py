@@ -36,6 +36,7 @@ import numpy as np
 from mbpf_uav.checks import Reader
 from mbpf_uav.geo import GeoOrigin, deg_to_e7, enu_to_geodetic
 from mbpf_uav.items import Cmd, Frame, MissionItemInt, MissionType
+from mbpf_uav.path import point_segment_distances
 from mbpf_uav.world import Box, Cylinder, Prism, Sphere, YawedBox, offset_vertices, polygon_area
 
 
@@ -155,13 +156,6 @@ def _inside_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return (np.sum(straddle & (px < xint), axis=1) % 2) == 1
 
 
-def _segment_point_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance (M,) from 2D points p (M, 2) to segments a-b (M, 2)."""
-    d = b - a
-    t = np.clip(np.sum((p - a) * d, axis=1) / np.maximum(np.sum(d * d, axis=1), 1e-18), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[:, None] * d), axis=1)
-
-
 def _segments_intersect(a, b, c, d) -> np.ndarray:
     """Do 2D segments a[i]-b[i] and c[j]-d[j] intersect (touching counts)? -> (I, J)."""
 
@@ -200,7 +194,7 @@ def fence_crossings(points_enu, zones: Sequence[FenceZone]) -> list[tuple[int, F
             if z.inclusion:
                 bad = (np.linalg.norm(a - c, axis=1) > z.radius_m) | (np.linalg.norm(b - c, axis=1) > z.radius_m)
             else:
-                bad = _segment_point_distance(c, a, b) <= z.radius_m
+                bad = point_segment_distances(c, a, b) <= z.radius_m
         out.extend((int(k), z) for k in np.flatnonzero(bad))
     out.sort(key=lambda kz: kz[0])
     return out

@@ -95,6 +95,13 @@ def points_along(points: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def point_segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (M,) from each point ``p[i]`` to the segment ``a[i]``-``b[i]`` (rows of any dimension)."""
+    d = b - a
+    t = np.clip(np.sum((p - a) * d, axis=1) / np.maximum(np.sum(d * d, axis=1), 1e-18), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * d), axis=1)
+
+
 def polyline_gap_m(a: np.ndarray, b: np.ndarray, spacing_m: float = 0.5) -> float:
     """The Hausdorff distance (m) between two polylines, each sampled every ``spacing_m`` (so within half of it).
 

@@ -42,8 +42,7 @@ from __future__ import annotations
 import numpy as np
 
 from mbpf_uav.limits import LIMITS
-from mbpf_uav.line_search import row_norms
-from mbpf_uav.path import arc_lengths, polyline_length
+from mbpf_uav.path import arc_lengths, point_segment_distances, polyline_length
 from mbpf_uav.planner.clearance import planning_limits
 from mbpf_uav.planner.config import TightenConfig
 from mbpf_uav.planner.deadline import NEVER, Deadline
@@ -116,10 +115,7 @@ def _straightened(v: np.ndarray, world: World, c: float, band: float) -> np.ndar
     """
     if len(v) < 3:
         return v
-    a, p, b = v[:-2], v[1:-1], v[2:]
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18), 0.0, 1.0)
-    straight = row_norms(a + t[:, None] * ab - p) <= STRAIGHT_TOL_M  # interior vertex k + 1
+    straight = point_segment_distances(v[1:-1], v[:-2], v[2:]) <= STRAIGHT_TOL_M  # interior vertex k + 1
     if not straight.any():
         return v
     edges = np.diff(np.concatenate([[0], straight.astype(np.int8), [0]]))
