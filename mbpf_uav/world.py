@@ -435,12 +435,21 @@ class _PieceSet:
             return _CLOSEST[kind.name](kind.params, self.local[piece], pts)
         out = np.empty_like(pts)
         inside = np.zeros(len(pts), dtype=bool)
+        for kind, sel in self.by_kind(piece):
+            out[sel], inside[sel] = _CLOSEST[kind.name](kind.params, self.local[piece[sel]], pts[sel])
+        return out, inside
+
+    def by_kind(self, piece: np.ndarray):
+        """``(kind, rows)`` for each kind among the pieces ``piece``: the rows of ``piece`` that are of that kind
+        (every row when the set has one kind)."""
+        if len(self.kinds) == 1:
+            yield self.kinds[0], np.arange(len(piece))
+            return
         kinds = self.kind_of[piece]
         for ki, kind in enumerate(self.kinds):
             sel = np.flatnonzero(kinds == ki)
             if len(sel):
-                out[sel], inside[sel] = _CLOSEST[kind.name](kind.params, self.local[piece[sel]], pts[sel])
-        return out, inside
+                yield kind, sel
 
     def columns_within(self, a: np.ndarray, b: np.ndarray, piece: np.ndarray, reach_m: float) -> np.ndarray:
         """False where segment a[i]-b[i] is provably farther than ``reach_m`` from the column of ``piece[i]``.
@@ -469,12 +478,9 @@ class _PieceSet:
         Only for convex pieces (the world's ``_convex`` set): a face's plane bounds a convex piece."""
         out = np.zeros(len(piece), dtype=bool)
         r = reach_m + _FILTER_SLACK_M
-        for ki, kind in enumerate(self.kinds):
+        for kind, sel in self.by_kind(piece):
             test = _SEPARATED.get(kind.name)
-            if test is None:
-                continue
-            sel = np.arange(len(piece)) if len(self.kinds) == 1 else np.flatnonzero(self.kind_of[piece] == ki)
-            if len(sel):
+            if test is not None:
                 out[sel] = test(kind.params, self.local[piece[sel]], a[sel], b[sel], r)
         return out
 
@@ -749,8 +755,7 @@ class World:
     @staticmethod
     def _owner(ps: _PieceSet, piece: np.ndarray) -> np.ndarray:
         out = np.empty(len(piece), dtype=int)
-        for ki, kind in enumerate(ps.kinds):
-            sel = ps.kind_of[piece] == ki
+        for kind, sel in ps.by_kind(piece):
             out[sel] = kind.owner[ps.local[piece[sel]]]
         return out
 
