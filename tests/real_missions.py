@@ -132,19 +132,26 @@ def cli(*args: str, timeout_s: float = CLI_TIMEOUT_S) -> tuple[int, dict | None,
     return proc.returncode, (json.loads(lines[-1]) if lines else None), proc.stderr
 
 
-def open_link(url: str, target_system: int | None = None):
-    """connect(), retried over the ArduCopter SITL's TCP re-listen moment (see ``cli``); to
-    ``target_system`` alone when given (on PX4's udp 14550 every PX4 SITL on the machine talks)."""
+def connect_retried(url: str, *, attempts: int = TCP_RETRIES, pause_s: float = TCP_RETRY_WAIT_S, **connect_kwargs):
+    """connect(url, **connect_kwargs), retried (bounded) over the ArduCopter SITL's TCP port: it may reset the
+    first connection after real_sitl's readiness probe (seen: "Connection reset by peer"), and it re-listens
+    only a moment after a client leaves (seen: "Connection refused" right after a flight; see ``cli``)."""
     from mbpf_uav.errors import ConnectError
 
-    for attempt in range(TCP_RETRIES):
+    for attempt in range(attempts):
         try:
-            return connect(url, sysid=245, compid=190, heartbeat_timeout_s=15, target_system=target_system)
+            return connect(url, **connect_kwargs)
         except (ConnectError, ConnectionError):
-            if attempt == TCP_RETRIES - 1:
+            if attempt == attempts - 1:
                 raise
-            time.sleep(TCP_RETRY_WAIT_S)
+            time.sleep(pause_s)  # the port re-listens on its own poll; nothing to wait on
     raise AssertionError("unreachable")
+
+
+def open_link(url: str, target_system: int | None = None):
+    """The mission tests' link (a GCS of its own, sysid 245): to ``target_system`` alone when given (on
+    PX4's udp 14550 every PX4 SITL on the machine talks)."""
+    return connect_retried(url, sysid=245, compid=190, heartbeat_timeout_s=15, target_system=target_system)
 
 
 def held_counts(url: str) -> list[int]:

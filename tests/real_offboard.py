@@ -5,8 +5,8 @@ from __future__ import annotations
 import threading
 
 import numpy as np
+from real_missions import connect_retried
 
-from mbpf_uav.mavlink.link import connect
 from mbpf_uav.mavlink.offboard import OffboardOptions, OffboardReport, fly_offboard
 from mbpf_uav.planner import plan_scenario
 from mbpf_uav.scenario import load_scenario
@@ -39,22 +39,9 @@ def fly(url: str, scenario, traj, opts: OffboardOptions, *, cancel: threading.Ev
     return report, flown_clearance(report, scenario.world)
 
 
-def open_link(url: str, attempts: int = 10, pause_s: float = 0.5):
-    """connect(), retried (bounded): ArduCopter's TCP port may reset the first connection after
-    real_sitl's readiness probe (seen: "Connection reset by peer"), and refuses connections for a
-    moment after a client disconnects (seen: "Connection refused" right after a flight)."""
-    import time
-
-    from mbpf_uav.errors import ConnectError
-
-    for attempt in range(attempts):
-        try:
-            return connect(url)
-        except (ConnectionError, ConnectError):
-            if attempt == attempts - 1:
-                raise
-            time.sleep(pause_s)  # the port re-listens on its own poll; nothing to wait on
-    raise AssertionError("unreachable")
+def open_link(url: str):
+    """The offboard tests' link, with connect()'s own defaults (retried, bounded: ``connect_retried``)."""
+    return connect_retried(url, attempts=10)
 
 
 def flown_clearance(report: OffboardReport, world) -> float:
