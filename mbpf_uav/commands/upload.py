@@ -14,13 +14,16 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mbpf_uav.argtypes import positive_float
 from mbpf_uav.autopilots import profile_for
 from mbpf_uav.errors import EXIT_INTERRUPTED, MbpfError, MissionCancelled
 from mbpf_uav.items import MissionLists
 from mbpf_uav.link_options import add_link_options, open_session
+
+if TYPE_CHECKING:
+    from mbpf_uav.mavlink.session import Transfer
 
 TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally"}
 FENCE_UNREAD = "the fence parameters were not read (Ctrl-C): check that the fence is enabled before flying"
@@ -187,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
     payload: dict[str, Any] = {"command": "upload", "connect": args.connect, "backend": args.backend}
     notes: list[str] = []
     report = None
-    done: list = []  # each list's Transfer, as deliver finishes it
+    done: list[Transfer] = []  # each list's Transfer, as deliver finishes it
     try:
         with open_session(args) as session:
             payload["autopilot"] = session.autopilot
