@@ -369,11 +369,11 @@ def test_a_path_that_weaves_through_the_street_grid_gets_a_chain_beside_the_line
 
 
 def test_a_weaving_path_within_the_weave_slack_gets_no_chain_beside_the_line(monkeypatch):
-    """city seed 5 again, its plain path 3.9 % over the straight line: with the weave slack above that, the search
-    stops at the plain chain's path, as for any path within ``chain_slack``."""
+    """city seed 5 again, its plain path 3.9 % over the straight line (its shortcut path 5.7 %): with the weave
+    slack above both, the search stops at the plain chain's path, as for any path within ``chain_slack``."""
     from mbpf_uav.planner import pipeline
 
-    monkeypatch.setattr(pipeline, "WEAVE_SLACK", 0.045)
+    monkeypatch.setattr(pipeline, "WEAVE_SLACK", 0.06)
     world, start, goal = family_world("city", 5)
     res = plan(world, start, goal)
     assert res.ok and [k for k, _ in res.chains_tried] == ["plain"]
@@ -463,6 +463,7 @@ def test_a_path_beyond_the_slack_that_weaves_sends_the_chains_beside_the_line_ne
     the rule exits is built and smoothed for nothing: the same path is kept."""
     import mbpf_uav.planner.pipeline as pipeline
 
+    monkeypatch.setattr(pipeline, "_waits_for_sides", lambda *args, **kwargs: False)  # plain is smoothed at once
     world, start, goal = family_world("city", 0)
     built = _chains_built(monkeypatch)
     res = plan(world, start, goal)
@@ -476,6 +477,77 @@ def test_a_path_beyond_the_slack_that_weaves_sends_the_chains_beside_the_line_ne
     assert [k for k, _ in before.chains_tried] == ["plain", "exits", "right"] and "exits" in built
     assert dict(before.chains_tried)["exits"] > 1.1 * plain_m
     assert before.final.length_m == pytest.approx(res.final.length_m, rel=1e-12)
+
+
+def test_a_weaving_shortcut_path_beyond_the_slack_is_not_smoothed_when_a_chain_beside_the_line_is_shorter(
+        monkeypatch):
+    """City seed 0: the plain chain's shortcut path is 9 % over the straight line and weaves from street to
+    street. Its snake waits while the chain beside the line is built and shortcut; that shortcut path is
+    shorter, so the plain chain is never smoothed, and the same path is kept as when it is smoothed first."""
+    import mbpf_uav.planner.pipeline as pipeline
+
+    world, start, goal = family_world("city", 0)
+    straight = float(np.linalg.norm(goal - start))
+    waited: list[tuple[str, float, bool]] = []
+    real = pipeline._waits_for_sides
+
+    def spy(cand, *args, **kwargs):
+        out = real(cand, *args, **kwargs)
+        waited.append((cand.chain.kind, cand.length_m, out))
+        return out
+
+    monkeypatch.setattr(pipeline, "_waits_for_sides", spy)
+    built = _chains_built(monkeypatch)
+    res = plan(world, start, goal)
+    assert res.ok and built == ["plain", "right"] and [k for k, _ in res.chains_tried] == ["right"]
+    kind, plain_shortcut_m, waits = waited[0]
+    assert kind == "plain" and waits and plain_shortcut_m > 1.05 * straight
+    assert res.stage("shortcut").length_m < plain_shortcut_m
+    assert_exactly_safe(world, res.final.points, start, goal)
+    monkeypatch.setattr(pipeline, "_waits_for_sides", lambda *args, **kwargs: False)  # the rule off
+    before = plan(world, start, goal)
+    assert [k for k, _ in before.chains_tried] == ["plain", "right"]
+    assert before.final.length_m == pytest.approx(res.final.length_m, rel=1e-12)
+
+
+def test_a_weaving_shortcut_path_is_smoothed_when_the_first_chain_beside_the_line_is_no_shorter(monkeypatch):
+    """Forest seed 3: the plain chain's shortcut path is just over the slack and weaves between the trunks, so it
+    waits; the left chain's shortcut path is longer, so the plain chain is smoothed then (its path ends within
+    the weave slack) and the right chain is never built. The path is the one kept with the rule off."""
+    import mbpf_uav.planner.pipeline as pipeline
+
+    world, start, goal = family_world("forest", 3)
+    built = _chains_built(monkeypatch)
+    res = plan(world, start, goal)
+    assert res.ok and res.chain == "plain" and built == ["plain", first_side(*_straight_chain(world, start, goal),
+                                                                             planar=False)]
+    assert [k for k, _ in res.chains_tried] == ["plain"]
+    assert_exactly_safe(world, res.final.points, start, goal)
+    monkeypatch.setattr(pipeline, "_waits_for_sides", lambda *args, **kwargs: False)  # the rule off
+    built.clear()
+    before = plan(world, start, goal)
+    assert built == ["plain"] and before.final.length_m == pytest.approx(res.final.length_m, rel=1e-12)
+
+
+def test_a_weaving_shortcut_path_waiting_for_the_chains_beside_the_line_is_kept_when_time_runs_out(monkeypatch):
+    """City seed 0 again, the time limit reached while the right chain is built: the plain chain's shortcut path,
+    waiting for its snake, is gated as it is and kept, rather than nothing."""
+    import mbpf_uav.planner.pipeline as pipeline
+    from mbpf_uav.planner.deadline import TimeLimitReached
+
+    world, start, goal = family_world("city", 0)
+    real = pipeline._build_chain
+
+    def out_of_time(kind, *args, **kwargs):
+        if kind in ("left", "right"):
+            raise TimeLimitReached("the planning time limit was reached")
+        return real(kind, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "_build_chain", out_of_time)
+    res = plan(world, start, goal)
+    assert res.ok and res.chain == "plain" and [k for k, _ in res.chains_tried] == ["plain"]
+    assert [p.stage for p in res.stages][-2:] == ["mbpf", "shortcut"]  # not smoothed
+    assert_exactly_safe(world, res.final.points, start, goal)
 
 
 def test_the_chains_beside_the_line_move_next_in_their_order():

@@ -157,7 +157,10 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     shortcut path is no shorter than the weaving path's is not smoothed
     (the street grid: 1.021x -> 1.005x the reference). A path beyond the
     slack that weaves so sends the chains beside the line next, before the
-    other chains still to come (``_weaves_round``). A chain equal to one already
+    other chains still to come (``_weaves_round``); so does a shortcut path
+    beyond the slack that weaves, whose snake then waits until they are
+    shortcut, and does not run at all if one of their shortcut paths is
+    shorter (``_waits_for_sides``). A chain equal to one already
     post-processed is not processed again. The snake of a chain whose
     shortcut path cannot end within that slack is deferred until the next
     chain is shortcut; then the chains are smoothed shortest first, and one
@@ -208,11 +211,19 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
         try:
             # a path within the slack that weaves: then only the chains beside the line still run
             weaving: _Candidate | None = None
+            # a shortcut path that weaves (``_waits_for_sides``): not smoothed until the first chain beside the line,
+            # moved next, has been shortcut, and not at all if that one's is shorter
+            early: _Candidate | None = None
             for at in range(len(order)):
                 if order[at] in SIDES and not sides_turned:
                     sides_turned = True
                     _side_first(order, at, first_side(pts, fld, planar=cfg.planar))
                 kind = order[at]
+                if early is not None and kind not in SIDES:  # no chain beside the line came to a shortcut path
+                    early = None
+                    _finish(waiting, found, world, cfg, margin, deadline, start, goal)
+                    if _kept_shortest(found, good_enough_m) is not None:
+                        break  # within chain_slack of the straight line (and no chain beside it is left)
                 if weaving is not None and kind not in SIDES:
                     continue
                 if kind not in built:
@@ -228,12 +239,24 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                     continue
                 if weaving is not None and cand.later and cand.length_m >= weaving.post[len(cand.post) - 1].length_m:
                     continue  # beside the weaving path, but its shortcut is no shorter than that path's shortcut
-                (waiting if cand.later else found).append(cand)
-                if cand.bound_m(cfg.snake_gain_bound) <= good_enough_m:  # it may end within the slack: finish now
+                # the first chain beside the line shortcut while early waits: if its shortcut path is shorter,
+                # early is not smoothed; if not, early is smoothed now and this one not at all
+                no_shorter = early is not None and bool(cand.later) and cand.length_m >= early.length_m
+                if early is not None and cand.later:
+                    if not no_shorter:
+                        waiting.remove(early)
+                    early = None
+                if not no_shorter:
+                    (waiting if cand.later else found).append(cand)
+                if no_shorter or cand.bound_m(cfg.snake_gain_bound) <= good_enough_m:  # may end within the slack
+                    if not no_shorter and weaving is None and \
+                            _waits_for_sides(cand, order, at, good_enough_m, weave_worth_m, line_ties):
+                        early = cand  # its shortcut weaves: the chains beside the line are shortcut first
+                        _sides_next(order, at)
+                        continue
                     _finish(waiting, found, world, cfg, margin, deadline, start, goal)
-                    kept = [c for c in found if c.why is None and c.length_m <= good_enough_m]
-                    if kept:
-                        shortest = min(kept, key=lambda c: c.length_m)
+                    shortest = _kept_shortest(found, good_enough_m)
+                    if shortest is not None:
                         if _weaves_round(shortest, order, at, weave_worth_m, line_ties):
                             weaving = shortest  # round the line's obstacles: a chain beside may not
                             continue
@@ -244,6 +267,10 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                     _sides_next(order, at)
             _finish(waiting, found, world, cfg, margin, deadline, start, goal)
         except TimeLimitReached as exc:
+            if early is not None:  # the weaving shortcut path, gated as it is (it was to be smoothed later)
+                done_early = _candidate(early.chain, early.final.points, early.post, (), (), world, cfg, margin,
+                                        deadline, start, goal)
+                found.extend(() if done_early is None else (done_early,))
             if not any(c.why is None for c in found):
                 timed_out = built.get(kind)
                 done = tuple(stages) + ((timed_out.mbpf,) if timed_out is not None else ())
@@ -348,6 +375,23 @@ def _weaves_round(cand: _Candidate | None, order: list[str], at: int, weave_wort
     likely shorter (and coherent exits, which go round every block on its own, the one likely longer)."""
     return cand is not None and cand.length_m > weave_worth_m and bool(cand.post) and \
         any(k in SIDES for k in order[at + 1:]) and weaves(cand.final.points, line_ties())
+
+
+def _waits_for_sides(cand: _Candidate, order: list[str], at: int, good_enough_m: float, weave_worth_m: float,
+                     line_ties: Callable[[], np.ndarray]) -> bool:
+    """Whether the smoothing of ``cand`` (of chain ``order[at]``, shortcut, its snake deferred) waits for the chains
+    beside the line: it is not one of them, and its shortcut path is beyond the slack (``good_enough_m``) and weaves
+    round the line's obstacles (``_weaves_round``). In the street grids such a path, smoothed, stayed 3-9 % over the
+    straight line and longer than the chain beside the line that was then built; when one of their shortcut paths
+    is shorter than its own, it is not smoothed at all."""
+    return cand.chain.kind not in SIDES and bool(cand.later) and cand.length_m > good_enough_m and \
+        _weaves_round(cand, order, at, weave_worth_m, line_ties)
+
+
+def _kept_shortest(found: list[_Candidate], good_enough_m: float) -> _Candidate | None:
+    """The finished candidate with the shortest path that passed the gate within ``good_enough_m``, if any."""
+    return min((c for c in found if c.why is None and c.length_m <= good_enough_m), key=lambda c: c.length_m,
+               default=None)
 
 
 def _shortest_passed(found: list[_Candidate]) -> _Candidate | None:
