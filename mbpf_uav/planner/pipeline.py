@@ -158,9 +158,10 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
     (the street grid: 1.021x -> 1.005x the reference). A path beyond the
     slack that weaves so sends the chains beside the line next, before the
     other chains still to come (``_weaves_round``); so does a shortcut path
-    beyond the slack that weaves, whose snake then waits until they are
-    shortcut, and does not run at all if one of their shortcut paths is
-    shorter (``_waits_for_sides``). A chain equal to one already
+    beyond the slack that weaves, whose snake then waits until the first of
+    them is shortcut: it does not run at all if that shortcut path is
+    shorter, and runs then, that chain dropped, if not
+    (``_waits_for_sides``). A chain equal to one already
     post-processed is not processed again. The snake of a chain whose
     shortcut path cannot end within that slack is deferred until the next
     chain is shortcut; then the chains are smoothed shortest first, and one
@@ -382,8 +383,8 @@ def _waits_for_sides(cand: _Candidate, order: list[str], at: int, good_enough_m:
     """Whether the smoothing of ``cand`` (of chain ``order[at]``, shortcut, its snake deferred) waits for the chains
     beside the line: it is not one of them, and its shortcut path is beyond the slack (``good_enough_m``) and weaves
     round the line's obstacles (``_weaves_round``). In the street grids such a path, smoothed, stayed 3-9 % over the
-    straight line and longer than the chain beside the line that was then built; when one of their shortcut paths
-    is shorter than its own, it is not smoothed at all."""
+    straight line and longer than the chain beside the line that was then built; when the first chain beside the
+    line has a shorter shortcut path than its own, it is not smoothed at all."""
     return cand.chain.kind not in SIDES and bool(cand.later) and cand.length_m > good_enough_m and \
         _weaves_round(cand, order, at, weave_worth_m, line_ties)
 
