@@ -45,11 +45,12 @@ _COLUMN_PAD_M = 1.0
 BOUNDS_TOL_M = 1e-9  # m: a point this far outside the bounds still counts as inside (rounding)
 # m: candidate filters keep a pair this much beyond the reach, so rounding never drops a needed one
 _FILTER_SLACK_M = 1e-6
-# The sampling pre-filter of segments_free: (step as a multiple of the base step, most samples per
-# segment) per pass, coarse first; a pass looks only at segments longer than two of its steps. One coarse
-# pass: a second, finer one (1.0, 64) cost more in its broad phase than it spared the exact search
-# (instructions over one world of each hard family: -0.7 %; CPU on 10,000 obstacles and the 2 km corridor: -8 %).
-_SAMPLE_PASSES: tuple[tuple[float, int], ...] = ((4.0, 16),)
+# The sampling pre-filter of segments_free: one coarse pass, samples this many base steps apart, at most
+# _SAMPLE_MOST per segment, on segments longer than two of those steps. A second, finer pass (1 base step,
+# 64 samples) cost more in its broad phase than it spared the exact search (instructions over one world of
+# each hard family: -0.7 % without it; CPU on 10,000 obstacles and the 2 km corridor: -8 %).
+_SAMPLE_STEPS = 4.0
+_SAMPLE_MOST = 16
 # Points above which the spatial index answers with one tree-against-tree query (building a tree of the
 # points first) rather than a ball query per point; measured crossover on 1000 obstacles: about 250
 _TREE_QUERY_POINTS = 256
@@ -834,21 +835,18 @@ class World:
         """True where a point sampled on a long segment is within ``c`` of an obstacle.
 
         A pre-filter only: a hit found here is a real hit; segments without one
-        still go through the exact search. The passes of ``_SAMPLE_PASSES`` go
-        coarse first: a long segment that plainly runs through obstacles is
-        caught by a few samples, and only the others get a finer pass.
+        still go through the exact search. Sparse on purpose (``_SAMPLE_STEPS``,
+        ``_SAMPLE_MOST``): the exact search is cheap now, the samples only spare
+        it the long segments that plainly run through an obstacle.
         """
         hits = np.zeros(len(a), dtype=bool)
-        # Sparse on purpose: the exact search is cheap now, the samples only spare it the
-        # long segments that plainly run through an obstacle.
-        step = 3.0 * max(c, 1.0)
+        step = 3.0 * max(c, 1.0) * _SAMPLE_STEPS
         length = row_norms(b - a)
         if not self._solid.trees:
             return hits
-        for factor, most in _SAMPLE_PASSES:
-            long = np.flatnonzero((length > 2.0 * step * factor) & ~hits)
-            if len(long):
-                hits[long] = self._samples_hit(a[long], b[long], length[long], step * factor, most, c)
+        long = np.flatnonzero(length > 2.0 * step)
+        if len(long):
+            hits[long] = self._samples_hit(a[long], b[long], length[long], step, _SAMPLE_MOST, c)
         return hits
 
     def _samples_hit(self, a: np.ndarray, b: np.ndarray, length: np.ndarray, step: float, most: int,
