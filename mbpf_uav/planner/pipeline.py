@@ -240,17 +240,15 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
                     continue
                 if weaving is not None and cand.later and cand.length_m >= weaving.post[len(cand.post) - 1].length_m:
                     continue  # beside the weaving path, but its shortcut is no shorter than that path's shortcut
-                # the first chain beside the line shortcut while early waits: if its shortcut path is shorter,
-                # early is not smoothed; if not, early is smoothed now and this one not at all
-                no_shorter = early is not None and bool(cand.later) and cand.length_m >= early.length_m
-                if early is not None and cand.later:
-                    if not no_shorter:
-                        waiting.remove(early)
-                    early = None
-                if not no_shorter:
+                held, early = early, None  # held: the weaving shortcut path waiting for this chain beside the line
+                if held is not None and cand.length_m >= held.length_m:
+                    cand = held  # no shorter: this one is not smoothed, and the waiting one is finished now
+                else:
+                    if held is not None:
+                        waiting.remove(held)  # shorter: the weaving shortcut path is not smoothed
                     (waiting if cand.later else found).append(cand)
-                if no_shorter or cand.bound_m(cfg.snake_gain_bound) <= good_enough_m:  # may end within the slack
-                    if not no_shorter and weaving is None and \
+                if cand.bound_m(cfg.snake_gain_bound) <= good_enough_m:  # it may end within the slack: finish now
+                    if cand is not held and weaving is None and \
                             _waits_for_sides(cand, order, at, good_enough_m, weave_worth_m, line_ties):
                         early = cand  # its shortcut weaves: the chains beside the line are shortcut first
                         _sides_next(order, at)
@@ -269,9 +267,10 @@ def plan(world: World, start, goal, config: PlannerConfig | None = None) -> Plan
             _finish(waiting, found, world, cfg, margin, deadline, start, goal)
         except TimeLimitReached as exc:
             if early is not None:  # the weaving shortcut path, gated as it is (it was to be smoothed later)
-                done_early = _candidate(early.chain, early.final.points, early.post, (), (), world, cfg, margin,
-                                        deadline, start, goal)
-                found.extend(() if done_early is None else (done_early,))
+                gated = _candidate(early.chain, early.final.points, early.post, (), (), world, cfg, margin, deadline,
+                                   start, goal)
+                assert gated is not None  # no stage left to run: only the gate
+                found.append(gated)
             if not any(c.why is None for c in found):
                 timed_out = built.get(kind)
                 done = tuple(stages) + ((timed_out.mbpf,) if timed_out is not None else ())
@@ -390,9 +389,9 @@ def _waits_for_sides(cand: _Candidate, order: list[str], at: int, good_enough_m:
 
 
 def _kept_shortest(found: list[_Candidate], good_enough_m: float) -> _Candidate | None:
-    """The finished candidate with the shortest path that passed the gate within ``good_enough_m``, if any."""
-    return min((c for c in found if c.why is None and c.length_m <= good_enough_m), key=lambda c: c.length_m,
-               default=None)
+    """The finished candidate with the shortest path that passed the gate, if it is within ``good_enough_m``."""
+    best = _shortest_passed(found)
+    return best if best is not None and best.length_m <= good_enough_m else None
 
 
 def _shortest_passed(found: list[_Candidate]) -> _Candidate | None:
