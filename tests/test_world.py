@@ -244,10 +244,10 @@ def test_the_face_separation_filter_drops_only_pairs_beyond_reach() -> None:
     reach by the brute-force reference, and it does drop the pairs a turned box's wide column lets through."""
     rng = np.random.default_rng(11)
     tri = ((-30.0, 0.0), (-10.0, 5.0), (-25.0, 25.0))
+    other = ((30.0, -40.0), (45.0, -10.0), (40.0, -40.0))  # given the other way round: both orientations
     shapes = [*SHAPES[:5],  # one piece per obstacle: a prism's triangles are pieces, not obstacles
               (Prism(polygon_m=tri, z_min_m=2.0, z_max_m=40.0), lambda p: ref_prism(p, tri, 2.0, 40.0)),
-              (Prism(polygon_m=((30.0, -40.0), (45.0, -10.0), (40.0, -40.0))[::-1], z_min_m=0.0, z_max_m=20.0),
-               lambda p: ref_prism(p, ((30.0, -40.0), (45.0, -10.0), (40.0, -40.0)), 0.0, 20.0))]
+              (Prism(polygon_m=other[::-1], z_min_m=0.0, z_max_m=20.0), lambda p: ref_prism(p, other, 0.0, 20.0))]
     world = _world([s for s, _ in shapes])
     pieces = world._convex
     assert len(pieces.kind_of) == len(shapes)
